@@ -1,0 +1,316 @@
+//! The command line: parses, calls the library, prints. No logic of its own.
+
+mod print;
+
+use crate::pipeline::dag::Dag;
+use crate::pipeline::runner::{self, RunOptions};
+use crate::pipeline::PipelineSpec;
+use crate::table::{inspect, tables};
+use anyhow::{bail, Context, Result};
+use clap::{Args, Parser, Subcommand, ValueEnum};
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+
+const ABOUT: &str = "lfdpipe turns recorded robot demonstrations into Parquet trajectory tables and learns from them.";
+
+const LONG_ABOUT: &str = "\
+lfdpipe turns recorded robot demonstrations (MCAP, ROS bags) into clean Parquet trajectory
+tables, and learns from them with the algorithms of 'Detaching the strings' (TACO, IRLF,
+RLT*, DBSoC).
+
+Work is described in a pipeline file: stages with a kind, deps, params and outs. Every
+stage's outputs are cached by content hash, so a rerun does only what changed.
+
+Start here:
+  lfdpipe run pipelines/thesis.toml     run the main pipeline
+  lfdpipe status pipelines/thesis.toml  what is fresh, what would rerun, and why
+  lfdpipe dag pipelines/thesis.toml     the stages and their edges
+  lfdpipe inspect out/frames.parquet    look inside a table
+  lfdpipe kinds                         the stage kinds a pipeline can use";
+
+#[derive(Parser)]
+#[command(name = "lfdpipe", version, about = ABOUT, long_about = LONG_ABOUT)]
+struct Cli {
+    /// More output: print each stage's log after it runs.
+    #[arg(short, long, global = true, conflicts_with = "quiet")]
+    verbose: bool,
+    /// Only errors.
+    #[arg(short, long, global = true)]
+    quiet: bool,
+    /// Cache directory (default: .lfdpipe/cache beside the pipeline file).
+    #[arg(long, global = true, env = "LFDPIPE_CACHE", value_name = "DIR")]
+    cache: Option<PathBuf>,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run a pipeline: every stage whose inputs changed; the rest come from the cache.
+    #[command(
+        long_about = "Run a pipeline. A stage runs when no cache record matches its key (kind, \
+        version, params and the content of every input); otherwise its outputs are taken as they are, \
+        or restored from the cache if missing or modified.\n\nExit code: 0 all stages succeeded, 1 a \
+        stage failed, 2 bad invocation or pipeline file."
+    )]
+    Run(RunArgs),
+    /// Run one stage and whatever it needs (`run --stage NAME`).
+    Train {
+        /// The stage to train.
+        #[arg(long, required = true, value_name = "NAME")]
+        stage: Vec<String>,
+        #[command(flatten)]
+        run: RunArgs,
+    },
+    /// Show which stages are fresh and which would rerun, and why.
+    Status {
+        /// Pipeline file.
+        #[arg(default_value = "lfdpipe.toml")]
+        pipeline: PathBuf,
+        /// Only these stages (and what they need).
+        #[arg(long, value_name = "NAME")]
+        stage: Vec<String>,
+        /// Override a param for this invocation: STAGE.PARAM=VALUE.
+        #[arg(long = "set", value_name = "STAGE.PARAM=VALUE")]
+        set: Vec<String>,
+        /// Print one JSON object.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Print the stage graph.
+    Dag {
+        /// Pipeline file.
+        #[arg(default_value = "lfdpipe.toml")]
+        pipeline: PathBuf,
+        #[arg(long, value_enum, default_value_t = DagFormat::Text)]
+        format: DagFormat,
+    },
+    /// Show a Parquet file: schema, rows, per-column statistics, first rows.
+    Inspect {
+        file: PathBuf,
+        /// Number of rows to show.
+        #[arg(long, default_value_t = 5)]
+        head: usize,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Print the table schemas, or write/check them as JSON files.
+    Schema {
+        /// Write `<table>.json` for every table into DIR.
+        #[arg(long, value_name = "DIR", conflicts_with = "check")]
+        write: Option<PathBuf>,
+        /// Fail if the files in DIR differ from the schemas in this build.
+        #[arg(long, value_name = "DIR")]
+        check: Option<PathBuf>,
+        /// One table only (frames, episodes, messages, segments, metrics, stats).
+        table: Option<String>,
+    },
+    /// List the stage kinds a pipeline can use.
+    Kinds,
+}
+
+#[derive(Args, Clone)]
+struct RunArgs {
+    /// Pipeline file.
+    #[arg(default_value = "lfdpipe.toml")]
+    pipeline: PathBuf,
+    /// Run only these stages and what they need (repeatable).
+    #[arg(long, value_name = "NAME")]
+    stage: Vec<String>,
+    /// Rerun the selected stages even when cached.
+    #[arg(long)]
+    force: bool,
+    /// Show what would run, run nothing.
+    #[arg(long)]
+    dry_run: bool,
+    /// Stages to run at once.
+    #[arg(long, short = 'j', default_value_t = default_jobs())]
+    jobs: usize,
+    /// Override a param for this run: STAGE.PARAM=VALUE (VALUE is TOML: 4, 0.5, true, "text").
+    #[arg(long = "set", value_name = "STAGE.PARAM=VALUE")]
+    set: Vec<String>,
+    /// Print one JSON object: {"stages": [{name, kind, status, key, seconds, reason}]}.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum DagFormat {
+    Text,
+    Dot,
+    Mermaid,
+}
+
+fn default_jobs() -> usize {
+    std::thread::available_parallelism()
+        .map(|n| n.get())
+        .unwrap_or(1)
+}
+
+/// Exit codes.
+const EXIT_STAGE_FAILED: i32 = 1;
+const EXIT_BAD_INPUT: i32 = 2;
+
+pub fn main() -> i32 {
+    let cli = Cli::parse();
+    match dispatch(cli) {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            EXIT_BAD_INPUT
+        }
+    }
+}
+
+fn load(pipeline: &Path, sets: &[String]) -> Result<(PipelineSpec, Dag)> {
+    let mut spec = PipelineSpec::load(pipeline)?;
+    spec.apply_overrides(sets)?;
+    let dag = Dag::build(&spec, &crate::stages::registry())?;
+    Ok((spec, dag))
+}
+
+fn dispatch(cli: Cli) -> Result<i32> {
+    let registry = crate::stages::registry();
+    match cli.command {
+        Command::Run(args) => run(
+            &cli_opts(&cli.cache, cli.verbose, cli.quiet),
+            args,
+            &registry,
+        ),
+        Command::Train { stage, mut run } => {
+            run.stage = stage;
+            self::run(
+                &cli_opts(&cli.cache, cli.verbose, cli.quiet),
+                run,
+                &registry,
+            )
+        }
+        Command::Status {
+            pipeline,
+            stage,
+            set,
+            json,
+        } => {
+            let (spec, dag) = load(&pipeline, &set)?;
+            let reports = runner::plan(&spec, &dag, &registry, &stage, cli.cache.as_deref())?;
+            print::plan(&reports, json);
+            Ok(0)
+        }
+        Command::Dag { pipeline, format } => {
+            let (spec, dag) = load(&pipeline, &[])?;
+            let f = match format {
+                DagFormat::Text => "text",
+                DagFormat::Dot => "dot",
+                DagFormat::Mermaid => "mermaid",
+            };
+            print!("{}", dag.render(&spec, f)?);
+            Ok(0)
+        }
+        Command::Inspect { file, head, json } => {
+            let info = inspect::inspect(&file, head)?;
+            print::inspection(&info, json);
+            Ok(0)
+        }
+        Command::Schema {
+            write,
+            check,
+            table,
+        } => schema(write, check, table),
+        Command::Kinds => {
+            print::kinds(&registry);
+            Ok(0)
+        }
+    }
+}
+
+struct Global {
+    cache: Option<PathBuf>,
+    verbose: bool,
+    quiet: bool,
+}
+
+fn cli_opts(cache: &Option<PathBuf>, verbose: bool, quiet: bool) -> Global {
+    Global {
+        cache: cache.clone(),
+        verbose,
+        quiet,
+    }
+}
+
+fn run(g: &Global, args: RunArgs, registry: &crate::pipeline::Registry) -> Result<i32> {
+    let (spec, dag) = load(&args.pipeline, &args.set)?;
+    if args.jobs == 0 {
+        bail!("--jobs must be at least 1");
+    }
+    if args.dry_run {
+        let reports = runner::plan(&spec, &dag, registry, &args.stage, g.cache.as_deref())?;
+        print::plan(&reports, args.json);
+        return Ok(0);
+    }
+    let opts = RunOptions {
+        targets: args.stage.clone(),
+        force: args.force,
+        jobs: args.jobs,
+        cache_dir: g.cache.clone(),
+        progress: !args.json && !g.quiet && std::io::stderr().is_terminal(),
+        lines: !args.json && !g.quiet,
+        verbose: g.verbose,
+    };
+    let report = runner::run(&spec, &dag, registry, &opts)?;
+    print::run(&report, args.json, g.quiet);
+    Ok(if report.failed() {
+        EXIT_STAGE_FAILED
+    } else {
+        0
+    })
+}
+
+fn schema(write: Option<PathBuf>, check: Option<PathBuf>, table: Option<String>) -> Result<i32> {
+    let specs = match &table {
+        Some(t) => vec![tables::by_name(t).with_context(|| {
+            let names: Vec<&str> = tables::all().iter().map(|s| s.name).collect();
+            format!("no table `{t}`; tables: {}", names.join(", "))
+        })?],
+        None => tables::all(),
+    };
+    let render = |s: &crate::table::TableSpec| {
+        format!(
+            "{}\n",
+            serde_json::to_string_pretty(&s.to_json()).unwrap_or_default()
+        )
+    };
+    if let Some(dir) = write {
+        std::fs::create_dir_all(&dir)
+            .with_context(|| format!("cannot create {}", dir.display()))?;
+        for s in &specs {
+            let path = dir.join(format!("{}.json", s.name));
+            crate::fsx::write_atomic(&path, render(s).as_bytes())
+                .with_context(|| format!("cannot write {}", path.display()))?;
+            println!("wrote {}", path.display());
+        }
+        return Ok(0);
+    }
+    if let Some(dir) = check {
+        let mut drift = Vec::new();
+        for s in &specs {
+            let path = dir.join(format!("{}.json", s.name));
+            let on_disk = std::fs::read_to_string(&path).unwrap_or_default();
+            if on_disk != render(s) {
+                drift.push(path.display().to_string());
+            }
+        }
+        if drift.is_empty() {
+            println!("schemas in {} match this build", dir.display());
+            return Ok(0);
+        }
+        bail!(
+            "schema files differ from the code: {}; regenerate with `lfdpipe schema --write {}`",
+            drift.join(", "),
+            dir.display()
+        );
+    }
+    for s in &specs {
+        print!("{}", render(s));
+    }
+    Ok(0)
+}

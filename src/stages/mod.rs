@@ -1,0 +1,15 @@
+//! Stage kinds: thin adapters that read tables, call the library, and write outputs.
+//! Adding a kind = one file here and one line in [`registry`].
+
+mod command;
+mod stats;
+
+use crate::pipeline::Registry;
+
+/// Every built-in stage kind.
+pub fn registry() -> Registry {
+    let mut r = Registry::new();
+    r.register(Box::new(command::Command));
+    r.register(Box::new(stats::Stats));
+    r
+}

@@ -1,0 +1,152 @@
+//! `kind = "stats"`: per-column statistics of Parquet tables, as LeRobot-style JSON and as a
+//! Parquet table (`stats`).
+
+use crate::pipeline::{Stage, StageContext, StageError, StageSpec};
+use crate::table::stats::{to_lerobot_json, StatsAccumulator, QUANTILES};
+use crate::table::{read_parquet, tables, write_parquet};
+use arrow::array::{ArrayRef, Float64Array, Int64Array, RecordBatch, StringArray};
+use std::path::PathBuf;
+use std::sync::Arc;
+
+pub struct Stats;
+
+fn wanted_columns(params: &toml::Table) -> Result<Option<Vec<String>>, String> {
+    match params.get("columns") {
+        None => Ok(None),
+        Some(toml::Value::Array(a)) => a
+            .iter()
+            .map(|v| {
+                v.as_str()
+                    .map(str::to_string)
+                    .ok_or_else(|| "param `columns` must be a list of column names".to_string())
+            })
+            .collect::<Result<Vec<_>, _>>()
+            .map(Some),
+        Some(_) => Err(
+            "param `columns` must be a list of column names, e.g. columns = [\"action\"]".into(),
+        ),
+    }
+}
+
+impl Stage for Stats {
+    fn kind(&self) -> &'static str {
+        "stats"
+    }
+    fn version(&self) -> u32 {
+        1
+    }
+    fn summary(&self) -> &'static str {
+        "per-column statistics (count, min, max, mean, std, q01…q99) of the Parquet files in deps; outs: a .json and/or a .parquet"
+    }
+
+    fn check(&self, spec: &StageSpec) -> Result<(), String> {
+        wanted_columns(&spec.params)?;
+        if let Some(k) = spec.params.keys().find(|k| k.as_str() != "columns") {
+            return Err(format!(
+                "unknown param `{k}`; the stats stage takes `columns` (optional list)"
+            ));
+        }
+        if spec.outs.is_empty() {
+            return Err(
+                "needs outs: a .json file (LeRobot stats.json layout) and/or a .parquet file"
+                    .into(),
+            );
+        }
+        for o in &spec.outs {
+            if !(o.value.ends_with(".json") || o.value.ends_with(".parquet")) {
+                return Err(format!("out `{}` must end in .json or .parquet", o.value));
+            }
+        }
+        if spec.deps.is_empty() {
+            return Err(
+                "needs deps: the Parquet files (or directories, globs) to summarise".into(),
+            );
+        }
+        Ok(())
+    }
+
+    fn run(&self, ctx: &StageContext) -> Result<(), StageError> {
+        let files: Vec<&PathBuf> = ctx
+            .inputs
+            .iter()
+            .filter(|p| p.extension().is_some_and(|e| e == "parquet"))
+            .collect();
+        if files.is_empty() {
+            return Err("no .parquet file among the deps".into());
+        }
+        let mut acc = StatsAccumulator::new(wanted_columns(ctx.params)?);
+        ctx.progress.set_total(files.len() as u64);
+        for f in &files {
+            ctx.progress.message(&format!("reading {}", f.display()));
+            let t = read_parquet(f).map_err(|e| e.to_string())?;
+            for b in &t.batches {
+                acc.add_batch(b);
+            }
+            ctx.progress.advance(1);
+        }
+        let stats = acc.finish();
+        let inputs: Vec<String> = files
+            .iter()
+            .map(|f| f.strip_prefix(ctx.dir).unwrap_or(f).display().to_string())
+            .collect();
+        for out in ctx.outs {
+            if out.extension().is_some_and(|e| e == "json") {
+                let text = serde_json::to_string_pretty(&to_lerobot_json(&stats))
+                    .map_err(|e| e.to_string())?;
+                crate::fsx::write_atomic(out, text.as_bytes())
+                    .map_err(|e| format!("{}: {e}", out.display()))?;
+            } else {
+                let spec = tables::column_stats();
+                let schema = Arc::new(arrow::datatypes::Schema::new(
+                    spec.columns
+                        .iter()
+                        .map(|c| spec.field(c.name, None).expect("declared column"))
+                        .collect::<Vec<_>>(),
+                ));
+                let f64col =
+                    |get: &dyn Fn(&crate::table::stats::ElementStats) -> Option<f64>| -> ArrayRef {
+                        Arc::new(stats.iter().map(get).collect::<Float64Array>())
+                    };
+                let mut columns: Vec<ArrayRef> = vec![
+                    Arc::new(
+                        stats
+                            .iter()
+                            .map(|s| Some(s.column.clone()))
+                            .collect::<StringArray>(),
+                    ),
+                    Arc::new(
+                        stats
+                            .iter()
+                            .map(|s| s.element as i64)
+                            .collect::<Int64Array>(),
+                    ),
+                    Arc::new(
+                        stats
+                            .iter()
+                            .map(|s| s.element_name.clone())
+                            .collect::<StringArray>(),
+                    ),
+                    Arc::new(stats.iter().map(|s| s.count as i64).collect::<Int64Array>()),
+                    f64col(&|s| s.min),
+                    f64col(&|s| s.max),
+                    f64col(&|s| s.mean),
+                    f64col(&|s| s.std),
+                ];
+                for k in 0..QUANTILES.len() {
+                    columns.push(f64col(&|s| s.quantiles[k]));
+                }
+                let batch =
+                    RecordBatch::try_new(schema.clone(), columns).map_err(|e| e.to_string())?;
+                let meta = vec![
+                    ("lfdpipe.table".to_string(), "\"stats\"".to_string()),
+                    (
+                        "inputs".to_string(),
+                        serde_json::to_string(&inputs).unwrap_or_default(),
+                    ),
+                ];
+                write_parquet(out, schema, &[batch], &meta).map_err(|e| e.to_string())?;
+            }
+        }
+        Ok(())
+    }
+}

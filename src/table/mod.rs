@@ -1,0 +1,13 @@
+//! The data model: Arrow schemas of every table lfdpipe writes, Parquet read/write with
+//! validation, and column statistics.
+
+mod error;
+pub mod inspect;
+pub mod parquet_io;
+pub mod spec;
+pub mod stats;
+pub mod tables;
+
+pub use error::TableError;
+pub use parquet_io::{read_parquet, read_validated, write_parquet, ParquetTable};
+pub use spec::{ColumnSpec, ColumnType, TableSpec};
