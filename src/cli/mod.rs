@@ -54,14 +54,8 @@ enum Command {
         stage failed, 2 bad invocation or pipeline file."
     )]
     Run(RunArgs),
-    /// Run one stage and whatever it needs (`run --stage NAME`).
-    Train {
-        /// The stage to train.
-        #[arg(long, required = true, value_name = "NAME")]
-        stage: Vec<String>,
-        #[command(flatten)]
-        run: RunArgs,
-    },
+    /// Train one stage: run it and whatever it needs (the same as `run --stage NAME`).
+    Train(RunArgs),
     /// Show which stages are fresh and which would rerun, and why.
     Status {
         /// Pipeline file.
@@ -177,11 +171,13 @@ fn dispatch(cli: Cli) -> Result<i32> {
             args,
             &registry,
         ),
-        Command::Train { stage, mut run } => {
-            run.stage = stage;
-            self::run(
+        Command::Train(args) => {
+            if args.stage.is_empty() {
+                bail!("train needs the stage to train: lfdpipe train --stage NAME [PIPELINE]");
+            }
+            run(
                 &cli_opts(&cli.cache, cli.verbose, cli.quiet),
-                run,
+                args,
                 &registry,
             )
         }
@@ -313,4 +309,13 @@ fn schema(write: Option<PathBuf>, check: Option<PathBuf>, table: Option<String>)
         print!("{}", render(s));
     }
     Ok(0)
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn the_command_line_is_well_formed() {
+        use clap::CommandFactory;
+        super::Cli::command().debug_assert();
+    }
 }

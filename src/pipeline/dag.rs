@@ -27,24 +27,25 @@ pub fn overlaps(a: &str, b: &str) -> bool {
 /// Whether a dep (path or glob) reads something the out produces.
 pub fn dep_covers_out(dep: &str, out: &str) -> bool {
     if is_glob(dep) {
-        match glob::Pattern::new(dep) {
-            // The glob matches the out itself, something inside it, or a directory holding it.
-            Ok(p) => {
-                p.matches(out)
-                    || dep.starts_with(&format!("{out}/"))
-                    || out
-                        .split('/')
-                        .scan(String::new(), |acc, part| {
-                            if !acc.is_empty() {
-                                acc.push('/');
-                            }
-                            acc.push_str(part);
-                            Some(acc.clone())
-                        })
-                        .any(|prefix| p.matches(&prefix))
+        let Ok(p) = glob::Pattern::new(dep) else {
+            return false;
+        };
+        // The glob matches the out itself or a directory holding it…
+        let mut prefix = String::new();
+        for part in out.split('/') {
+            if !prefix.is_empty() {
+                prefix.push('/');
             }
-            Err(_) => false,
+            prefix.push_str(part);
+            if p.matches(&prefix) {
+                return true;
+            }
         }
+        // …or its leading components match the out, so it reaches inside an out directory.
+        let n = out.split('/').count();
+        let parts: Vec<&str> = dep.split('/').collect();
+        parts.len() > n
+            && glob::Pattern::new(&parts[..n].join("/")).is_ok_and(|lead| lead.matches(out))
     } else {
         overlaps(dep, out)
     }
@@ -93,6 +94,11 @@ impl Dag {
                     ))
                 }
                 _ => {}
+            }
+            if let Some(c) = &st.cmd {
+                if let Err(m) = super::spec::substitute(&c.value, &st.params) {
+                    return Err(err(c.line, &st.name, m));
+                }
             }
             if let Err(m) = kind.check(st) {
                 return Err(err(st.line, &st.name, m));
