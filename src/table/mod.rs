@@ -2,6 +2,7 @@
 //! validation, and column statistics.
 
 mod error;
+pub mod frames;
 pub mod inspect;
 pub mod parquet_io;
 pub mod spec;

@@ -1,6 +1,8 @@
 //! Helpers for integration tests that run the `lfdpipe` binary in a scratch workspace.
 #![allow(dead_code)]
 
+pub mod demo;
+
 use serde_json::Value;
 use std::collections::BTreeMap;
 use std::fs;
