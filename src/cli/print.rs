@@ -60,8 +60,14 @@ pub fn kinds(registry: &Registry) {
     }
 }
 
+/// Numbers for a table: integers whole, very large or small values in scientific notation.
 fn fmt(x: Option<f64>) -> String {
-    x.map(|v| format!("{v:.6}")).unwrap_or_else(|| "-".into())
+    match x {
+        None => "-".into(),
+        Some(v) if v.fract() == 0.0 && v.abs() < 1e12 => format!("{v:.0}"),
+        Some(v) if v != 0.0 && (v.abs() < 1e-3 || v.abs() >= 1e7) => format!("{v:.4e}"),
+        Some(v) => format!("{v:.6}"),
+    }
 }
 
 pub fn inspection(info: &Inspection, as_json: bool) {

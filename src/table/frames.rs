@@ -72,7 +72,7 @@ impl Frames {
         if self.state_names.is_empty() || self.action_names.is_empty() {
             return Err("frames: state and action need at least one named element".into());
         }
-        if !(self.fps > 0.0) {
+        if self.fps.is_nan() || self.fps <= 0.0 {
             return Err(format!("frames: fps must be positive, got {}", self.fps));
         }
         Ok(())

@@ -1,0 +1,51 @@
+//! The main job (pipelines/thesis.toml) runs end to end on the built-in data, in a copy of
+//! the repository's pipelines/ and fixtures/, and a second run is fully cached.
+
+mod common;
+use std::path::Path;
+use std::process::Command;
+
+#[test]
+fn thesis_pipeline_runs_then_is_cached() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let tmp = tempfile::tempdir().unwrap();
+    for d in ["pipelines", "fixtures"] {
+        let st = Command::new("cp")
+            .arg("-r")
+            .arg(root.join(d))
+            .arg(tmp.path())
+            .status()
+            .unwrap();
+        assert!(st.success());
+    }
+    // A stale out/ or cache copied from a developer's checkout must not leak in.
+    let _ = std::fs::remove_dir_all(tmp.path().join("pipelines/out"));
+    let _ = std::fs::remove_dir_all(tmp.path().join("pipelines/.lfdpipe"));
+    let run = || {
+        let out = Command::new(common::bin())
+            .args(["run", "--json", "pipelines/thesis.toml"])
+            .current_dir(tmp.path())
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        common::statuses(&v)
+    };
+    let first = run();
+    assert!(
+        !first.is_empty() && first.values().all(|s| s == "ran"),
+        "{first:?}"
+    );
+    let second = run();
+    assert!(second.values().all(|s| s == "cached"), "{second:?}");
+    let summary: serde_json::Value = serde_json::from_slice(
+        &std::fs::read(tmp.path().join("pipelines/out/thesis/demo/summary.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(summary["table"], "stats");
+    assert_eq!(summary["valid"], true);
+}
