@@ -6,6 +6,7 @@
 
 pub mod cli;
 pub mod fsx;
+pub mod ingest;
 pub mod pipeline;
 pub mod stages;
 pub mod table;

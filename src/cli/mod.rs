@@ -28,6 +28,14 @@ Start here:
   lfdpipe inspect out/frames.parquet    look inside a table
   lfdpipe kinds                         the stage kinds a pipeline can use";
 
+const RUN_EXAMPLES: &str = "\
+Examples:
+  lfdpipe run pipelines/thesis.toml          run what changed
+  lfdpipe run --stage summary                one stage and what it needs
+  lfdpipe run --set summary.rows=50          override a param for this run
+  lfdpipe run --dry-run                      what would run, and why
+  lfdpipe run --json | jq '.stages[] | select(.status == \"ran\") | .name'";
+
 #[derive(Parser)]
 #[command(name = "lfdpipe", version, about = ABOUT, long_about = LONG_ABOUT)]
 struct Cli {
@@ -51,7 +59,8 @@ enum Command {
         long_about = "Run a pipeline. A stage runs when no cache record matches its key (kind, \
         version, params and the content of every input); otherwise its outputs are taken as they are, \
         or restored from the cache if missing or modified.\n\nExit code: 0 all stages succeeded, 1 a \
-        stage failed, 2 bad invocation or pipeline file."
+        stage failed, 2 bad invocation or pipeline file.",
+        after_help = RUN_EXAMPLES
     )]
     Run(RunArgs),
     /// Train one stage: run it and whatever it needs (the same as `run --stage NAME`).
