@@ -55,13 +55,7 @@ fn second_run_of_unchanged_pipeline_runs_nothing() {
     assert_eq!(code, 0);
     assert_eq!(
         st,
-        expect(&[
-            ("a", "ran"),
-            ("b", "ran"),
-            ("c", "ran"),
-            ("d", "ran"),
-            ("e", "ran")
-        ])
+        expect(&[("a", "ran"), ("b", "ran"), ("c", "ran"), ("d", "ran"), ("e", "ran")])
     );
     assert_eq!(w.count_lines("runs.log"), 5);
     let (code, st, _) = w.run(&[]);
@@ -147,11 +141,7 @@ fn deleted_or_modified_output_is_restored_without_running() {
     assert_eq!(st["b"], "restored");
     assert_eq!(st["e"], "restored");
     assert_eq!(st["a"], "cached");
-    assert_eq!(
-        w.count_lines("runs.log"),
-        5,
-        "restoring must not run the command"
-    );
+    assert_eq!(w.count_lines("runs.log"), 5, "restoring must not run the command");
     assert_eq!(w.read("out/b.txt"), "value 1\ninput\n");
     assert_eq!(w.read("other/e.txt"), "hello\nhello\n");
 }
@@ -253,9 +243,7 @@ outs = ["out/y.txt"]
     assert_eq!(w.read("out/x.txt"), "complete\n");
     assert_eq!(w.read("out/y.txt"), "complete\n");
     // No temp files left in the store.
-    let tmp: Vec<_> = fs::read_dir(w.path(".lfdpipe/cache/tmp"))
-        .unwrap()
-        .collect();
+    let tmp: Vec<_> = fs::read_dir(w.path(".lfdpipe/cache/tmp")).unwrap().collect();
     assert!(tmp.is_empty(), "{tmp:?}");
 }
 
@@ -318,10 +306,7 @@ fn a_failed_stage_skips_its_downstream_and_exits_1() {
     w.set_pipeline(
         &CHAIN
             .replace("wc -c out/b.txt > out/c.txt", "exit 3")
-            .replace(
-                "echo b >> runs.log;",
-                "echo b >> runs.log; echo 'boom on stderr' >&2;",
-            ),
+            .replace("echo b >> runs.log;", "echo b >> runs.log; echo 'boom on stderr' >&2;"),
     );
     let mut p = fs::read_to_string(w.path("lfdpipe.toml")).unwrap();
     p.push_str("\n[stages.f]\nkind = \"command\"\ncmd = \"cat out/c.txt > f.txt\"\ndeps = [\"out/c.txt\"]\nouts = [\"f.txt\"]\n");
@@ -345,10 +330,7 @@ fn a_failed_stage_skips_its_downstream_and_exits_1() {
         .iter()
         .find(|s| s["name"] == "c")
         .unwrap();
-    assert!(
-        c["reason"].as_str().unwrap().contains("exit status 3"),
-        "{c}"
-    );
+    assert!(c["reason"].as_str().unwrap().contains("exit status 3"), "{c}");
     // Human output names the stage and the log.
     let out = w.cmd(&["run"]);
     assert_eq!(out.status.code(), Some(1));
@@ -361,9 +343,7 @@ fn a_failed_stage_skips_its_downstream_and_exits_1() {
 
 #[test]
 fn a_stage_that_does_not_write_its_out_fails() {
-    let w = Workspace::new(
-        "[stages.lazy]\nkind = \"command\"\ncmd = \"true\"\nouts = [\"never.txt\"]\n",
-    );
+    let w = Workspace::new("[stages.lazy]\nkind = \"command\"\ncmd = \"true\"\nouts = [\"never.txt\"]\n");
     let (code, _, v) = w.run(&[]);
     assert_eq!(code, 1);
     assert!(
@@ -455,10 +435,7 @@ fn dry_run_and_status_run_nothing_and_explain() {
         reasons[3].contains("param `word` changed (\"hello\" → \"other\")"),
         "{reasons:?}"
     );
-    assert!(
-        reasons[4].contains("upstream stage `d` is stale"),
-        "{reasons:?}"
-    );
+    assert!(reasons[4].contains("upstream stage `d` is stale"), "{reasons:?}");
     assert_eq!(w.count_lines("runs.log"), 5);
 }
 
@@ -504,10 +481,7 @@ fn a_shared_cache_dir_restores_into_a_fresh_workspace() {
     let w2 = chain();
     let out = w2.cmd(&["run", "--json", "--cache", c]);
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
-    assert!(
-        common::statuses(&v).values().all(|s| s == "restored"),
-        "{v}"
-    );
+    assert!(common::statuses(&v).values().all(|s| s == "restored"), "{v}");
     assert!(!w2.path("runs.log").exists());
     assert_eq!(w2.read("out/c.txt"), w1.read("out/c.txt"));
 }

@@ -29,31 +29,28 @@ fn a_cycle_names_its_stages() {
     );
     assert!(e.contains("cycle"), "{e}");
     for s in ["a", "b", "c"] {
-        assert!(
-            e.contains(&format!("{s} →")) || e.contains(&format!("→ {s}")),
-            "{e}"
-        );
+        assert!(e.contains(&format!("{s} →")) || e.contains(&format!("→ {s}")), "{e}");
     }
     assert!(!e.contains("ok"), "{e}");
 }
 
 #[test]
 fn an_unknown_kind_lists_the_known_ones() {
-    let e = fails(
-        "[stages.x]\nkind = \"comand\"\ncmd = \"true\"\nouts = [\"x\"]\n",
-        &[],
-    );
-    assert!(
-        e.contains("lfdpipe.toml:2: stage `x`: unknown kind `comand`"),
-        "{e}"
-    );
+    let e = fails("[stages.x]\nkind = \"comand\"\ncmd = \"true\"\nouts = [\"x\"]\n", &[]);
+    assert!(e.contains("lfdpipe.toml:2: stage `x`: unknown kind `comand`"), "{e}");
     assert!(e.contains("command") && e.contains("stats"), "{e}");
 }
 
 #[test]
 fn a_missing_dep_is_named() {
-    let e = fails("[stages.x]\nkind = \"command\"\ncmd = \"true\"\ndeps = [\"data/nowhere.txt\"]\nouts = [\"x\"]\n", &[]);
-    assert!(e.contains("lfdpipe.toml:4: stage `x`: dep `data/nowhere.txt` is not made by any stage and no file matches it"), "{e}");
+    let e = fails(
+        "[stages.x]\nkind = \"command\"\ncmd = \"true\"\ndeps = [\"data/nowhere.txt\"]\nouts = [\"x\"]\n",
+        &[],
+    );
+    assert!(
+        e.contains("lfdpipe.toml:4: stage `x`: dep `data/nowhere.txt` is not made by any stage and no file matches it"),
+        "{e}"
+    );
     let e = fails(
         "[stages.x]\nkind = \"command\"\ncmd = \"true\"\ndeps = [\"data/*.bag\"]\nouts = [\"x\"]\n",
         &[],
@@ -63,16 +60,10 @@ fn a_missing_dep_is_named() {
 
 #[test]
 fn parse_errors_give_file_line_and_what_was_expected() {
-    let e = fails(
-        "[stages.x]\nkind = \"command\"\ncmd = \"true\"\nouts = [\"x\"\n",
-        &[],
-    );
+    let e = fails("[stages.x]\nkind = \"command\"\ncmd = \"true\"\nouts = [\"x\"\n", &[]);
     assert!(e.contains("lfdpipe.toml:4:"), "{e}");
     let e = fails("[stages.x]\nkind = \"command\"\ncommand = \"true\"\n", &[]);
-    assert!(
-        e.contains("lfdpipe.toml:3:") && e.contains("command"),
-        "{e}"
-    );
+    assert!(e.contains("lfdpipe.toml:3:") && e.contains("command"), "{e}");
 }
 
 #[test]

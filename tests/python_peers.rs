@@ -34,11 +34,7 @@ fn python_tools_read_our_tables_and_agree_on_stats() {
     assert_eq!(code, 0);
     assert_eq!(st["stats"], "ran");
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/peers/check_tables.py");
-    let out = Command::new("python3")
-        .arg(script)
-        .arg(w.dir.path())
-        .output()
-        .unwrap();
+    let out = Command::new("python3").arg(script).arg(w.dir.path()).output().unwrap();
     let text = format!(
         "{}{}",
         String::from_utf8_lossy(&out.stdout),
@@ -50,8 +46,5 @@ fn python_tools_read_our_tables_and_agree_on_stats() {
     let back = Frames::read(&w.path("from_pyarrow.parquet")).unwrap();
     assert_eq!(back.len(), 3);
     assert_eq!(back.state_of(1), &[3.0, 4.0]);
-    assert_eq!(
-        back.state_names,
-        vec!["observation.state[0]", "observation.state[1]"]
-    );
+    assert_eq!(back.state_names, vec!["observation.state[0]", "observation.state[1]"]);
 }

@@ -23,9 +23,12 @@ fn demo_fixture_is_reproducible() {
             std::fs::create_dir_all(&fixture).unwrap();
             std::fs::write(fixture.join(name), &fresh).unwrap();
         }
-        let committed = std::fs::read(fixture.join(name))
-            .expect("fixtures/demo is committed (LFDPIPE_BLESS=1 writes it)");
-        assert!(committed == fresh, "fixtures/demo/{name} differs from a fresh write: writes are not deterministic, or the generator changed");
+        let committed =
+            std::fs::read(fixture.join(name)).expect("fixtures/demo is committed (LFDPIPE_BLESS=1 writes it)");
+        assert!(
+            committed == fresh,
+            "fixtures/demo/{name} differs from a fresh write: writes are not deterministic, or the generator changed"
+        );
     }
 }
 
@@ -54,11 +57,8 @@ fn frames_and_episodes_round_trip() {
 }
 
 fn write_raw(path: &Path, fields: Vec<(Field, ArrayRef)>) {
-    let schema = Arc::new(Schema::new(
-        fields.iter().map(|(f, _)| f.clone()).collect::<Vec<_>>(),
-    ));
-    let batch =
-        RecordBatch::try_new(schema.clone(), fields.into_iter().map(|(_, a)| a).collect()).unwrap();
+    let schema = Arc::new(Schema::new(fields.iter().map(|(f, _)| f.clone()).collect::<Vec<_>>()));
+    let batch = RecordBatch::try_new(schema.clone(), fields.into_iter().map(|(_, a)| a).collect()).unwrap();
     write_parquet(path, schema, &[batch], &[]).unwrap();
 }
 
@@ -77,24 +77,17 @@ fn reading_validates_and_names_column_expected_and_found() {
     let mut fields: Vec<(Field, ArrayRef)> = Vec::new();
     for (f, a) in good.schema().fields().iter().zip(good.columns()) {
         if f.name() == "action" {
-            fields.push((
-                Field::new("action", action.data_type().clone(), true),
-                action.clone(),
-            ));
+            fields.push((Field::new("action", action.data_type().clone(), true), action.clone()));
         } else {
             fields.push((f.as_ref().clone(), a.clone()));
         }
     }
     let bad = dir.path().join("bad.parquet");
     write_raw(&bad, fields);
-    let e = read_validated(&bad, &tables::frames())
-        .unwrap_err()
-        .to_string();
+    let e = read_validated(&bad, &tables::frames()).unwrap_err().to_string();
     assert!(
         e.contains("bad.parquet")
-            && e.contains(
-                "column `action`: expected fixed_size_list<float32, N>, found list<float64>"
-            ),
+            && e.contains("column `action`: expected fixed_size_list<float32, N>, found list<float64>"),
         "{e}"
     );
     // A missing required column.
@@ -106,9 +99,7 @@ fn reading_validates_and_names_column_expected_and_found() {
             Arc::new(Int64Array::from(vec![0])) as ArrayRef,
         )],
     );
-    let e = read_validated(&only, &tables::frames())
-        .unwrap_err()
-        .to_string();
+    let e = read_validated(&only, &tables::frames()).unwrap_err().to_string();
     assert!(
         e.contains("missing required column `frame_index` (expected int64)"),
         "{e}"
@@ -127,9 +118,7 @@ fn reading_validates_and_names_column_expected_and_found() {
     ));
     let extra = dir.path().join("extra.parquet");
     write_raw(&extra, fields);
-    let e = read_validated(&extra, &tables::frames())
-        .unwrap_err()
-        .to_string();
+    let e = read_validated(&extra, &tables::frames()).unwrap_err().to_string();
     assert!(
         e.contains("unexpected column `junk`") && e.contains("observation.*"),
         "{e}"
@@ -137,13 +126,8 @@ fn reading_validates_and_names_column_expected_and_found() {
     // Not Parquet at all.
     let text = dir.path().join("text.parquet");
     std::fs::write(&text, "hello").unwrap();
-    let e = read_validated(&text, &tables::frames())
-        .unwrap_err()
-        .to_string();
-    assert!(
-        e.contains("text.parquet: not a readable Parquet file"),
-        "{e}"
-    );
+    let e = read_validated(&text, &tables::frames()).unwrap_err().to_string();
+    assert!(e.contains("text.parquet: not a readable Parquet file"), "{e}");
 }
 
 #[test]
@@ -168,9 +152,7 @@ fn schema_files_match_the_code() {
         .unwrap();
     assert!(w.status.success());
     let p = dir.path().join("frames.json");
-    let text = std::fs::read_to_string(&p)
-        .unwrap()
-        .replace("int64", "int32");
+    let text = std::fs::read_to_string(&p).unwrap().replace("int64", "int32");
     std::fs::write(&p, text).unwrap();
     let out = Command::new(common::bin())
         .args(["schema", "--check"])
@@ -207,11 +189,7 @@ fn inspect_shows_schema_rows_and_stats() {
     let max = xs.iter().cloned().fold(f32::MIN, f32::max) as f64;
     assert_eq!(stat["max"].as_f64().unwrap(), max);
     assert_eq!(stat["element_name"], "x");
-    let text = Command::new(common::bin())
-        .arg("inspect")
-        .arg(&fp)
-        .output()
-        .unwrap();
+    let text = Command::new(common::bin()).arg("inspect").arg(&fp).output().unwrap();
     let text = String::from_utf8_lossy(&text.stdout);
     assert!(
         text.contains("observation.state[x]") && text.contains("table: frames (valid)"),

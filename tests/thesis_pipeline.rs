@@ -27,25 +27,17 @@ fn thesis_pipeline_runs_then_is_cached() {
             .current_dir(tmp.path())
             .output()
             .unwrap();
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
         let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
         common::statuses(&v)
     };
     let first = run();
-    assert!(
-        !first.is_empty() && first.values().all(|s| s == "ran"),
-        "{first:?}"
-    );
+    assert!(!first.is_empty() && first.values().all(|s| s == "ran"), "{first:?}");
     let second = run();
     assert!(second.values().all(|s| s == "cached"), "{second:?}");
-    let summary: serde_json::Value = serde_json::from_slice(
-        &std::fs::read(tmp.path().join("pipelines/out/thesis/demo/summary.json")).unwrap(),
-    )
-    .unwrap();
+    let summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(tmp.path().join("pipelines/out/thesis/demo/summary.json")).unwrap())
+            .unwrap();
     assert_eq!(summary["table"], "stats");
     assert_eq!(summary["valid"], true);
 }

@@ -88,7 +88,39 @@ enum Command {
         #[arg(long, value_enum, default_value_t = DagFormat::Text)]
         format: DagFormat,
     },
-    /// Show a Parquet file: schema, rows, per-column statistics, first rows.
+    /// Read recordings (MCAP, ROS 1 bags, ROS 2 bag folders) into Parquet tables, one per topic.
+    #[command(
+        long_about = "Read recordings into Parquet: one table per (recording, topic) under OUT/<recording>/, \
+        with columns log_time and publish_time (timestamp[ns]) and then the message's fields, decoded from the \
+        definition the recording carries (nested messages become structs, arrays lists, byte arrays binary, \
+        times timestamps). OUT/inventory.parquet lists every table. Recordings are read in parallel and \
+        streamed: memory does not grow with their size.\n\nA damaged recording (cut short, a corrupt chunk, a \
+        message that does not match its definition) stops the ingest with exit code 2 and a message naming \
+        the file, topic and byte offset; with --recover, every complete message is kept and what was skipped \
+        is reported.",
+        after_help = "Examples:\n  lfdpipe ingest run1.mcap run2.bag bags/ --out tables/\n  lfdpipe ingest 'data/*.bag' --topics /odom,/cmd_vel --out tables/\n  lfdpipe ingest cut_short.bag --recover --out tables/ --json"
+    )]
+    Ingest {
+        /// Recordings: .mcap files, .bag files, ROS 2 bag folders, directories holding them, globs.
+        #[arg(required = true, value_name = "INPUT")]
+        inputs: Vec<String>,
+        /// Output directory.
+        #[arg(long, value_name = "DIR")]
+        out: PathBuf,
+        /// Only these topics (comma-separated).
+        #[arg(long, value_delimiter = ',', value_name = "T,...")]
+        topics: Vec<String>,
+        /// Recordings to read at once.
+        #[arg(long, short = 'j', default_value_t = default_jobs())]
+        jobs: usize,
+        /// Keep every complete message of a damaged recording; report what was skipped.
+        #[arg(long)]
+        recover: bool,
+        /// Print one JSON object.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Show a Parquet file (schema, rows, statistics, first rows) or a recording (topics, types, counts, time range).
     Inspect {
         file: PathBuf,
         /// Number of rows to show.
@@ -145,9 +177,7 @@ enum DagFormat {
 }
 
 fn default_jobs() -> usize {
-    std::thread::available_parallelism()
-        .map(|n| n.get())
-        .unwrap_or(1)
+    std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)
 }
 
 /// Exit codes.
@@ -175,20 +205,12 @@ fn load(pipeline: &Path, sets: &[String]) -> Result<(PipelineSpec, Dag)> {
 fn dispatch(cli: Cli) -> Result<i32> {
     let registry = crate::stages::registry();
     match cli.command {
-        Command::Run(args) => run(
-            &cli_opts(&cli.cache, cli.verbose, cli.quiet),
-            args,
-            &registry,
-        ),
+        Command::Run(args) => run(&cli_opts(&cli.cache, cli.verbose, cli.quiet), args, &registry),
         Command::Train(args) => {
             if args.stage.is_empty() {
                 bail!("train needs the stage to train: lfdpipe train --stage NAME [PIPELINE]");
             }
-            run(
-                &cli_opts(&cli.cache, cli.verbose, cli.quiet),
-                args,
-                &registry,
-            )
+            run(&cli_opts(&cli.cache, cli.verbose, cli.quiet), args, &registry)
         }
         Command::Status {
             pipeline,
@@ -211,16 +233,37 @@ fn dispatch(cli: Cli) -> Result<i32> {
             print!("{}", dag.render(&spec, f)?);
             Ok(0)
         }
-        Command::Inspect { file, head, json } => {
-            let info = inspect::inspect(&file, head)?;
-            print::inspection(&info, json);
+        Command::Ingest {
+            inputs,
+            out,
+            topics,
+            jobs,
+            recover,
+            json,
+        } => {
+            let inputs = crate::ingest::run::expand_inputs(&inputs)?;
+            let opts = crate::ingest::export::IngestOptions { topics, recover };
+            let total: u64 = inputs.iter().map(|i| crate::ingest::recording::size_of(&i.path)).sum();
+            let bar = print::byte_bar(total, !json && !cli.quiet && std::io::stderr().is_terminal());
+            let summaries = crate::ingest::run::ingest_all(&inputs, &out, &opts, jobs, &|bytes, msgs| {
+                bar.set_position(bytes);
+                bar.set_message(format!("{msgs} messages"));
+            })?;
+            bar.finish_and_clear();
+            print::ingest(&summaries, &out, json, cli.quiet);
             Ok(0)
         }
-        Command::Schema {
-            write,
-            check,
-            table,
-        } => schema(write, check, table),
+        Command::Inspect { file, head, json } => {
+            if inspect::is_parquet(&file) {
+                let info = inspect::inspect(&file, head)?;
+                print::inspection(&info, json);
+            } else {
+                let info = crate::ingest::inspect::inspect_recording(&file)?;
+                print::recording(&info, json);
+            }
+            Ok(0)
+        }
+        Command::Schema { write, check, table } => schema(write, check, table),
         Command::Kinds => {
             print::kinds(&registry);
             Ok(0)
@@ -263,11 +306,7 @@ fn run(g: &Global, args: RunArgs, registry: &crate::pipeline::Registry) -> Resul
     };
     let report = runner::run(&spec, &dag, registry, &opts)?;
     print::run(&report, args.json, g.quiet);
-    Ok(if report.failed() {
-        EXIT_STAGE_FAILED
-    } else {
-        0
-    })
+    Ok(if report.failed() { EXIT_STAGE_FAILED } else { 0 })
 }
 
 fn schema(write: Option<PathBuf>, check: Option<PathBuf>, table: Option<String>) -> Result<i32> {
@@ -278,15 +317,10 @@ fn schema(write: Option<PathBuf>, check: Option<PathBuf>, table: Option<String>)
         })?],
         None => tables::all(),
     };
-    let render = |s: &crate::table::TableSpec| {
-        format!(
-            "{}\n",
-            serde_json::to_string_pretty(&s.to_json()).unwrap_or_default()
-        )
-    };
+    let render =
+        |s: &crate::table::TableSpec| format!("{}\n", serde_json::to_string_pretty(&s.to_json()).unwrap_or_default());
     if let Some(dir) = write {
-        std::fs::create_dir_all(&dir)
-            .with_context(|| format!("cannot create {}", dir.display()))?;
+        std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
         for s in &specs {
             let path = dir.join(format!("{}.json", s.name));
             crate::fsx::write_atomic(&path, render(s).as_bytes())

@@ -1,10 +1,14 @@
 //! Rendering results for people (text) and machines (`--json`).
 
+use crate::ingest::export::RecordingSummary;
+use crate::ingest::inspect::RecordingInfo;
 use crate::pipeline::runner::{RunReport, StageReport, Status};
 use crate::pipeline::Registry;
 use crate::table::inspect::Inspection;
 use crate::table::stats::QUANTILES;
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use serde_json::json;
+use std::path::Path;
 
 pub fn run(report: &RunReport, as_json: bool, quiet: bool) {
     if as_json {
@@ -149,5 +153,121 @@ pub fn inspection(info: &Inspection, as_json: bool) {
         for row in &info.head {
             println!("  {}", row.join(" | "));
         }
+    }
+}
+
+/// A progress bar over bytes, drawn only when `show` (stderr is a terminal and output is for people).
+pub fn byte_bar(total: u64, show: bool) -> ProgressBar {
+    let bar = ProgressBar::with_draw_target(
+        Some(total),
+        if show {
+            ProgressDrawTarget::stderr()
+        } else {
+            ProgressDrawTarget::hidden()
+        },
+    );
+    bar.set_style(
+        ProgressStyle::with_template("{elapsed_precise} [{bar:30}] {bytes}/{total_bytes} ({bytes_per_sec}) {msg}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar())
+            .progress_chars("=> "),
+    );
+    bar
+}
+
+fn time_json(t: Option<i64>) -> serde_json::Value {
+    t.map(|v| json!(v)).unwrap_or(serde_json::Value::Null)
+}
+
+/// Nanoseconds since the epoch as seconds with 3 decimals (UTC), for people.
+fn time_text(t: Option<i64>) -> String {
+    t.map(|v| format!("{:.3}", v as f64 / 1e9))
+        .unwrap_or_else(|| "-".into())
+}
+
+pub fn ingest(summaries: &[RecordingSummary], out: &Path, as_json: bool, quiet: bool) {
+    if as_json {
+        let recs: Vec<serde_json::Value> = summaries
+            .iter()
+            .map(|s| {
+                json!({
+                    "recording": s.recording, "blake3": s.blake3, "format": s.format,
+                    "messages": s.report.messages, "skipped": s.skipped.iter().chain(&s.report.skipped).collect::<Vec<_>>(),
+                    "topics": s.topics.iter().map(|t| json!({
+                        "topic": t.topic, "type": t.type_name, "encoding": t.encoding, "count": t.count,
+                        "first_log_time": time_json(t.first_log_time), "last_log_time": time_json(t.last_log_time),
+                        "path": t.path, "definition": t.definition, "decode_errors": t.decode_errors,
+                    })).collect::<Vec<_>>(),
+                })
+            })
+            .collect();
+        println!(
+            "{}",
+            json!({ "out": out.display().to_string(), "inventory": out.join("inventory.parquet").display().to_string(), "recordings": recs })
+        );
+        return;
+    }
+    for s in summaries {
+        for w in s.report.skipped.iter().chain(&s.skipped) {
+            eprintln!("warning: {w}");
+        }
+    }
+    if quiet {
+        return;
+    }
+    for s in summaries {
+        println!("{} ({}): {} messages", s.recording, s.format, s.report.messages);
+        for t in &s.topics {
+            let bundled = if t.definition == "bundled" {
+                " (bundled definition)"
+            } else {
+                ""
+            };
+            println!(
+                "  {:<28} {:<36} {:>8}  → {}{}",
+                t.topic, t.type_name, t.count, t.path, bundled
+            );
+        }
+    }
+    println!("inventory: {}", out.join("inventory.parquet").display());
+}
+
+pub fn recording(info: &RecordingInfo, as_json: bool) {
+    if as_json {
+        println!(
+            "{}",
+            json!({
+                "path": info.path, "format": info.format, "bytes": info.bytes, "messages": info.messages,
+                "first_log_time": time_json(info.first_log_time), "last_log_time": time_json(info.last_log_time),
+                "from_index": info.from_index, "problems": info.problems,
+                "topics": info.topics.iter().map(|t| json!({
+                    "topic": t.topic, "type": t.type_name, "encoding": t.encoding, "count": t.count,
+                    "first_log_time": time_json(t.first_log_time), "last_log_time": time_json(t.last_log_time),
+                })).collect::<Vec<_>>(),
+            })
+        );
+        return;
+    }
+    let span = match (info.first_log_time, info.last_log_time) {
+        (Some(a), Some(b)) => format!(
+            ", {:.3} s from {} to {}",
+            (b - a) as f64 / 1e9,
+            time_text(Some(a)),
+            time_text(Some(b))
+        ),
+        _ => String::new(),
+    };
+    println!(
+        "{} ({}, {} bytes): {} messages{span}",
+        info.path, info.format, info.bytes, info.messages
+    );
+    if info.from_index {
+        println!("(from the MCAP summary index)");
+    }
+    println!("  {:<28} {:<36} {:<8} {:>8}", "topic", "type", "encoding", "count");
+    for t in &info.topics {
+        println!("  {:<28} {:<36} {:<8} {:>8}", t.topic, t.type_name, t.encoding, t.count);
+    }
+    for p in &info.problems {
+        println!("warning: {p}");
     }
 }

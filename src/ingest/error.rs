@@ -5,10 +5,7 @@ use std::path::PathBuf;
 #[derive(Debug, thiserror::Error)]
 pub enum IngestError {
     #[error("{path}: {source}")]
-    Io {
-        path: PathBuf,
-        source: std::io::Error,
-    },
+    Io { path: PathBuf, source: std::io::Error },
     /// The file ends in the middle of a record.
     #[error("{path}: the recording is cut short at byte {offset} (of {len}); {complete} complete message(s) before that. Use --recover to keep them")]
     Truncated {
@@ -18,14 +15,8 @@ pub enum IngestError {
         complete: u64,
     },
     /// A record is damaged (CRC mismatch, bad compression, impossible length…).
-    #[error(
-        "{path}: corrupt data at byte {offset}: {what}. Use --recover to skip it and keep the rest"
-    )]
-    Corrupt {
-        path: PathBuf,
-        offset: u64,
-        what: String,
-    },
+    #[error("{path}: corrupt data at byte {offset}: {what}. Use --recover to skip it and keep the rest")]
+    Corrupt { path: PathBuf, offset: u64, what: String },
     /// The bytes of a message do not match its definition.
     #[error("{path}: topic `{topic}`: message at byte {offset} does not match its definition `{type_name}`: {what}")]
     Decode {

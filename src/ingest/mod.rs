@@ -3,7 +3,11 @@
 
 pub mod decode;
 mod error;
+pub mod export;
+pub mod inspect;
 pub mod msg;
+pub mod recording;
+pub mod run;
 pub mod source;
 
 pub use error::IngestError;

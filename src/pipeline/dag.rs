@@ -17,11 +17,7 @@ pub struct Dag {
 
 /// `a` and `b` are the same path or one lies inside the other.
 pub fn overlaps(a: &str, b: &str) -> bool {
-    a == b
-        || a == "."
-        || b == "."
-        || b.starts_with(&format!("{a}/"))
-        || a.starts_with(&format!("{b}/"))
+    a == b || a == "." || b == "." || b.starts_with(&format!("{a}/")) || a.starts_with(&format!("{b}/"))
 }
 
 /// Whether a dep (path or glob) reads something the out produces.
@@ -44,8 +40,7 @@ pub fn dep_covers_out(dep: &str, out: &str) -> bool {
         // …or its leading components match the out, so it reaches inside an out directory.
         let n = out.split('/').count();
         let parts: Vec<&str> = dep.split('/').collect();
-        parts.len() > n
-            && glob::Pattern::new(&parts[..n].join("/")).is_ok_and(|lead| lead.matches(out))
+        parts.len() > n && glob::Pattern::new(&parts[..n].join("/")).is_ok_and(|lead| lead.matches(out))
     } else {
         overlaps(dep, out)
     }
@@ -79,20 +74,8 @@ impl Dag {
                 ));
             };
             match (&st.cmd, kind.takes_cmd()) {
-                (None, true) => {
-                    return Err(err(
-                        st.line,
-                        &st.name,
-                        format!("kind `{}` needs a `cmd`", st.kind),
-                    ))
-                }
-                (Some(c), false) => {
-                    return Err(err(
-                        c.line,
-                        &st.name,
-                        format!("kind `{}` takes no `cmd`", st.kind),
-                    ))
-                }
+                (None, true) => return Err(err(st.line, &st.name, format!("kind `{}` needs a `cmd`", st.kind))),
+                (Some(c), false) => return Err(err(c.line, &st.name, format!("kind `{}` takes no `cmd`", st.kind))),
                 _ => {}
             }
             if let Some(c) = &st.cmd {
@@ -128,19 +111,12 @@ impl Dag {
             for dep in &st.deps {
                 let mut made_by_stage = false;
                 for (j, other) in p.stages.iter().enumerate() {
-                    if other
-                        .outs
-                        .iter()
-                        .any(|o| dep_covers_out(&dep.value, &o.value))
-                    {
+                    if other.outs.iter().any(|o| dep_covers_out(&dep.value, &o.value)) {
                         made_by_stage = true;
                         if i == j {
                             return Err(PipelineError::Cycle {
                                 file: p.file.clone(),
-                                cycle: format!(
-                                    "{0} → {0} (dep `{1}` is its own out)",
-                                    st.name, dep.value
-                                ),
+                                cycle: format!("{0} → {0} (dep `{1}` is its own out)", st.name, dep.value),
                             });
                         }
                         upstream[i].insert(j);
@@ -152,10 +128,10 @@ impl Dag {
                         dep.line,
                         &st.name,
                         format!(
-                        "dep `{}` is not made by any stage and no file matches it (looked in {})",
-                        dep.value,
-                        p.dir.display()
-                    ),
+                            "dep `{}` is not made by any stage and no file matches it (looked in {})",
+                            dep.value,
+                            p.dir.display()
+                        ),
                     ));
                 }
             }
@@ -215,11 +191,7 @@ impl Dag {
                 }
                 for &i in &self.order {
                     for &u in &self.upstream[i] {
-                        out.push_str(&format!(
-                            "  \"{}\" -> \"{}\";\n",
-                            quote(name(u)),
-                            quote(name(i))
-                        ));
+                        out.push_str(&format!("  \"{}\" -> \"{}\";\n", quote(name(u)), quote(name(i))));
                     }
                 }
                 out.push_str("}\n");
@@ -323,16 +295,8 @@ mod tests {
     #[test]
     fn cycles_are_named() {
         // 0 ← 1 ← 2 ← 0
-        let up = vec![
-            BTreeSet::from([2]),
-            BTreeSet::from([0]),
-            BTreeSet::from([1]),
-        ];
-        let down = vec![
-            BTreeSet::from([1]),
-            BTreeSet::from([2]),
-            BTreeSet::from([0]),
-        ];
+        let up = vec![BTreeSet::from([2]), BTreeSet::from([0]), BTreeSet::from([1])];
+        let down = vec![BTreeSet::from([1]), BTreeSet::from([2]), BTreeSet::from([0])];
         let c = topo_order(&up, &down).unwrap_err();
         assert_eq!(c.first(), c.last());
         assert_eq!(c.len(), 4);

@@ -24,9 +24,7 @@ impl Digest {
     }
 
     pub fn from_hex(s: &str) -> Option<Self> {
-        blake3::Hash::from_hex(s)
-            .ok()
-            .map(|h| Digest(*h.as_bytes()))
+        blake3::Hash::from_hex(s).ok().map(|h| Digest(*h.as_bytes()))
     }
 }
 
@@ -51,8 +49,7 @@ impl Serialize for Digest {
 impl<'de> Deserialize<'de> for Digest {
     fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
         let s = String::deserialize(d)?;
-        Digest::from_hex(&s)
-            .ok_or_else(|| serde::de::Error::custom(format!("not a BLAKE3 hex digest: {s}")))
+        Digest::from_hex(&s).ok_or_else(|| serde::de::Error::custom(format!("not a BLAKE3 hex digest: {s}")))
     }
 }
 

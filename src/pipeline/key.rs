@@ -82,21 +82,12 @@ pub fn canonical_json(v: &toml::Value) -> String {
             .unwrap_or_else(|| format!("\"{f}\"")),
         Boolean(b) => b.to_string(),
         Datetime(d) => serde_json::Value::String(d.to_string()).to_string(),
-        Array(a) => format!(
-            "[{}]",
-            a.iter().map(canonical_json).collect::<Vec<_>>().join(",")
-        ),
+        Array(a) => format!("[{}]", a.iter().map(canonical_json).collect::<Vec<_>>().join(",")),
         Table(t) => {
             let sorted: BTreeMap<&std::string::String, &toml::Value> = t.iter().collect();
             let parts: Vec<std::string::String> = sorted
                 .into_iter()
-                .map(|(k, v)| {
-                    format!(
-                        "{}:{}",
-                        serde_json::Value::String(k.clone()),
-                        canonical_json(v)
-                    )
-                })
+                .map(|(k, v)| format!("{}:{}", serde_json::Value::String(k.clone()), canonical_json(v)))
                 .collect();
             format!("{{{}}}", parts.join(","))
         }
@@ -134,16 +125,12 @@ pub fn explain(old: Option<&StageState>, new: &StageState) -> String {
         ));
     }
     if o.params != n.params {
-        let parse = |s: &str| {
-            serde_json::from_str::<BTreeMap<String, serde_json::Value>>(s).unwrap_or_default()
-        };
+        let parse = |s: &str| serde_json::from_str::<BTreeMap<String, serde_json::Value>>(s).unwrap_or_default();
         let (po, pn) = (parse(&o.params), parse(&n.params));
         let mut changed = Vec::new();
         for k in po.keys().chain(pn.keys().filter(|k| !po.contains_key(*k))) {
             match (po.get(k), pn.get(k)) {
-                (Some(a), Some(b)) if a != b => {
-                    changed.push(format!("param `{k}` changed ({a} → {b})"))
-                }
+                (Some(a), Some(b)) if a != b => changed.push(format!("param `{k}` changed ({a} → {b})")),
                 (Some(_), None) => changed.push(format!("param `{k}` removed")),
                 (None, Some(b)) => changed.push(format!("param `{k}` added ({b})")),
                 _ => {}

@@ -124,14 +124,7 @@ impl<'a> Engine<'a> {
         input_files.sort();
         input_files.dedup();
         let outs = st.outs.iter().map(|o| o.value.clone()).collect();
-        let inputs = KeyInputs::new(
-            &st.kind,
-            kind.version(),
-            &st.params,
-            cmd.clone(),
-            outs,
-            deps,
-        );
+        let inputs = KeyInputs::new(&st.kind, kind.version(), &st.params, cmd.clone(), outs, deps);
         let key = inputs.key();
         let state = StageState {
             key: key.clone(),
@@ -199,13 +192,10 @@ impl<'a> Engine<'a> {
                 present.sort();
                 let mut expected: Vec<&str> = o.files.iter().map(|f| f.path.as_str()).collect();
                 expected.sort();
-                present
-                    .iter()
-                    .map(|s| s.as_str())
-                    .eq(expected.iter().copied())
-                    && o.files.iter().all(|f| {
-                        self.workspace_digest(&join_rel(&o.path, &f.path)) == Some(f.digest)
-                    })
+                present.iter().map(|s| s.as_str()).eq(expected.iter().copied())
+                    && o.files
+                        .iter()
+                        .all(|f| self.workspace_digest(&join_rel(&o.path, &f.path)) == Some(f.digest))
             } else {
                 abs.is_file()
                     && o.files
@@ -237,10 +227,7 @@ impl<'a> Engine<'a> {
                 }
                 let mut present = Vec::new();
                 let _ = collect_files(&abs, &abs, &mut present);
-                for p in present
-                    .iter()
-                    .filter(|p| !o.files.iter().any(|f| &f.path == *p))
-                {
+                for p in present.iter().filter(|p| !o.files.iter().any(|f| &f.path == *p)) {
                     let _ = fs::remove_file(abs.join(p));
                 }
                 fs::create_dir_all(&abs).map_err(|e| RestoreError::Io(abs.clone(), e))?;

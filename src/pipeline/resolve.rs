@@ -63,12 +63,8 @@ pub fn expand(dir: &Path, dep: &str, known: &Known) -> io::Result<Vec<String>> {
     if is_glob(dep) {
         let pattern = absolute(dir, dep);
         let pattern_text = pattern.to_string_lossy().into_owned();
-        let paths = glob::glob(&pattern_text).map_err(|e| {
-            io::Error::new(
-                io::ErrorKind::InvalidInput,
-                format!("bad glob `{dep}`: {e}"),
-            )
-        })?;
+        let paths = glob::glob(&pattern_text)
+            .map_err(|e| io::Error::new(io::ErrorKind::InvalidInput, format!("bad glob `{dep}`: {e}")))?;
         for p in paths.flatten() {
             walk(dir, &p, &mut files)?;
         }

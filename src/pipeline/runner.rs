@@ -84,11 +84,7 @@ pub struct RunOptions {
     pub verbose: bool,
 }
 
-fn selection(
-    spec: &PipelineSpec,
-    dag: &Dag,
-    targets: &[String],
-) -> Result<Vec<bool>, PipelineError> {
+fn selection(spec: &PipelineSpec, dag: &Dag, targets: &[String]) -> Result<Vec<bool>, PipelineError> {
     if targets.is_empty() {
         return Ok(vec![true; spec.stages.len()]);
     }
@@ -143,9 +139,7 @@ pub fn plan(
             Some(rec) => {
                 engine.publish(&rec);
                 match engine.check_outs(&rec) {
-                    OutsCheck::Present => {
-                        reports.push(report(Status::Fresh, Some(prep.key), String::new()))
-                    }
+                    OutsCheck::Present => reports.push(report(Status::Fresh, Some(prep.key), String::new())),
                     OutsCheck::Differ(d) => reports.push(report(
                         Status::Restorable,
                         Some(prep.key),
@@ -238,12 +232,7 @@ impl Progress for BarProgress {
 }
 
 /// Run the selected stages (and what they need).
-pub fn run(
-    spec: &PipelineSpec,
-    dag: &Dag,
-    registry: &Registry,
-    opts: &RunOptions,
-) -> Result<RunReport, PipelineError> {
+pub fn run(spec: &PipelineSpec, dag: &Dag, registry: &Registry, opts: &RunOptions) -> Result<RunReport, PipelineError> {
     let started = Instant::now();
     let keep = selection(spec, dag, &opts.targets)?;
     let engine = Engine::open(spec, registry, opts.cache_dir.as_deref())?;
@@ -299,11 +288,7 @@ pub fn run(
             reports[i] = Some(report);
             if failed {
                 // Everything downstream of a failure is skipped; independent stages go on.
-                let mut stack: Vec<usize> = dag.downstream[i]
-                    .iter()
-                    .copied()
-                    .filter(|d| keep[*d])
-                    .collect();
+                let mut stack: Vec<usize> = dag.downstream[i].iter().copied().filter(|d| keep[*d]).collect();
                 while let Some(d) = stack.pop() {
                     if reports[d].is_none() {
                         let st = engine.stage(d);
@@ -333,11 +318,7 @@ pub fn run(
     });
     bars.overall.finish_and_clear();
     let _ = engine.stat.save();
-    let stages = dag
-        .order
-        .iter()
-        .filter_map(|&i| reports[i].take())
-        .collect();
+    let stages = dag.order.iter().filter_map(|&i| reports[i].take()).collect();
     Ok(RunReport {
         stages,
         files_hashed: engine.stat.files_hashed(),
@@ -365,13 +346,7 @@ fn lock_name(dir: &Path, stage: &str) -> String {
     format!("stage-{}", &h.finalize().to_hex()[..32])
 }
 
-fn execute(
-    engine: &Engine,
-    i: usize,
-    opts: &RunOptions,
-    progress: &dyn Progress,
-    bars: &Bars,
-) -> StageReport {
+fn execute(engine: &Engine, i: usize, opts: &RunOptions, progress: &dyn Progress, bars: &Bars) -> StageReport {
     let st = engine.stage(i);
     let started = Instant::now();
     let mut report = StageReport {
@@ -481,12 +456,10 @@ fn run_and_record(
     for o in &outs {
         remove_path(o).map_err(|e| format!("cannot remove old output {}: {e}", o.display()))?;
         if let Some(parent) = o.parent() {
-            fs::create_dir_all(parent)
-                .map_err(|e| format!("cannot create {}: {e}", parent.display()))?;
+            fs::create_dir_all(parent).map_err(|e| format!("cannot create {}: {e}", parent.display()))?;
         }
     }
-    fs::create_dir_all(&engine.log_dir)
-        .map_err(|e| format!("cannot create {}: {e}", engine.log_dir.display()))?;
+    fs::create_dir_all(&engine.log_dir).map_err(|e| format!("cannot create {}: {e}", engine.log_dir.display()))?;
     let log = engine.log_dir.join(format!("{}.log", st.name));
     let deps: Vec<PathBuf> = st.deps.iter().map(|d| absolute(dir, &d.value)).collect();
     let ctx = StageContext {
@@ -510,22 +483,19 @@ fn run_and_record(
                 .cloned()
                 .or_else(|| panic.downcast_ref::<&str>().map(|s| s.to_string()))
                 .unwrap_or_default();
-            return Err(format!("the stage crashed ({msg}); this is a bug in lfdpipe, please report it with the pipeline file"));
+            return Err(format!(
+                "the stage crashed ({msg}); this is a bug in lfdpipe, please report it with the pipeline file"
+            ));
         }
     }
     let mut out_records = Vec::new();
     for (o, abs) in st.outs.iter().zip(&outs) {
-        let meta = fs::metadata(abs).map_err(|_| {
-            format!(
-                "the stage finished but did not write its declared out `{}`",
-                o.value
-            )
-        })?;
+        let meta = fs::metadata(abs)
+            .map_err(|_| format!("the stage finished but did not write its declared out `{}`", o.value))?;
         let mut files = Vec::new();
         if meta.is_dir() {
             let mut names = Vec::new();
-            super::plan::collect_files(abs, abs, &mut names)
-                .map_err(|e| format!("{}: {e}", abs.display()))?;
+            super::plan::collect_files(abs, abs, &mut names).map_err(|e| format!("{}: {e}", abs.display()))?;
             names.sort();
             for n in names {
                 let p = abs.join(&n);
@@ -534,11 +504,7 @@ fn run_and_record(
                     .insert_file(&p)
                     .map_err(|e| format!("cannot store {}: {e}", p.display()))?;
                 engine.stat.record(&p, digest);
-                files.push(FileRecord {
-                    path: n,
-                    digest,
-                    size,
-                });
+                files.push(FileRecord { path: n, digest, size });
             }
         } else {
             let (digest, size) = engine

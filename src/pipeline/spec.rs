@@ -69,12 +69,7 @@ pub struct PipelineSpec {
 fn line_col(text: &str, offset: usize) -> (usize, usize) {
     let before = &text[..offset.min(text.len())];
     let line = before.matches('\n').count() + 1;
-    let col = before
-        .rsplit('\n')
-        .next()
-        .map(|l| l.chars().count())
-        .unwrap_or(0)
-        + 1;
+    let col = before.rsplit('\n').next().map(|l| l.chars().count()).unwrap_or(0) + 1;
     (line, col)
 }
 
@@ -112,7 +107,10 @@ impl PipelineSpec {
         let text = std::fs::read_to_string(file).map_err(|e| {
             PipelineError::io(
                 file,
-                std::io::Error::new(e.kind(), format!("cannot read the pipeline file ({e}); pass its path, or run where lfdpipe.toml is")),
+                std::io::Error::new(
+                    e.kind(),
+                    format!("cannot read the pipeline file ({e}); pass its path, or run where lfdpipe.toml is"),
+                ),
             )
         })?;
         Self::parse(file, &text)
@@ -185,12 +183,7 @@ impl PipelineSpec {
         Ok(spec)
     }
 
-    fn stage_error(
-        &self,
-        st: &StageSpec,
-        line: usize,
-        message: impl Into<String>,
-    ) -> PipelineError {
+    fn stage_error(&self, st: &StageSpec, line: usize, message: impl Into<String>) -> PipelineError {
         PipelineError::Stage {
             file: self.file.clone(),
             line,
@@ -203,10 +196,15 @@ impl PipelineSpec {
         for st in &self.stages {
             for o in &st.outs {
                 if o.value.starts_with('/') || o.value.starts_with("..") || o.value == "." {
-                    return Err(self.stage_error(st, o.line, format!(
-                        "out `{}` must be a path inside the pipeline's directory ({}), so the cache can manage it",
-                        o.value, self.dir.display()
-                    )));
+                    return Err(self.stage_error(
+                        st,
+                        o.line,
+                        format!(
+                            "out `{}` must be a path inside the pipeline's directory ({}), so the cache can manage it",
+                            o.value,
+                            self.dir.display()
+                        ),
+                    ));
                 }
                 if is_glob(&o.value) {
                     return Err(self.stage_error(
@@ -247,15 +245,11 @@ impl PipelineSpec {
             })?;
             let names: Vec<&str> = self.stages.iter().map(|s| s.name.as_str()).collect();
             let known = names.join(", ");
-            let st = self
-                .stages
-                .iter_mut()
-                .find(|st| st.name == stage)
-                .ok_or_else(|| {
-                    PipelineError::Invalid(format!(
-                        "--set `{s}`: no stage `{stage}` in the pipeline (stages: {known})"
-                    ))
-                })?;
+            let st = self.stages.iter_mut().find(|st| st.name == stage).ok_or_else(|| {
+                PipelineError::Invalid(format!(
+                    "--set `{s}`: no stage `{stage}` in the pipeline (stages: {known})"
+                ))
+            })?;
             st.params.insert(param.to_string(), parse_value(value));
         }
         Ok(())
@@ -297,9 +291,7 @@ pub fn substitute(cmd: &str, params: &toml::Table) -> Result<String, String> {
             out.push_str("${");
             rest = tail;
         } else if let Some(tail) = after.strip_prefix('{') {
-            let end = tail
-                .find('}')
-                .ok_or_else(|| format!("unclosed `${{` in cmd `{cmd}`"))?;
+            let end = tail.find('}').ok_or_else(|| format!("unclosed `${{` in cmd `{cmd}`"))?;
             let name = &tail[..end];
             let v = params.get(name).ok_or_else(|| {
                 let known: Vec<&str> = params.keys().map(|k| k.as_str()).collect();
@@ -357,9 +349,7 @@ mod tests {
     #[test]
     fn parse_errors_have_line_numbers() {
         let text = "[stages.a]\nkind = \"command\"\nbogus = 1\n";
-        let e = PipelineSpec::parse(Path::new("p.toml"), text)
-            .unwrap_err()
-            .to_string();
+        let e = PipelineSpec::parse(Path::new("p.toml"), text).unwrap_err().to_string();
         assert!(e.starts_with("p.toml:3:"), "{e}");
         assert!(e.contains("bogus"), "{e}");
     }

@@ -93,8 +93,7 @@ impl StatCache {
         }
         let hashed_at_ns = now_ns();
         let (digest, size) = hash_file(path)?;
-        self.hashed
-            .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        self.hashed.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
         // Re-stat: if the file changed while we read it, do not remember the digest.
         let after = FileStat::of(&fs::metadata(path)?);
         if after == stat {
@@ -155,8 +154,7 @@ impl StatCache {
         // Drop entries of files that no longer exist, so the cache does not grow forever.
         merged.retain(|p, _| p.exists());
         merged.extend(changed);
-        let bytes = serde_json::to_vec(&merged.into_iter().collect::<Vec<_>>())
-            .map_err(io::Error::other)?;
+        let bytes = serde_json::to_vec(&merged.into_iter().collect::<Vec<_>>()).map_err(io::Error::other)?;
         crate::fsx::write_atomic(file, &bytes)?;
         drop(lock);
         Ok(())

@@ -139,9 +139,7 @@ impl Store {
         let obj = self.object_path(digest);
         let input = match File::open(&obj) {
             Ok(f) => f,
-            Err(e) if e.kind() == io::ErrorKind::NotFound => {
-                return Err(RestoreError::Missing(*digest))
-            }
+            Err(e) if e.kind() == io::ErrorKind::NotFound => return Err(RestoreError::Missing(*digest)),
             Err(e) => return Err(RestoreError::Io(obj, e)),
         };
         if let Some(p) = dst.parent() {

@@ -27,11 +27,8 @@ impl Stage for Command {
 
     fn run(&self, ctx: &StageContext) -> Result<(), StageError> {
         let cmd = ctx.cmd.ok_or("a command stage needs `cmd`")?;
-        let log = File::create(ctx.log)
-            .map_err(|e| format!("cannot create log {}: {e}", ctx.log.display()))?;
-        let log_err = log
-            .try_clone()
-            .map_err(|e| format!("{}: {e}", ctx.log.display()))?;
+        let log = File::create(ctx.log).map_err(|e| format!("cannot create log {}: {e}", ctx.log.display()))?;
+        let log_err = log.try_clone().map_err(|e| format!("{}: {e}", ctx.log.display()))?;
         let exe = std::env::current_exe()
             .map(|p| p.to_string_lossy().into_owned())
             .unwrap_or_else(|_| "lfdpipe".into());
@@ -47,9 +44,7 @@ impl Stage for Command {
             .stdout(log)
             .stderr(log_err);
         kill_with_parent(&mut child);
-        let status = child
-            .status()
-            .map_err(|e| format!("cannot start `sh`: {e}"))?;
+        let status = child.status().map_err(|e| format!("cannot start `sh`: {e}"))?;
         if status.success() {
             return Ok(());
         }
@@ -79,17 +74,11 @@ fn shorten(s: &str, n: usize) -> String {
 fn tail(path: &std::path::Path) -> Option<String> {
     let mut f = File::open(path).ok()?;
     let len = f.metadata().ok()?.len();
-    f.seek(SeekFrom::Start(len.saturating_sub(TAIL_BYTES)))
-        .ok()?;
+    f.seek(SeekFrom::Start(len.saturating_sub(TAIL_BYTES))).ok()?;
     let mut s = String::new();
     f.read_to_string(&mut s).ok()?;
     let s = s.trim_end();
-    (!s.is_empty()).then(|| {
-        s.lines()
-            .map(|l| format!("    {l}"))
-            .collect::<Vec<_>>()
-            .join("\n")
-    })
+    (!s.is_empty()).then(|| s.lines().map(|l| format!("    {l}")).collect::<Vec<_>>().join("\n"))
 }
 
 /// A command must not outlive an lfdpipe that was killed: it would go on writing outputs

@@ -22,9 +22,7 @@ fn wanted_columns(params: &toml::Table) -> Result<Option<Vec<String>>, String> {
             })
             .collect::<Result<Vec<_>, _>>()
             .map(Some),
-        Some(_) => Err(
-            "param `columns` must be a list of column names, e.g. columns = [\"action\"]".into(),
-        ),
+        Some(_) => Err("param `columns` must be a list of column names, e.g. columns = [\"action\"]".into()),
     }
 }
 
@@ -47,10 +45,7 @@ impl Stage for Stats {
             ));
         }
         if spec.outs.is_empty() {
-            return Err(
-                "needs outs: a .json file (LeRobot stats.json layout) and/or a .parquet file"
-                    .into(),
-            );
+            return Err("needs outs: a .json file (LeRobot stats.json layout) and/or a .parquet file".into());
         }
         for o in &spec.outs {
             if !(o.value.ends_with(".json") || o.value.ends_with(".parquet")) {
@@ -58,9 +53,7 @@ impl Stage for Stats {
             }
         }
         if spec.deps.is_empty() {
-            return Err(
-                "needs deps: the Parquet files (or directories, globs) to summarise".into(),
-            );
+            return Err("needs deps: the Parquet files (or directories, globs) to summarise".into());
         }
         Ok(())
     }
@@ -91,10 +84,8 @@ impl Stage for Stats {
             .collect();
         for out in ctx.outs {
             if out.extension().is_some_and(|e| e == "json") {
-                let text = serde_json::to_string_pretty(&to_lerobot_json(&stats))
-                    .map_err(|e| e.to_string())?;
-                crate::fsx::write_atomic(out, text.as_bytes())
-                    .map_err(|e| format!("{}: {e}", out.display()))?;
+                let text = serde_json::to_string_pretty(&to_lerobot_json(&stats)).map_err(|e| e.to_string())?;
+                crate::fsx::write_atomic(out, text.as_bytes()).map_err(|e| format!("{}: {e}", out.display()))?;
             } else {
                 let spec = tables::column_stats();
                 let schema = Arc::new(arrow::datatypes::Schema::new(
@@ -103,29 +94,13 @@ impl Stage for Stats {
                         .map(|c| spec.field(c.name, None).expect("declared column"))
                         .collect::<Vec<_>>(),
                 ));
-                let f64col =
-                    |get: &dyn Fn(&crate::table::stats::ElementStats) -> Option<f64>| -> ArrayRef {
-                        Arc::new(stats.iter().map(get).collect::<Float64Array>())
-                    };
+                let f64col = |get: &dyn Fn(&crate::table::stats::ElementStats) -> Option<f64>| -> ArrayRef {
+                    Arc::new(stats.iter().map(get).collect::<Float64Array>())
+                };
                 let mut columns: Vec<ArrayRef> = vec![
-                    Arc::new(
-                        stats
-                            .iter()
-                            .map(|s| Some(s.column.clone()))
-                            .collect::<StringArray>(),
-                    ),
-                    Arc::new(
-                        stats
-                            .iter()
-                            .map(|s| s.element as i64)
-                            .collect::<Int64Array>(),
-                    ),
-                    Arc::new(
-                        stats
-                            .iter()
-                            .map(|s| s.element_name.clone())
-                            .collect::<StringArray>(),
-                    ),
+                    Arc::new(stats.iter().map(|s| Some(s.column.clone())).collect::<StringArray>()),
+                    Arc::new(stats.iter().map(|s| s.element as i64).collect::<Int64Array>()),
+                    Arc::new(stats.iter().map(|s| s.element_name.clone()).collect::<StringArray>()),
                     Arc::new(stats.iter().map(|s| s.count as i64).collect::<Int64Array>()),
                     f64col(&|s| s.min),
                     f64col(&|s| s.max),
@@ -135,14 +110,10 @@ impl Stage for Stats {
                 for k in 0..QUANTILES.len() {
                     columns.push(f64col(&|s| s.quantiles[k]));
                 }
-                let batch =
-                    RecordBatch::try_new(schema.clone(), columns).map_err(|e| e.to_string())?;
+                let batch = RecordBatch::try_new(schema.clone(), columns).map_err(|e| e.to_string())?;
                 let meta = vec![
                     ("lfdpipe.table".to_string(), "\"stats\"".to_string()),
-                    (
-                        "inputs".to_string(),
-                        serde_json::to_string(&inputs).unwrap_or_default(),
-                    ),
+                    ("inputs".to_string(), serde_json::to_string(&inputs).unwrap_or_default()),
                 ];
                 write_parquet(out, schema, &[batch], &meta).map_err(|e| e.to_string())?;
             }

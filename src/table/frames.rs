@@ -5,8 +5,8 @@ use super::parquet_io::{read_validated, write_parquet};
 use super::tables::{self, element_names};
 use super::TableError;
 use arrow::array::{
-    Array, ArrayRef, AsArray, FixedSizeListArray, Float32Array, Int64Array, ListBuilder,
-    RecordBatch, StringArray, StringBuilder,
+    Array, ArrayRef, AsArray, FixedSizeListArray, Float32Array, Int64Array, ListBuilder, RecordBatch, StringArray,
+    StringBuilder,
 };
 use arrow::datatypes::{DataType, Field, Float32Type, Int64Type, Schema};
 use std::path::Path;
@@ -64,9 +64,7 @@ impl Frames {
         if self.frame_index.len() != n || self.t_ns.len() != n {
             return Err("frames: column lengths differ".into());
         }
-        if self.state.len() != n * self.state_names.len()
-            || self.action.len() != n * self.action_names.len()
-        {
+        if self.state.len() != n * self.state_names.len() || self.action.len() != n * self.action_names.len() {
             return Err("frames: state/action length is not rows × names".into());
         }
         if self.state_names.is_empty() || self.action_names.is_empty() {
@@ -85,21 +83,12 @@ impl Frames {
         let n = self.len();
         let vector = |values: &[f32], width: usize| -> Result<ArrayRef, String> {
             let item = Arc::new(Field::new("item", DataType::Float32, false));
-            FixedSizeListArray::try_new(
-                item,
-                width as i32,
-                Arc::new(Float32Array::from(values.to_vec())),
-                None,
-            )
-            .map(|a| Arc::new(a) as ArrayRef)
-            .map_err(|e| e.to_string())
+            FixedSizeListArray::try_new(item, width as i32, Arc::new(Float32Array::from(values.to_vec())), None)
+                .map(|a| Arc::new(a) as ArrayRef)
+                .map_err(|e| e.to_string())
         };
         let index: Int64Array = (0..n as i64).collect();
-        let timestamp: Float32Array = self
-            .frame_index
-            .iter()
-            .map(|&f| (f as f64 / self.fps) as f32)
-            .collect();
+        let timestamp: Float32Array = self.frame_index.iter().map(|&f| (f as f64 / self.fps) as f32).collect();
         let columns: Vec<ArrayRef> = vec![
             Arc::new(Int64Array::from(self.episode_index.clone())),
             Arc::new(Int64Array::from(self.frame_index.clone())),
@@ -121,10 +110,7 @@ impl Frames {
         vec![
             ("lfdpipe.table".into(), "\"frames\"".into()),
             ("fps".into(), self.fps.to_string()),
-            (
-                "sources".into(),
-                serde_json::Value::Array(sources).to_string(),
-            ),
+            ("sources".into(), serde_json::Value::Array(sources).to_string()),
         ]
     }
 
@@ -147,10 +133,7 @@ impl Frames {
             .metadata
             .get("fps")
             .ok_or_else(|| {
-                invalid(
-                    "frames table without `fps` in its file metadata; write it with lfdpipe ingest"
-                        .into(),
-                )
+                invalid("frames table without `fps` in its file metadata; write it with lfdpipe ingest".into())
             })?
             .parse()
             .map_err(|_| invalid("the `fps` file metadata is not a number".into()))?;
@@ -197,10 +180,7 @@ impl Frames {
             frames.episode_index.extend(ints("episode_index")?);
             frames.frame_index.extend(ints("frame_index")?);
             frames.t_ns.extend(ints("t_ns")?);
-            for (name, out) in [
-                ("observation.state", &mut frames.state),
-                ("action", &mut frames.action),
-            ] {
+            for (name, out) in [("observation.state", &mut frames.state), ("action", &mut frames.action)] {
                 let list = col(name).as_fixed_size_list();
                 if list.null_count() > 0 {
                     return Err(invalid(format!("column `{name}` has null rows")));
@@ -259,17 +239,12 @@ impl Label {
 
 pub fn episodes_batch(episodes: &[Episode]) -> Result<RecordBatch, String> {
     let schema = Arc::new(tables::episodes_schema());
-    let ints = |f: &dyn Fn(&Episode) -> i64| -> ArrayRef {
-        Arc::new(episodes.iter().map(f).collect::<Int64Array>())
-    };
+    let ints = |f: &dyn Fn(&Episode) -> i64| -> ArrayRef { Arc::new(episodes.iter().map(f).collect::<Int64Array>()) };
     let strs = |f: &dyn Fn(&Episode) -> &str| -> ArrayRef {
         Arc::new(episodes.iter().map(|e| Some(f(e))).collect::<StringArray>())
     };
-    let mut sketch = ListBuilder::new(StringBuilder::new()).with_field(Arc::new(Field::new(
-        "item",
-        DataType::Utf8,
-        true,
-    )));
+    let mut sketch =
+        ListBuilder::new(StringBuilder::new()).with_field(Arc::new(Field::new("item", DataType::Utf8, true)));
     for e in episodes {
         for s in &e.sketch {
             sketch.values().append_value(s);
@@ -319,12 +294,7 @@ pub fn read_episodes(path: &Path) -> Result<Vec<Episode>, TableError> {
                 .as_primitive::<Int64Type>()
                 .clone()
         };
-        let string = |name: &str| {
-            b.column_by_name(name)
-                .expect("validated")
-                .as_string::<i32>()
-                .clone()
-        };
+        let string = |name: &str| b.column_by_name(name).expect("validated").as_string::<i32>().clone();
         let (idx, len, from, to, t0, t1) = (
             int("episode_index"),
             int("length"),
@@ -334,11 +304,7 @@ pub fn read_episodes(path: &Path) -> Result<Vec<Episode>, TableError> {
             int("t_end_ns"),
         );
         let (source, digest, label) = (string("source"), string("source_blake3"), string("label"));
-        let sketch = b
-            .column_by_name("sketch")
-            .expect("validated")
-            .as_list::<i32>()
-            .clone();
+        let sketch = b.column_by_name("sketch").expect("validated").as_list::<i32>().clone();
         for i in 0..b.num_rows() {
             let l = label.value(i);
             let label = Label::parse(l).ok_or_else(|| {

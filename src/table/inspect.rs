@@ -31,6 +31,16 @@ pub struct Inspection {
     pub head: Vec<Vec<String>>,
 }
 
+/// Whether `path` is a Parquet file (by its magic bytes).
+pub fn is_parquet(path: &Path) -> bool {
+    use std::io::Read;
+    let mut head = [0u8; 4];
+    std::fs::File::open(path)
+        .and_then(|mut f| f.read_exact(&mut head))
+        .is_ok()
+        && &head == b"PAR1"
+}
+
 /// Inspect `path`, keeping the first `head` rows.
 pub fn inspect(path: &Path, head: usize) -> Result<Inspection, TableError> {
     let table = read_parquet(path)?;
@@ -84,12 +94,7 @@ pub fn inspect(path: &Path, head: usize) -> Result<Inspection, TableError> {
         columns,
         metadata: table.metadata.into_iter().collect(),
         stats: acc.finish(),
-        head_columns: table
-            .schema
-            .fields()
-            .iter()
-            .map(|f| f.name().clone())
-            .collect(),
+        head_columns: table.schema.fields().iter().map(|f| f.name().clone()).collect(),
         head: head_rows,
     })
 }

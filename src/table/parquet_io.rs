@@ -35,11 +35,9 @@ impl ParquetTable {
 
     /// All batches concatenated into one.
     pub fn concat(&self) -> Result<RecordBatch, TableError> {
-        arrow::compute::concat_batches(&self.schema, &self.batches).map_err(|source| {
-            TableError::Arrow {
-                path: self.path.clone(),
-                source,
-            }
+        arrow::compute::concat_batches(&self.schema, &self.batches).map_err(|source| TableError::Arrow {
+            path: self.path.clone(),
+            source,
         })
     }
 }
@@ -127,11 +125,7 @@ pub fn read_validated(path: &Path, spec: &TableSpec) -> Result<ParquetTable, Tab
 
 /// Check a schema against a spec: every required column present with the right type, declared
 /// optional columns of the right type, and no columns the spec does not allow.
-pub fn validate_schema(
-    path: &Path,
-    schema: &arrow::datatypes::Schema,
-    spec: &TableSpec,
-) -> Result<(), TableError> {
+pub fn validate_schema(path: &Path, schema: &arrow::datatypes::Schema, spec: &TableSpec) -> Result<(), TableError> {
     for c in &spec.columns {
         match schema.field_with_name(c.name) {
             Ok(f) => {

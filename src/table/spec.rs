@@ -19,9 +19,7 @@ impl ColumnType {
         match self {
             ColumnType::Exact(expected) => same_shape(expected, found),
             ColumnType::F32Vector => match found {
-                DataType::FixedSizeList(item, n) => {
-                    *n >= 1 && item.data_type() == &DataType::Float32
-                }
+                DataType::FixedSizeList(item, n) => *n >= 1 && item.data_type() == &DataType::Float32,
                 _ => false,
             },
         }
@@ -44,10 +42,7 @@ impl ColumnType {
 }
 
 pub fn f32_vector(width: i32) -> DataType {
-    DataType::FixedSizeList(
-        Arc::new(Field::new("item", DataType::Float32, false)),
-        width,
-    )
+    DataType::FixedSizeList(Arc::new(Field::new("item", DataType::Float32, false)), width)
 }
 
 pub fn utf8_list() -> DataType {
@@ -64,12 +59,8 @@ pub fn timestamp_ns() -> DataType {
 pub fn same_shape(expected: &DataType, found: &DataType) -> bool {
     use DataType::*;
     match (expected, found) {
-        (List(a), List(b)) | (LargeList(a), LargeList(b)) => {
-            same_shape(a.data_type(), b.data_type())
-        }
-        (FixedSizeList(a, n), FixedSizeList(b, m)) => {
-            n == m && same_shape(a.data_type(), b.data_type())
-        }
+        (List(a), List(b)) | (LargeList(a), LargeList(b)) => same_shape(a.data_type(), b.data_type()),
+        (FixedSizeList(a, n), FixedSizeList(b, m)) => n == m && same_shape(a.data_type(), b.data_type()),
         (Struct(a), Struct(b)) => {
             a.len() == b.len()
                 && a.iter()
@@ -195,11 +186,8 @@ impl TableSpec {
             Extra::Prefixed(p) => json!(format!("columns named {p}*")),
             Extra::Any => json!("any"),
         };
-        let metadata: serde_json::Map<String, Value> = self
-            .metadata
-            .iter()
-            .map(|(k, v)| (k.to_string(), json!(v)))
-            .collect();
+        let metadata: serde_json::Map<String, Value> =
+            self.metadata.iter().map(|(k, v)| (k.to_string(), json!(v))).collect();
         json!({
             "table": self.name,
             "description": self.doc,

@@ -177,12 +177,7 @@ pub fn quantile_sorted(sorted: &[f64], q: f64) -> Option<f64> {
     Some(sorted[lo] + (sorted[hi] - sorted[lo]) * (pos - lo as f64))
 }
 
-fn summarise(
-    column: &str,
-    element: usize,
-    element_name: Option<String>,
-    v: &mut [f64],
-) -> ElementStats {
+fn summarise(column: &str, element: usize, element_name: Option<String>, v: &mut [f64]) -> ElementStats {
     let n = v.len();
     let mut s = ElementStats {
         column: column.to_string(),

@@ -1,9 +1,7 @@
 //! The tables of lfdpipe's data model (README "Tables"). Frames are a superset of the LeRobot v3
 //! frame table, so a LeRobot dataset is a projection of ours.
 
-use super::spec::{
-    f32_vector, struct_of, timestamp_ns, utf8_list, ColumnSpec, ColumnType, Extra, TableSpec,
-};
+use super::spec::{f32_vector, struct_of, timestamp_ns, utf8_list, ColumnSpec, ColumnType, Extra, TableSpec};
 use arrow::datatypes::{DataType, Field, Schema};
 use std::collections::HashMap;
 use std::sync::Arc;
@@ -48,12 +46,28 @@ pub fn frames() -> TableSpec {
         doc: "One row per control step of a demonstration, at a fixed rate (fps in the file metadata). \
               A superset of the LeRobot v3 frame table.",
         columns: vec![
-            col("episode_index", DataType::Int64, "Episode this frame belongs to (episodes.episode_index)."),
+            col(
+                "episode_index",
+                DataType::Int64,
+                "Episode this frame belongs to (episodes.episode_index).",
+            ),
             col("frame_index", DataType::Int64, "Step within the episode, from 0."),
-            col("index", DataType::Int64, "Global row index over the whole dataset, from 0."),
-            col("timestamp", DataType::Float32, "Seconds since the episode's first frame (= frame_index / fps)."),
+            col(
+                "index",
+                DataType::Int64,
+                "Global row index over the whole dataset, from 0.",
+            ),
+            col(
+                "timestamp",
+                DataType::Float32,
+                "Seconds since the episode's first frame (= frame_index / fps).",
+            ),
             col("t_ns", DataType::Int64, "Source clock of the frame, nanoseconds."),
-            optional("task_index", DataType::Int64, "Index of the task (LeRobot tasks table)."),
+            optional(
+                "task_index",
+                DataType::Int64,
+                "Index of the task (LeRobot tasks table).",
+            ),
             ColumnSpec {
                 name: "observation.state",
                 ty: ColumnType::F32Vector,
@@ -74,13 +88,20 @@ pub fn frames() -> TableSpec {
                 "Tracked people in the robot frame: range, bearing, their rates, primary-target flag.",
             ),
             optional("next.done", DataType::Boolean, "True on the last frame of an episode."),
-            optional("next.reward", DataType::Float32, "Reward received after this frame, where known."),
+            optional(
+                "next.reward",
+                DataType::Float32,
+                "Reward received after this frame, where known.",
+            ),
         ],
         extra: Extra::Prefixed("observation."),
         metadata: vec![
             ("lfdpipe.table", "\"frames\""),
             ("fps", "control rate of the frames, frames per second"),
-            ("sources", "JSON list of {path, blake3} of the recordings the frames came from"),
+            (
+                "sources",
+                "JSON list of {path, blake3} of the recordings the frames came from",
+            ),
         ],
     }
 }
@@ -137,8 +158,7 @@ pub fn episodes() -> TableSpec {
 pub fn messages() -> TableSpec {
     TableSpec {
         name: "messages",
-        doc:
-            "Raw decoded messages of one topic of one recording, in recording order. After the two \
+        doc: "Raw decoded messages of one topic of one recording, in recording order. After the two \
               time columns come the message's fields as top-level columns, in definition order.",
         columns: vec![
             col(
@@ -192,24 +212,16 @@ pub fn segments() -> TableSpec {
 pub fn metrics() -> TableSpec {
     TableSpec {
         name: "metrics",
-        doc:
-            "Evaluation results of a stage. Key columns identify a result; every other column is a \
+        doc: "Evaluation results of a stage. Key columns identify a result; every other column is a \
               numeric or text measurement (e.g. mse, cost_diff, learn_seconds).",
         columns: vec![
-            col(
-                "method",
-                DataType::Utf8,
-                "Method evaluated (e.g. irlf, taco, gbr).",
-            ),
+            col("method", DataType::Utf8, "Method evaluated (e.g. irlf, taco, gbr)."),
             optional("task", DataType::Utf8, "Task, world or scenario."),
             optional("split", DataType::Utf8, "train | test | …"),
             optional("run", DataType::Int64, "Repetition index (seeded)."),
         ],
         extra: Extra::Any,
-        metadata: vec![
-            ("lfdpipe.table", "\"metrics\""),
-            ("stage", "the stage that wrote it"),
-        ],
+        metadata: vec![("lfdpipe.table", "\"metrics\""), ("stage", "the stage that wrote it")],
     }
 }
 
@@ -230,24 +242,12 @@ pub fn column_stats() -> TableSpec {
                 DataType::Utf8,
                 "Element name from the field metadata, if any.",
             ),
-            col(
-                "count",
-                DataType::Int64,
-                "Number of non-null, non-NaN values.",
-            ),
+            col("count", DataType::Int64, "Number of non-null, non-NaN values."),
             optional("min", DataType::Float64, "Minimum."),
             optional("max", DataType::Float64, "Maximum."),
             optional("mean", DataType::Float64, "Mean."),
-            optional(
-                "std",
-                DataType::Float64,
-                "Population standard deviation (ddof = 0).",
-            ),
-            optional(
-                "q01",
-                DataType::Float64,
-                "1st percentile (linear interpolation).",
-            ),
+            optional("std", DataType::Float64, "Population standard deviation (ddof = 0)."),
+            optional("q01", DataType::Float64, "1st percentile (linear interpolation)."),
             optional("q10", DataType::Float64, "10th percentile."),
             optional("q50", DataType::Float64, "Median."),
             optional("q90", DataType::Float64, "90th percentile."),
@@ -261,6 +261,52 @@ pub fn column_stats() -> TableSpec {
     }
 }
 
+pub fn inventory() -> TableSpec {
+    TableSpec {
+        name: "inventory",
+        doc: "What `lfdpipe ingest` wrote: one row per (recording, topic).",
+        columns: vec![
+            col("recording", DataType::Utf8, "The input path, as given."),
+            col(
+                "recording_blake3",
+                DataType::Utf8,
+                "BLAKE3 digest (hex) of the recording (of a bag folder's files, in order).",
+            ),
+            col("topic", DataType::Utf8, "Topic name."),
+            col("type", DataType::Utf8, "Message type name."),
+            col(
+                "encoding",
+                DataType::Utf8,
+                "Message encoding: ros1, cdr, json, protobuf.",
+            ),
+            col("count", DataType::Int64, "Messages written."),
+            optional(
+                "first_log_time",
+                timestamp_ns(),
+                "Earliest log time (null when there are no messages).",
+            ),
+            optional("last_log_time", timestamp_ns(), "Latest log time."),
+            col(
+                "path",
+                DataType::Utf8,
+                "The topic's table, relative to the inventory's directory.",
+            ),
+            col(
+                "definition",
+                DataType::Utf8,
+                "Where the message definition came from: recording | bundled.",
+            ),
+            col(
+                "skipped",
+                DataType::Int64,
+                "Messages skipped under --recover because they did not decode.",
+            ),
+        ],
+        extra: Extra::None,
+        metadata: vec![("lfdpipe.table", "\"inventory\"")],
+    }
+}
+
 /// Every table spec, in the order they are documented.
 pub fn all() -> Vec<TableSpec> {
     vec![
@@ -270,6 +316,7 @@ pub fn all() -> Vec<TableSpec> {
         segments(),
         metrics(),
         column_stats(),
+        inventory(),
     ]
 }
 

@@ -49,11 +49,7 @@ pub fn reaching(episodes: usize, seed: u64) -> (Frames, Vec<Episode>) {
             episode_index: e as i64,
             source: format!("sim/reaching/{e:03}"),
             source_blake3: String::new(),
-            label: if dist < 0.02 {
-                Label::Success
-            } else {
-                Label::Failure
-            },
+            label: if dist < 0.02 { Label::Success } else { Label::Failure },
             sketch: vec!["reach".into()],
             length: len,
             dataset_from_index: from,

@@ -91,10 +91,7 @@ pub fn statuses(v: &Value) -> BTreeMap<String, String> {
 }
 
 pub fn expect(pairs: &[(&str, &str)]) -> BTreeMap<String, String> {
-    pairs
-        .iter()
-        .map(|(a, b)| (a.to_string(), b.to_string()))
-        .collect()
+    pairs.iter().map(|(a, b)| (a.to_string(), b.to_string())).collect()
 }
 
 /// Set a file's modification time into the past, so the stat cache may trust it at once.

@@ -5,9 +5,8 @@
 use super::wire::{Cursor, Result};
 use crate::ingest::msg::Prim;
 use arrow::array::{
-    ArrayRef, BinaryArray, BooleanArray, DurationNanosecondArray, FixedSizeBinaryArray,
-    FixedSizeListArray, ListArray, PrimitiveArray, StringArray, StructArray,
-    TimestampNanosecondArray,
+    ArrayRef, BinaryArray, BooleanArray, DurationNanosecondArray, FixedSizeBinaryArray, FixedSizeListArray, ListArray,
+    PrimitiveArray, StringArray, StructArray, TimestampNanosecondArray,
 };
 use arrow::buffer::{Buffer, OffsetBuffer, ScalarBuffer};
 use arrow::datatypes::{DataType, Field, Fields, TimeUnit};
@@ -70,12 +69,11 @@ fn le<const N: usize>(c: &mut Cursor) -> Result<[u8; N]> {
 }
 
 /// Append `count` primitives in one go: the common case of float and int arrays.
-fn bulk<T, const N: usize>(
-    v: &mut Vec<T>,
-    c: &mut Cursor,
-    count: usize,
-    conv: fn([u8; N]) -> T,
-) -> Result<()> {
+fn bulk<T, const N: usize>(v: &mut Vec<T>, c: &mut Cursor, count: usize, conv: fn([u8; N]) -> T) -> Result<()> {
+    if count == 0 {
+        // An empty sequence is its length alone: no alignment for elements that are not there.
+        return Ok(());
+    }
     c.align(N)?;
     let bytes = c.take(count.checked_mul(N).ok_or("array too large")?)?;
     let little = c.little();
@@ -111,9 +109,7 @@ impl Col {
             Col::F32(v) => v.len(),
             Col::F64(v) => v.len(),
             Col::Time { ns, .. } => ns.len(),
-            Col::Str { offsets, .. } | Col::Bytes { offsets, .. } | Col::List { offsets, .. } => {
-                offsets.len() - 1
-            }
+            Col::Str { offsets, .. } | Col::Bytes { offsets, .. } | Col::List { offsets, .. } => offsets.len() - 1,
             Col::FixedBytes { n, data } => data.len() / (*n).max(1),
             Col::Struct { len, .. } | Col::Empty { len } => *len,
             Col::Fixed { n, child } => child.len() / (*n).max(1),
@@ -258,11 +254,7 @@ impl Col {
             Col::I64(_) | Col::U64(_) | Col::F64(_) | Col::Time { .. } => 8,
             Col::Str { .. } | Col::Bytes { .. } | Col::List { .. } => 4,
             Col::FixedBytes { n, .. } => *n,
-            Col::Struct { children, .. } => children
-                .iter()
-                .map(|c| c.min_wire_bytes())
-                .sum::<usize>()
-                .max(1),
+            Col::Struct { children, .. } => children.iter().map(|c| c.min_wire_bytes()).sum::<usize>().max(1),
             Col::Empty { .. } => 1,
             Col::Fixed { n, child } => n * child.min_wire_bytes(),
         }
@@ -290,27 +282,19 @@ impl Col {
             Col::Str { .. } => DataType::Utf8,
             Col::Bytes { .. } => DataType::Binary,
             Col::FixedBytes { n, .. } => DataType::FixedSizeBinary(*n as i32),
-            Col::Struct {
-                names, children, ..
-            } => DataType::Struct(struct_fields(names, children)),
+            Col::Struct { names, children, .. } => DataType::Struct(struct_fields(names, children)),
             Col::Empty { .. } => DataType::Null,
-            Col::List { child, .. } => {
-                DataType::List(Arc::new(Field::new("item", child.data_type(), false)))
+            Col::List { child, .. } => DataType::List(Arc::new(Field::new("item", child.data_type(), false))),
+            Col::Fixed { n, child } => {
+                DataType::FixedSizeList(Arc::new(Field::new("item", child.data_type(), false)), *n as i32)
             }
-            Col::Fixed { n, child } => DataType::FixedSizeList(
-                Arc::new(Field::new("item", child.data_type(), false)),
-                *n as i32,
-            ),
         }
     }
 
     /// Move the values out into an Arrow array, leaving the builder empty.
     pub fn finish(&mut self) -> ArrayRef {
         fn prim<T: ArrowPrimitiveType>(v: &mut Vec<T::Native>) -> ArrayRef {
-            Arc::new(PrimitiveArray::<T>::new(
-                ScalarBuffer::from(std::mem::take(v)),
-                None,
-            ))
+            Arc::new(PrimitiveArray::<T>::new(ScalarBuffer::from(std::mem::take(v)), None))
         }
         use arrow::datatypes::*;
         match self {
@@ -350,11 +334,7 @@ impl Col {
                 Buffer::from_vec(std::mem::take(data)),
                 None,
             )),
-            Col::Struct {
-                names,
-                children,
-                len,
-            } => {
+            Col::Struct { names, children, len } => {
                 let fields = struct_fields(names, children);
                 let arrays: Vec<ArrayRef> = children.iter_mut().map(|c| c.finish()).collect();
                 let n = std::mem::take(len);
@@ -372,12 +352,7 @@ impl Col {
             }
             Col::Fixed { n, child } => {
                 let field = Arc::new(Field::new("item", child.data_type(), false));
-                Arc::new(FixedSizeListArray::new(
-                    field,
-                    *n as i32,
-                    child.finish(),
-                    None,
-                ))
+                Arc::new(FixedSizeListArray::new(field, *n as i32, child.finish(), None))
             }
         }
     }

@@ -43,10 +43,8 @@ fn registry_for(ch: &Channel) -> Result<(Registry, Dialect, bool, DefinitionSour
         Encoding::Cdr => (Dialect::Ros2, true),
         ref e => return Err(format!("encoding {e:?} is not a ROS encoding")),
     };
-    let text = std::str::from_utf8(&ch.schema)
-        .map_err(|_| "the definition is not UTF-8 text".to_string())?;
-    let usable = !text.trim().is_empty()
-        && matches!(ch.schema_encoding.as_str(), "ros1msg" | "ros2msg" | "");
+    let text = std::str::from_utf8(&ch.schema).map_err(|_| "the definition is not UTF-8 text".to_string())?;
+    let usable = !text.trim().is_empty() && matches!(ch.schema_encoding.as_str(), "ros1msg" | "ros2msg" | "");
     if usable {
         return Ok((
             parse_bundle(dialect, &ch.type_name, text)?,
@@ -66,9 +64,15 @@ fn registry_for(ch: &Channel) -> Result<(Registry, Dialect, bool, DefinitionSour
         }
     }
     if text.trim().is_empty() {
-        Err(format!("the recording carries no definition of `{}` and it is not one of the bundled standard types", ch.type_name))
+        Err(format!(
+            "the recording carries no definition of `{}` and it is not one of the bundled standard types",
+            ch.type_name
+        ))
     } else {
-        Err(format!("definitions in `{}` are not supported (ros1msg and ros2msg are), and `{}` is not a bundled standard type", ch.schema_encoding, ch.type_name))
+        Err(format!(
+            "definitions in `{}` are not supported (ros1msg and ros2msg are), and `{}` is not a bundled standard type",
+            ch.schema_encoding, ch.type_name
+        ))
     }
 }
 
@@ -77,9 +81,7 @@ impl Decoder {
         let (reg, _, cdr, definition) = registry_for(ch)?;
         let root = plan::message(&ch.type_name, &reg, 0)?;
         let (names, cols) = match root {
-            Col::Struct {
-                names, children, ..
-            } => (names, children),
+            Col::Struct { names, children, .. } => (names, children),
             _ => (vec![], vec![]),
         };
         let names: Vec<String> = names
@@ -125,8 +127,7 @@ impl Decoder {
         let result = (|| {
             let mut c = Cursor::new(data, self.cdr)?;
             for (name, col) in self.names.iter().zip(self.cols.iter_mut()) {
-                col.decode(&mut c)
-                    .map_err(|e| format!("field `{name}`: {e}"))?;
+                col.decode(&mut c).map_err(|e| format!("field `{name}`: {e}"))?;
             }
             match c.trailing_garbage() {
                 0 => Ok(()),
@@ -215,19 +216,13 @@ mod tests {
             .as_primitive::<arrow::datatypes::TimestampNanosecondType>();
         assert_eq!(stamp.value(0), 2_000_000_005);
         let xy = b.column_by_name("xy").unwrap().as_fixed_size_list();
-        assert_eq!(
-            xy.values().as_primitive::<Float64Type>().values(),
-            &[1.5, -2.0]
-        );
+        assert_eq!(xy.values().as_primitive::<Float64Type>().values(), &[1.5, -2.0]);
         let names = b.column_by_name("names").unwrap().as_list::<i32>();
         let v = names.value(0);
         let s = v.as_string::<i32>();
         assert_eq!((s.value(0), s.value(1)), ("", "é"));
         assert_eq!(
-            b.column_by_name("data")
-                .unwrap()
-                .as_binary::<i32>()
-                .value(0),
+            b.column_by_name("data").unwrap().as_binary::<i32>().value(0),
             &[1, 2, 3]
         );
     }
@@ -251,21 +246,12 @@ mod tests {
         d.decode(0, 0, &m).unwrap();
         let b = d.take_batch().unwrap();
         assert_eq!(
-            b.column_by_name("b")
-                .unwrap()
-                .as_primitive::<Float64Type>()
-                .value(0),
+            b.column_by_name("b").unwrap().as_primitive::<Float64Type>().value(0),
             0.25
         );
-        assert_eq!(
-            b.column_by_name("s").unwrap().as_string::<i32>().value(0),
-            "hi"
-        );
+        assert_eq!(b.column_by_name("s").unwrap().as_string::<i32>().value(0), "hi");
         let v = b.column_by_name("v").unwrap().as_list::<i32>().value(0);
-        assert_eq!(
-            v.as_primitive::<arrow::datatypes::Int16Type>().values(),
-            &[5, -6]
-        );
+        assert_eq!(v.as_primitive::<arrow::datatypes::Int16Type>().values(), &[5, -6]);
         assert_eq!(
             b.column_by_name("t")
                 .unwrap()
@@ -274,6 +260,21 @@ mod tests {
             1_000_000_002
         );
         assert_eq!(b.column_by_name("t").unwrap().len(), 1);
+    }
+
+    #[test]
+    fn empty_sequences_of_8_byte_types_take_no_alignment() {
+        // Found against mcap-ros2-support and rosbags: an empty float64[] after a u32 is the
+        // length alone; the next field follows at once.
+        let def = "uint32 a\nfloat64[] v\nuint32 b";
+        let mut d = Decoder::for_channel(&channel(Encoding::Cdr, "p/M", def)).unwrap();
+        let mut m = vec![0, 1, 0, 0];
+        m.extend(1u32.to_le_bytes());
+        m.extend(0u32.to_le_bytes());
+        m.extend(2u32.to_le_bytes());
+        d.decode(0, 0, &m).unwrap();
+        let b = d.take_batch().unwrap();
+        assert_eq!(b.column_by_name("b").unwrap().as_primitive::<UInt32Type>().value(0), 2);
     }
 
     #[test]

@@ -22,10 +22,7 @@ fn scalar(ty: &TypeRef, reg: &Registry, depth: usize) -> Result<Col, String> {
             Prim::U64 => Col::U64(vec![]),
             Prim::F32 => Col::F32(vec![]),
             Prim::F64 => Col::F64(vec![]),
-            t => Col::Time {
-                wire: *t,
-                ns: vec![],
-            },
+            t => Col::Time { wire: *t, ns: vec![] },
         },
         TypeRef::Str { .. } => Col::Str {
             offsets: vec![0],
@@ -66,9 +63,9 @@ pub fn message(name: &str, reg: &Registry, depth: usize) -> Result<Col, String> 
             "`{name}` nests more than {MAX_DEPTH} levels deep (a recursive definition?)"
         ));
     }
-    let def = reg.get(name).ok_or_else(|| {
-        format!("the definition of `{name}` is missing from the recording's schema")
-    })?;
+    let def = reg
+        .get(name)
+        .ok_or_else(|| format!("the definition of `{name}` is missing from the recording's schema"))?;
     if def.fields.is_empty() {
         return Ok(Col::Empty { len: 0 });
     }

@@ -165,7 +165,9 @@ pub fn standard_definition(type_name: &str) -> Option<String> {
             continue;
         }
         let Some(t) = lookup(&dep) else { continue };
-        out.push_str(&format!("\n================================================================================\nMSG: {dep}\n{t}"));
+        out.push_str(&format!(
+            "\n================================================================================\nMSG: {dep}\n{t}"
+        ));
         todo.extend(dependencies(dep.split('/').next().unwrap_or(""), t));
     }
     Some(out)
@@ -180,8 +182,7 @@ mod tests {
     fn every_bundled_type_resolves_completely() {
         for (name, _) in DEFS {
             let text = standard_definition(name).unwrap();
-            let reg =
-                parse_bundle(Dialect::Ros2, name, &text).unwrap_or_else(|e| panic!("{name}: {e}"));
+            let reg = parse_bundle(Dialect::Ros2, name, &text).unwrap_or_else(|e| panic!("{name}: {e}"));
             for def in reg.types.values() {
                 for f in &def.fields {
                     if let TypeRef::Msg(m) = &f.ty {

@@ -49,13 +49,7 @@ impl Prim {
             Prim::Bool | Prim::I8 | Prim::U8 => 1,
             Prim::I16 | Prim::U16 => 2,
             Prim::I32 | Prim::U32 | Prim::F32 => 4,
-            Prim::I64
-            | Prim::U64
-            | Prim::F64
-            | Prim::Time1
-            | Prim::Duration1
-            | Prim::Time2
-            | Prim::Duration2 => 8,
+            Prim::I64 | Prim::U64 | Prim::F64 | Prim::Time1 | Prim::Duration1 | Prim::Time2 | Prim::Duration2 => 8,
         }
     }
 
@@ -252,18 +246,9 @@ fn parse_array(t: &str) -> Result<(&str, ArrayKind), String> {
     let kind = if inner.is_empty() {
         ArrayKind::Unbounded
     } else if let Some(n) = inner.strip_prefix("<=") {
-        ArrayKind::Bounded(
-            n.trim()
-                .parse()
-                .map_err(|_| format!("bad array bound in `{t}`"))?,
-        )
+        ArrayKind::Bounded(n.trim().parse().map_err(|_| format!("bad array bound in `{t}`"))?)
     } else {
-        ArrayKind::Fixed(
-            inner
-                .trim()
-                .parse()
-                .map_err(|_| format!("bad array size in `{t}`"))?,
-        )
+        ArrayKind::Fixed(inner.trim().parse().map_err(|_| format!("bad array size in `{t}`"))?)
     };
     Ok((base, kind))
 }
@@ -271,11 +256,7 @@ fn parse_array(t: &str) -> Result<(&str, ArrayKind), String> {
 fn resolve_type(dialect: Dialect, msg: &str, base: &str) -> Result<TypeRef, String> {
     if let Some(bound) = base.strip_prefix("string<=") {
         return Ok(TypeRef::Str {
-            bound: Some(
-                bound
-                    .parse()
-                    .map_err(|_| format!("bad string bound in `{base}`"))?,
-            ),
+            bound: Some(bound.parse().map_err(|_| format!("bad string bound in `{base}`"))?),
         });
     }
     if base == "wstring" || base.starts_with("wstring<=") {
@@ -353,10 +334,7 @@ Other o
         let reg = parse_bundle(Dialect::Ros2, "p/msg/T", text).unwrap();
         let t = reg.get("p/T").unwrap();
         let names: Vec<&str> = t.fields.iter().map(|f| f.name.as_str()).collect();
-        assert_eq!(
-            names,
-            ["data", "code", "b", "x", "small", "name", "stamp", "o"]
-        );
+        assert_eq!(names, ["data", "code", "b", "x", "small", "name", "stamp", "o"]);
         assert!(t.fields[0].bytes && t.fields[1].bytes);
         assert_eq!(t.fields[2].ty, TypeRef::Prim(Prim::U8));
         assert_eq!(t.fields[4].array, ArrayKind::Bounded(3));

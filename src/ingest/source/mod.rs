@@ -1,7 +1,9 @@
 //! Recording sources. Each streams its content as [`Event`]s to a sink, never holding the
 //! whole recording in memory: channels as they are declared, messages in recording order.
 
+pub mod mcap;
 pub mod ros1bag;
+pub mod ros2bag;
 
 use super::IngestError;
 

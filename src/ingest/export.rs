@@ -1,0 +1,358 @@
+//! Recordings → Parquet: one table per (recording, topic) and an inventory of them. Each
+//! recording's tables are written into a temporary folder and moved into place only when the
+//! whole recording has been read, so a failure never leaves half a recording behind.
+
+use super::decode::{Decoder, DefinitionSource};
+use super::recording::{self, Format};
+use super::source::{Channel, Encoding, Event, ReadReport};
+use super::IngestError;
+use parquet::arrow::ArrowWriter;
+use parquet::basic::{Compression, ZstdLevel};
+use parquet::file::metadata::KeyValue;
+use parquet::file::properties::WriterProperties;
+use std::collections::HashMap;
+use std::fs::{self, File};
+use std::path::{Path, PathBuf};
+
+/// Rows buffered per topic before they are written out: bounds memory per topic.
+const BATCH_ROWS: usize = 16 * 1024;
+/// …or bytes of message data, whichever comes first (images, point clouds).
+const BATCH_BYTES: usize = 32 << 20;
+
+#[derive(Debug, Clone, Default)]
+pub struct IngestOptions {
+    /// Only these topics (all when empty).
+    pub topics: Vec<String>,
+    pub recover: bool,
+}
+
+/// One topic of one recording, as written.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TopicSummary {
+    pub topic: String,
+    pub type_name: String,
+    pub encoding: String,
+    pub count: u64,
+    pub first_log_time: Option<i64>,
+    pub last_log_time: Option<i64>,
+    /// The table, relative to the output directory.
+    pub path: String,
+    pub definition: &'static str,
+    /// Messages skipped under `recover` because they did not decode.
+    pub decode_errors: u64,
+}
+
+#[derive(Debug, Clone)]
+pub struct RecordingSummary {
+    /// The input path, as given.
+    pub recording: String,
+    pub blake3: String,
+    pub format: &'static str,
+    pub topics: Vec<TopicSummary>,
+    pub report: ReadReport,
+    /// Problems skipped under `recover`, in words (the reader's and the decoders').
+    pub skipped: Vec<String>,
+}
+
+struct TopicTable {
+    summary: TopicSummary,
+    decoder: Decoder,
+    tmp_path: PathBuf,
+    writer: Option<ArrowWriter<File>>,
+    pending_bytes: usize,
+}
+
+fn encoding_name(e: &Encoding) -> String {
+    match e {
+        Encoding::Ros1 => "ros1".into(),
+        Encoding::Cdr => "cdr".into(),
+        Encoding::Json => "json".into(),
+        Encoding::Protobuf => "protobuf".into(),
+        Encoding::Other(s) => s.clone(),
+    }
+}
+
+/// A file name for a topic: `/robot/odom` → `robot__odom`.
+pub fn topic_file_stem(topic: &str) -> String {
+    let t = topic.trim_start_matches('/');
+    let s: String = t
+        .replace('/', "__")
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '_' || c == '-' || c == '.' {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect();
+    if s.is_empty() {
+        "root".into()
+    } else {
+        s
+    }
+}
+
+impl TopicTable {
+    fn flush(&mut self) -> Result<(), IngestError> {
+        let path = self.tmp_path.clone();
+        if self.decoder.rows() == 0 && self.writer.is_some() {
+            return Ok(());
+        }
+        let pq = |e: parquet::errors::ParquetError| {
+            IngestError::Other(format!("{}: cannot write Parquet: {e}", path.display()))
+        };
+        let batch = self.decoder.take_batch().map_err(IngestError::Other)?;
+        if self.writer.is_none() {
+            let kv = vec![
+                KeyValue::new("lfdpipe.table".into(), "\"messages\"".to_string()),
+                KeyValue::new("topic".into(), self.summary.topic.clone()),
+                KeyValue::new("type".into(), self.summary.type_name.clone()),
+                KeyValue::new("encoding".into(), self.summary.encoding.clone()),
+                KeyValue::new("definition".into(), self.summary.definition.to_string()),
+            ];
+            let props = WriterProperties::builder()
+                .set_compression(Compression::ZSTD(ZstdLevel::try_new(3).map_err(pq)?))
+                .set_key_value_metadata(Some(kv))
+                .build();
+            let file = File::create(&self.tmp_path).map_err(|e| IngestError::Io {
+                path: self.tmp_path.clone(),
+                source: e,
+            })?;
+            self.writer = Some(ArrowWriter::try_new(file, self.decoder.schema(), Some(props)).map_err(pq)?);
+        }
+        if let Some(w) = self.writer.as_mut() {
+            if batch.num_rows() > 0 {
+                w.write(&batch).map_err(pq)?;
+            }
+        }
+        self.pending_bytes = 0;
+        Ok(())
+    }
+}
+
+/// Ingest one recording into `out` (tables under `out/<name>/`). `name` must be unique among
+/// the recordings written to `out`.
+pub fn ingest_recording(
+    input: &Path,
+    display: &str,
+    name: &str,
+    out: &Path,
+    opts: &IngestOptions,
+    progress: &(dyn Fn(u64, u64) + Sync),
+) -> Result<RecordingSummary, IngestError> {
+    let format = recording::detect(input)?;
+    let total_bytes: u64 = recording::files_of(input, format)?
+        .iter()
+        .filter_map(|f| fs::metadata(f).ok())
+        .map(|m| m.len())
+        .sum();
+    let final_dir = out.join(name);
+    let tmp_dir = out.join(format!(".{name}.tmp-{}", std::process::id()));
+    let io = |p: &Path| {
+        let p = p.to_path_buf();
+        move |e| IngestError::Io { path: p, source: e }
+    };
+    let _ = fs::remove_dir_all(&tmp_dir);
+    fs::create_dir_all(&tmp_dir).map_err(io(&tmp_dir))?;
+    let result = (|| {
+        // Hash on another thread while decoding: the two read the same (cached) pages.
+        let (digest, read) = rayon::join(
+            || recording::digest(input, format),
+            || read_tables(input, format, name, &tmp_dir, opts, total_bytes, progress),
+        );
+        let digest = digest?;
+        let (report, mut topics, skipped) = read?;
+        topics.sort_by(|a, b| a.topic.cmp(&b.topic).then(a.type_name.cmp(&b.type_name)));
+        Ok::<_, IngestError>(RecordingSummary {
+            recording: display.to_string(),
+            blake3: digest,
+            format: format.name(),
+            topics,
+            report,
+            skipped,
+        })
+    })();
+    match result {
+        Ok(summary) => {
+            if final_dir.exists() {
+                fs::remove_dir_all(&final_dir).map_err(io(&final_dir))?;
+            }
+            fs::rename(&tmp_dir, &final_dir).map_err(io(&final_dir))?;
+            Ok(summary)
+        }
+        Err(e) => {
+            let _ = fs::remove_dir_all(&tmp_dir);
+            Err(e)
+        }
+    }
+}
+
+type Tables = (ReadReport, Vec<TopicSummary>, Vec<String>);
+
+fn read_tables(
+    input: &Path,
+    format: Format,
+    name: &str,
+    tmp_dir: &Path,
+    opts: &IngestOptions,
+    total_bytes: u64,
+    progress: &(dyn Fn(u64, u64) + Sync),
+) -> Result<Tables, IngestError> {
+    let mut tables: Vec<TopicTable> = Vec::new();
+    // Channel id → table index (None: filtered out or undecodable and skipped).
+    let mut by_channel: HashMap<u32, Option<usize>> = HashMap::new();
+    let mut by_key: HashMap<(String, String), usize> = HashMap::new();
+    let mut stems: HashMap<String, usize> = HashMap::new();
+    let mut skipped = Vec::new();
+    let mut messages = 0u64;
+    let mut sink = |ev: Event<'_>| -> Result<(), IngestError> {
+        match ev {
+            Event::Channel(ch) => {
+                let slot = open_table(
+                    ch,
+                    input,
+                    name,
+                    tmp_dir,
+                    opts,
+                    &mut tables,
+                    &mut by_key,
+                    &mut stems,
+                    &mut skipped,
+                )?;
+                by_channel.insert(ch.id, slot);
+            }
+            Event::Message(m) => {
+                messages += 1;
+                if messages % 4096 == 0 {
+                    progress(m.offset.min(total_bytes), messages);
+                }
+                let Some(Some(i)) = by_channel.get(&m.channel).copied() else {
+                    return Ok(());
+                };
+                let t = &mut tables[i];
+                match t.decoder.decode(m.log_time, m.publish_time, m.data) {
+                    Ok(()) => {
+                        let s = &mut t.summary;
+                        s.count += 1;
+                        s.first_log_time = Some(s.first_log_time.map_or(m.log_time, |f| f.min(m.log_time)));
+                        s.last_log_time = Some(s.last_log_time.map_or(m.log_time, |l| l.max(m.log_time)));
+                        t.pending_bytes += m.data.len();
+                        if t.decoder.rows() >= BATCH_ROWS || t.pending_bytes >= BATCH_BYTES {
+                            t.flush()?;
+                        }
+                    }
+                    Err(what) => {
+                        let err = IngestError::Decode {
+                            path: input.to_path_buf(),
+                            topic: t.summary.topic.clone(),
+                            type_name: t.summary.type_name.clone(),
+                            offset: m.offset,
+                            what,
+                        };
+                        if !opts.recover {
+                            return Err(err);
+                        }
+                        if t.summary.decode_errors == 0 {
+                            skipped.push(format!(
+                                "{err}; skipped (further errors on this topic are only counted)"
+                            ));
+                        }
+                        t.summary.decode_errors += 1;
+                    }
+                }
+            }
+        }
+        Ok(())
+    };
+    let report = recording::read(
+        input,
+        format,
+        super::source::ReadOptions { recover: opts.recover },
+        &mut sink,
+    )?;
+    progress(total_bytes, messages);
+    let mut summaries = Vec::new();
+    for mut t in tables {
+        t.flush()?;
+        if let Some(w) = t.writer.take() {
+            w.close()
+                .map_err(|e| IngestError::Other(format!("{}: cannot finish Parquet: {e}", t.tmp_path.display())))?;
+        }
+        summaries.push(t.summary);
+    }
+    Ok((report, summaries, skipped))
+}
+
+#[allow(clippy::too_many_arguments)]
+fn open_table(
+    ch: &Channel,
+    input: &Path,
+    name: &str,
+    tmp_dir: &Path,
+    opts: &IngestOptions,
+    tables: &mut Vec<TopicTable>,
+    by_key: &mut HashMap<(String, String), usize>,
+    stems: &mut HashMap<String, usize>,
+    skipped: &mut Vec<String>,
+) -> Result<Option<usize>, IngestError> {
+    if !opts.topics.is_empty() && !opts.topics.iter().any(|t| t == &ch.topic) {
+        return Ok(None);
+    }
+    let key = (ch.topic.clone(), ch.type_name.clone());
+    if let Some(&i) = by_key.get(&key) {
+        return Ok(Some(i));
+    }
+    let decoder = match ch.encoding {
+        Encoding::Ros1 | Encoding::Cdr => Decoder::for_channel(ch).map_err(|what| IngestError::Definition {
+            path: input.to_path_buf(),
+            topic: ch.topic.clone(),
+            type_name: ch.type_name.clone(),
+            what,
+        }),
+        ref e => Err(IngestError::UnknownEncoding {
+            path: input.to_path_buf(),
+            topic: ch.topic.clone(),
+            encoding: encoding_name(e),
+        }),
+    };
+    let decoder = match decoder {
+        Ok(d) => d,
+        Err(e) if opts.recover => {
+            skipped.push(format!("{e}; topic skipped"));
+            return Ok(None);
+        }
+        Err(e) => return Err(e),
+    };
+    // Two types on one topic get two tables.
+    let mut stem = topic_file_stem(&ch.topic);
+    let n = stems.entry(stem.clone()).or_insert(0);
+    *n += 1;
+    if *n > 1 {
+        stem = format!("{stem}.{n}");
+    }
+    let file = format!("{stem}.parquet");
+    let definition = match decoder.definition {
+        DefinitionSource::Recording => "recording",
+        DefinitionSource::Bundled => "bundled",
+    };
+    tables.push(TopicTable {
+        summary: TopicSummary {
+            topic: ch.topic.clone(),
+            type_name: ch.type_name.clone(),
+            encoding: encoding_name(&ch.encoding),
+            count: 0,
+            first_log_time: None,
+            last_log_time: None,
+            path: format!("{name}/{file}"),
+            definition,
+            decode_errors: 0,
+        },
+        decoder,
+        tmp_path: tmp_dir.join(&file),
+        writer: None,
+        pending_bytes: 0,
+    });
+    by_key.insert(key, tables.len() - 1);
+    Ok(Some(tables.len() - 1))
+}

@@ -1,0 +1,125 @@
+//! Recognising a recording (MCAP, ROS 1 bag, ROS 2 bag folder) and reading it as events.
+
+use super::source::{self, ReadOptions, ReadReport, Sink};
+use super::IngestError;
+use std::fs::File;
+use std::io::Read;
+use std::path::{Path, PathBuf};
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Format {
+    Mcap,
+    Ros1Bag,
+    Ros2Bag,
+}
+
+impl Format {
+    pub fn name(&self) -> &'static str {
+        match self {
+            Format::Mcap => "mcap",
+            Format::Ros1Bag => "ros1-bag",
+            Format::Ros2Bag => "ros2-bag",
+        }
+    }
+}
+
+const ROS1_MAGIC: &[u8] = b"#ROSBAG V2.0\n";
+
+/// What kind of recording `path` is, from its content (not its name).
+pub fn detect(path: &Path) -> Result<Format, IngestError> {
+    if path.is_dir() {
+        if source::ros2bag::is_bag_dir(path) {
+            return Ok(Format::Ros2Bag);
+        }
+        return Err(IngestError::NotARecording {
+            path: path.to_path_buf(),
+            what: "a directory without metadata.yaml".into(),
+        });
+    }
+    let mut head = [0u8; 16];
+    let n = File::open(path)
+        .and_then(|mut f| f.read(&mut head))
+        .map_err(|e| IngestError::Io {
+            path: path.to_path_buf(),
+            source: e,
+        })?;
+    let head = &head[..n];
+    if source::mcap::sniff(head) {
+        Ok(Format::Mcap)
+    } else if head.starts_with(ROS1_MAGIC) {
+        Ok(Format::Ros1Bag)
+    } else if head.starts_with(b"#ROSBAG") {
+        Err(IngestError::NotARecording {
+            path: path.to_path_buf(),
+            what: "a ROS bag of a format version other than 2.0".into(),
+        })
+    } else {
+        Err(IngestError::NotARecording {
+            path: path.to_path_buf(),
+            what: "unknown file format".into(),
+        })
+    }
+}
+
+/// Stream a recording's channels and messages.
+pub fn read(path: &Path, format: Format, opts: ReadOptions, sink: &mut Sink) -> Result<ReadReport, IngestError> {
+    match format {
+        Format::Mcap => source::mcap::read(path, opts, sink),
+        Format::Ros1Bag => source::ros1bag::read(path, opts, sink),
+        Format::Ros2Bag => source::ros2bag::read(path, opts, sink),
+    }
+}
+
+/// The files that make up a recording (one, or a bag folder's storage files), for digests.
+pub fn files_of(path: &Path, format: Format) -> Result<Vec<PathBuf>, IngestError> {
+    match format {
+        Format::Ros2Bag => {
+            let mut files = vec![path.join("metadata.yaml")];
+            files.extend(source::ros2bag::storage_files(path)?);
+            Ok(files)
+        }
+        _ => Ok(vec![path.to_path_buf()]),
+    }
+}
+
+/// BLAKE3 of a recording: of the file, or of a bag folder's files in order.
+pub fn digest(path: &Path, format: Format) -> Result<String, IngestError> {
+    let files = files_of(path, format)?;
+    let mut digests = Vec::new();
+    for f in &files {
+        let mut h = blake3::Hasher::new();
+        h.update_mmap_rayon(f).map_err(|e| IngestError::Io {
+            path: f.clone(),
+            source: e,
+        })?;
+        digests.push(h.finalize());
+    }
+    if let [one] = digests.as_slice() {
+        return Ok(one.to_hex().to_string());
+    }
+    let mut h = blake3::Hasher::new();
+    for (f, d) in files.iter().zip(&digests) {
+        h.update(
+            f.file_name()
+                .map(|n| n.to_string_lossy().into_owned())
+                .unwrap_or_default()
+                .as_bytes(),
+        );
+        h.update(d.as_bytes());
+    }
+    Ok(h.finalize().to_hex().to_string())
+}
+
+/// Bytes of a recording on disk (0 when it cannot be read; only for progress).
+pub fn size_of(path: &Path) -> u64 {
+    detect(path)
+        .and_then(|f| files_of(path, f))
+        .map(|files| {
+            files
+                .iter()
+                .filter_map(|f| std::fs::metadata(f).ok())
+                .map(|m| m.len())
+                .sum()
+        })
+        .unwrap_or(0)
+}
