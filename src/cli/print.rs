@@ -150,8 +150,16 @@ pub fn inspection(info: &Inspection, as_json: bool) {
     if !info.head.is_empty() {
         println!("\nfirst {} rows:", info.head.len());
         println!("  {}", info.head_columns.join(" | "));
+        // Cells are cut for the terminal; --json has them whole.
+        let cut = |v: &String| {
+            if v.chars().count() > 48 {
+                format!("{}…", v.chars().take(47).collect::<String>())
+            } else {
+                v.clone()
+            }
+        };
         for row in &info.head {
-            println!("  {}", row.join(" | "));
+            println!("  {}", row.iter().map(cut).collect::<Vec<_>>().join(" | "));
         }
     }
 }

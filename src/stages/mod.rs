@@ -2,6 +2,7 @@
 //! Adding a kind = one file here and one line in [`registry`].
 
 mod command;
+mod ingest;
 mod stats;
 
 use crate::pipeline::Registry;
@@ -10,6 +11,7 @@ use crate::pipeline::Registry;
 pub fn registry() -> Registry {
     let mut r = Registry::new();
     r.register(Box::new(command::Command));
+    r.register(Box::new(ingest::Ingest));
     r.register(Box::new(stats::Stats));
     r
 }

@@ -1912,6 +1912,26 @@ mod tests {
         assert_eq!(seen, 5);
     }
 
+    /// roslz4, which ROS's own tools decompress with, takes only frames with independent
+    /// blocks, a content checksum, no block checksums, no content size and a block size id of
+    /// 4 to 7.
+    #[test]
+    fn lz4_frames_are_what_roslz4_accepts() {
+        let data: Vec<u8> = (0..3_000_000u32)
+            .map(|i| (i.wrapping_mul(2654435761) >> 13) as u8)
+            .collect();
+        let frame = Compression::Lz4.compress(&data).unwrap();
+        assert_eq!(frame[..4], 0x184D2204u32.to_le_bytes());
+        let (flg, bd) = (frame[4], frame[5]);
+        assert_eq!(flg, 0b0110_0100, "version 1, independent blocks, content checksum only");
+        assert!((4..=7).contains(&(bd >> 4)) && bd & 0x8f == 0, "BD {bd:#x}");
+        let mut back = Vec::new();
+        lz4_flex::frame::FrameDecoder::new(&frame[..])
+            .read_to_end(&mut back)
+            .unwrap();
+        assert_eq!(back, data);
+    }
+
     #[test]
     fn the_writer_publishes_only_on_finish() {
         let dir = tempfile::tempdir().unwrap();
