@@ -83,10 +83,12 @@ fn main() {
     step("sync", || run_quiet(Command::new("sync")));
 
     let mut notes = Vec::new();
+    let meter = CpuMeter::start();
     let cold = measure_cold(&ws, dvc.as_ref(), &mut notes);
     let noop = measure_noop(&ws, dvc.as_ref(), &mut notes);
     check_outputs_agree(&ws, dvc.is_some(), data.paths.len(), &mut notes);
     let hashing = measure_hashing(&ws, &settings.base, &data, &cold, &mut notes);
+    let load = meter.stop();
 
     let summary = Summary {
         settings: &settings,
@@ -95,6 +97,7 @@ fn main() {
         cold,
         noop,
         hashing,
+        load,
         notes,
     };
     summary.print();
@@ -199,8 +202,7 @@ impl XorShift {
 /// workspace is recreated so that nothing from an earlier run (caches, outputs) survives.
 fn generate_data(ws: &Path, files: usize, total: u64) -> Dataset {
     if ws.exists() {
-        fs::remove_dir_all(ws)
-            .unwrap_or_else(|e| panic!("cannot remove the old workspace {}: {e}", ws.display()));
+        fs::remove_dir_all(ws).unwrap_or_else(|e| panic!("cannot remove the old workspace {}: {e}", ws.display()));
     }
     let base = total / files as u64;
     let extra = (total % files as u64) as usize; // the first `extra` files get one more byte
@@ -215,8 +217,7 @@ fn generate_data(ws: &Path, files: usize, total: u64) -> Dataset {
         let len = base as usize + usize::from(i < extra);
         rng.fill(&mut buf[..len]);
         let path = ws.join(format!("data/part{}/f{i:05}.bin", i % PARTS));
-        fs::write(&path, &buf[..len])
-            .unwrap_or_else(|e| panic!("cannot write {}: {e}", path.display()));
+        fs::write(&path, &buf[..len]).unwrap_or_else(|e| panic!("cannot write {}: {e}", path.display()));
         paths.push(path);
     }
     for dir in ["out/lfd", "out/dvc"] {
@@ -277,10 +278,7 @@ fn write_dvc_pipeline(ws: &Path) {
             quoted(&count_cmd(p, out))
         );
     }
-    yaml += &format!(
-        "  total:\n    cmd: {}\n    deps:\n",
-        quoted(&total_cmd(out))
-    );
+    yaml += &format!("  total:\n    cmd: {}\n    deps:\n", quoted(&total_cmd(out)));
     for o in count_outs(out) {
         yaml += &format!("      - {o}\n");
     }
@@ -307,11 +305,7 @@ impl LfdRun {
     }
 
     fn describe(&self) -> String {
-        let list: Vec<String> = self
-            .statuses
-            .iter()
-            .map(|(n, s)| format!("{n}={s}"))
-            .collect();
+        let list: Vec<String> = self.statuses.iter().map(|(n, s)| format!("{n}={s}")).collect();
         format!("files_hashed={} [{}]", self.files_hashed, list.join(" "))
     }
 }
@@ -332,9 +326,8 @@ fn run_lfdpipe(ws: &Path, cache: Option<&Path>) -> LfdRun {
         out.status,
         String::from_utf8_lossy(&out.stderr)
     );
-    let v: Value = serde_json::from_str(&stdout).unwrap_or_else(|e| {
-        panic!("lfdpipe run --json did not print one JSON object ({e}):\n{stdout}")
-    });
+    let v: Value = serde_json::from_str(&stdout)
+        .unwrap_or_else(|e| panic!("lfdpipe run --json did not print one JSON object ({e}):\n{stdout}"));
     let statuses = v["stages"]
         .as_array()
         .expect("lfdpipe --json output has no `stages` array")
@@ -373,16 +366,10 @@ impl Dvc {
                 return Ok(d);
             }
         }
-        step(
-            "installing DVC from PyPI (once; reused from then on)",
-            || install_dvc(venv),
-        )?;
-        Dvc::probe(venv_dvc).ok_or_else(|| {
-            format!(
-                "installed into {} but `dvc --version` still fails",
-                venv.display()
-            )
-        })
+        step("installing DVC from PyPI (once; reused from then on)", || {
+            install_dvc(venv)
+        })?;
+        Dvc::probe(venv_dvc).ok_or_else(|| format!("installed into {} but `dvc --version` still fails", venv.display()))
     }
 
     fn probe(exe: PathBuf) -> Option<Dvc> {
@@ -395,11 +382,12 @@ impl Dvc {
         (out.status.success() && !version.is_empty()).then_some(Dvc { exe, version })
     }
 
-    /// DVC with its telemetry and update check off: this machine reaches no server but the
-    /// package registries, and a network wait must not be counted as DVC's work.
+    /// DVC with its telemetry off (the update check is turned off in the repo's config by
+    /// `init_repo`): this machine reaches no server but the package registries, and a network
+    /// wait must not be counted as DVC's work.
     fn command_for(exe: &Path) -> Command {
         let mut c = Command::new(exe);
-        c.env("DVC_NO_ANALYTICS", "1").env("DVC_NO_UPDATER", "1");
+        c.env("DVC_NO_ANALYTICS", "1");
         c
     }
 
@@ -474,10 +462,7 @@ fn install_dvc(venv: &Path) -> Result<(), String> {
     let text = fs::read_to_string(&log_path).unwrap_or_default();
     let tail: Vec<&str> = text.lines().rev().take(15).collect();
     let tail: Vec<&str> = tail.into_iter().rev().collect();
-    Err(format!(
-        "pip install dvc failed ({status}):\n{}",
-        tail.join("\n")
-    ))
+    Err(format!("pip install dvc failed ({status}):\n{}", tail.join("\n")))
 }
 
 fn timed(cmd: &mut Command) -> (Output, f64) {
@@ -533,10 +518,7 @@ fn measure_cold(ws: &Path, dvc: Option<&Dvc>, notes: &mut Vec<String>) -> Cold {
     let lfd = step("lfdpipe cold first run", || run_lfdpipe(ws, None));
     println!("  {:.3} s, {}", lfd.wall_s, lfd.describe());
     if !lfd.all("ran") {
-        notes.push(format!(
-            "lfdpipe cold run: not every stage ran: {}",
-            lfd.describe()
-        ));
+        notes.push(format!("lfdpipe cold run: not every stage ran: {}", lfd.describe()));
     }
     let dvc = dvc.map(|d| {
         let r = step("dvc repro, cold first run", || d.repro(ws));
@@ -631,10 +613,7 @@ fn check_outputs_agree(ws: &Path, with_dvc: bool, files: usize, notes: &mut Vec<
         notes.push(format!("lfdpipe's total.txt says {lfd}, expected {files}"));
     }
     if with_dvc && read("out/dvc") != lfd {
-        notes.push(format!(
-            "dvc's total.txt says {}, lfdpipe's {lfd}",
-            read("out/dvc")
-        ));
+        notes.push(format!("dvc's total.txt says {}, lfdpipe's {lfd}", read("out/dvc")));
     }
 }
 
@@ -645,13 +624,7 @@ struct Rate {
     seconds: f64,
 }
 
-fn measure_hashing(
-    ws: &Path,
-    base: &Path,
-    data: &Dataset,
-    cold: &Cold,
-    notes: &mut Vec<String>,
-) -> Vec<Rate> {
+fn measure_hashing(ws: &Path, base: &Path, data: &Dataset, cold: &Cold, notes: &mut Vec<String>) -> Vec<Rate> {
     println!("• cold hashing throughput ({REPEATS} repetitions each, files in the page cache)");
     let mut rates = Vec::new();
     let mut push = |what: String, seconds: f64| {
@@ -692,20 +665,14 @@ fn measure_hashing(
         r.wall_s
     });
     push("lfdpipe run, empty cache (fresh --cache DIR)".into(), lfd);
-    push(
-        "lfdpipe run, cold first run (above)".into(),
-        cold.lfd.wall_s,
-    );
+    push("lfdpipe run, cold first run (above)".into(), cold.lfd.wall_s);
     if let Some(Ok(d)) = &cold.dvc {
         push("dvc repro, cold first run (MD5)".into(), d.wall_s);
     }
     match b3sum_version() {
         Some(v) => {
             for (label, threads) in [("1 thread", Some(1)), ("default threads", None)] {
-                push(
-                    format!("{v}, {label}"),
-                    median_of(|| b3sum(ws, data, threads)),
-                );
+                push(format!("{v}, {label}"), median_of(|| b3sum(ws, data, threads)));
             }
         }
         None => println!("  b3sum is not installed: skipped (cargo install b3sum)"),
@@ -752,9 +719,7 @@ fn read_one(path: &Path, buf: &mut [u8], hash: bool) {
     let mut f = File::open(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     let mut hasher = blake3::Hasher::new();
     loop {
-        let n = f
-            .read(buf)
-            .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        let n = f.read(buf).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
         if n == 0 {
             break;
         }
@@ -792,6 +757,107 @@ fn b3sum(ws: &Path, data: &Dataset, threads: Option<usize>) -> f64 {
 }
 
 // ---------------------------------------------------------------------------------------------
+// Machine load: the timings are only as good as the machine is quiet, and on a shared 2-core
+// machine it often is not (another build, the hypervisor). Measured, so the report can say so.
+
+/// Linux's USER_HZ: /proc/stat and /proc/self/stat count in these ticks on every x86 and arm
+/// kernel (it is not the kernel's HZ).
+const TICKS_PER_S: f64 = 100.0;
+
+struct CpuMeter {
+    started: Instant,
+    busy: f64,
+    steal: f64,
+    own: f64,
+}
+
+/// CPU time spent during the measurements.
+struct Load {
+    wall_s: f64,
+    cores: usize,
+    /// By processes other than this bench and the tools it ran (and waited for).
+    others_s: f64,
+    /// Taken by the hypervisor from this machine's cores.
+    steal_s: f64,
+}
+
+impl Load {
+    /// Share of the machine's capacity that others used.
+    fn others_share(&self) -> f64 {
+        self.others_s / (self.wall_s * self.cores as f64)
+    }
+
+    /// Others took more than a tenth of the machine: the timings are noisy.
+    fn busy(&self) -> bool {
+        self.others_share() > 0.1 || self.steal_s > 0.1 * self.wall_s
+    }
+
+    fn describe(&self) -> String {
+        format!(
+            "other processes used {:.1} CPU-s in {:.1} s ({:.0}% of {} cores), hypervisor steal {:.1} s",
+            self.others_s,
+            self.wall_s,
+            100.0 * self.others_share(),
+            self.cores,
+            self.steal_s
+        )
+    }
+}
+
+impl CpuMeter {
+    fn start() -> Self {
+        let (busy, steal) = machine_cpu_s().unwrap_or((f64::NAN, f64::NAN));
+        CpuMeter {
+            started: Instant::now(),
+            busy,
+            steal,
+            own: own_cpu_s().unwrap_or(f64::NAN),
+        }
+    }
+
+    /// `None` where /proc cannot be read (not Linux).
+    fn stop(&self) -> Option<Load> {
+        let (busy, steal) = machine_cpu_s()?;
+        let own = own_cpu_s()?;
+        let load = Load {
+            wall_s: self.started.elapsed().as_secs_f64(),
+            cores: std::thread::available_parallelism().map_or(1, |n| n.get()),
+            others_s: ((busy - self.busy) - (own - self.own)).max(0.0),
+            steal_s: steal - self.steal,
+        };
+        (load.others_s.is_finite() && load.steal_s.is_finite()).then_some(load)
+    }
+}
+
+/// (busy, steal) seconds of all cores since boot, from /proc/stat's `cpu` line.
+fn machine_cpu_s() -> Option<(f64, f64)> {
+    let text = fs::read_to_string("/proc/stat").ok()?;
+    let ticks: Vec<f64> = text
+        .lines()
+        .next()?
+        .split_whitespace()
+        .skip(1)
+        .map(|t| t.parse().unwrap_or(0.0))
+        .collect();
+    // user nice system idle iowait irq softirq steal ...
+    let busy = [0, 1, 2, 5, 6].iter().map(|&i| ticks.get(i).copied().unwrap_or(0.0));
+    Some((
+        busy.sum::<f64>() / TICKS_PER_S,
+        ticks.get(7).copied().unwrap_or(0.0) / TICKS_PER_S,
+    ))
+}
+
+/// CPU seconds of this process and of the children it waited for (every tool run here).
+fn own_cpu_s() -> Option<f64> {
+    let text = fs::read_to_string("/proc/self/stat").ok()?;
+    // Fields after the command name (which may hold spaces, so split after its `)`):
+    // state is field 3; utime, stime, cutime, cstime are fields 14 to 17.
+    let fields: Vec<&str> = text.rsplit_once(')')?.1.split_whitespace().collect();
+    let ticks: f64 = fields.get(11..15)?.iter().filter_map(|f| f.parse::<f64>().ok()).sum();
+    Some(ticks / TICKS_PER_S)
+}
+
+// ---------------------------------------------------------------------------------------------
 // Report
 
 struct Summary<'a> {
@@ -801,6 +867,7 @@ struct Summary<'a> {
     cold: Cold,
     noop: Noop,
     hashing: Vec<Rate>,
+    load: Option<Load>,
     notes: Vec<String>,
 }
 
@@ -829,6 +896,10 @@ impl Summary<'_> {
         self.cold.dvc.as_ref()?.as_ref().ok().map(|r| r.wall_s)
     }
 
+    fn warmup_dvc(&self) -> Option<f64> {
+        self.noop.warmup_dvc.as_ref()?.as_ref().ok().map(|r| r.wall_s)
+    }
+
     fn noop_lfd(&self) -> Vec<f64> {
         self.noop.lfd.iter().map(|r| r.wall_s).collect()
     }
@@ -838,17 +909,13 @@ impl Summary<'_> {
     }
 
     fn print(&self) {
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
         let (lfd_noop, dvc_noop) = (self.noop_lfd(), self.noop_dvc());
         let med = |v: &[f64]| (!v.is_empty()).then(|| median(&mut v.to_vec()));
         let (lm, dm) = (med(&lfd_noop), med(&dvc_noop));
         let range = |v: &[f64]| min_max(v).map_or("n/a".into(), |(a, b)| format!("{a:.3}–{b:.3}"));
         let reported: Vec<f64> = self.noop.lfd.iter().map(|r| r.reported_s).collect();
-        let hashed: Vec<String> = self
-            .noop
-            .lfd
-            .iter()
-            .map(|r| r.files_hashed.to_string())
-            .collect();
+        let hashed: Vec<String> = self.noop.lfd.iter().map(|r| r.files_hashed.to_string()).collect();
         println!();
         println!(
             "## lfdpipe vs DVC: {} files, {:.2} GiB in {PARTS} directories, {} stages",
@@ -858,12 +925,25 @@ impl Summary<'_> {
         );
         println!();
         println!(
-            "{} cores; lfdpipe --jobs default; DVC: {}. All files are in the page cache \
+            "{cores} cores; lfdpipe with its default --jobs ({cores}); DVC {} with its default \
+             hashing threads (half the cores, 1 to 4: {}). All files are in the page cache \
              (caches cannot be dropped here): these are CPU and syscall costs, not disk costs. \
              Times are wall-clock, process start to exit.",
-            std::thread::available_parallelism().map_or(1, |n| n.get()),
-            self.dvc_version.as_deref().unwrap_or("not available")
+            self.dvc_version.as_deref().unwrap_or("not available"),
+            (cores / 2).clamp(1, 4),
         );
+        if let Some(l) = &self.load {
+            println!();
+            println!(
+                "Machine load during the measurements: {}.{}",
+                l.describe(),
+                if l.busy() {
+                    " **Not quiet: rerun for steadier numbers.**"
+                } else {
+                    ""
+                }
+            );
+        }
         println!();
         println!("| run | lfdpipe (s) | DVC (s) | DVC / lfdpipe |");
         println!("|---|---:|---:|---:|");
@@ -875,17 +955,10 @@ impl Summary<'_> {
             ratio(self.cold_dvc(), Some(self.cold.lfd.wall_s))
         );
         println!(
-            "| warm-up no-op run (after the {:.1} s wait) | {} | {} | {} |",
+            "| warm-up no-op run (after the {:.1} s wait; lfdpipe rehashes what it could not trust yet) | {} | {} | |",
             RACY_WAIT.as_secs_f64(),
             secs(Some(self.noop.warmup_lfd.wall_s)),
-            secs(
-                self.noop
-                    .warmup_dvc
-                    .as_ref()
-                    .and_then(|r| r.as_ref().ok())
-                    .map(|r| r.wall_s)
-            ),
-            ""
+            secs(self.warmup_dvc()),
         );
         println!(
             "| **no-op run, median of {NOOP_RUNS}** | **{}** | **{}** | **{}** |",
@@ -893,11 +966,7 @@ impl Summary<'_> {
             secs(dm),
             ratio(dm, lm)
         );
-        println!(
-            "| no-op run, min–max | {} | {} | |",
-            range(&lfd_noop),
-            range(&dvc_noop)
-        );
+        println!("| no-op run, min–max | {} | {} | |", range(&lfd_noop), range(&dvc_noop));
         println!(
             "| no-op run, time lfdpipe reports itself (median) | {} | | |",
             secs(med(&reported))
@@ -947,10 +1016,7 @@ impl Summary<'_> {
             "workspace": self.settings.base.join("ws"),
             "dvc_version": self.dvc_version,
             "cold_first_run_s": { "lfdpipe": self.cold.lfd.wall_s, "dvc": self.cold_dvc() },
-            "noop_warmup_s": {
-                "lfdpipe": self.noop.warmup_lfd.wall_s,
-                "dvc": self.noop.warmup_dvc.as_ref().and_then(|r| r.as_ref().ok()).map(|r| r.wall_s),
-            },
+            "noop_warmup_s": { "lfdpipe": self.noop.warmup_lfd.wall_s, "dvc": self.warmup_dvc() },
             "noop_runs_s": { "lfdpipe": lfd_noop, "dvc": dvc_noop },
             "noop_median_s": { "lfdpipe": med(&lfd_noop), "dvc": med(&dvc_noop) },
             "noop_ratio_dvc_over_lfdpipe": match (med(&dvc_noop), med(&lfd_noop)) {
@@ -964,6 +1030,12 @@ impl Summary<'_> {
                 "seconds": r.seconds,
                 "gib_per_s": self.gib() / r.seconds,
             })).collect::<Vec<_>>(),
+            "load": self.load.as_ref().map(|l| json!({
+                "wall_s": l.wall_s,
+                "cores": l.cores,
+                "other_processes_cpu_s": l.others_s,
+                "steal_s": l.steal_s,
+            })),
             "notes": self.notes,
         })
     }

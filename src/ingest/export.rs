@@ -17,7 +17,11 @@ use std::path::{Path, PathBuf};
 /// Rows buffered per topic before they are written out: bounds memory per topic.
 const BATCH_ROWS: usize = 16 * 1024;
 /// …or bytes of message data, whichever comes first (images, point clouds).
-const BATCH_BYTES: usize = 32 << 20;
+const BATCH_BYTES: usize = 16 << 20;
+/// Row group size of the topic tables.
+const ROW_GROUP_BYTES: usize = 32 << 20;
+/// zstd level 1: most of level 3's ratio on sensor data at about twice the speed.
+const ZSTD_LEVEL: i32 = 1;
 
 #[derive(Debug, Clone, Default)]
 pub struct IngestOptions {
@@ -111,8 +115,11 @@ impl TopicTable {
                 KeyValue::new("encoding".into(), self.summary.encoding.clone()),
                 KeyValue::new("definition".into(), self.summary.definition.to_string()),
             ];
+            // Row groups are closed at ROW_GROUP_BYTES so that the writer, which holds a row group
+            // in memory until it is complete, never holds much more than that per topic.
             let props = WriterProperties::builder()
-                .set_compression(Compression::ZSTD(ZstdLevel::try_new(3).map_err(pq)?))
+                .set_compression(Compression::ZSTD(ZstdLevel::try_new(ZSTD_LEVEL).map_err(pq)?))
+                .set_max_row_group_bytes(Some(ROW_GROUP_BYTES))
                 .set_key_value_metadata(Some(kv))
                 .build();
             let file = File::create(&self.tmp_path).map_err(|e| IngestError::Io {
@@ -224,7 +231,7 @@ fn read_tables(
             }
             Event::Message(m) => {
                 messages += 1;
-                if messages % 4096 == 0 {
+                if messages.is_multiple_of(4096) {
                     progress(m.offset.min(total_bytes), messages);
                 }
                 let Some(Some(i)) = by_channel.get(&m.channel).copied() else {

@@ -87,11 +87,12 @@ pub fn digest(path: &Path, format: Format) -> Result<String, IngestError> {
     let files = files_of(path, format)?;
     let mut digests = Vec::new();
     for f in &files {
+        // Read, not mmap: a mapped file counts towards the process's resident memory, and
+        // ingest's memory must not grow with the recording.
         let mut h = blake3::Hasher::new();
-        h.update_mmap_rayon(f).map_err(|e| IngestError::Io {
-            path: f.clone(),
-            source: e,
-        })?;
+        let io = |e| IngestError::Io { path: f.clone(), source: e };
+        let file = File::open(f).map_err(io)?;
+        h.update_reader(std::io::BufReader::with_capacity(1 << 20, file)).map_err(io)?;
         digests.push(h.finalize());
     }
     if let [one] = digests.as_slice() {

@@ -229,6 +229,7 @@ pub fn read(path: &Path, opts: ReadOptions, sink: &mut Sink<'_>) -> Result<ReadR
         counting_lost: false,
         stopped: false,
         chunk: Vec::new(),
+        index_pos: 0,
     };
     reader.run()?;
     Ok(reader.finish())
@@ -330,6 +331,8 @@ struct BagReader<'a, 's> {
     stopped: bool,
     /// The decompressed chunk, reused from chunk to chunk.
     chunk: Vec<u8>,
+    /// Where the bag header says the index section starts (0: never indexed).
+    index_pos: u64,
 }
 
 impl BagReader<'_, '_> {
@@ -350,6 +353,18 @@ impl BagReader<'_, '_> {
                 Some(head) => self.record(head)?,
                 None => break,
             }
+        }
+        // A file that ends cleanly between records but before the index the header promises
+        // was cut short there: chunks may be missing, and that must not pass silently.
+        if !self.stopped && self.index_pos > 0 && self.input.pos < self.index_pos {
+            let what = format!(
+                "the chunks (the bag header says its index starts at byte {})",
+                self.index_pos
+            );
+            self.stop(Damage::Truncated {
+                offset: self.input.pos,
+                what,
+            })?;
         }
         Ok(())
     }
@@ -469,6 +484,7 @@ impl BagReader<'_, '_> {
         let data_end = head.data_end();
         match parsed {
             Ok(Ok(index_pos)) => {
+                self.index_pos = index_pos;
                 self.input.skip_to(data_end).map_err(|e| self.io(e))?;
                 self.read_ahead_connections(index_pos, data_end)
             }
@@ -875,8 +891,12 @@ impl Compression {
         match self {
             Compression::None => Ok(data.to_vec()),
             Compression::Bz2 => {
-                // Block size 9, as ROS writes.
-                let mut enc = bzip2::write::BzEncoder::new(Vec::new(), bzip2::Compression::best());
+                // The smallest bz2 block (100 kB steps; ROS always takes 900 kB) that holds the
+                // whole chunk, with room for bzip2's run-length step to grow it by a quarter:
+                // the same compression, and a decoder allocates 4 bytes per block byte.
+                let level = u32::try_from(data.len() / 80_000 + 1).unwrap_or(9).min(9);
+                let level = bzip2::Compression::try_new(level).unwrap_or(bzip2::Compression::best());
+                let mut enc = bzip2::write::BzEncoder::new(Vec::new(), level);
                 enc.write_all(data)?;
                 enc.finish()
             }
@@ -1696,14 +1716,24 @@ mod tests {
             let path = dir.path().join("bag.bag");
             let msgs = write_bag(&path, compression, 700, 100);
             let bytes = fs::read(&path).unwrap();
-            for index_pos in [0, bytes.len() as u64 + 1000, u64::MAX] {
+            let mut edited = bytes.clone();
+            set_index_pos(&mut edited, 0);
+            fs::write(&path, &edited).unwrap();
+            let (result, got) = collect(&path, false);
+            let report = result.unwrap();
+            assert_eq!(messages(&got), msgs);
+            assert!(report.skipped.is_empty());
+            // An index promised past the end: the file was cut, so it is an error, and recover
+            // still reads every message there is.
+            for index_pos in [bytes.len() as u64 + 1000, u64::MAX] {
                 let mut edited = bytes.clone();
                 set_index_pos(&mut edited, index_pos);
                 fs::write(&path, &edited).unwrap();
-                let (result, got) = collect(&path, false);
-                let report = result.unwrap();
+                let (result, _) = collect(&path, false);
+                assert!(matches!(result, Err(IngestError::Truncated { .. })), "{result:?}");
+                let (result, got) = collect(&path, true);
+                assert_eq!(result.unwrap().skipped.len(), 1);
                 assert_eq!(messages(&got), msgs);
-                assert!(report.skipped.is_empty());
             }
             // Cut where the index section starts: every message, no error.
             let index_pos = walk(&bytes).iter().find(|r| r.op == op::CONNECTION).unwrap().at;
@@ -1910,6 +1940,54 @@ mod tests {
         });
         assert!(matches!(result, Err(IngestError::Other(s)) if s == "enough"));
         assert_eq!(seen, 5);
+    }
+
+    /// Random damage, anywhere: never a panic. Without recover the error names the damage;
+    /// with it, the read always completes unless the file no longer looks like a bag.
+    #[test]
+    fn random_damage_never_panics() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut state = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            state
+        };
+        for compression in ALL {
+            let path = dir.path().join("ok.bag");
+            write_bag(&path, compression, 400, 40);
+            let bytes = fs::read(&path).unwrap();
+            let bad_path = dir.path().join("bad.bag");
+            for round in 0..300 {
+                let mut bad = bytes.clone();
+                for _ in 0..1 + round % 4 {
+                    let at = (next() as usize) % bad.len();
+                    match next() % 3 {
+                        0 => bad[at] ^= 1 << (next() % 8),
+                        1 => {
+                            let end = (at + 4).min(bad.len());
+                            let word = (next() as u32).to_le_bytes();
+                            bad[at..end].copy_from_slice(&word[..end - at]);
+                        }
+                        _ => bad.truncate(at.max(MAGIC.len())),
+                    }
+                }
+                fs::write(&bad_path, &bad).unwrap();
+                let ctx = format!("{compression:?}, round {round}");
+                match collect(&bad_path, false).0 {
+                    Ok(_)
+                    | Err(IngestError::Truncated { .. })
+                    | Err(IngestError::Corrupt { .. })
+                    | Err(IngestError::NotARecording { .. }) => {}
+                    Err(e) => panic!("{ctx}: {e}"),
+                }
+                match collect(&bad_path, true).0 {
+                    Ok(_) | Err(IngestError::NotARecording { .. }) => {}
+                    Err(e) => panic!("{ctx}: {e}"),
+                }
+            }
+        }
     }
 
     /// roslz4, which ROS's own tools decompress with, takes only frames with independent

@@ -1,0 +1,207 @@
+//! Bad input never panics and never loses data silently: truncated files, corrupt chunks and
+//! messages that do not match their definition give errors naming the file, topic and offset,
+//! and `--recover` keeps every complete message.
+
+mod common;
+use lfdpipe::ingest::recording::{self, Format};
+use lfdpipe::ingest::source::{Event, ReadOptions};
+use lfdpipe::ingest::IngestError;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn fixture(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("fixtures/recordings")
+        .join(name)
+}
+
+/// Messages read from `path` (recover or not), or the error.
+fn count(path: &Path, format: Format, recover: bool) -> Result<u64, IngestError> {
+    let mut n = 0u64;
+    let mut sink = |ev: Event<'_>| -> Result<(), IngestError> {
+        if let Event::Message(_) = ev {
+            n += 1;
+        }
+        Ok(())
+    };
+    recording::read(path, format, ReadOptions { recover }, &mut sink)?;
+    Ok(n)
+}
+
+fn prefixes_never_panic(name: &str, format: Format, total: u64, step: usize) {
+    let bytes = std::fs::read(fixture(name)).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let cut = dir.path().join(name);
+    let mut last = 0;
+    let mut k = 0;
+    while k <= bytes.len() {
+        std::fs::write(&cut, &bytes[..k]).unwrap();
+        match count(&cut, format, false) {
+            Ok(n) => assert_eq!(
+                n, total,
+                "{name}: a prefix of {k} bytes read without error must be whole"
+            ),
+            Err(IngestError::Truncated { complete, .. }) => assert!(complete <= total),
+            Err(IngestError::NotARecording { .. }) => assert!(k < 16, "{name}: {k} bytes"),
+            Err(e) => panic!("{name}: prefix {k}: unexpected error {e}"),
+        }
+        if let Ok(n) = count(&cut, format, true) {
+            assert!(
+                n >= last,
+                "{name}: recover kept {n} messages from {k} bytes but {last} from fewer"
+            );
+            last = n;
+        }
+        k += step;
+    }
+    std::fs::write(&cut, &bytes).unwrap();
+    assert_eq!(count(&cut, format, true).unwrap(), total);
+}
+
+#[test]
+fn every_prefix_of_an_mcap_file_is_an_error_or_its_complete_messages() {
+    prefixes_never_panic("ros2_zstd.mcap", Format::Mcap, 34, 7);
+    prefixes_never_panic("ros2_unchunked.mcap", Format::Mcap, 34, 11);
+}
+
+#[test]
+fn every_prefix_of_a_ros1_bag_is_an_error_or_its_complete_messages() {
+    prefixes_never_panic("ros1_bz2.bag", Format::Ros1Bag, 34, 13);
+    prefixes_never_panic("ros1_plain.bag", Format::Ros1Bag, 34, 17);
+}
+
+#[test]
+fn a_corrupt_mcap_chunk_is_named_and_skipped_under_recover() {
+    let mut bytes = std::fs::read(fixture("ros2_lz4.mcap")).unwrap();
+    // Damage the middle of the file: inside a compressed chunk.
+    let mid = bytes.len() / 2;
+    for b in &mut bytes[mid..mid + 16] {
+        *b ^= 0x5a;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let f = dir.path().join("damaged.mcap");
+    std::fs::write(&f, &bytes).unwrap();
+    match count(&f, Format::Mcap, false) {
+        Err(IngestError::Corrupt { offset, .. }) => assert!(offset > 0),
+        Err(IngestError::Truncated { .. }) => {} // the damage hit a record length
+        other => panic!("expected a corrupt-data error, got {other:?}"),
+    }
+    let kept = count(&f, Format::Mcap, true).unwrap();
+    assert!(kept > 0 && kept < 34, "kept {kept}");
+}
+
+#[test]
+fn truncated_recording_exits_2_without_recover_and_keeps_messages_with_it() {
+    let bytes = std::fs::read(fixture("ros1_lz4.bag")).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let f = dir.path().join("cut.bag");
+    std::fs::write(&f, &bytes[..bytes.len() * 2 / 3]).unwrap();
+    let out_dir = dir.path().join("out");
+    let run = Command::new(common::bin())
+        .arg("ingest")
+        .arg(&f)
+        .arg("--out")
+        .arg(&out_dir)
+        .output()
+        .unwrap();
+    assert_eq!(run.status.code(), Some(2));
+    let e = String::from_utf8_lossy(&run.stderr);
+    assert!(
+        e.contains("cut.bag") && e.contains("cut short") && e.contains("complete message"),
+        "{e}"
+    );
+    assert!(!out_dir.join("cut").exists(), "nothing half-written is left behind");
+    let run = Command::new(common::bin())
+        .arg("ingest")
+        .arg(&f)
+        .arg("--out")
+        .arg(&out_dir)
+        .arg("--recover")
+        .arg("--json")
+        .output()
+        .unwrap();
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&run.stdout).unwrap();
+    let kept = v["recordings"][0]["messages"].as_u64().unwrap();
+    assert!(kept > 0 && kept < 34, "{v}");
+    assert!(
+        !v["recordings"][0]["skipped"].as_array().unwrap().is_empty(),
+        "what was skipped is reported: {v}"
+    );
+}
+
+/// An MCAP file whose definition says `float64 x` but whose messages hold 4 bytes.
+fn mismatched_mcap(path: &Path) {
+    let file = std::io::BufWriter::new(std::fs::File::create(path).unwrap());
+    let mut w = mcap::Writer::new(file).unwrap();
+    let schema = w.add_schema("p/msg/X", "ros2msg", b"float64 x").unwrap();
+    let ch = w.add_channel(schema, "/x", "cdr", &Default::default()).unwrap();
+    let good = schema; // second channel, correct data
+    let ok_ch = w.add_channel(good, "/ok", "cdr", &Default::default()).unwrap();
+    for i in 0..10u32 {
+        let header = mcap::records::MessageHeader {
+            channel_id: ch,
+            sequence: i,
+            log_time: i as u64,
+            publish_time: i as u64,
+        };
+        let data: Vec<u8> = if i == 3 {
+            vec![0, 1, 0, 0, 1, 2, 3, 4]
+        } else {
+            [vec![0, 1, 0, 0], (i as f64).to_le_bytes().to_vec()].concat()
+        };
+        w.write_to_known_channel(&header, &data).unwrap();
+        let header = mcap::records::MessageHeader {
+            channel_id: ok_ch,
+            ..header
+        };
+        w.write_to_known_channel(&header, &[vec![0, 1, 0, 0], 1.5f64.to_le_bytes().to_vec()].concat())
+            .unwrap();
+    }
+    w.finish().unwrap();
+}
+
+#[test]
+fn a_message_that_does_not_match_its_definition_is_named_and_counted_under_recover() {
+    let dir = tempfile::tempdir().unwrap();
+    let f = dir.path().join("bad.mcap");
+    mismatched_mcap(&f);
+    let out = dir.path().join("out");
+    let run = Command::new(common::bin())
+        .arg("ingest")
+        .arg(&f)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert_eq!(run.status.code(), Some(2));
+    let e = String::from_utf8_lossy(&run.stderr);
+    assert!(
+        e.contains("bad.mcap") && e.contains("topic `/x`") && e.contains("at byte") && e.contains("p/msg/X"),
+        "{e}"
+    );
+    let run = Command::new(common::bin())
+        .arg("ingest")
+        .arg(&f)
+        .arg("--out")
+        .arg(&out)
+        .arg("--recover")
+        .arg("--json")
+        .output()
+        .unwrap();
+    assert!(run.status.success());
+    let v: serde_json::Value = serde_json::from_slice(&run.stdout).unwrap();
+    let topics = v["recordings"][0]["topics"].as_array().unwrap();
+    let x = topics.iter().find(|t| t["topic"] == "/x").unwrap();
+    assert_eq!(
+        (x["count"].as_u64(), x["decode_errors"].as_u64()),
+        (Some(9), Some(1)),
+        "{x}"
+    );
+    let ok = topics.iter().find(|t| t["topic"] == "/ok").unwrap();
+    assert_eq!(ok["count"], 10);
+    // The inventory carries the count of skipped messages too.
+    let inv =
+        lfdpipe::table::read_validated(&out.join("inventory.parquet"), &lfdpipe::table::tables::inventory()).unwrap();
+    assert_eq!(inv.num_rows(), 2);
+}
