@@ -1,8 +1,10 @@
 //! `lfdpipe ingest` against Python `rosbags` on the same ROS 1 bag: MB/s, messages/s and peak
 //! memory, in the same run. The bag (1 GiB by default; `LFDPIPE_BENCH_BYTES` to change) is
 //! generated here with a realistic mix of topics: odometry at 200 Hz, IMU at 400 Hz, laser scans
-//! at 40 Hz, mono camera images at 15 Hz, TF at 100 Hz. A second bag of a quarter of the size
-//! shows whether memory grows with the file.
+//! at 40 Hz, TF at 100 Hz ("state": many small messages, where decoding speed shows), and the
+//! same plus 640×480 mono camera images at 15 Hz ("camera": mostly bulk bytes, where both tools
+//! are bound by memory copies). Bags of a quarter of the size show whether memory grows with the
+//! file.
 //!
 //! Run: `cargo bench --bench ingest_vs_rosbags` (needs `pip install rosbags`).
 
@@ -61,8 +63,9 @@ impl W {
     }
 }
 
-/// Write a bag of about `target` bytes; returns the message count.
-fn write_bag(path: &Path, target: u64) -> u64 {
+/// Write a bag of about `target` bytes; returns the message count. Without `camera`, only the
+/// state topics (many small messages: where decoding speed shows).
+fn write_bag(path: &Path, target: u64, camera: bool) -> u64 {
     let mut bag = BagWriter::create(path, Compression::None, DEFAULT_CHUNK_BYTES).expect("create bench bag");
     let point = "float64 x\nfloat64 y\nfloat64 z";
     let quat = "float64 x\nfloat64 y\nfloat64 z\nfloat64 w";
@@ -179,7 +182,7 @@ fn write_bag(path: &Path, target: u64) -> u64 {
             }
             msgs.push((scan, w.0));
         }
-        if tick % 27 == 0 {
+        if camera && tick % 27 == 0 {
             let mut w = W(Vec::new());
             w.header(seq, t, "camera")
                 .u32(480)
@@ -245,10 +248,17 @@ fn main() {
         .status()
         .is_ok_and(|s| s.success());
     let mut rows = Vec::new();
-    for (label, bytes) in [("quarter", target / 4), ("full", target)] {
-        let bag = dir.join(format!("bench-{bytes}.bag"));
+    let scenarios = [
+        ("state", false, target / 4),
+        ("state", false, target),
+        ("camera", true, target / 4),
+        ("camera", true, target),
+    ];
+    for (scenario, camera, bytes) in scenarios {
+        let label = format!("{scenario}, {}", if bytes == target { "full" } else { "quarter" });
+        let bag = dir.join(format!("bench-{scenario}-{bytes}.bag"));
         let t = Instant::now();
-        let messages = write_bag(&bag, bytes);
+        let messages = write_bag(&bag, bytes, camera);
         let size = std::fs::metadata(&bag).expect("bag").len();
         eprintln!(
             "wrote {} ({:.0} MiB, {messages} messages) in {:.1}s",
@@ -301,7 +311,9 @@ fn main() {
                 rss_mib: rss,
             });
         }
-        let _ = std::fs::remove_file(&bag);
+        if std::env::var_os("LFDPIPE_BENCH_KEEP").is_none() {
+            let _ = std::fs::remove_file(&bag);
+        }
     }
     println!("\n| run | seconds | MB/s | messages/s | peak RSS (MiB) |\n|---|---:|---:|---:|---:|");
     for r in &rows {
@@ -311,7 +323,7 @@ fn main() {
         );
     }
     if have_rosbags {
-        for label in ["quarter", "full"] {
+        for label in ["state, quarter", "state, full", "camera, quarter", "camera, full"] {
             let ours = rows
                 .iter()
                 .find(|r| r.what.starts_with("lfdpipe") && r.what.contains(label));

@@ -2,14 +2,16 @@
 //! recording's tables are written into a temporary folder and moved into place only when the
 //! whole recording has been read, so a failure never leaves half a recording behind.
 
-use super::decode::{Decoder, DefinitionSource};
+use super::decode::{ChannelDecoder, DefinitionSource};
 use super::recording::{self, Format};
 use super::source::{Channel, Encoding, Event, ReadReport};
 use super::IngestError;
+use arrow::datatypes::DataType;
 use parquet::arrow::ArrowWriter;
 use parquet::basic::{Compression, ZstdLevel};
 use parquet::file::metadata::KeyValue;
-use parquet::file::properties::WriterProperties;
+use parquet::file::properties::{EnabledStatistics, WriterProperties, WriterPropertiesBuilder};
+use parquet::schema::types::ColumnPath;
 use std::collections::HashMap;
 use std::fs::{self, File};
 use std::path::{Path, PathBuf};
@@ -60,7 +62,7 @@ pub struct RecordingSummary {
 
 struct TopicTable {
     summary: TopicSummary,
-    decoder: Decoder,
+    decoder: ChannelDecoder,
     tmp_path: PathBuf,
     writer: Option<ArrowWriter<File>>,
     pending_bytes: usize,
@@ -97,6 +99,48 @@ pub fn topic_file_stem(topic: &str) -> String {
     }
 }
 
+/// Leaf columns of the given kind reachable through structs.
+fn leaf_columns(schema: &arrow::datatypes::Schema, want: fn(&DataType) -> bool) -> Vec<ColumnPath> {
+    fn visit(
+        f: &arrow::datatypes::Field,
+        prefix: &mut Vec<String>,
+        want: fn(&DataType) -> bool,
+        out: &mut Vec<ColumnPath>,
+    ) {
+        prefix.push(f.name().clone());
+        match f.data_type() {
+            DataType::Struct(children) => children.iter().for_each(|c| visit(c, prefix, want, out)),
+            t if want(t) => out.push(ColumnPath::new(prefix.clone())),
+            _ => {}
+        }
+        prefix.pop();
+    }
+    let mut out = Vec::new();
+    for f in schema.fields() {
+        visit(f, &mut Vec::new(), want, &mut out);
+    }
+    out
+}
+
+/// Byte-array columns (images, point clouds, compressed frames).
+fn blob_columns(schema: &arrow::datatypes::Schema) -> Vec<ColumnPath> {
+    leaf_columns(schema, |t| matches!(t, DataType::Binary | DataType::FixedSizeBinary(_)))
+}
+
+/// Text columns (frame ids, names): the ones that repeat, where a dictionary pays.
+fn text_columns(schema: &arrow::datatypes::Schema) -> Vec<ColumnPath> {
+    leaf_columns(schema, |t| matches!(t, DataType::Utf8))
+}
+
+/// Sensor blobs are large and rarely repeat: a dictionary and min/max statistics only cost time,
+/// and LZ4 keeps up with the decoder where zstd would not.
+fn blob_settings(props: WriterPropertiesBuilder, col: ColumnPath) -> WriterPropertiesBuilder {
+    props
+        .set_column_dictionary_enabled(col.clone(), false)
+        .set_column_statistics_enabled(col.clone(), EnabledStatistics::None)
+        .set_column_compression(col, Compression::LZ4_RAW)
+}
+
 impl TopicTable {
     fn flush(&mut self) -> Result<(), IngestError> {
         let path = self.tmp_path.clone();
@@ -117,16 +161,25 @@ impl TopicTable {
             ];
             // Row groups are closed at ROW_GROUP_BYTES so that the writer, which holds a row group
             // in memory until it is complete, never holds much more than that per topic.
-            let props = WriterProperties::builder()
+            let mut props = WriterProperties::builder()
                 .set_compression(Compression::ZSTD(ZstdLevel::try_new(ZSTD_LEVEL).map_err(pq)?))
                 .set_max_row_group_bytes(Some(ROW_GROUP_BYTES))
-                .set_key_value_metadata(Some(kv))
-                .build();
+                .set_key_value_metadata(Some(kv));
+            // Sensor numbers seldom repeat: a dictionary costs more than it saves, so it is
+            // kept for text only (measured: the dictionary attempt was the largest cost).
+            props = props.set_dictionary_enabled(false);
+            for col in text_columns(&batch.schema()) {
+                props = props.set_column_dictionary_enabled(col, true);
+            }
+            for col in blob_columns(&batch.schema()) {
+                props = blob_settings(props, col);
+            }
+            let props = props.build();
             let file = File::create(&self.tmp_path).map_err(|e| IngestError::Io {
                 path: self.tmp_path.clone(),
                 source: e,
             })?;
-            self.writer = Some(ArrowWriter::try_new(file, self.decoder.schema(), Some(props)).map_err(pq)?);
+            self.writer = Some(ArrowWriter::try_new(file, batch.schema(), Some(props)).map_err(pq)?);
         }
         if let Some(w) = self.writer.as_mut() {
             if batch.num_rows() > 0 {
@@ -311,12 +364,14 @@ fn open_table(
         return Ok(Some(i));
     }
     let decoder = match ch.encoding {
-        Encoding::Ros1 | Encoding::Cdr => Decoder::for_channel(ch).map_err(|what| IngestError::Definition {
-            path: input.to_path_buf(),
-            topic: ch.topic.clone(),
-            type_name: ch.type_name.clone(),
-            what,
-        }),
+        Encoding::Ros1 | Encoding::Cdr | Encoding::Json => {
+            ChannelDecoder::for_channel(ch).map_err(|what| IngestError::Definition {
+                path: input.to_path_buf(),
+                topic: ch.topic.clone(),
+                type_name: ch.type_name.clone(),
+                what,
+            })
+        }
         ref e => Err(IngestError::UnknownEncoding {
             path: input.to_path_buf(),
             topic: ch.topic.clone(),
@@ -339,7 +394,7 @@ fn open_table(
         stem = format!("{stem}.{n}");
     }
     let file = format!("{stem}.parquet");
-    let definition = match decoder.definition {
+    let definition = match decoder.definition() {
         DefinitionSource::Recording => "recording",
         DefinitionSource::Bundled => "bundled",
     };

@@ -90,9 +90,13 @@ pub fn digest(path: &Path, format: Format) -> Result<String, IngestError> {
         // Read, not mmap: a mapped file counts towards the process's resident memory, and
         // ingest's memory must not grow with the recording.
         let mut h = blake3::Hasher::new();
-        let io = |e| IngestError::Io { path: f.clone(), source: e };
+        let io = |e| IngestError::Io {
+            path: f.clone(),
+            source: e,
+        };
         let file = File::open(f).map_err(io)?;
-        h.update_reader(std::io::BufReader::with_capacity(1 << 20, file)).map_err(io)?;
+        h.update_reader(std::io::BufReader::with_capacity(1 << 20, file))
+            .map_err(io)?;
         digests.push(h.finalize());
     }
     if let [one] = digests.as_slice() {

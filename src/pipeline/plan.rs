@@ -151,13 +151,18 @@ impl<'a> Engine<'a> {
     }
 
     /// Remember what the workspace now holds for `stage` (only to explain staleness later).
+    /// The key is kept in a small file of its own beside the state, so that a no-op run
+    /// compares keys without parsing every stage's list of input digests.
     pub fn save_state(&self, stage: &str, state: &StageState) {
-        if self.last_state(stage).is_some_and(|s| s.key == state.key) {
+        let key_path = self.state_path(stage).with_extension("key");
+        if fs::read_to_string(&key_path).is_ok_and(|k| k == state.key) {
             return;
         }
         if let Ok(bytes) = serde_json::to_vec(state) {
-            // Losing this file loses only the explanation of the next rerun, never data.
-            let _ = crate::fsx::write_atomic(self.state_path(stage), &bytes);
+            // Losing these files loses only the explanation of the next rerun, never data.
+            if crate::fsx::write_atomic(self.state_path(stage), &bytes).is_ok() {
+                let _ = crate::fsx::write_atomic(&key_path, state.key.as_bytes());
+            }
         }
     }
 

@@ -40,18 +40,29 @@ fn walk(dir: &Path, root: &Path, out: &mut Vec<String>) -> io::Result<()> {
     let md = fs::metadata(root)?;
     if md.is_file() {
         out.push(rel_of(dir, root));
-        return Ok(());
+    } else if md.is_dir() {
+        walk_dir(dir, root, out)?;
     }
-    if !md.is_dir() {
-        return Ok(());
-    }
+    Ok(())
+}
+
+/// The files under a directory. Entry types come from the directory listing itself, so a
+/// file costs no stat here (the stat cache stats it once, later); only symlinks are followed.
+fn walk_dir(dir: &Path, root: &Path, out: &mut Vec<String>) -> io::Result<()> {
     for entry in fs::read_dir(root)? {
         let entry = entry?;
-        let name = entry.file_name();
-        if skipped_dir(&name.to_string_lossy()) {
+        if skipped_dir(&entry.file_name().to_string_lossy()) {
             continue;
         }
-        walk(dir, &entry.path(), out)?;
+        let ty = entry.file_type()?;
+        let path = entry.path();
+        if ty.is_file() {
+            out.push(rel_of(dir, &path));
+        } else if ty.is_dir() {
+            walk_dir(dir, &path, out)?;
+        } else if ty.is_symlink() {
+            walk(dir, &path, out)?;
+        }
     }
     Ok(())
 }

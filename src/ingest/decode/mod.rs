@@ -2,6 +2,7 @@
 //! fields to column builders, and batches of rows are taken out as they fill.
 
 pub mod columns;
+pub mod json;
 pub mod plan;
 pub mod wire;
 
@@ -22,7 +23,54 @@ pub enum DefinitionSource {
     Bundled,
 }
 
-/// Decodes one channel's messages into rows.
+/// A decoder for any channel lfdpipe reads: ROS 1 and CDR through compiled plans, JSON through
+/// its schema.
+pub enum ChannelDecoder {
+    Ros(Decoder),
+    Json(json::JsonDecoder),
+}
+
+impl ChannelDecoder {
+    pub fn for_channel(ch: &Channel) -> Result<Self, String> {
+        match ch.encoding {
+            Encoding::Json => Ok(ChannelDecoder::Json(json::JsonDecoder::new(
+                &ch.schema_encoding,
+                &ch.schema,
+            )?)),
+            _ => Ok(ChannelDecoder::Ros(Decoder::for_channel(ch)?)),
+        }
+    }
+
+    pub fn decode(&mut self, log_time: i64, publish_time: i64, data: &[u8]) -> Result<(), String> {
+        match self {
+            ChannelDecoder::Ros(d) => d.decode(log_time, publish_time, data),
+            ChannelDecoder::Json(d) => d.decode(log_time, publish_time, data),
+        }
+    }
+
+    pub fn rows(&self) -> usize {
+        match self {
+            ChannelDecoder::Ros(d) => d.rows(),
+            ChannelDecoder::Json(d) => d.rows(),
+        }
+    }
+
+    pub fn take_batch(&mut self) -> Result<RecordBatch, String> {
+        match self {
+            ChannelDecoder::Ros(d) => d.take_batch(),
+            ChannelDecoder::Json(d) => d.take_batch(),
+        }
+    }
+
+    pub fn definition(&self) -> DefinitionSource {
+        match self {
+            ChannelDecoder::Ros(d) => d.definition,
+            ChannelDecoder::Json(_) => DefinitionSource::Recording,
+        }
+    }
+}
+
+/// Decodes one ROS channel's messages into rows.
 pub struct Decoder {
     cdr: bool,
     /// The message's fields, as top-level columns.
