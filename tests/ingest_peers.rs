@@ -12,6 +12,8 @@ fn fixtures() -> Vec<PathBuf> {
         .unwrap()
         .map(|e| e.unwrap().path())
         .filter(|p| p.extension().is_some_and(|e| e == "bag" || e == "mcap") || p.join("metadata.yaml").exists())
+        // The JSON and protobuf recordings have their own checker (below).
+        .filter(|p| !["json.mcap", "protobuf.mcap"].contains(&p.file_name().and_then(|n| n.to_str()).unwrap_or("")))
         .collect();
     v.sort();
     v
@@ -134,4 +136,39 @@ fn a_file_that_is_no_recording_exits_2_naming_it() {
     assert_eq!(out.status.code(), Some(2));
     let e = String::from_utf8_lossy(&out.stderr);
     assert!(e.contains("notes.bag") && e.contains("not a recording"), "{e}");
+}
+
+#[test]
+fn json_and_protobuf_channels_decode_as_the_mcap_and_protobuf_packages_decode_them() {
+    if !peers_available() {
+        eprintln!("SKIPPED: python peers not installed and LFDPIPE_SKIP_PEERS is set");
+        return;
+    }
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/peers/check_json_protobuf.py");
+    for name in ["json.mcap", "protobuf.mcap"] {
+        let f = Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("fixtures/recordings")
+            .join(name);
+        let out = tempfile::tempdir().unwrap();
+        let run = Command::new(common::bin())
+            .arg("ingest")
+            .arg(&f)
+            .arg("--out")
+            .arg(out.path())
+            .output()
+            .unwrap();
+        assert!(run.status.success(), "{name}: {}", String::from_utf8_lossy(&run.stderr));
+        let check = Command::new("python3")
+            .arg(&script)
+            .arg(&f)
+            .arg(out.path())
+            .output()
+            .unwrap();
+        assert!(
+            check.status.success(),
+            "{name}: {}{}",
+            String::from_utf8_lossy(&check.stdout),
+            String::from_utf8_lossy(&check.stderr)
+        );
+    }
 }

@@ -364,14 +364,13 @@ fn open_table(
         return Ok(Some(i));
     }
     let decoder = match ch.encoding {
-        Encoding::Ros1 | Encoding::Cdr | Encoding::Json => {
-            ChannelDecoder::for_channel(ch).map_err(|what| IngestError::Definition {
+        Encoding::Ros1 | Encoding::Cdr | Encoding::Json | Encoding::Protobuf => ChannelDecoder::for_channel(ch)
+            .map_err(|what| IngestError::Definition {
                 path: input.to_path_buf(),
                 topic: ch.topic.clone(),
                 type_name: ch.type_name.clone(),
                 what,
-            })
-        }
+            }),
         ref e => Err(IngestError::UnknownEncoding {
             path: input.to_path_buf(),
             topic: ch.topic.clone(),

@@ -110,6 +110,14 @@ pub fn type_name(t: &DataType) -> String {
                 .join(", ")
         ),
         Dictionary(k, v) => format!("dictionary<{}, {}>", type_name(k), type_name(v)),
+        Map(entries, _) => match entries.data_type() {
+            Struct(kv) if kv.len() == 2 => format!(
+                "map<{}, {}>",
+                type_name(kv[0].data_type()),
+                type_name(kv[1].data_type())
+            ),
+            other => format!("map<{}>", type_name(other)),
+        },
         other => format!("{other}"),
     }
 }

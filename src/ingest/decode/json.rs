@@ -104,6 +104,17 @@ impl JsonDecoder {
         Ok(d)
     }
 
+    /// With the message's Arrow fields given (protobuf channels derive them from the descriptor).
+    pub fn with_fields(fields: Fields) -> Self {
+        JsonDecoder {
+            schema: Some(full_schema(&fields)),
+            message_fields: Some(fields),
+            batches: vec![],
+            log_time: vec![],
+            publish_time: vec![],
+        }
+    }
+
     /// The table schema, once known (after the first message when inferred).
     pub fn schema(&self) -> Option<SchemaRef> {
         self.schema.clone()

@@ -4,6 +4,7 @@
 pub mod columns;
 pub mod json;
 pub mod plan;
+pub mod protobuf;
 pub mod wire;
 
 use crate::ingest::msg::{parse_bundle, standard_definition, Dialect, Registry};
@@ -28,6 +29,7 @@ pub enum DefinitionSource {
 pub enum ChannelDecoder {
     Ros(Decoder),
     Json(json::JsonDecoder),
+    Protobuf(Box<protobuf::ProtobufDecoder>),
 }
 
 impl ChannelDecoder {
@@ -37,6 +39,10 @@ impl ChannelDecoder {
                 &ch.schema_encoding,
                 &ch.schema,
             )?)),
+            Encoding::Protobuf => {
+                let d = protobuf::ProtobufDecoder::new(&ch.type_name, &ch.schema_encoding, &ch.schema)?;
+                Ok(ChannelDecoder::Protobuf(Box::new(d)))
+            }
             _ => Ok(ChannelDecoder::Ros(Decoder::for_channel(ch)?)),
         }
     }
@@ -45,6 +51,7 @@ impl ChannelDecoder {
         match self {
             ChannelDecoder::Ros(d) => d.decode(log_time, publish_time, data),
             ChannelDecoder::Json(d) => d.decode(log_time, publish_time, data),
+            ChannelDecoder::Protobuf(d) => d.decode(log_time, publish_time, data),
         }
     }
 
@@ -52,6 +59,7 @@ impl ChannelDecoder {
         match self {
             ChannelDecoder::Ros(d) => d.rows(),
             ChannelDecoder::Json(d) => d.rows(),
+            ChannelDecoder::Protobuf(d) => d.rows(),
         }
     }
 
@@ -59,13 +67,14 @@ impl ChannelDecoder {
         match self {
             ChannelDecoder::Ros(d) => d.take_batch(),
             ChannelDecoder::Json(d) => d.take_batch(),
+            ChannelDecoder::Protobuf(d) => d.take_batch(),
         }
     }
 
     pub fn definition(&self) -> DefinitionSource {
         match self {
             ChannelDecoder::Ros(d) => d.definition,
-            ChannelDecoder::Json(_) => DefinitionSource::Recording,
+            ChannelDecoder::Json(_) | ChannelDecoder::Protobuf(_) => DefinitionSource::Recording,
         }
     }
 }
