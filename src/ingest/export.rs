@@ -6,6 +6,7 @@ use super::decode::{ChannelDecoder, DefinitionSource};
 use super::recording::{self, Format};
 use super::source::{Channel, Encoding, Event, ReadReport};
 use super::IngestError;
+use arrow::array::RecordBatch;
 use arrow::datatypes::DataType;
 use parquet::arrow::ArrowWriter;
 use parquet::basic::{Compression, ZstdLevel};
@@ -15,13 +16,15 @@ use parquet::schema::types::ColumnPath;
 use std::collections::HashMap;
 use std::fs::{self, File};
 use std::path::{Path, PathBuf};
+use std::sync::mpsc::{sync_channel, Receiver, SyncSender};
 
 /// Rows buffered per topic before they are written out: bounds memory per topic.
 const BATCH_ROWS: usize = 16 * 1024;
 /// …or bytes of message data, whichever comes first (images, point clouds).
-const BATCH_BYTES: usize = 16 << 20;
-/// Row group size of the topic tables.
-const ROW_GROUP_BYTES: usize = 32 << 20;
+const BATCH_BYTES: usize = 8 << 20;
+/// Row group size of the topic tables. Memory is bounded by topics × (BATCH_BYTES +
+/// ROW_GROUP_BYTES) plus the writer queue, whatever the recording's size.
+const ROW_GROUP_BYTES: usize = 16 << 20;
 /// zstd level 1: most of level 3's ratio on sensor data at about twice the speed.
 const ZSTD_LEVEL: i32 = 1;
 
@@ -64,7 +67,8 @@ struct TopicTable {
     summary: TopicSummary,
     decoder: ChannelDecoder,
     tmp_path: PathBuf,
-    writer: Option<ArrowWriter<File>>,
+    /// Whether the writer thread has this table's file open.
+    opened: bool,
     pending_bytes: usize,
 }
 
@@ -141,54 +145,90 @@ fn blob_settings(props: WriterPropertiesBuilder, col: ColumnPath) -> WriterPrope
         .set_column_compression(col, Compression::LZ4_RAW)
 }
 
+/// Work for the writer thread: a batch for a topic's table (the first one opens the file).
+struct Job {
+    table: usize,
+    path: PathBuf,
+    metadata: Vec<KeyValue>,
+    batch: RecordBatch,
+}
+
 impl TopicTable {
-    fn flush(&mut self) -> Result<(), IngestError> {
-        let path = self.tmp_path.clone();
-        if self.decoder.rows() == 0 && self.writer.is_some() {
+    /// Hand the rows decoded so far to the writer thread.
+    fn flush(&mut self, table: usize, writer: &SyncSender<Job>) -> Result<(), IngestError> {
+        if self.decoder.rows() == 0 && self.opened {
             return Ok(());
         }
-        let pq = |e: parquet::errors::ParquetError| {
-            IngestError::Other(format!("{}: cannot write Parquet: {e}", path.display()))
-        };
         let batch = self.decoder.take_batch().map_err(IngestError::Other)?;
-        if self.writer.is_none() {
-            let kv = vec![
+        let metadata = if self.opened {
+            vec![]
+        } else {
+            vec![
                 KeyValue::new("lfdpipe.table".into(), "\"messages\"".to_string()),
                 KeyValue::new("topic".into(), self.summary.topic.clone()),
                 KeyValue::new("type".into(), self.summary.type_name.clone()),
                 KeyValue::new("encoding".into(), self.summary.encoding.clone()),
                 KeyValue::new("definition".into(), self.summary.definition.to_string()),
-            ];
-            // Row groups are closed at ROW_GROUP_BYTES so that the writer, which holds a row group
-            // in memory until it is complete, never holds much more than that per topic.
-            let mut props = WriterProperties::builder()
-                .set_compression(Compression::ZSTD(ZstdLevel::try_new(ZSTD_LEVEL).map_err(pq)?))
-                .set_max_row_group_bytes(Some(ROW_GROUP_BYTES))
-                .set_key_value_metadata(Some(kv));
-            // Sensor numbers seldom repeat: a dictionary costs more than it saves, so it is
-            // kept for text only (measured: the dictionary attempt was the largest cost).
-            props = props.set_dictionary_enabled(false);
-            for col in text_columns(&batch.schema()) {
-                props = props.set_column_dictionary_enabled(col, true);
-            }
-            for col in blob_columns(&batch.schema()) {
-                props = blob_settings(props, col);
-            }
-            let props = props.build();
-            let file = File::create(&self.tmp_path).map_err(|e| IngestError::Io {
+            ]
+        };
+        self.opened = true;
+        self.pending_bytes = 0;
+        writer
+            .send(Job {
+                table,
                 path: self.tmp_path.clone(),
+                metadata,
+                batch,
+            })
+            .map_err(|_| IngestError::Other("the Parquet writer stopped".into()))
+    }
+}
+
+fn writer_properties(schema: &arrow::datatypes::Schema, metadata: Vec<KeyValue>) -> Result<WriterProperties, String> {
+    // Row groups are closed at ROW_GROUP_BYTES so that the writer, which holds a row group in
+    // memory until it is complete, never holds much more than that per topic.
+    let level = ZstdLevel::try_new(ZSTD_LEVEL).map_err(|e| e.to_string())?;
+    let mut props = WriterProperties::builder()
+        .set_compression(Compression::ZSTD(level))
+        .set_max_row_group_bytes(Some(ROW_GROUP_BYTES))
+        .set_key_value_metadata(Some(metadata))
+        // Sensor numbers seldom repeat: a dictionary costs more than it saves, so it is kept
+        // for text only (measured: the dictionary attempt was the largest cost).
+        .set_dictionary_enabled(false);
+    for col in text_columns(schema) {
+        props = props.set_column_dictionary_enabled(col, true);
+    }
+    for col in blob_columns(schema) {
+        props = blob_settings(props, col);
+    }
+    Ok(props.build())
+}
+
+/// The writer thread: Parquet encoding and compression run here, beside the decoding.
+fn write_tables(jobs: Receiver<Job>) -> Result<(), IngestError> {
+    let mut writers: HashMap<usize, (PathBuf, ArrowWriter<File>)> = HashMap::new();
+    let pq = |path: &Path, e: parquet::errors::ParquetError| {
+        IngestError::Other(format!("{}: cannot write Parquet: {e}", path.display()))
+    };
+    for job in jobs {
+        if let std::collections::hash_map::Entry::Vacant(slot) = writers.entry(job.table) {
+            let props = writer_properties(&job.batch.schema(), job.metadata).map_err(IngestError::Other)?;
+            let file = File::create(&job.path).map_err(|e| IngestError::Io {
+                path: job.path.clone(),
                 source: e,
             })?;
-            self.writer = Some(ArrowWriter::try_new(file, batch.schema(), Some(props)).map_err(pq)?);
+            let w = ArrowWriter::try_new(file, job.batch.schema(), Some(props)).map_err(|e| pq(&job.path, e))?;
+            slot.insert((job.path.clone(), w));
         }
-        if let Some(w) = self.writer.as_mut() {
-            if batch.num_rows() > 0 {
-                w.write(&batch).map_err(pq)?;
-            }
+        let (path, w) = writers.get_mut(&job.table).expect("inserted above");
+        if job.batch.num_rows() > 0 {
+            w.write(&job.batch).map_err(|e| pq(path, e))?;
         }
-        self.pending_bytes = 0;
-        Ok(())
     }
+    for (_, (path, w)) in writers {
+        w.close().map_err(|e| pq(&path, e))?;
+    }
+    Ok(())
 }
 
 /// Ingest one recording into `out` (tables under `out/<name>/`). `name` must be unique among
@@ -259,6 +299,33 @@ fn read_tables(
     total_bytes: u64,
     progress: &(dyn Fn(u64, u64) + Sync),
 ) -> Result<Tables, IngestError> {
+    // Decoding runs here; Parquet encoding on a writer thread, fed through a short queue so
+    // that memory stays bounded when the writer falls behind.
+    let (jobs, queue) = sync_channel::<Job>(2);
+    std::thread::scope(|scope| {
+        let writer = scope.spawn(move || write_tables(queue));
+        let decoded = decode_tables(input, format, name, tmp_dir, opts, total_bytes, progress, &jobs);
+        drop(jobs);
+        let written = writer
+            .join()
+            .map_err(|_| IngestError::Other("the Parquet writer crashed".into()))?;
+        // A writer error explains a decode-side "writer stopped", so it comes first.
+        written?;
+        decoded
+    })
+}
+
+#[allow(clippy::too_many_arguments)]
+fn decode_tables(
+    input: &Path,
+    format: Format,
+    name: &str,
+    tmp_dir: &Path,
+    opts: &IngestOptions,
+    total_bytes: u64,
+    progress: &(dyn Fn(u64, u64) + Sync),
+    jobs: &SyncSender<Job>,
+) -> Result<Tables, IngestError> {
     let mut tables: Vec<TopicTable> = Vec::new();
     // Channel id → table index (None: filtered out or undecodable and skipped).
     let mut by_channel: HashMap<u32, Option<usize>> = HashMap::new();
@@ -299,7 +366,7 @@ fn read_tables(
                         s.last_log_time = Some(s.last_log_time.map_or(m.log_time, |l| l.max(m.log_time)));
                         t.pending_bytes += m.data.len();
                         if t.decoder.rows() >= BATCH_ROWS || t.pending_bytes >= BATCH_BYTES {
-                            t.flush()?;
+                            t.flush(i, jobs)?;
                         }
                     }
                     Err(what) => {
@@ -333,12 +400,8 @@ fn read_tables(
     )?;
     progress(total_bytes, messages);
     let mut summaries = Vec::new();
-    for mut t in tables {
-        t.flush()?;
-        if let Some(w) = t.writer.take() {
-            w.close()
-                .map_err(|e| IngestError::Other(format!("{}: cannot finish Parquet: {e}", t.tmp_path.display())))?;
-        }
+    for (i, mut t) in tables.into_iter().enumerate() {
+        t.flush(i, jobs)?;
         summaries.push(t.summary);
     }
     Ok((report, summaries, skipped))
@@ -411,7 +474,7 @@ fn open_table(
         },
         decoder,
         tmp_path: tmp_dir.join(&file),
-        writer: None,
+        opened: false,
         pending_bytes: 0,
     });
     by_key.insert(key, tables.len() - 1);
