@@ -184,7 +184,23 @@ fn default_jobs() -> usize {
 const EXIT_STAGE_FAILED: i32 = 1;
 const EXIT_BAD_INPUT: i32 = 2;
 
+/// Exit code of an internal error (a bug): EX_SOFTWARE, never Rust's 101.
+const EXIT_BUG: i32 = 70;
+
 pub fn main() -> i32 {
+    // A panic is a bug in lfdpipe, whatever the input: say so plainly, and exit with a code of
+    // our own rather than Rust's 101. Stage panics are caught by the runner and reported.
+    let default_hook = std::panic::take_hook();
+    std::panic::set_hook(Box::new(move |info| {
+        if std::thread::current()
+            .name()
+            .is_some_and(|n| n.starts_with(runner::STAGE_THREAD_PREFIX))
+        {
+            return default_hook(info);
+        }
+        eprintln!("internal error: {info}\nThis is a bug in lfdpipe; please report it with the command and, if you can, the input.");
+        std::process::exit(EXIT_BUG);
+    }));
     let cli = Cli::parse();
     match dispatch(cli) {
         Ok(code) => code,

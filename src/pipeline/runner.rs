@@ -17,6 +17,9 @@ use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 /// How a stage ended in a run (`ran`, `cached`, `restored`, `failed`, `skipped`), or what a
 /// plan expects of it (`fresh`, `restorable`, `stale`).
+/// Name prefix of the threads that run stages.
+pub const STAGE_THREAD_PREFIX: &str = "lfdpipe-stage-";
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Status {
@@ -265,17 +268,33 @@ pub fn run(spec: &PipelineSpec, dag: &Dag, registry: &Registry, opts: &RunOption
                     break;
                 };
                 ready.remove(&(p, i));
-                let tx = tx.clone();
+                let stage_tx = tx.clone();
                 let engine = &engine;
                 let bars = &bars;
                 running += 1;
-                scope.spawn(move || {
-                    let bar = bars.stage_bar(&engine.stage(i).name);
-                    let progress = BarProgress(bar.clone());
-                    let report = execute(engine, i, opts, &progress, bars);
-                    bar.finish_and_clear();
+                // Stage threads are named so that the CLI's panic hook lets the runner catch a
+                // stage's panic and report it as a failed stage.
+                let spawned = std::thread::Builder::new()
+                    .name(format!("{STAGE_THREAD_PREFIX}{i}"))
+                    .spawn_scoped(scope, move || {
+                        let bar = bars.stage_bar(&engine.stage(i).name);
+                        let progress = BarProgress(bar.clone());
+                        let report = execute(engine, i, opts, &progress, bars);
+                        bar.finish_and_clear();
+                        let _ = stage_tx.send((i, report));
+                    });
+                if let Err(e) = spawned {
+                    let st = engine.stage(i);
+                    let report = StageReport {
+                        name: st.name.clone(),
+                        kind: st.kind.clone(),
+                        status: Status::Failed,
+                        key: None,
+                        seconds: 0.0,
+                        reason: format!("cannot start a thread for the stage: {e}"),
+                    };
                     let _ = tx.send((i, report));
-                });
+                }
             }
             if running == 0 {
                 break;
