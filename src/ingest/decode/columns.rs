@@ -41,9 +41,11 @@ pub enum Col {
         data: Vec<u8>,
     },
     /// A fixed-length byte array (`uint8[N]`).
+    /// `rows` is kept apart from `data` because N may be 0.
     FixedBytes {
         n: usize,
         data: Vec<u8>,
+        rows: usize,
     },
     Struct {
         names: Vec<String>,
@@ -58,9 +60,11 @@ pub enum Col {
         offsets: Vec<i32>,
         child: Box<Col>,
     },
+    /// A fixed-length array (`T[N]`); `rows` as for `FixedBytes`.
     Fixed {
         n: usize,
         child: Box<Col>,
+        rows: usize,
     },
 }
 
@@ -110,9 +114,8 @@ impl Col {
             Col::F64(v) => v.len(),
             Col::Time { ns, .. } => ns.len(),
             Col::Str { offsets, .. } | Col::Bytes { offsets, .. } | Col::List { offsets, .. } => offsets.len() - 1,
-            Col::FixedBytes { n, data } => data.len() / (*n).max(1),
+            Col::FixedBytes { rows, .. } | Col::Fixed { rows, .. } => *rows,
             Col::Struct { len, .. } | Col::Empty { len } => *len,
-            Col::Fixed { n, child } => child.len() / (*n).max(1),
         }
     }
 
@@ -139,7 +142,10 @@ impl Col {
                 offsets.truncate(n + 1);
                 data.truncate(offsets[n] as usize);
             }
-            Col::FixedBytes { n: k, data } => data.truncate(n * *k),
+            Col::FixedBytes { n: k, data, rows } => {
+                data.truncate(n * *k);
+                *rows = (*rows).min(n);
+            }
             Col::Struct { children, len, .. } => {
                 for c in children {
                     c.truncate(n);
@@ -151,7 +157,10 @@ impl Col {
                 offsets.truncate(n + 1);
                 child.truncate(offsets[n] as usize);
             }
-            Col::Fixed { n: k, child } => child.truncate(n * *k),
+            Col::Fixed { n: k, child, rows } => {
+                child.truncate(n * *k);
+                *rows = (*rows).min(n);
+            }
         }
     }
 
@@ -200,7 +209,10 @@ impl Col {
                 data.extend_from_slice(c.take(n)?);
                 offsets.push(offset(data.len())?);
             }
-            Col::FixedBytes { n, data } => data.extend_from_slice(c.take(*n)?),
+            Col::FixedBytes { n, data, rows } => {
+                data.extend_from_slice(c.take(*n)?);
+                *rows += 1;
+            }
             Col::Struct { children, len, .. } => {
                 for ch in children.iter_mut() {
                     ch.decode(c)?;
@@ -219,7 +231,10 @@ impl Col {
                 child.decode_many(c, n)?;
                 offsets.push(offset(child.len())?);
             }
-            Col::Fixed { n, child } => child.decode_many(c, *n)?,
+            Col::Fixed { n, child, rows } => {
+                child.decode_many(c, *n)?;
+                *rows += 1;
+            }
         }
         Ok(())
     }
@@ -256,7 +271,7 @@ impl Col {
             Col::FixedBytes { n, .. } => *n,
             Col::Struct { children, .. } => children.iter().map(|c| c.min_wire_bytes()).sum::<usize>().max(1),
             Col::Empty { .. } => 1,
-            Col::Fixed { n, child } => n * child.min_wire_bytes(),
+            Col::Fixed { n, child, .. } => n.saturating_mul(child.min_wire_bytes()),
         }
     }
 
@@ -285,7 +300,7 @@ impl Col {
             Col::Struct { names, children, .. } => DataType::Struct(struct_fields(names, children)),
             Col::Empty { .. } => DataType::Null,
             Col::List { child, .. } => DataType::List(Arc::new(Field::new("item", child.data_type(), false))),
-            Col::Fixed { n, child } => {
+            Col::Fixed { n, child, .. } => {
                 DataType::FixedSizeList(Arc::new(Field::new("item", child.data_type(), false)), *n as i32)
             }
         }
@@ -329,11 +344,17 @@ impl Col {
                 let (o, d) = take_bytes(offsets, data);
                 Arc::new(BinaryArray::new(o, d, None))
             }
-            Col::FixedBytes { n, data } => Arc::new(FixedSizeBinaryArray::new(
-                *n as i32,
-                Buffer::from_vec(std::mem::take(data)),
-                None,
-            )),
+            // `rows` is given explicitly: with N = 0 it cannot be derived from the data. The
+            // lengths agree by construction (decode and truncate keep data = rows × N).
+            Col::FixedBytes { n, data, rows } => Arc::new(
+                FixedSizeBinaryArray::try_new_with_len(
+                    *n as i32,
+                    Buffer::from_vec(std::mem::take(data)),
+                    None,
+                    std::mem::take(rows),
+                )
+                .expect("fixed bytes hold rows × N bytes"),
+            ),
             Col::Struct { names, children, len } => {
                 let fields = struct_fields(names, children);
                 let arrays: Vec<ArrayRef> = children.iter_mut().map(|c| c.finish()).collect();
@@ -350,9 +371,13 @@ impl Col {
                 let o = OffsetBuffer::new(ScalarBuffer::from(std::mem::replace(offsets, vec![0])));
                 Arc::new(ListArray::new(field, o, child.finish(), None))
             }
-            Col::Fixed { n, child } => {
+            Col::Fixed { n, child, rows } => {
                 let field = Arc::new(Field::new("item", child.data_type(), false));
-                Arc::new(FixedSizeListArray::new(field, *n as i32, child.finish(), None))
+                let len = std::mem::take(rows);
+                Arc::new(
+                    FixedSizeListArray::try_new_with_length(field, *n as i32, child.finish(), None, len)
+                        .expect("a fixed array holds rows × N values"),
+                )
             }
         }
     }

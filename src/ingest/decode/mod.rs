@@ -320,6 +320,17 @@ mod tests {
     }
 
     #[test]
+    fn zero_length_fixed_arrays_keep_their_rows() {
+        let mut d = Decoder::for_channel(&channel(Encoding::Ros1, "p/M", "uint8[0] z\nint32[0] w\nint32 a")).unwrap();
+        d.decode(0, 0, &5i32.to_le_bytes()).unwrap();
+        d.decode(1, 1, &6i32.to_le_bytes()).unwrap();
+        let b = d.take_batch().unwrap();
+        assert_eq!(b.num_rows(), 2);
+        assert_eq!(b.column_by_name("z").unwrap().len(), 2);
+        assert_eq!(b.column_by_name("w").unwrap().len(), 2);
+    }
+
+    #[test]
     fn empty_sequences_of_8_byte_types_take_no_alignment() {
         // Found against mcap-ros2-support and rosbags: an empty float64[] after a u32 is the
         // length alone; the next field follows at once.

@@ -35,7 +35,11 @@ fn scalar(ty: &TypeRef, reg: &Registry, depth: usize) -> Result<Col, String> {
 fn field(f: &FieldDef, reg: &Registry, depth: usize) -> Result<Col, String> {
     if f.bytes {
         return Ok(match f.array {
-            ArrayKind::Fixed(n) => Col::FixedBytes { n, data: vec![] },
+            ArrayKind::Fixed(n) => Col::FixedBytes {
+                n,
+                data: vec![],
+                rows: 0,
+            },
             _ => Col::Bytes {
                 offsets: vec![0],
                 data: vec![],
@@ -48,6 +52,7 @@ fn field(f: &FieldDef, reg: &Registry, depth: usize) -> Result<Col, String> {
         ArrayKind::Fixed(n) => Col::Fixed {
             n,
             child: Box::new(inner),
+            rows: 0,
         },
         ArrayKind::Unbounded | ArrayKind::Bounded(_) => Col::List {
             offsets: vec![0],
