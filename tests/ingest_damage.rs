@@ -205,3 +205,23 @@ fn a_message_that_does_not_match_its_definition_is_named_and_counted_under_recov
         lfdpipe::table::read_validated(&out.join("inventory.parquet"), &lfdpipe::table::tables::inventory()).unwrap();
     assert_eq!(inv.num_rows(), 2);
 }
+
+/// Inputs that fuzzing found to crash earlier readers (the `mcap` crate's parsers panicked or
+/// tried to allocate petabytes on them); kept as regression cases.
+#[test]
+fn inputs_found_by_fuzzing_are_errors_not_crashes() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/damaged");
+    let mut n = 0;
+    for (sub, format) in [("mcap", Format::Mcap), ("ros1bag", Format::Ros1Bag)] {
+        let Ok(entries) = std::fs::read_dir(dir.join(sub)) else {
+            continue;
+        };
+        for e in entries {
+            let p = e.unwrap().path();
+            let _ = count(&p, format, false);
+            let _ = count(&p, format, true);
+            n += 1;
+        }
+    }
+    assert!(n >= 4, "fixtures/damaged holds the inputs fuzzing found");
+}

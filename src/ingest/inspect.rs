@@ -45,24 +45,24 @@ fn encoding_str(e: &super::source::Encoding) -> String {
 }
 
 fn from_mcap_summary(path: &Path) -> Option<(Vec<TopicInfo>, i64, i64)> {
-    let file = std::fs::File::open(path).ok()?;
-    // SAFETY: the map is read-only and dropped before we return; a concurrent truncation of the
-    // file by another process could fault, as with any mmap reader (the mcap crate's own API).
-    let map = unsafe { memmap2::Mmap::map(&file) }.ok()?;
-    let summary = mcap::Summary::read(&map).ok()??;
-    let stats = summary.stats.as_ref()?;
-    let mut topics = Vec::new();
-    for (id, ch) in &summary.channels {
-        topics.push(TopicInfo {
-            topic: ch.topic.clone(),
-            type_name: ch.schema.as_ref().map(|s| s.name.clone()).unwrap_or_default(),
-            encoding: ch.message_encoding.clone(),
-            count: stats.channel_message_counts.get(id).copied().unwrap_or(0),
+    let summary = super::source::mcap::read_summary(path)?;
+    let topics = summary
+        .channels
+        .iter()
+        .map(|(id, topic, type_name, encoding)| TopicInfo {
+            topic: topic.clone(),
+            type_name: type_name.clone(),
+            encoding: encoding.clone(),
+            count: summary.counts.get(id).copied().unwrap_or(0),
             first_log_time: None,
             last_log_time: None,
-        });
-    }
-    Some((topics, stats.message_start_time as i64, stats.message_end_time as i64))
+        })
+        .collect();
+    Some((
+        topics,
+        summary.message_start_time as i64,
+        summary.message_end_time as i64,
+    ))
 }
 
 pub fn inspect_recording(path: &Path) -> Result<RecordingInfo, IngestError> {
