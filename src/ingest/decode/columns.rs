@@ -269,7 +269,10 @@ impl Col {
             Col::I64(_) | Col::U64(_) | Col::F64(_) | Col::Time { .. } => 8,
             Col::Str { .. } | Col::Bytes { .. } | Col::List { .. } => 4,
             Col::FixedBytes { n, .. } => *n,
-            Col::Struct { children, .. } => children.iter().map(|c| c.min_wire_bytes()).sum::<usize>().max(1),
+            Col::Struct { children, .. } => children
+                .iter()
+                .fold(0usize, |a, c| a.saturating_add(c.min_wire_bytes()))
+                .max(1),
             Col::Empty { .. } => 1,
             Col::Fixed { n, child, .. } => n.saturating_mul(child.min_wire_bytes()),
         }

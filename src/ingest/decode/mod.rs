@@ -320,6 +320,24 @@ mod tests {
     }
 
     #[test]
+    fn definitions_found_by_fuzzing_are_refused_cleanly() {
+        // Sizes past Arrow's i32, and arrays of field-less messages (a hang in ROS 1).
+        for (def, why) in [
+            ("uint8[3000000000] big", "larger than"),
+            ("int32[2147483648] big", "larger than"),
+            ("E[4] e\n===\nMSG: p/E\n", "no fields"),
+            ("E[] e\n===\nMSG: p/E\n", "no fields"),
+        ] {
+            for enc in [Encoding::Ros1, Encoding::Cdr] {
+                let e = Decoder::for_channel(&channel(enc, "p/M", def))
+                    .err()
+                    .unwrap_or_default();
+                assert!(e.contains(why), "{def}: {e}");
+            }
+        }
+    }
+
+    #[test]
     fn zero_length_fixed_arrays_keep_their_rows() {
         let mut d = Decoder::for_channel(&channel(Encoding::Ros1, "p/M", "uint8[0] z\nint32[0] w\nint32 a")).unwrap();
         d.decode(0, 0, &5i32.to_le_bytes()).unwrap();

@@ -7,6 +7,8 @@ use crate::ingest::msg::{ArrayKind, FieldDef, Prim, Registry, TypeRef};
 
 /// Nesting deeper than this is a recursive definition.
 const MAX_DEPTH: usize = 64;
+/// No real message has a fixed array this long (Arrow sizes are i32; fuzzing found both).
+const MAX_FIXED_LEN: usize = 1 << 24;
 
 fn scalar(ty: &TypeRef, reg: &Registry, depth: usize) -> Result<Col, String> {
     Ok(match ty {
@@ -33,6 +35,13 @@ fn scalar(ty: &TypeRef, reg: &Registry, depth: usize) -> Result<Col, String> {
 }
 
 fn field(f: &FieldDef, reg: &Registry, depth: usize) -> Result<Col, String> {
+    if let ArrayKind::Fixed(n) = f.array {
+        if n > MAX_FIXED_LEN {
+            return Err(format!(
+                "a fixed array of {n} elements is larger than lfdpipe accepts ({MAX_FIXED_LEN})"
+            ));
+        }
+    }
     if f.bytes {
         return Ok(match f.array {
             ArrayKind::Fixed(n) => Col::FixedBytes {
@@ -47,6 +56,10 @@ fn field(f: &FieldDef, reg: &Registry, depth: usize) -> Result<Col, String> {
         });
     }
     let inner = scalar(&f.ty, reg, depth)?;
+    if f.array != ArrayKind::Scalar && matches!(inner, Col::Empty { .. }) {
+        // Elements that take no bytes (ROS 1) would let a length field drive an endless loop.
+        return Err("arrays of a message with no fields are not supported".into());
+    }
     Ok(match f.array {
         ArrayKind::Scalar => inner,
         ArrayKind::Fixed(n) => Col::Fixed {
