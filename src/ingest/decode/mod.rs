@@ -327,6 +327,7 @@ mod tests {
             ("int32[2147483648] big", "larger than"),
             ("E[4] e\n===\nMSG: p/E\n", "no fields"),
             ("E[] e\n===\nMSG: p/E\n", "no fields"),
+            ("W[16777216] w\n===\nMSG: p/W\nE e\n===\nMSG: p/E\n", "no fields"),
         ] {
             for enc in [Encoding::Ros1, Encoding::Cdr] {
                 let e = Decoder::for_channel(&channel(enc, "p/M", def))

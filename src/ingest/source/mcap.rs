@@ -246,7 +246,12 @@ fn decompress_chunk(body: &[u8], out: &mut Vec<u8>) -> Parsed<()> {
     match compression.as_str() {
         "" => out.extend_from_slice(data),
         "zstd" => {
-            *out = zstd::bulk::decompress(data, size as usize).map_err(|e| format!("bad zstd data: {e}"))?;
+            // Streamed, growing with the real output, so a lying size cannot reserve gigabytes.
+            out.reserve((size as usize).min(64 << 20));
+            let dec = zstd::stream::read::Decoder::new(data).map_err(|e| format!("bad zstd data: {e}"))?;
+            dec.take(size + 1)
+                .read_to_end(out)
+                .map_err(|e| format!("bad zstd data: {e}"))?;
         }
         "lz4" => {
             // Grow with the real output: a lying size field must not become an allocation.
