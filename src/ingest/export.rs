@@ -259,7 +259,18 @@ pub fn ingest_recording(
         // Hash on another thread while decoding: the two read the same (cached) pages.
         let (digest, read) = rayon::join(
             || recording::digest(input, format),
-            || read_tables(input, format, name, &tmp_dir, opts, total_bytes, progress),
+            || {
+                let job = RecordingJob {
+                    input,
+                    format,
+                    name,
+                    tmp_dir: &tmp_dir,
+                    opts,
+                    total_bytes,
+                    progress,
+                };
+                read_tables(&job)
+            },
         );
         let digest = digest?;
         let (report, mut topics, skipped) = read?;
@@ -290,21 +301,24 @@ pub fn ingest_recording(
 
 type Tables = (ReadReport, Vec<TopicSummary>, Vec<String>);
 
-fn read_tables(
-    input: &Path,
+/// One recording being read into tables in `tmp_dir`.
+struct RecordingJob<'a> {
+    input: &'a Path,
     format: Format,
-    name: &str,
-    tmp_dir: &Path,
-    opts: &IngestOptions,
+    name: &'a str,
+    tmp_dir: &'a Path,
+    opts: &'a IngestOptions,
     total_bytes: u64,
-    progress: &(dyn Fn(u64, u64) + Sync),
-) -> Result<Tables, IngestError> {
+    progress: &'a (dyn Fn(u64, u64) + Sync),
+}
+
+fn read_tables(job: &RecordingJob) -> Result<Tables, IngestError> {
     // Decoding runs here; Parquet encoding on a writer thread, fed through a short queue so
     // that memory stays bounded when the writer falls behind.
     let (jobs, queue) = sync_channel::<Job>(2);
     std::thread::scope(|scope| {
         let writer = scope.spawn(move || write_tables(queue));
-        let decoded = decode_tables(input, format, name, tmp_dir, opts, total_bytes, progress, &jobs);
+        let decoded = decode_tables(job, &jobs);
         drop(jobs);
         let written = writer
             .join()
@@ -315,17 +329,16 @@ fn read_tables(
     })
 }
 
-#[allow(clippy::too_many_arguments)]
-fn decode_tables(
-    input: &Path,
-    format: Format,
-    name: &str,
-    tmp_dir: &Path,
-    opts: &IngestOptions,
-    total_bytes: u64,
-    progress: &(dyn Fn(u64, u64) + Sync),
-    jobs: &SyncSender<Job>,
-) -> Result<Tables, IngestError> {
+fn decode_tables(job: &RecordingJob, jobs: &SyncSender<Job>) -> Result<Tables, IngestError> {
+    let RecordingJob {
+        input,
+        format,
+        name,
+        tmp_dir,
+        opts,
+        total_bytes,
+        progress,
+    } = *job;
     let mut tables: Vec<TopicTable> = Vec::new();
     // Channel id → table index (None: filtered out or undecodable and skipped).
     let mut by_channel: HashMap<u32, Option<usize>> = HashMap::new();
