@@ -97,8 +97,14 @@ enum Command {
         streamed: memory does not grow with their size.\n\nA damaged recording (cut short, a corrupt chunk, a \
         message that does not match its definition) stops the ingest with exit code 2 and a message naming \
         the file, topic and byte offset; with --recover, every complete message is kept and what was skipped \
-        is reported.",
-        after_help = "Examples:\n  lfdpipe ingest run1.mcap run2.bag bags/ --out tables/\n  lfdpipe ingest 'data/*.bag' --topics /odom,/cmd_vel --out tables/\n  lfdpipe ingest cut_short.bag --recover --out tables/ --json"
+        is reported.\n\nWith --map MAP.toml, writes trajectories instead: OUT/frames.parquet (one row per control step: \
+        observation.state and action vectors, plus any [columns]) and OUT/episodes.parquet (source, label, sketch, \
+        length). The map names the rate (fps), the clock (log_time or each message's header.stamp), the alignment \
+        (asof: the latest sample at or before each frame; linear: interpolated), max_staleness (older samples drop \
+        the frame, and are counted), the topic fields of the state and the action, and how episodes are split and \
+        labelled. Frames of an episode start when every mapped topic has a sample and end at the earliest last sample. \
+        Add --raw to also write the per-topic tables. See README \"Trajectories\" for the map format.",
+        after_help = "Examples:\n  lfdpipe ingest run1.mcap run2.bag bags/ --out tables/\n  lfdpipe ingest 'data/*.bag' --topics /odom,/cmd_vel --out tables/\n  lfdpipe ingest cut_short.bag --recover --out tables/ --json\n  lfdpipe ingest demos/ --map demos/map.toml --out frames/\n\nA map file:\n  fps = 10\n  align = \"asof\"            # or \"linear\"\n  max_staleness = 0.25       # seconds\n  [state]\n  \"/odom\" = [\"pose.pose.position.x\", \"pose.pose.position.y\"]\n  [action]\n  \"/cmd_vel\" = [\"linear.x\", \"angular.z\"]\n  [episode]\n  label = \"success\""
     )]
     Ingest {
         /// Recordings: .mcap files, .bag files, ROS 2 bag folders, directories holding them, globs.
@@ -116,6 +122,12 @@ enum Command {
         /// Keep every complete message of a damaged recording; report what was skipped.
         #[arg(long)]
         recover: bool,
+        /// Write trajectories (frames.parquet, episodes.parquet) as this map file says.
+        #[arg(long, value_name = "MAP.toml")]
+        map: Option<PathBuf>,
+        /// With --map: also write the per-topic tables and the inventory.
+        #[arg(long, requires = "map")]
+        raw: bool,
         /// Print one JSON object.
         #[arg(long)]
         json: bool,
@@ -255,12 +267,32 @@ fn dispatch(cli: Cli) -> Result<i32> {
             topics,
             jobs,
             recover,
+            map,
+            raw,
             json,
         } => {
             let inputs = crate::ingest::run::expand_inputs(&inputs)?;
+            let show_bar = !json && !cli.quiet && std::io::stderr().is_terminal();
+            if let Some(map) = map {
+                let map = crate::ingest::trajectory::map::TrajectoryMap::read(&map)?;
+                if raw {
+                    let opts = crate::ingest::export::IngestOptions { topics, recover };
+                    let summaries = crate::ingest::run::ingest_all(&inputs, &out, &opts, jobs, &|_, _| {})?;
+                    print::ingest(&summaries, &out, false, true);
+                }
+                let total: u64 = inputs.iter().map(|i| crate::ingest::recording::size_of(&i.path)).sum();
+                let bar = print::byte_bar(total, show_bar);
+                let summary =
+                    crate::ingest::trajectory::ingest_trajectories(&inputs, &map, &out, jobs, recover, &|bytes| {
+                        bar.set_position(bytes)
+                    })?;
+                bar.finish_and_clear();
+                print::trajectories(&summary, json, cli.quiet);
+                return Ok(0);
+            }
             let opts = crate::ingest::export::IngestOptions { topics, recover };
             let total: u64 = inputs.iter().map(|i| crate::ingest::recording::size_of(&i.path)).sum();
-            let bar = print::byte_bar(total, !json && !cli.quiet && std::io::stderr().is_terminal());
+            let bar = print::byte_bar(total, show_bar);
             let summaries = crate::ingest::run::ingest_all(&inputs, &out, &opts, jobs, &|bytes, msgs| {
                 bar.set_position(bytes);
                 bar.set_message(format!("{msgs} messages"));

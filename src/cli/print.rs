@@ -239,6 +239,46 @@ pub fn ingest(summaries: &[RecordingSummary], out: &Path, as_json: bool, quiet: 
     println!("inventory: {}", out.join("inventory.parquet").display());
 }
 
+pub fn trajectories(s: &crate::ingest::trajectory::TrajectorySummary, as_json: bool, quiet: bool) {
+    if as_json {
+        println!(
+            "{}",
+            serde_json::to_string(s).unwrap_or_else(|e| json!({"error": e.to_string()}).to_string())
+        );
+        return;
+    }
+    for w in &s.warnings {
+        eprintln!("warning: {w}");
+    }
+    if quiet {
+        return;
+    }
+    println!(
+        "{} episode(s), {} frame(s) at {} fps from {} recording(s) ({} alignment on {}, max staleness {} s)",
+        s.episodes, s.frames, s.fps, s.recordings, s.align, s.clock, s.max_staleness_s
+    );
+    println!(
+        "labels: {} success, {} failure, {} unknown",
+        s.labels.success, s.labels.failure, s.labels.unknown
+    );
+    if s.dropped_frames > 0 {
+        println!("dropped {} frame(s) with a stale topic:", s.dropped_frames);
+    }
+    for t in &s.topics {
+        let gaps = if t.gaps > 0 {
+            format!(", {} gap(s), longest {:.3} s", t.gaps, t.longest_gap_s)
+        } else {
+            String::new()
+        };
+        println!(
+            "  {:<28} {:>9} samples, {:>7} frame(s) stale{}",
+            t.topic, t.samples, t.dropped_frames, gaps
+        );
+    }
+    println!("frames:   {}", s.frames_path.display());
+    println!("episodes: {}", s.episodes_path.display());
+}
+
 pub fn recording(info: &RecordingInfo, as_json: bool) {
     if as_json {
         println!(

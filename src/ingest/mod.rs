@@ -9,5 +9,6 @@ pub mod msg;
 pub mod recording;
 pub mod run;
 pub mod source;
+pub mod trajectory;
 
 pub use error::IngestError;

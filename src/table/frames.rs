@@ -27,6 +27,11 @@ pub struct Frames {
     pub action: Vec<f32>,
     /// `{path, blake3}` of the recordings the frames came from.
     pub sources: Vec<(String, String)>,
+    /// Optional columns beyond state and action (`observation.people`, `subtask_index`, …),
+    /// each `len()` long.
+    pub columns: Vec<(Field, ArrayRef)>,
+    /// Extra file metadata (e.g. `lfdpipe.alignment`), written after the standard keys.
+    pub extra_metadata: Vec<(String, String)>,
 }
 
 impl Frames {
@@ -73,13 +78,30 @@ impl Frames {
         if self.fps.is_nan() || self.fps <= 0.0 {
             return Err(format!("frames: fps must be positive, got {}", self.fps));
         }
+        for (f, a) in &self.columns {
+            if a.len() != n {
+                return Err(format!("frames: column `{}` has {} rows, not {n}", f.name(), a.len()));
+            }
+            if f.data_type() != a.data_type() {
+                return Err(format!(
+                    "frames: column `{}` is declared with another type than its values",
+                    f.name()
+                ));
+            }
+        }
         Ok(())
     }
 
     /// The Arrow batch of the frames table.
     pub fn to_batch(&self) -> Result<RecordBatch, String> {
         self.check()?;
-        let schema = Arc::new(tables::frames_schema(&self.state_names, &self.action_names));
+        let mut fields: Vec<Field> = tables::frames_schema(&self.state_names, &self.action_names)
+            .fields()
+            .iter()
+            .map(|f| f.as_ref().clone())
+            .collect();
+        fields.extend(self.columns.iter().map(|(f, _)| f.clone()));
+        let schema = Arc::new(Schema::new(fields));
         let n = self.len();
         let vector = |values: &[f32], width: usize| -> Result<ArrayRef, String> {
             let item = Arc::new(Field::new("item", DataType::Float32, false));
@@ -89,7 +111,7 @@ impl Frames {
         };
         let index: Int64Array = (0..n as i64).collect();
         let timestamp: Float32Array = self.frame_index.iter().map(|&f| (f as f64 / self.fps) as f32).collect();
-        let columns: Vec<ArrayRef> = vec![
+        let mut columns: Vec<ArrayRef> = vec![
             Arc::new(Int64Array::from(self.episode_index.clone())),
             Arc::new(Int64Array::from(self.frame_index.clone())),
             Arc::new(index),
@@ -98,6 +120,7 @@ impl Frames {
             vector(&self.state, self.state_names.len())?,
             vector(&self.action, self.action_names.len())?,
         ];
+        columns.extend(self.columns.iter().map(|(_, a)| a.clone()));
         RecordBatch::try_new(schema, columns).map_err(|e| e.to_string())
     }
 
@@ -107,11 +130,18 @@ impl Frames {
             .iter()
             .map(|(p, d)| serde_json::json!({"path": p, "blake3": d}))
             .collect();
-        vec![
+        let mut meta = vec![
             ("lfdpipe.table".into(), "\"frames\"".into()),
             ("fps".into(), self.fps.to_string()),
             ("sources".into(), serde_json::Value::Array(sources).to_string()),
-        ]
+        ];
+        meta.extend(self.extra_metadata.iter().cloned());
+        meta
+    }
+
+    /// An optional column by name.
+    pub fn column(&self, name: &str) -> Option<&ArrayRef> {
+        self.columns.iter().find(|(f, _)| f.name() == name).map(|(_, a)| a)
     }
 
     pub fn write(&self, path: &Path) -> Result<(), TableError> {
@@ -166,8 +196,45 @@ impl Frames {
                         .collect()
                 })
                 .unwrap_or_default(),
+            extra_metadata: t
+                .metadata
+                .iter()
+                .filter(|(k, _)| !["lfdpipe.table", "fps", "sources", "ARROW:schema"].contains(&k.as_str()))
+                .map(|(k, v)| (k.clone(), v.clone()))
+                .collect(),
             ..Default::default()
         };
+        const STANDARD: &[&str] = &[
+            "episode_index",
+            "frame_index",
+            "index",
+            "timestamp",
+            "t_ns",
+            "observation.state",
+            "action",
+        ];
+        let extra_fields: Vec<Field> = t
+            .schema
+            .fields()
+            .iter()
+            .filter(|f| !STANDARD.contains(&f.name().as_str()))
+            .map(|f| f.as_ref().clone())
+            .collect();
+        let mut extra_parts: Vec<Vec<ArrayRef>> = vec![Vec::new(); extra_fields.len()];
+        for b in &t.batches {
+            for (f, parts) in extra_fields.iter().zip(&mut extra_parts) {
+                parts.push(b.column_by_name(f.name()).expect("in schema").clone());
+            }
+        }
+        for (f, parts) in extra_fields.into_iter().zip(extra_parts) {
+            let refs: Vec<&dyn Array> = parts.iter().map(|a| a.as_ref()).collect();
+            let all = if refs.is_empty() {
+                arrow::array::new_empty_array(f.data_type())
+            } else {
+                arrow::compute::concat(&refs).map_err(|e| invalid(format!("column `{}`: {e}", f.name())))?
+            };
+            frames.columns.push((f, all));
+        }
         for b in &t.batches {
             let col = |name: &str| b.column_by_name(name).expect("validated column");
             let ints = |name: &str| -> Result<Vec<i64>, TableError> {

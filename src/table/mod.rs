@@ -10,5 +10,7 @@ pub mod stats;
 pub mod tables;
 
 pub use error::TableError;
+pub use frames::{read_episodes, write_episodes, Episode, Frames, Label};
 pub use parquet_io::{read_parquet, read_validated, write_parquet, ParquetTable};
+pub use spec::type_name;
 pub use spec::{ColumnSpec, ColumnType, TableSpec};

@@ -68,6 +68,12 @@ pub fn frames() -> TableSpec {
                 DataType::Int64,
                 "Index of the task (LeRobot tasks table).",
             ),
+            optional(
+                "subtask_index",
+                DataType::Int64,
+                "Ground-truth sub-task of the frame, as a position in the episode's sketch, where known \
+                 (simulated demonstrations; used to score alignments).",
+            ),
             ColumnSpec {
                 name: "observation.state",
                 ty: ColumnType::F32Vector,
