@@ -1,16 +1,44 @@
 //! `kind = "ingest"`: recordings (the deps) → per-topic Parquet tables and an inventory in the
-//! one out directory, as `lfdpipe ingest`.
+//! one out directory, as `lfdpipe ingest`; with a `map` param, trajectories (frames.parquet,
+//! episodes.parquet) as `lfdpipe ingest --map`.
 
 use crate::ingest::export::IngestOptions;
 use crate::ingest::run::{expand_inputs, ingest_all};
+use crate::ingest::trajectory::{ingest_trajectories, map::TrajectoryMap};
 use crate::pipeline::{Stage, StageContext, StageError, StageSpec};
+use std::path::{Path, PathBuf};
 
 pub struct Ingest;
 
-fn options(params: &toml::Table) -> Result<IngestOptions, String> {
+/// Where the stage's map comes from.
+enum MapParam {
+    None,
+    /// A map file, relative to the pipeline; it must be inside the deps so that editing it
+    /// reruns the stage.
+    File(String),
+    /// The map written inline: `[stages.x.params.map]`.
+    Inline(toml::Table),
+}
+
+fn map_param(params: &toml::Table) -> Result<MapParam, String> {
+    match params.get("map") {
+        None => Ok(MapParam::None),
+        Some(toml::Value::String(s)) => Ok(MapParam::File(s.clone())),
+        Some(toml::Value::Table(t)) => Ok(MapParam::Inline(t.clone())),
+        Some(_) => {
+            Err("param `map` must be the path of a map file or an inline table (README \"Trajectories\")".into())
+        }
+    }
+}
+
+fn options(params: &toml::Table) -> Result<(IngestOptions, bool), String> {
     let mut opts = IngestOptions::default();
+    let mut raw = false;
     for (k, v) in params {
         match (k.as_str(), v) {
+            ("map", _) => {}
+            ("raw", toml::Value::Boolean(b)) => raw = *b,
+            ("raw", _) => return Err("param `raw` must be true or false".into()),
             ("topics", toml::Value::Array(a)) => {
                 opts.topics = a
                     .iter()
@@ -26,12 +54,19 @@ fn options(params: &toml::Table) -> Result<IngestOptions, String> {
             ("recover", _) => return Err("param `recover` must be true or false".into()),
             (other, _) => {
                 return Err(format!(
-                    "unknown param `{other}`; the ingest stage takes `topics` and `recover`"
+                    "unknown param `{other}`; the ingest stage takes `topics`, `recover`, `map` and `raw`"
                 ))
             }
         }
     }
-    Ok(opts)
+    Ok((opts, raw))
+}
+
+/// Whether the dep `dep` (as declared) covers the file `file` (both relative to the pipeline).
+fn covers(dep: &str, file: &str) -> bool {
+    let (dep, file) = (dep.trim_end_matches('/'), file.trim_start_matches("./"));
+    let dep = dep.trim_start_matches("./");
+    file == dep || file.strip_prefix(dep).is_some_and(|rest| rest.starts_with('/'))
 }
 
 impl Stage for Ingest {
@@ -39,14 +74,27 @@ impl Stage for Ingest {
         "ingest"
     }
     fn version(&self) -> u32 {
-        1
+        2
     }
     fn summary(&self) -> &'static str {
-        "recordings in deps (MCAP, ROS 1 bags, ROS 2 bag folders) → one Parquet table per topic + inventory.parquet in the out directory"
+        "recordings in deps (MCAP, ROS 1 bags, ROS 2 bag folders) → one Parquet table per topic + inventory.parquet; with param `map`, frames.parquet + episodes.parquet"
     }
 
     fn check(&self, spec: &StageSpec) -> Result<(), String> {
         options(&spec.params)?;
+        match map_param(&spec.params)? {
+            MapParam::File(f) => {
+                if !spec.deps.iter().any(|d| covers(&d.value, &f)) {
+                    return Err(format!(
+                        "the map file `{f}` must be in deps (itself or a directory holding it), so that editing it reruns the stage"
+                    ));
+                }
+            }
+            MapParam::Inline(t) => {
+                TrajectoryMap::from_table(&t, Path::new("params.map")).map_err(|e| e.message)?;
+            }
+            MapParam::None => {}
+        }
         if spec.outs.len() != 1 {
             return Err("needs exactly one out: the directory the tables are written to".into());
         }
@@ -57,8 +105,26 @@ impl Stage for Ingest {
     }
 
     fn run(&self, ctx: &StageContext) -> Result<(), StageError> {
-        let opts = options(ctx.params)?;
-        let given: Vec<String> = ctx.deps.iter().map(|d| d.display().to_string()).collect();
+        let (opts, raw) = options(ctx.params)?;
+        let map = match map_param(ctx.params)? {
+            MapParam::None => None,
+            MapParam::File(f) => Some(TrajectoryMap::read(&ctx.dir.join(&f)).map_err(|e| e.to_string())?),
+            MapParam::Inline(t) => Some(
+                TrajectoryMap::from_table(&t, &ctx.dir.join(format!("{}.params.map", ctx.name)))
+                    .map_err(|e| e.to_string())?,
+            ),
+        };
+        // The map file itself may be a dep; it is not a recording.
+        let map_file: Option<PathBuf> = match map_param(ctx.params)? {
+            MapParam::File(f) => Some(ctx.dir.join(f)),
+            _ => None,
+        };
+        let given: Vec<String> = ctx
+            .deps
+            .iter()
+            .filter(|d| map_file.as_ref() != Some(*d))
+            .map(|d| d.display().to_string())
+            .collect();
         let inputs = expand_inputs(&given).map_err(|e| e.to_string())?;
         // Recordings are named in the inventory relative to the pipeline, so the table is the
         // same wherever the workspace lives.
@@ -75,11 +141,26 @@ impl Stage for Ingest {
         ctx.progress.set_total(total);
         let out = &ctx.outs[0];
         let jobs = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
-        ingest_all(&inputs, out, &opts, jobs, &|bytes, msgs| {
-            ctx.progress
-                .message(&format!("{:.1} MB, {msgs} messages", bytes as f64 / 1e6));
-        })
-        .map_err(|e| e.to_string())?;
+        if map.is_none() || raw {
+            ingest_all(&inputs, out, &opts, jobs, &|bytes, msgs| {
+                ctx.progress
+                    .message(&format!("{:.1} MB, {msgs} messages", bytes as f64 / 1e6));
+            })
+            .map_err(|e| e.to_string())?;
+        }
+        if let Some(map) = map {
+            let s = ingest_trajectories(&inputs, &map, out, jobs, opts.recover, &|bytes| {
+                ctx.progress.message(&format!("{:.1} MB aligned", bytes as f64 / 1e6));
+            })
+            .map_err(|e| e.to_string())?;
+            ctx.progress.message(&format!(
+                "{} episodes, {} frames, {} dropped",
+                s.episodes, s.frames, s.dropped_frames
+            ));
+            // The summary goes to the stage log (`lfdpipe run -v` shows it).
+            let text = serde_json::to_string_pretty(&s).unwrap_or_default();
+            std::fs::write(ctx.log, text).map_err(|e| format!("{}: {e}", ctx.log.display()))?;
+        }
         Ok(())
     }
 }

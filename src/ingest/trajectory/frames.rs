@@ -313,16 +313,20 @@ pub fn build(
             continue;
         }
         let vector = |parts: &[super::map::VectorPart]| -> Vec<f32> {
-            let width: usize = parts.iter().map(|p| p.fields.len()).sum();
-            let mut v = Vec::with_capacity(frames.len() * width);
-            for &f in &frames {
-                for part in parts {
+            // Resolve every element to (topic, its values) once, not once per frame.
+            let aligned = &aligned;
+            let elements: Vec<(usize, &[f64])> = parts
+                .iter()
+                .flat_map(|part| {
                     let i = index_of(&part.topic);
-                    let base = ranges[i].start;
-                    let p = shift(picks[i][f].expect("kept"), base);
-                    for field in &part.fields {
-                        v.push(p.value(&aligned[i].numbers[field]) as f32);
-                    }
+                    part.fields.iter().map(move |f| (i, aligned[i].numbers[f].as_slice()))
+                })
+                .collect();
+            let mut v = Vec::with_capacity(frames.len() * elements.len());
+            for &f in &frames {
+                for &(i, values) in &elements {
+                    let p = shift(picks[i][f].expect("kept"), ranges[i].start);
+                    v.push(p.value(values) as f32);
                 }
             }
             v

@@ -43,6 +43,20 @@ pub struct TrajectorySummary {
     pub topics: Vec<TopicStats>,
     /// Episodes that gave no frames, and messages skipped under --recover, in words.
     pub warnings: Vec<String>,
+    pub seconds: Timings,
+}
+
+/// Where the time went, in seconds (read and align are summed over recordings, which run in
+/// parallel; total is wall time).
+#[derive(Debug, Clone, Default, serde::Serialize)]
+pub struct Timings {
+    /// Reading and decoding the mapped topics.
+    pub read: f64,
+    /// Aligning them onto the frame grids.
+    pub align: f64,
+    /// Writing frames.parquet and episodes.parquet.
+    pub write: f64,
+    pub total: f64,
 }
 
 #[derive(Debug, Clone, Default, serde::Serialize)]
@@ -116,6 +130,8 @@ struct RecordingResult {
     frames: RecordingFrames,
     digest: String,
     warnings: Vec<String>,
+    read_s: f64,
+    align_s: f64,
 }
 
 fn one_recording(
@@ -127,13 +143,17 @@ fn one_recording(
 ) -> Result<RecordingResult, IngestError> {
     let format = recording::detect(&input.path)?;
     let paths = collect::requested_paths(map);
+    let started = std::time::Instant::now();
     let (digest, collected) = rayon::join(
         || recording::digest(&input.path, format),
         || collect::collect(&input.path, format, &paths, map.clock, recover, progress),
     );
     let (digest, collected) = (digest?, collected?);
+    let read_s = started.elapsed().as_secs_f64();
+    let started = std::time::Instant::now();
     let frames = frames::build(map, &collected.topics, &input.display, &|k| labels.label(input, k))
         .map_err(IngestError::Other)?;
+    let align_s = started.elapsed().as_secs_f64();
     let mut warnings = collected.report.skipped;
     if map.clock == map::Clock::Header {
         let mut no_header: Vec<&str> = map
@@ -160,6 +180,8 @@ fn one_recording(
         frames,
         digest,
         warnings,
+        read_s,
+        align_s,
     })
 }
 
@@ -214,6 +236,7 @@ pub fn ingest_trajectories(
     if inputs.is_empty() {
         return Err(IngestError::Other("no recordings to ingest".into()));
     }
+    let started = std::time::Instant::now();
     let labels = match &map.label {
         LabelSource::File(f) => LabelFile::read(f)?,
         _ => LabelFile::default(),
@@ -254,7 +277,10 @@ pub fn ingest_trajectories(
     let mut warnings = Vec::new();
     let mut dropped = 0;
     let mut counts = LabelCounts::default();
+    let mut seconds = Timings::default();
     for (input, r) in inputs.iter().zip(results) {
+        seconds.read += r.read_s;
+        seconds.align += r.align_s;
         frames.sources.push((input.display.clone(), r.digest.clone()));
         warnings.extend(r.warnings);
         dropped += r.frames.dropped_frames;
@@ -309,7 +335,7 @@ pub fn ingest_trajectories(
             .columns
             .push(assemble_column(&c.name, parts).map_err(IngestError::Other)?);
     }
-    let summary = TrajectorySummary {
+    let mut summary = TrajectorySummary {
         frames_path: out.join("frames.parquet"),
         episodes_path: out.join("episodes.parquet"),
         fps: map.fps,
@@ -329,6 +355,7 @@ pub fn ingest_trajectories(
         labels: counts,
         topics,
         warnings,
+        seconds,
     };
     if frames.is_empty() {
         let mut msg = format!("no frames: none of the {} recording(s) gave a frame", inputs.len());
@@ -354,9 +381,12 @@ pub fn ingest_trajectories(
         path: out.to_path_buf(),
         source: e,
     })?;
+    let writing = std::time::Instant::now();
     frames
         .write(&summary.frames_path)
         .map_err(|e| IngestError::Other(e.to_string()))?;
     table::write_episodes(&summary.episodes_path, &episodes).map_err(|e| IngestError::Other(e.to_string()))?;
+    summary.seconds.write = writing.elapsed().as_secs_f64();
+    summary.seconds.total = started.elapsed().as_secs_f64();
     Ok(summary)
 }
