@@ -222,3 +222,40 @@ fn frames_cover_the_span_where_every_topic_has_samples() {
     assert_eq!(frames.frame_index, (0..frames.len() as i64).collect::<Vec<_>>());
     assert!(frames.len() >= 2, "{}", frames.len());
 }
+
+#[test]
+fn ingest_stage_with_a_map_reruns_when_the_map_changes() {
+    let rec = fixture("ros2_zstd.mcap");
+    let map = "fps = 10\nmax_staleness = 0.5\n[state]\n\"/odom\" = [\"pose.pose.position.x\"]\n[action]\n\"/cmd_vel\" = [\"linear.x\"]\n";
+    let pipeline = format!(
+        "[stages.traj]\nkind = \"ingest\"\ndeps = [\"{rec}\", \"map.toml\"]\nouts = [\"out\"]\n[stages.traj.params]\nmap = \"map.toml\"\n\n[stages.inline]\nkind = \"ingest\"\ndeps = [\"{rec}\"]\nouts = [\"out_inline\"]\n[stages.inline.params.map]\nfps = 5\nmax_staleness = 0.5\nstate = {{ \"/odom\" = [\"pose.pose.position.y\"] }}\naction = {{ \"/cmd_vel\" = [\"angular.z\"] }}\n"
+    );
+    let ws = common::Workspace::new(&pipeline);
+    ws.write("map.toml", map);
+    let (code, st, v) = ws.run(&[]);
+    assert_eq!(code, 0, "{v}");
+    assert_eq!(st, common::expect(&[("inline", "ran"), ("traj", "ran")]));
+    assert!(ws.path("out/frames.parquet").exists() && ws.path("out/episodes.parquet").exists());
+    assert!(ws.path("out_inline/frames.parquet").exists());
+    assert!(
+        !ws.path("out/inventory.parquet").exists(),
+        "raw tables only with raw = true"
+    );
+    let (_, st, _) = ws.run(&[]);
+    assert_eq!(st, common::expect(&[("inline", "cached"), ("traj", "cached")]));
+    ws.write("map.toml", &map.replace("fps = 10", "fps = 20"));
+    let (_, st, _) = ws.run(&[]);
+    assert_eq!(st, common::expect(&[("inline", "cached"), ("traj", "ran")]));
+    let frames = lfdpipe::table::Frames::read(&ws.path("out/frames.parquet")).unwrap();
+    assert_eq!(frames.fps, 20.0);
+
+    // A map file outside the deps would not rerun the stage when edited: refused up front.
+    ws.set_pipeline(&pipeline.replace(", \"map.toml\"]", "]"));
+    let out = ws.cmd(&["run"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("traj") && err.contains("map.toml") && err.contains("must be in deps"),
+        "{err}"
+    );
+}
