@@ -140,8 +140,69 @@ enum Command {
         /// One table only (frames, episodes, messages, segments, metrics, stats).
         table: Option<String>,
     },
+    /// Write simulated expert demonstrations as real recordings (MCAP, ROS 1 bags, ROS 2 bag folders) plus a map file.
+    #[command(
+        long_about = "Write simulated expert demonstrations as real recordings, one per episode, and the map file \
+        that turns them into trajectories.\n\nOUT gets WORLD_0000.mcap, WORLD_0001.mcap, … (--format mcap: ROS 2 CDR \
+        in MCAP), WORLD_0000.bag … (ros1: ROS 1 bags), or bag folders WORLD_0000/ … (ros2-db3, ros2-mcap: \
+        metadata.yaml + SQLite or MCAP storage), and OUT/map.toml for `lfdpipe ingest --map`. Messages carry the \
+        state, the action, the ground-truth sub-task, the sketch and the outcome on standard and lfdpipe_msgs types; \
+        the recordings carry their definitions, so ROS tools, rosbags and the mcap packages read them as they are. \
+        Episode k depends only on the world, the seed and k: the same whatever --episodes is.\n\nExit code: 0 \
+        success, 2 bad invocation (unknown world or format, --episodes out of range) or OUT unusable.",
+        after_help = "Examples:\n  lfdpipe synth --list\n  lfdpipe synth navworld --episodes 100 --seed 1 --out demos/\n  \
+        lfdpipe ingest demos/*.mcap --map demos/map.toml --out frames/\n  lfdpipe synth navworld --format ros1 --episodes 3 --out bags/ --json"
+    )]
+    Synth {
+        /// The world to simulate (see --list).
+        #[arg(required_unless_present = "list", value_name = "WORLD")]
+        world: Option<String>,
+        /// Output directory for the recordings and map.toml.
+        #[arg(long, value_name = "DIR", required_unless_present = "list")]
+        out: Option<PathBuf>,
+        /// Number of episodes (one recording each).
+        #[arg(long, default_value_t = 12, value_parser = clap::value_parser!(u64).range(1..=crate::synth::MAX_EPISODES))]
+        episodes: u64,
+        /// Seed of the random streams.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Recording format.
+        #[arg(long, value_enum, default_value_t = SynthFormat::Mcap)]
+        format: SynthFormat,
+        /// Print one JSON object: {world, format, episodes, files, map, messages, bytes, seconds}.
+        #[arg(long)]
+        json: bool,
+        /// List the worlds and what they simulate.
+        #[arg(long, conflicts_with_all = ["world", "out"])]
+        list: bool,
+    },
     /// List the stage kinds a pipeline can use.
     Kinds,
+}
+
+/// `synth --format`: the recording formats of [`crate::record::Format`].
+#[derive(Clone, Copy, ValueEnum)]
+enum SynthFormat {
+    /// ROS 2 CDR messages in one .mcap file per episode.
+    Mcap,
+    /// ROS 1 bags.
+    Ros1,
+    /// ROS 2 bag folders with SQLite storage.
+    Ros2Db3,
+    /// ROS 2 bag folders with MCAP storage.
+    Ros2Mcap,
+}
+
+impl From<SynthFormat> for crate::record::Format {
+    fn from(f: SynthFormat) -> Self {
+        use crate::record::Format;
+        match f {
+            SynthFormat::Mcap => Format::Mcap,
+            SynthFormat::Ros1 => Format::Ros1,
+            SynthFormat::Ros2Db3 => Format::Ros2Db3,
+            SynthFormat::Ros2Mcap => Format::Ros2Mcap,
+        }
+    }
 }
 
 #[derive(Args, Clone)]
@@ -280,6 +341,41 @@ fn dispatch(cli: Cli) -> Result<i32> {
             Ok(0)
         }
         Command::Schema { write, check, table } => schema(write, check, table),
+        Command::Synth {
+            world,
+            out,
+            episodes,
+            seed,
+            format,
+            json,
+            list,
+        } => {
+            if list {
+                print::worlds(&crate::synth::worlds());
+                return Ok(0);
+            }
+            // clap requires both unless --list.
+            let (Some(world), Some(out)) = (world, out) else {
+                bail!("synth needs a world and --out DIR (or --list)");
+            };
+            let opts = crate::synth::SynthOptions {
+                world,
+                episodes,
+                seed,
+                format: format.into(),
+            };
+            crate::synth::check(&opts).map_err(anyhow::Error::msg)?;
+            let bar = print::count_bar(
+                episodes,
+                "episodes",
+                !json && !cli.quiet && std::io::stderr().is_terminal(),
+            );
+            let summary =
+                crate::synth::synthesize(&opts, &out, &|done, _| bar.set_position(done)).map_err(anyhow::Error::msg)?;
+            bar.finish_and_clear();
+            print::synth(&summary, json, cli.quiet);
+            Ok(0)
+        }
         Command::Kinds => {
             print::kinds(&registry);
             Ok(0)

@@ -165,6 +165,69 @@ pub fn inspection(info: &Inspection, as_json: bool) {
 }
 
 /// A progress bar over bytes, drawn only when `show` (stderr is a terminal and output is for people).
+/// A bar counting items (`unit`: "episodes").
+pub fn count_bar(total: u64, unit: &str, show: bool) -> ProgressBar {
+    let bar = ProgressBar::with_draw_target(
+        Some(total),
+        if show {
+            ProgressDrawTarget::stderr()
+        } else {
+            ProgressDrawTarget::hidden()
+        },
+    );
+    let template = format!("{{elapsed_precise}} [{{bar:30}}] {{pos}}/{{len}} {unit} ({{eta}} left)");
+    bar.set_style(
+        ProgressStyle::with_template(&template)
+            .unwrap_or_else(|_| ProgressStyle::default_bar())
+            .progress_chars("=> "),
+    );
+    bar
+}
+
+pub fn worlds(worlds: &[&dyn crate::synth::World]) {
+    for w in worlds {
+        println!("{:<10} {}", w.name(), w.summary());
+    }
+}
+
+pub fn synth(s: &crate::synth::SynthSummary, as_json: bool, quiet: bool) {
+    if as_json {
+        println!(
+            "{}",
+            json!({
+                "world": s.world, "format": s.format.name(), "episodes": s.episodes,
+                "files": s.recordings.iter().map(|p| p.display().to_string()).collect::<Vec<_>>(),
+                "map": s.map.display().to_string(), "messages": s.messages, "bytes": s.bytes, "seconds": s.seconds,
+            })
+        );
+        return;
+    }
+    if quiet {
+        return;
+    }
+    let dir = s.map.parent().unwrap_or(Path::new("."));
+    println!(
+        "wrote {} {} recording(s) of {} ({} messages, {:.1} MB) and {} in {:.2} s",
+        s.episodes,
+        s.format.name(),
+        s.world,
+        s.messages,
+        s.bytes as f64 / 1e6,
+        s.map.display(),
+        s.seconds
+    );
+    let pattern = match s.format {
+        crate::record::Format::Mcap => "*.mcap",
+        crate::record::Format::Ros1 => "*.bag",
+        _ => "*/",
+    };
+    println!(
+        "next: lfdpipe ingest {}/{pattern} --map {} --out frames/",
+        dir.display(),
+        s.map.display()
+    );
+}
+
 pub fn byte_bar(total: u64, show: bool) -> ProgressBar {
     let bar = ProgressBar::with_draw_target(
         Some(total),

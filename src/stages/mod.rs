@@ -4,6 +4,7 @@
 mod command;
 mod ingest;
 mod stats;
+mod synth;
 
 use crate::pipeline::Registry;
 
@@ -13,5 +14,6 @@ pub fn registry() -> Registry {
     r.register(Box::new(command::Command));
     r.register(Box::new(ingest::Ingest));
     r.register(Box::new(stats::Stats));
+    r.register(Box::new(synth::Synth));
     r
 }

@@ -1,0 +1,147 @@
+//! Recording writers: messages in, real recordings out (MCAP, ROS 1 bags, ROS 2 bag folders),
+//! which ROS tools, rosbags, the `mcap` packages and our own `ingest` all read.
+//!
+//! - [`types`]: every message type we write, with ROS 1 and ROS 2 definitions and md5sums;
+//! - [`value`]: a message's content; [`cdr`] and [`ros1`] serialize it;
+//! - one module per format behind [`RecordingWriter`]: [`create`] picks it.
+//!
+//! Every file or folder is written under a temporary name beside its target and renamed when
+//! complete, so a reader never sees a half-written recording under the real name.
+
+pub mod cdr;
+mod mcap;
+pub mod ros1;
+mod ros1bag;
+mod ros2bag;
+pub mod types;
+pub mod value;
+
+use std::path::{Path, PathBuf};
+pub use value::Value;
+
+/// What went wrong writing a recording, naming the file.
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct RecordError(pub String);
+
+impl RecordError {
+    pub fn at(path: &Path, what: impl std::fmt::Display) -> Self {
+        RecordError(format!("{}: {what}", path.display()))
+    }
+}
+
+/// The recording formats `synth` writes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Format {
+    /// ROS 2 CDR messages in one `.mcap` file (profile `ros2`, zstd chunks).
+    Mcap,
+    /// A ROS 1 bag (v2.0, lz4 chunks).
+    Ros1,
+    /// A ROS 2 bag folder: `metadata.yaml` and one SQLite `.db3`.
+    Ros2Db3,
+    /// A ROS 2 bag folder: `metadata.yaml` and one `.mcap`.
+    Ros2Mcap,
+}
+
+impl Format {
+    pub const ALL: [Format; 4] = [Format::Mcap, Format::Ros1, Format::Ros2Db3, Format::Ros2Mcap];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Format::Mcap => "mcap",
+            Format::Ros1 => "ros1",
+            Format::Ros2Db3 => "ros2-db3",
+            Format::Ros2Mcap => "ros2-mcap",
+        }
+    }
+
+    pub fn parse(s: &str) -> Result<Format, String> {
+        Format::ALL.into_iter().find(|f| f.name() == s).ok_or_else(|| {
+            let names: Vec<&str> = Format::ALL.iter().map(|f| f.name()).collect();
+            format!("unknown recording format `{s}`; the formats are {}", names.join(", "))
+        })
+    }
+
+    /// The file or folder name of the recording `stem`.
+    pub fn output_name(self, stem: &str) -> String {
+        match self {
+            Format::Mcap => format!("{stem}.mcap"),
+            Format::Ros1 => format!("{stem}.bag"),
+            Format::Ros2Db3 | Format::Ros2Mcap => stem.to_string(),
+        }
+    }
+}
+
+/// A finished recording.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Written {
+    /// The file, or the bag folder.
+    pub path: PathBuf,
+    pub messages: u64,
+    /// Bytes on disk (all files of a folder).
+    pub bytes: u64,
+}
+
+/// One recording being written. Topics are declared first, with a type [`types`] knows
+/// (`pkg/Type`); messages are written in time order.
+pub trait RecordingWriter {
+    /// Declares `topic` of `type_name`; returns its id for [`RecordingWriter::write`].
+    fn add_topic(&mut self, topic: &str, type_name: &str) -> Result<u32, RecordError>;
+    /// Writes `msg` on `topic` at `time_ns` (log time = publish time, ns since the epoch).
+    fn write(&mut self, topic: u32, time_ns: i64, msg: &Value) -> Result<(), RecordError>;
+    /// Completes the recording and moves it to its real name.
+    fn finish(self: Box<Self>) -> Result<Written, RecordError>;
+}
+
+/// Starts the recording `stem` in `dir` (named by [`Format::output_name`]).
+pub fn create(format: Format, dir: &Path, stem: &str) -> Result<Box<dyn RecordingWriter>, RecordError> {
+    let target = dir.join(format.output_name(stem));
+    Ok(match format {
+        Format::Mcap => Box::new(mcap::McapWriter::create(&target)?),
+        Format::Ros1 => Box::new(ros1bag::Ros1Writer::create(&target)?),
+        Format::Ros2Db3 => Box::new(ros2bag::Ros2BagWriter::create(&target, ros2bag::Storage::Sqlite3)?),
+        Format::Ros2Mcap => Box::new(ros2bag::Ros2BagWriter::create(&target, ros2bag::Storage::Mcap)?),
+    })
+}
+
+/// Bytes on disk of a file, or of all files in a folder (one level: bag folders are flat).
+pub fn disk_bytes(path: &Path) -> u64 {
+    if path.is_dir() {
+        std::fs::read_dir(path)
+            .map(|rd| rd.flatten().filter_map(|e| e.metadata().ok()).map(|m| m.len()).sum())
+            .unwrap_or(0)
+    } else {
+        std::fs::metadata(path).map(|m| m.len()).unwrap_or(0)
+    }
+}
+
+/// Per-topic counts and the time range, for bag metadata and summaries.
+#[derive(Debug, Default, Clone)]
+pub struct Tally {
+    /// (topic, type as `pkg/Type`, messages), in declaration order.
+    pub topics: Vec<(String, String, u64)>,
+    pub first: Option<i64>,
+    pub last: Option<i64>,
+    pub messages: u64,
+}
+
+impl Tally {
+    pub fn add_topic(&mut self, topic: &str, type_name: &str) -> u32 {
+        self.topics.push((topic.to_string(), type_name.to_string(), 0));
+        // Topics are a handful per recording.
+        u32::try_from(self.topics.len() - 1).unwrap_or(u32::MAX)
+    }
+
+    /// Counts one message; an unknown topic id is an error naming `path`.
+    pub fn count(&mut self, path: &Path, topic: u32, time_ns: i64) -> Result<(), RecordError> {
+        let t = self
+            .topics
+            .get_mut(topic as usize)
+            .ok_or_else(|| RecordError::at(path, format!("no topic {topic} was declared")))?;
+        t.2 += 1;
+        self.messages += 1;
+        self.first = Some(self.first.map_or(time_ns, |f| f.min(time_ns)));
+        self.last = Some(self.last.map_or(time_ns, |l| l.max(time_ns)));
+        Ok(())
+    }
+}
