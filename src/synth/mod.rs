@@ -5,7 +5,7 @@
 //! writers ([`crate::record`]) turn messages into files. Adding a world: one module here and one
 //! line in [`worlds`].
 
-mod navworld;
+pub mod navworld;
 
 use crate::record::{self, Format, Value};
 use std::collections::HashSet;
