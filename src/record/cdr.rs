@@ -123,7 +123,7 @@ mod tests {
     fn a_header_is_sec_nanosec_frame_and_a_sequence_has_a_count() {
         let h = Value::Header {
             seq: 99,
-            stamp_ns: 1_500_000_002,
+            stamp_ns: 1_000_000_002,
             frame_id: "map".into(),
         };
         let b = encode(&Value::Msg(vec![h, Value::StrSeq(vec!["a".into()])])).unwrap();

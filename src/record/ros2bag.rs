@@ -68,7 +68,7 @@ enum Store {
         conn: rusqlite::Connection,
         defined: HashSet<String>,
     },
-    Mcap(McapWriter),
+    Mcap(Box<McapWriter>),
 }
 
 pub struct Ros2BagWriter {
@@ -98,7 +98,7 @@ impl Ros2BagWriter {
         let file_name = format!("{stem}_0.{}", storage.extension());
         let file = tmp.path.join(&file_name);
         let store = match storage {
-            Storage::Mcap => Store::Mcap(McapWriter::create(&file)?),
+            Storage::Mcap => Store::Mcap(Box::new(McapWriter::create(&file)?)),
             Storage::Sqlite3 => {
                 let sql = |e: rusqlite::Error| RecordError::at(&file, e);
                 let conn = rusqlite::Connection::open(&file).map_err(sql)?;
