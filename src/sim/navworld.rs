@@ -406,6 +406,28 @@ mod tests {
     }
 
     #[test]
+    fn the_expert_succeeds_under_the_evaluation_settings_on_longer_sketches() {
+        // A policy rollout the way TACO's evaluation will do it: reset, then step with actions.
+        for k in 0..20 {
+            let sketch = [
+                k as usize % 4,
+                (k as usize + 1) % 4,
+                (k as usize + 3) % 4,
+                k as usize % 4,
+            ];
+            let mut w = NavWorld::reset(Config::EVALUATION, &sketch, episode_rng(99, k)).unwrap();
+            let mut steps = 0;
+            while w.status() == Status::Running {
+                w.step(w.expert_action());
+                steps += 1;
+            }
+            assert_eq!(w.status(), Status::Succeeded, "sketch {sketch:?}");
+            assert_eq!(w.subtask(), sketch.len());
+            assert!(steps <= 4 * Config::EVALUATION.max_steps_per_subtask);
+        }
+    }
+
+    #[test]
     fn bad_sketches_are_refused() {
         assert!(NavWorld::reset(Config::EVALUATION, &[], episode_rng(0, 0)).is_err());
         let e = NavWorld::reset(Config::EVALUATION, &[0, 4], episode_rng(0, 0)).unwrap_err();
