@@ -145,3 +145,56 @@ impl Tally {
         Ok(())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn write_one(format: Format, dir: &Path, finish: bool) -> Result<(), RecordError> {
+        let mut w = create(format, dir, "rec")?;
+        let t = w.add_topic("/chatter", "std_msgs/String")?;
+        w.write(t, 1_767_225_600_000_000_000, &Value::Msg(vec![Value::Str("hi".into())]))?;
+        if finish {
+            let written = w.finish()?;
+            assert_eq!(written.messages, 1);
+            assert!(written.bytes > 0);
+        }
+        Ok(())
+    }
+
+    fn entries(dir: &Path) -> Vec<String> {
+        let mut v: Vec<String> = std::fs::read_dir(dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        v.sort();
+        v
+    }
+
+    #[test]
+    fn an_unfinished_recording_leaves_nothing_and_a_finished_one_only_itself() {
+        for format in Format::ALL {
+            let dir = tempfile::tempdir().unwrap();
+            write_one(format, dir.path(), false).unwrap();
+            assert!(entries(dir.path()).is_empty(), "{format:?}: {:?}", entries(dir.path()));
+            write_one(format, dir.path(), true).unwrap();
+            assert_eq!(entries(dir.path()), vec![format.output_name("rec")], "{format:?}");
+            // Written again: replaced in place.
+            write_one(format, dir.path(), true).unwrap();
+            assert_eq!(entries(dir.path()), vec![format.output_name("rec")], "{format:?}");
+        }
+    }
+
+    #[test]
+    fn unknown_types_topics_and_formats_are_errors_not_panics() {
+        let dir = tempfile::tempdir().unwrap();
+        for format in Format::ALL {
+            let mut w = create(format, dir.path(), "bad").unwrap();
+            let e = w.add_topic("/x", "nope/Nope").unwrap_err().to_string();
+            assert!(e.contains("nope/Nope"), "{e}");
+            assert!(w.write(7, 0, &Value::U8(1)).is_err());
+        }
+        let e = Format::parse("ros3").unwrap_err();
+        assert!(e.contains("ros2-db3"), "{e}");
+    }
+}
