@@ -40,4 +40,19 @@ fn thesis_pipeline_runs_then_is_cached() {
             .unwrap();
     assert_eq!(summary["table"], "stats");
     assert_eq!(summary["valid"], true);
+    // synth → ingest --map → stats: 200 Nav-World episodes of frames, the sketches carried over.
+    let out = tmp.path().join("pipelines/out/thesis/navworld");
+    let episodes = lfdpipe::table::read_episodes(&out.join("dataset/episodes.parquet")).unwrap();
+    assert_eq!(episodes.len(), 200);
+    assert!(episodes.iter().all(|e| e.sketch.len() == 3 && e.length > 0));
+    let frames = lfdpipe::table::Frames::read(&out.join("dataset/frames.parquet")).unwrap();
+    assert_eq!(frames.state_names.len(), 8);
+    assert_eq!(frames.len() as i64, episodes.iter().map(|e| e.length).sum::<i64>());
+    let stats: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("frame_stats.json")).unwrap()).unwrap();
+    assert_eq!(
+        stats["action"]["count"][0].as_f64(),
+        Some(frames.len() as f64),
+        "{stats}"
+    );
 }

@@ -259,3 +259,81 @@ fn ingest_stage_with_a_map_reruns_when_the_map_changes() {
         "{err}"
     );
 }
+
+#[test]
+fn synth_then_ingest_map_gives_back_exactly_the_simulated_demonstrations() {
+    use lfdpipe::sim::navworld::{collection_demo, subtask_name};
+    const SEED: u64 = 11;
+    const EPISODES: u64 = 5;
+    for format in ["mcap", "ros1", "ros2-db3", "ros2-mcap"] {
+        let dir = tempfile::tempdir().unwrap();
+        let d = dir.path();
+        let run = lfdpipe(
+            d,
+            &[
+                "synth",
+                "navworld",
+                "--out",
+                "rec",
+                "--episodes",
+                "5",
+                "--seed",
+                "11",
+                "--format",
+                format,
+            ],
+        );
+        assert!(
+            run.status.success(),
+            "{format}: {}",
+            String::from_utf8_lossy(&run.stderr)
+        );
+        let run = lfdpipe(d, &["ingest", "rec", "--map", "rec/map.toml", "--out", "out", "--json"]);
+        assert!(
+            run.status.success(),
+            "{format}: {}",
+            String::from_utf8_lossy(&run.stderr)
+        );
+        let v: serde_json::Value = serde_json::from_slice(&run.stdout).unwrap();
+        assert_eq!(v["dropped_frames"], 0, "{format}: {v}");
+        let frames = lfdpipe::table::Frames::read(&d.join("out/frames.parquet")).unwrap();
+        let episodes = lfdpipe::table::read_episodes(&d.join("out/episodes.parquet")).unwrap();
+        assert_eq!(episodes.len() as u64, EPISODES, "{format}");
+        let subtask = frames.column("subtask_index").expect("subtask_index column");
+        let subtask = subtask
+            .as_any()
+            .downcast_ref::<arrow::array::Int64Array>()
+            .expect("int64");
+        let mut row = 0;
+        for k in 0..EPISODES {
+            let demo = collection_demo(SEED, k);
+            let e = &episodes[k as usize];
+            assert_eq!(e.length as usize, demo.steps.len(), "{format} episode {k}");
+            assert_eq!(
+                e.sketch,
+                demo.sketch.iter().map(|&l| subtask_name(l)).collect::<Vec<_>>()
+            );
+            let want_label = if demo.success {
+                lfdpipe::table::Label::Success
+            } else {
+                lfdpipe::table::Label::Failure
+            };
+            assert_eq!(e.label, want_label);
+            for (j, step) in demo.steps.iter().enumerate() {
+                assert_eq!(frames.episode_index[row], k as i64);
+                assert_eq!(frames.frame_index[row], j as i64);
+                let state: Vec<f32> = step.state.iter().map(|&x| x as f32).collect();
+                let action: Vec<f32> = step.action.iter().map(|&x| x as f32).collect();
+                assert_eq!(frames.state_of(row), state.as_slice(), "{format} episode {k} step {j}");
+                assert_eq!(
+                    frames.action_of(row),
+                    action.as_slice(),
+                    "{format} episode {k} step {j}"
+                );
+                assert_eq!(subtask.value(row), step.subtask as i64, "{format} episode {k} step {j}");
+                row += 1;
+            }
+        }
+        assert_eq!(row, frames.len(), "{format}: no extra frames");
+    }
+}
