@@ -102,6 +102,10 @@ impl<'a> Fields<'a> {
     fn iter(self) -> impl Iterator<Item = (&'a [u8], &'a [u8])> {
         let mut rest = self.0;
         std::iter::from_fn(move || {
+            // The end of the header is not an error: stop before `next_field` formats one.
+            if rest.is_empty() {
+                return None;
+            }
             let (field, tail) = next_field(rest).ok()?;
             rest = tail;
             split_eq(field)

@@ -94,19 +94,15 @@ pub fn pick(times: &[i64], frames: &[i64], align: Align, max_staleness_ns: i64) 
 /// `max_staleness_ns`, counting the stretch from `start` to the first sample and from the
 /// last sample to `end`. Returns (count, longest gap in ns, 0 when none).
 pub fn gaps(times: &[i64], start: i64, end: i64, max_staleness_ns: i64) -> (u64, i64) {
-    let inside: Vec<i64> = times.iter().copied().filter(|&t| t >= start && t <= end).collect();
-    let mut edges = Vec::with_capacity(inside.len() + 2);
-    edges.push(start);
-    edges.extend(inside);
-    edges.push(end);
-    let mut count = 0;
-    let mut longest = 0;
-    for w in edges.windows(2) {
-        let d = w[1] - w[0];
+    let inside = times.iter().copied().filter(|&t| t >= start && t <= end);
+    let (mut count, mut longest, mut last) = (0, 0, start);
+    for t in inside.chain(std::iter::once(end)) {
+        let d = t - last;
         if d > max_staleness_ns {
             count += 1;
             longest = longest.max(d);
         }
+        last = t;
     }
     (count, longest)
 }

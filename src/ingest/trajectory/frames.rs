@@ -8,7 +8,9 @@ use super::fieldpath::{is_number, FieldPath};
 use super::map::{Align, LabelSource, SketchSource, Split, TopicField, TrajectoryMap};
 use crate::table::Label;
 use arrow::array::{Array, ArrayRef, AsArray, Float64Array, UInt32Array};
+use arrow::buffer::ScalarBuffer;
 use arrow::datatypes::{DataType, Float64Type};
+use std::borrow::Cow;
 use std::collections::HashMap;
 
 /// Frames of one episode, before global indices are assigned.
@@ -48,14 +50,15 @@ pub struct RecordingFrames {
     pub empty_episodes: Vec<String>,
 }
 
-/// A topic prepared for alignment: only samples whose mapped numbers are all present.
+/// A topic prepared for alignment: only samples whose mapped numbers are all present. In the
+/// common case of no missing values nothing is copied: times and numbers are borrowed.
 struct Aligned<'a> {
     samples: &'a TopicSamples,
-    times: Vec<i64>,
-    /// Row of `samples` for each kept sample.
-    rows: Vec<u32>,
+    times: Cow<'a, [i64]>,
+    /// Row of `samples` for each kept sample (`None`: all rows are kept).
+    rows: Option<Vec<u32>>,
     /// Numbers of each state/action field of this topic, per kept sample.
-    numbers: HashMap<FieldPath, Vec<f64>>,
+    numbers: HashMap<FieldPath, ScalarBuffer<f64>>,
 }
 
 fn numbers_of(array: &ArrayRef, what: &str) -> Result<Float64Array, String> {
@@ -75,6 +78,18 @@ impl<'a> Aligned<'a> {
         for p in number_paths {
             cols.push(numbers_of(samples.column(p), &format!("{}:{p}", samples.topic))?);
         }
+        if cols.iter().all(|c| c.null_count() == 0) {
+            return Ok(Aligned {
+                samples,
+                times: Cow::Borrowed(&samples.times),
+                rows: None,
+                numbers: number_paths
+                    .iter()
+                    .cloned()
+                    .zip(cols.iter().map(|c| c.values().clone()))
+                    .collect(),
+            });
+        }
         let rows: Vec<u32> = (0..samples.times.len())
             .filter(|&r| cols.iter().all(|c| c.is_valid(r)))
             .map(|r| r as u32)
@@ -86,10 +101,18 @@ impl<'a> Aligned<'a> {
             .collect();
         Ok(Aligned {
             samples,
-            times: rows.iter().map(|&r| samples.times[r as usize]).collect(),
-            rows,
+            times: Cow::Owned(rows.iter().map(|&r| samples.times[r as usize]).collect()),
+            rows: Some(rows),
             numbers,
         })
+    }
+
+    /// The row of `samples` of kept sample `i`.
+    fn row(&self, i: usize) -> u32 {
+        match &self.rows {
+            Some(rows) => rows[i],
+            None => i as u32,
+        }
     }
 
     /// Kept samples with times in `[from, to)`.
@@ -319,7 +342,7 @@ pub fn build(
                 .iter()
                 .flat_map(|part| {
                     let i = index_of(&part.topic);
-                    part.fields.iter().map(move |f| (i, aligned[i].numbers[f].as_slice()))
+                    part.fields.iter().map(move |f| (i, &aligned[i].numbers[f][..]))
                 })
                 .collect();
             let mut v = Vec::with_capacity(frames.len() * elements.len());
@@ -380,10 +403,9 @@ fn column_values(a: &Aligned, field: &FieldPath, picks: &[Pick], align: Align) -
     if align == Align::Linear && float {
         let values = numbers_of(col, &field.to_string())?;
         // Interpolate only where both neighbours are present.
-        let kept: Vec<Option<f64>> = a
-            .rows
-            .iter()
-            .map(|&r| values.is_valid(r as usize).then(|| values.value(r as usize)))
+        let kept: Vec<Option<f64>> = (0..a.times.len())
+            .map(|i| a.row(i) as usize)
+            .map(|r| values.is_valid(r).then(|| values.value(r)))
             .collect();
         let out: Float64Array = picks
             .iter()
@@ -397,6 +419,6 @@ fn column_values(a: &Aligned, field: &FieldPath, picks: &[Pick], align: Align) -
             .collect();
         return arrow::compute::cast(&out, col.data_type()).map_err(|e| e.to_string());
     }
-    let rows: UInt32Array = picks.iter().map(|p| Some(a.rows[p.at_or_before()])).collect();
+    let rows: UInt32Array = picks.iter().map(|p| Some(a.row(p.at_or_before()))).collect();
     arrow::compute::take(col.as_ref(), &rows, None).map_err(|e| e.to_string())
 }

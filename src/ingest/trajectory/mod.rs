@@ -390,3 +390,59 @@ pub fn ingest_trajectories(
     summary.seconds.total = started.elapsed().as_secs_f64();
     Ok(summary)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use arrow::array::{BooleanArray, Float64Array, Int32Array, ListArray, StructArray};
+    use arrow::buffer::OffsetBuffer;
+    use std::sync::Arc;
+
+    /// People tracks as a recording might type them (float64 fields), per frame 2 then 1 people.
+    fn people_f64() -> ArrayRef {
+        let f = |name: &str, v: Vec<f64>| -> (Arc<Field>, ArrayRef) {
+            (
+                Arc::new(Field::new(name, DataType::Float64, false)),
+                Arc::new(Float64Array::from(v)),
+            )
+        };
+        let person = StructArray::from(vec![
+            f("rho", vec![1.0, 2.0, 3.0]),
+            f("phi", vec![0.1, 0.2, 0.3]),
+            f("rho_dot", vec![0.0, 0.5, 0.0]),
+            f("phi_dot", vec![0.0, 0.0, -0.5]),
+            (
+                Arc::new(Field::new("primary", DataType::Boolean, false)),
+                Arc::new(BooleanArray::from(vec![true, false, true])) as ArrayRef,
+            ),
+        ]);
+        let item = Arc::new(Field::new("item", person.data_type().clone(), false));
+        Arc::new(ListArray::new(
+            item,
+            OffsetBuffer::from_lengths([2, 1]),
+            Arc::new(person),
+            None,
+        ))
+    }
+
+    #[test]
+    fn known_columns_take_their_declared_type() {
+        let (field, people) = assemble_column("observation.people", vec![people_f64()]).unwrap();
+        let want = declared_type("observation.people").unwrap();
+        assert!(
+            crate::table::spec::same_shape(&want, field.data_type()),
+            "{:?}",
+            field.data_type()
+        );
+        assert_eq!(people.len(), 2);
+        let (field, sub) = assemble_column("subtask_index", vec![Arc::new(Int32Array::from(vec![0, 1]))]).unwrap();
+        assert_eq!(field.data_type(), &DataType::Int64);
+        assert_eq!(sub.len(), 2);
+        // Other observation columns keep the type they were recorded with.
+        let (field, _) = assemble_column("observation.tracks", vec![people_f64()]).unwrap();
+        assert_eq!(field.data_type(), people_f64().data_type());
+        // A type that cannot become the declared one is an error naming the column.
+        let e = assemble_column("observation.people", vec![Arc::new(Int32Array::from(vec![1]))]).unwrap_err();
+        assert!(e.contains("observation.people") && e.contains("int32"), "{e}");
+    }
+}
