@@ -2,7 +2,10 @@
 //! state; every random draw comes from a seeded stream the caller owns, so a world rolled out
 //! twice from the same seed gives the same numbers bit for bit.
 
+pub mod factory;
+pub mod gridworld;
 pub mod navworld;
+pub mod tabular;
 
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
