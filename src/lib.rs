@@ -10,6 +10,7 @@ pub mod fsx;
 pub mod ingest;
 pub mod pipeline;
 pub mod record;
+pub mod report;
 pub mod sim;
 pub mod stages;
 pub mod synth;

@@ -73,7 +73,10 @@ fn outcomes(s: usize, action: usize) -> Vec<(f64, Vec<(usize, bool)>)> {
             }
             vec![
                 (0.8, vec![(painted, false), (shaped, true)]),
-                (0.1, vec![(painted, false), (clean, false), (shaped, false), (drilled, false)]),
+                (
+                    0.1,
+                    vec![(painted, false), (clean, false), (shaped, false), (drilled, false)],
+                ),
                 (0.1, vec![(painted, false)]),
             ]
         }
@@ -193,7 +196,10 @@ mod tests {
         // Bolt needs both parts shaped and drilled.
         let ready = state(&[A_SHAPED, B_SHAPED, A_DRILLED, B_DRILLED]);
         assert_eq!(successors(ready, 8).len(), 2);
-        assert_eq!(successors(state(&[A_SHAPED, B_SHAPED]), 8), vec![(state(&[A_SHAPED, B_SHAPED]), 1.0)]);
+        assert_eq!(
+            successors(state(&[A_SHAPED, B_SHAPED]), 8),
+            vec![(state(&[A_SHAPED, B_SHAPED]), 1.0)]
+        );
         // Glue with a shaped but b unshaped: nothing; with a unshaped: may dirty both.
         assert_eq!(successors(state(&[A_SHAPED]), 9), vec![(state(&[A_SHAPED]), 1.0)]);
         assert_eq!(successors(state(&[A_CLEAN, B_CLEAN]), 9).len(), 2);

@@ -158,6 +158,8 @@ mod tests {
         assert_eq!(feature_names()[12], "|rx-ox|=2");
         let c = scenario("contrasting").unwrap();
         assert_eq!((c.w_success[10], c.w_failure[10], c.w_failure[11]), (-10.0, 1.0, 0.0));
-        assert!(scenario("nope").unwrap_err().contains("contrasting, overlapping, complementary"));
+        assert!(scenario("nope")
+            .unwrap_err()
+            .contains("contrasting, overlapping, complementary"));
     }
 }

@@ -1,0 +1,3 @@
+//! What people look at: figures of learning curves and results.
+
+pub mod plot;

@@ -1,0 +1,234 @@
+//! Figures a person would rather look at than read: panels of learning curves (mean and
+//! spread over runs), as PNG (with an embedded font, so no system fonts are needed) or SVG.
+
+use plotters::coord::ranged1d::ValueFormatter;
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use std::path::Path;
+use std::sync::Once;
+
+/// One curve: a method's mean over runs at each x, with a band from `lo` to `hi`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Curve {
+    pub label: String,
+    pub x: Vec<f64>,
+    pub mean: Vec<f64>,
+    pub lo: Vec<f64>,
+    pub hi: Vec<f64>,
+}
+
+impl Curve {
+    /// Mean ± one standard deviation of `runs` (each a series over the same x).
+    pub fn from_runs(label: &str, x: Vec<f64>, runs: &[Vec<f64>]) -> Curve {
+        let n = x.len();
+        let mut mean = vec![0.0; n];
+        let mut lo = vec![0.0; n];
+        let mut hi = vec![0.0; n];
+        for i in 0..n {
+            let vals: Vec<f64> = runs.iter().filter_map(|r| r.get(i).copied()).collect();
+            let m = vals.iter().sum::<f64>() / vals.len().max(1) as f64;
+            let var = vals.iter().map(|v| (v - m).powi(2)).sum::<f64>() / vals.len().max(1) as f64;
+            mean[i] = m;
+            lo[i] = m - var.sqrt();
+            hi[i] = m + var.sqrt();
+        }
+        Curve {
+            label: label.to_string(),
+            x,
+            mean,
+            lo,
+            hi,
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct Panel {
+    pub title: String,
+    pub x_label: String,
+    pub y_label: String,
+    pub curves: Vec<Curve>,
+    /// Draw x on a log scale (data-size studies).
+    pub log_x: bool,
+}
+
+const COLORS: [RGBColor; 6] = [
+    RGBColor(31, 119, 180),
+    RGBColor(214, 39, 40),
+    RGBColor(44, 160, 44),
+    RGBColor(255, 127, 14),
+    RGBColor(148, 103, 189),
+    RGBColor(90, 90, 90),
+];
+
+static FONT: Once = Once::new();
+
+fn register_font() {
+    FONT.call_once(|| {
+        // The one font the bitmap backend draws with; registering can only fail on a bad
+        // font file, and this one is compiled in.
+        let _ = plotters::style::register_font("sans-serif", FontStyle::Normal, dejavu::sans::regular());
+    });
+}
+
+fn bounds(panel: &Panel) -> ((f64, f64), (f64, f64)) {
+    let xs = panel.curves.iter().flat_map(|c| c.x.iter().copied());
+    let ys = panel
+        .curves
+        .iter()
+        .flat_map(|c| c.lo.iter().chain(&c.hi).chain(&c.mean).copied());
+    let finite = |it: &mut dyn Iterator<Item = f64>| {
+        it.filter(|v| v.is_finite())
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)))
+    };
+    let (mut x0, mut x1) = finite(&mut xs.into_iter());
+    let (mut y0, mut y1) = finite(&mut ys.into_iter());
+    if !x0.is_finite() {
+        (x0, x1) = (0.0, 1.0);
+    }
+    if !y0.is_finite() {
+        (y0, y1) = (0.0, 1.0);
+    }
+    if x1 <= x0 {
+        x1 = x0 + 1.0;
+    }
+    let pad = ((y1 - y0) * 0.05).max(1e-9);
+    ((x0, x1), (y0 - pad, y1 + pad))
+}
+
+/// Bands, mean lines and the legend of a panel's curves on a built chart (linear or log x).
+fn draw_curves<'a, DB: DrawingBackend + 'a, X: Ranged<ValueType = f64> + ValueFormatter<f64>>(
+    chart: &mut ChartContext<'a, DB, Cartesian2d<X, plotters::coord::types::RangedCoordf64>>,
+    panel: &Panel,
+) -> Result<(), String> {
+    let err = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
+    chart
+        .configure_mesh()
+        .x_desc(panel.x_label.as_str())
+        .y_desc(panel.y_label.as_str())
+        .draw()
+        .map_err(err)?;
+    for (i, c) in panel.curves.iter().enumerate() {
+        let color = COLORS[i % COLORS.len()];
+        let upper = c.x.iter().zip(&c.hi).map(|(&x, &y)| (x, y));
+        let lower = c.x.iter().zip(&c.lo).rev().map(|(&x, &y)| (x, y));
+        let band: Vec<(f64, f64)> = upper.chain(lower).collect();
+        chart
+            .draw_series(std::iter::once(Polygon::new(band, color.mix(0.15))))
+            .map_err(err)?;
+        let line = c.x.iter().copied().zip(c.mean.iter().copied());
+        chart
+            .draw_series(LineSeries::new(line, color.stroke_width(2)))
+            .map_err(err)?
+            .label(c.label.as_str())
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(2)));
+        if panel.log_x {
+            let points =
+                c.x.iter()
+                    .zip(&c.mean)
+                    .map(|(&x, &y)| Circle::new((x, y), 3, color.filled()));
+            chart.draw_series(points).map_err(err)?;
+        }
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .draw()
+        .map_err(err)?;
+    Ok(())
+}
+
+fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, panel: &Panel) -> Result<(), String> {
+    let err = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
+    let ((x0, x1), (y0, y1)) = bounds(panel);
+    let mut builder = ChartBuilder::on(area);
+    builder
+        .caption(&panel.title, ("sans-serif", 18))
+        .margin(8)
+        .x_label_area_size(34)
+        .y_label_area_size(56);
+    if panel.log_x {
+        let mut chart = builder
+            .build_cartesian_2d((x0.max(1e-9)..x1).log_scale(), y0..y1)
+            .map_err(err)?;
+        draw_curves(&mut chart, panel)
+    } else {
+        let mut chart = builder.build_cartesian_2d(x0..x1, y0..y1).map_err(err)?;
+        draw_curves(&mut chart, panel)
+    }
+}
+
+fn draw_all<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, panels: &[Panel], cols: usize) -> Result<(), String> {
+    root.fill(&WHITE).map_err(|e| e.to_string())?;
+    let rows = panels.len().div_ceil(cols.max(1));
+    let areas = root.split_evenly((rows.max(1), cols.max(1)));
+    for (area, panel) in areas.iter().zip(panels) {
+        draw_panel(area, panel)?;
+    }
+    root.present().map_err(|e| e.to_string())
+}
+
+/// Draw `panels` in a grid of `cols` columns into `path` (`.png` or `.svg`), written to a
+/// temporary name and renamed.
+pub fn write_panels(path: &Path, panels: &[Panel], cols: usize) -> Result<(), String> {
+    register_font();
+    let rows = panels.len().div_ceil(cols.max(1)).max(1);
+    let size = (460 * cols.max(1) as u32, 340 * rows as u32);
+    let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("");
+    let tmp = path.with_extension(format!("tmp-{}.{ext}", std::process::id()));
+    let result = match ext {
+        "png" => draw_all(BitMapBackend::new(&tmp, size).into_drawing_area(), panels, cols),
+        "svg" => draw_all(SVGBackend::new(&tmp, size).into_drawing_area(), panels, cols),
+        other => Err(format!("{}: plots are .png or .svg, not `.{other}`", path.display())),
+    };
+    match result {
+        Ok(()) => std::fs::rename(&tmp, path).map_err(|e| format!("{}: {e}", path.display())),
+        Err(e) => {
+            let _ = std::fs::remove_file(&tmp);
+            Err(format!("{}: {e}", path.display()))
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn writes_png_and_svg_panels() {
+        let dir = tempfile::tempdir().unwrap();
+        let x: Vec<f64> = (0..10).map(|i| i as f64).collect();
+        let runs = vec![
+            x.iter().map(|v| v * 2.0).collect(),
+            x.iter().map(|v| v * 2.0 + 1.0).collect(),
+        ];
+        let c = Curve::from_runs("irl", x.clone(), &runs);
+        assert_eq!(c.mean[3], 6.5);
+        assert_eq!((c.lo[3], c.hi[3]), (6.0, 7.0));
+        let panel = Panel {
+            title: "V_D,test".into(),
+            x_label: "iteration".into(),
+            y_label: "value".into(),
+            curves: vec![c],
+            log_x: false,
+        };
+        let log = Panel {
+            log_x: true,
+            ..panel.clone()
+        };
+        for name in ["f.png", "f.svg"] {
+            let p = dir.path().join(name);
+            write_panels(&p, &[panel.clone(), log.clone()], 2).unwrap();
+            let bytes = std::fs::read(&p).unwrap();
+            assert!(bytes.len() > 1000, "{name}");
+        }
+        assert!(std::fs::read(dir.path().join("f.png")).unwrap().starts_with(b"\x89PNG"));
+        assert!(write_panels(&dir.path().join("f.gif"), &[panel], 1).is_err());
+        assert_eq!(
+            std::fs::read_dir(dir.path()).unwrap().count(),
+            2,
+            "no temporary file left"
+        );
+    }
+}
