@@ -5,7 +5,9 @@
 //! `sim` is pure (no files); `synth` turns simulated episodes into recordings via `record`.
 //! `pipeline` knows no algorithm; `stages` are thin adapters; `table` is the data model.
 
+pub mod algo;
 pub mod cli;
+pub mod experiments;
 pub mod fsx;
 pub mod ingest;
 pub mod pipeline;

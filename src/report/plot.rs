@@ -18,27 +18,24 @@ pub struct Curve {
 }
 
 impl Curve {
-    /// Mean ± one standard deviation of `runs` (each a series over the same x).
-    pub fn from_runs(label: &str, x: Vec<f64>, runs: &[Vec<f64>]) -> Curve {
-        let n = x.len();
-        let mut mean = vec![0.0; n];
-        let mut lo = vec![0.0; n];
-        let mut hi = vec![0.0; n];
-        for i in 0..n {
-            let vals: Vec<f64> = runs.iter().filter_map(|r| r.get(i).copied()).collect();
-            let m = vals.iter().sum::<f64>() / vals.len().max(1) as f64;
-            let var = vals.iter().map(|v| (v - m).powi(2)).sum::<f64>() / vals.len().max(1) as f64;
-            mean[i] = m;
-            lo[i] = m - var.sqrt();
-            hi[i] = m + var.sqrt();
-        }
-        Curve {
+    /// Mean ± one standard deviation of the samples at each x (runs, seeds…), x ascending.
+    pub fn from_samples(label: &str, samples: Vec<(f64, Vec<f64>)>) -> Curve {
+        let mut c = Curve {
             label: label.to_string(),
-            x,
-            mean,
-            lo,
-            hi,
+            x: Vec::new(),
+            mean: Vec::new(),
+            lo: Vec::new(),
+            hi: Vec::new(),
+        };
+        for (x, v) in samples.into_iter().filter(|(_, v)| !v.is_empty()) {
+            let m = v.iter().sum::<f64>() / v.len() as f64;
+            let sd = (v.iter().map(|y| (y - m).powi(2)).sum::<f64>() / v.len() as f64).sqrt();
+            c.x.push(x);
+            c.mean.push(m);
+            c.lo.push(m - sd);
+            c.hi.push(m + sd);
         }
+        c
     }
 }
 

@@ -3,6 +3,9 @@
 
 mod command;
 mod ingest;
+mod irlf_experiment;
+mod params;
+mod plot;
 mod stats;
 mod synth;
 
@@ -13,6 +16,8 @@ pub fn registry() -> Registry {
     let mut r = Registry::new();
     r.register(Box::new(command::Command));
     r.register(Box::new(ingest::Ingest));
+    r.register(Box::new(irlf_experiment::IrlfExperiment));
+    r.register(Box::new(plot::Plot));
     r.register(Box::new(stats::Stats));
     r.register(Box::new(synth::Synth));
     r

@@ -1,0 +1,4 @@
+//! The thesis' experiment protocols: worlds (`sim`) and algorithms (`algo`) combined into rows
+//! of results. Pure, like both: no files; stages write what these return.
+
+pub mod irlf;

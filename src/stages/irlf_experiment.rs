@@ -1,0 +1,218 @@
+//! `kind = "irlf-experiment"`: the thesis' IRL/IRLF experiments on a tabular world
+//! (`experiments::irlf`), written as a metrics table (scenario, method, run, iteration,
+//! train_states_d, v_d_test, v_f_test, v_d_gap, grad_norm, lambda) and a claims file saying
+//! whether the thesis' claims hold on these runs.
+
+use super::params::Params;
+use crate::experiments::irlf::{self, final_means, parse_method, Protocol, Row};
+use crate::pipeline::{Stage, StageContext, StageError, StageSpec};
+use crate::sim::{factory, gridworld};
+use crate::table::metrics::Metrics;
+
+pub struct IrlfExperiment;
+
+const KNOWN: &[&str] = &[
+    "world",
+    "scenarios",
+    "methods",
+    "runs",
+    "iterations",
+    "train_states_d",
+    "train_states_f",
+    "demos_per_state",
+    "horizon",
+    "discount",
+    "learning_rate",
+    "lambda0",
+    "lambda_decay",
+    "lambda_min",
+    "lambda_fixed",
+    "init_scale",
+    "seed",
+];
+
+struct Setup {
+    world: String,
+    scenarios: Vec<String>,
+    methods: Vec<crate::algo::irl::Method>,
+    sizes: Vec<usize>,
+    protocol: Protocol,
+}
+
+fn setup(params: &toml::Table) -> Result<Setup, String> {
+    let p = Params::new(params, "irlf-experiment", KNOWN)?;
+    let d = Protocol::default();
+    let world = p.string("world", None)?;
+    let default_scenarios: &[&str] = match world.as_str() {
+        "irlf-gridworld" => &gridworld::SCENARIOS,
+        "factory" => &["factory"],
+        other => {
+            return Err(format!(
+                "param `world` = \"{other}\": the IRLF worlds are irlf-gridworld and factory"
+            ))
+        }
+    };
+    let scenarios = p.strings("scenarios", default_scenarios)?;
+    for s in &scenarios {
+        if world == "factory" && s != "factory" {
+            return Err(format!("scenario `{s}`: the factory world has the one scenario `factory`"));
+        }
+        if world == "irlf-gridworld" {
+            gridworld::scenario(s)?;
+        }
+    }
+    let methods = p
+        .strings("methods", &["irl", "irlf", "irlf-annealed"])?
+        .iter()
+        .map(|m| parse_method(m))
+        .collect::<Result<Vec<_>, _>>()?;
+    let sizes = p.usizes("train_states_d", &[d.train_states_d])?;
+    if sizes.is_empty() || sizes.contains(&0) {
+        return Err("param `train_states_d` must be positive (or a list of positive sizes)".into());
+    }
+    let protocol = Protocol {
+        runs: p.usize("runs", d.runs)?,
+        iterations: p.usize("iterations", d.iterations)?,
+        train_states_d: sizes[0],
+        train_states_f: p.usize("train_states_f", d.train_states_f)?,
+        demos_per_state: p.usize("demos_per_state", d.demos_per_state)?,
+        horizon: p.usize("horizon", d.horizon)?,
+        discount: p.f64("discount", d.discount)?,
+        learning_rate: p.f64("learning_rate", d.learning_rate)?,
+        lambda0: p.f64("lambda0", d.lambda0)?,
+        lambda_decay: p.f64("lambda_decay", d.lambda_decay)?,
+        lambda_min: p.f64("lambda_min", d.lambda_min)?,
+        lambda_fixed: p.f64("lambda_fixed", d.lambda_fixed)?,
+        init_scale: p.f64("init_scale", d.init_scale)?,
+        seed: p.u64("seed", d.seed)?,
+    };
+    if protocol.runs == 0 || protocol.iterations == 0 {
+        return Err("params `runs` and `iterations` must be at least 1".into());
+    }
+    Ok(Setup {
+        world,
+        scenarios,
+        methods,
+        sizes,
+        protocol,
+    })
+}
+
+/// The thesis' claims, checked on the final iteration's means: IRLF (both variants) reaches a
+/// higher V_D,test than IRL in every scenario, and a lower V_F,test in the complementary one
+/// (and on Factory).
+fn claims(rows: &[Row], world: &str) -> serde_json::Value {
+    let means = final_means(rows);
+    let get = |s: &str, m: &str, n: usize| means.iter().find(|x| x.0 == s && x.1 == m && x.2 == n).map(|x| (x.3, x.4));
+    let mut checks = Vec::new();
+    for (s, m, n, _, _) in means.iter().filter(|x| x.1 == "irl") {
+        for variant in ["irlf", "irlf-annealed"] {
+            let (Some((irl_d, irl_f)), Some((v_d, v_f))) = (get(s, m, *n), get(s, variant, *n)) else {
+                continue;
+            };
+            checks.push(serde_json::json!({
+                "claim": format!("{variant} V_D,test > irl V_D,test"),
+                "scenario": s, "train_states_d": n, "irl": irl_d, variant: v_d, "holds": v_d > irl_d,
+            }));
+            if s == "complementary" || world == "factory" {
+                checks.push(serde_json::json!({
+                    "claim": format!("{variant} V_F,test < irl V_F,test"),
+                    "scenario": s, "train_states_d": n, "irl": irl_f, variant: v_f, "holds": v_f < irl_f,
+                }));
+            }
+        }
+    }
+    let all = checks.iter().all(|c| c["holds"] == true);
+    serde_json::json!({ "world": world, "all_hold": all, "checks": checks })
+}
+
+fn metrics(rows: &[Row], world: &str, protocol: &Protocol) -> Metrics {
+    // The experts' V_D: what a learner would reach by copying the successful expert.
+    let expert_v_d = |s: &str| {
+        rows.iter()
+            .find(|r| r.method == "expert-d" && r.scenario == s)
+            .map(|r| r.v_d_test)
+            .unwrap_or(f64::NAN)
+    };
+    Metrics::new()
+        .text("method", rows.iter().map(|r| r.method.clone()).collect())
+        .text("task", rows.iter().map(|_| world.to_string()).collect())
+        .text("scenario", rows.iter().map(|r| r.scenario.clone()).collect())
+        .int("run", rows.iter().map(|r| r.run as i64).collect())
+        .int("iteration", rows.iter().map(|r| r.iteration as i64).collect())
+        .int("train_states_d", rows.iter().map(|r| r.train_states_d as i64).collect())
+        .float("v_d_test", rows.iter().map(|r| Some(r.v_d_test)).collect())
+        .float("v_f_test", rows.iter().map(|r| Some(r.v_f_test)).collect())
+        .float(
+            "v_d_gap",
+            rows.iter().map(|r| Some(expert_v_d(&r.scenario) - r.v_d_test)).collect(),
+        )
+        .float("grad_norm", rows.iter().map(|r| Some(r.grad_norm)).collect())
+        .float("lambda", rows.iter().map(|r| r.lambda).collect())
+        .meta(
+            "protocol",
+            serde_json::json!({
+                "runs": protocol.runs, "iterations": protocol.iterations, "train_states_f": protocol.train_states_f,
+                "demos_per_state": protocol.demos_per_state, "horizon": protocol.horizon, "discount": protocol.discount,
+                "learning_rate": protocol.learning_rate, "lambda0": protocol.lambda0, "lambda_decay": protocol.lambda_decay,
+                "lambda_min": protocol.lambda_min, "lambda_fixed": protocol.lambda_fixed, "seed": protocol.seed,
+                "test_states": "all states, uniform",
+            })
+            .to_string(),
+        )
+}
+
+impl Stage for IrlfExperiment {
+    fn kind(&self) -> &'static str {
+        "irlf-experiment"
+    }
+    fn version(&self) -> u32 {
+        1
+    }
+    fn summary(&self) -> &'static str {
+        "the thesis' IRL/IRLF experiments on irlf-gridworld or factory → metrics.parquet (per scenario, method, run, iteration) + claims.json"
+    }
+
+    fn check(&self, spec: &StageSpec) -> Result<(), String> {
+        setup(&spec.params)?;
+        let outs: Vec<&str> = spec.outs.iter().map(|o| o.value.as_str()).collect();
+        if outs.len() != 2 || !outs[0].ends_with(".parquet") || !outs[1].ends_with(".json") {
+            return Err("needs two outs: the metrics table (.parquet) and the claims (.json)".into());
+        }
+        Ok(())
+    }
+
+    fn run(&self, ctx: &StageContext) -> Result<(), StageError> {
+        let s = setup(ctx.params)?;
+        let world = match s.world.as_str() {
+            "factory" => factory::world(),
+            _ => gridworld::world(),
+        };
+        let mdp = irlf::mdp_of(&world)?;
+        let jobs = s.scenarios.len() * s.sizes.len() * s.methods.len() * s.protocol.runs;
+        ctx.progress.set_total(jobs as u64);
+        let mut rows = Vec::new();
+        for name in &s.scenarios {
+            let scenario = match s.world.as_str() {
+                "factory" => factory::scenario(),
+                _ => gridworld::scenario(name)?,
+            };
+            for &n in &s.sizes {
+                let protocol = Protocol {
+                    train_states_d: n,
+                    ..s.protocol.clone()
+                };
+                ctx.progress
+                    .message(&format!("{name}, {n} training states, {} runs", protocol.runs));
+                rows.extend(irlf::run(&mdp, &scenario, &s.methods, &protocol, &|_| ctx.progress.advance(1))?);
+            }
+        }
+        metrics(&rows, &s.world, &s.protocol)
+            .write(&ctx.outs[0], ctx.name)
+            .map_err(|e| e.to_string())?;
+        let claims = claims(&rows, &s.world);
+        let text = serde_json::to_string_pretty(&claims).map_err(|e| e.to_string())?;
+        crate::fsx::write_atomic(&ctx.outs[1], text.as_bytes()).map_err(|e| format!("{}: {e}", ctx.outs[1].display()))?;
+        Ok(())
+    }
+}

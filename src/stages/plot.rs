@@ -1,0 +1,156 @@
+//! `kind = "plot"`: learning curves (or any x/y series) from a metrics table, as PNG or SVG:
+//! one panel per (y column × value of the `panel` column), one curve per value of `group`,
+//! mean ± one standard deviation over runs.
+
+use super::params::Params;
+use crate::pipeline::{Stage, StageContext, StageError, StageSpec};
+use crate::report::plot::{write_panels, Curve, Panel};
+use crate::table::metrics::MetricsTable;
+use std::collections::BTreeMap;
+
+pub struct Plot;
+
+const KNOWN: &[&str] = &["x", "y", "panel", "group", "last", "log_x", "exclude", "title", "labels"];
+
+struct Spec {
+    x: String,
+    y: Vec<String>,
+    panel: Option<String>,
+    group: String,
+    last: Option<String>,
+    log_x: bool,
+    exclude: Vec<String>,
+    title: String,
+    labels: BTreeMap<String, String>,
+}
+
+fn spec(params: &toml::Table) -> Result<Spec, String> {
+    let p = Params::new(params, "plot", KNOWN)?;
+    let labels = match params.get("labels") {
+        None => BTreeMap::new(),
+        Some(toml::Value::Table(t)) => t
+            .iter()
+            .map(|(k, v)| v.as_str().map(|s| (k.clone(), s.to_string())))
+            .collect::<Option<_>>()
+            .ok_or("param `labels` maps column names to axis titles: { v_d_test = \"V_D,test\" }")?,
+        Some(_) => return Err("param `labels` maps column names to axis titles: { v_d_test = \"V_D,test\" }".into()),
+    };
+    let y = p.strings("y", &[])?;
+    if y.is_empty() {
+        return Err("param `y` is missing: the numeric column(s) to plot, e.g. y = [\"v_d_test\"]".into());
+    }
+    Ok(Spec {
+        x: p.string("x", Some("iteration"))?,
+        y,
+        panel: p.has("panel").then(|| p.string("panel", None)).transpose()?,
+        group: p.string("group", Some("method"))?,
+        last: p.has("last").then(|| p.string("last", None)).transpose()?,
+        log_x: p.bool("log_x", false)?,
+        exclude: p.strings("exclude", &[])?,
+        title: p.string("title", Some(""))?,
+        labels,
+    })
+}
+
+/// The panels of the figure, from the table.
+fn panels(t: &MetricsTable, s: &Spec) -> Result<Vec<Panel>, String> {
+    let x = t.number(&s.x)?;
+    let group = t.text(&s.group)?;
+    let panel_col = s.panel.as_ref().map(|p| t.text(p)).transpose()?;
+    let keep: Vec<bool> = match &s.last {
+        None => vec![true; t.rows],
+        Some(c) => {
+            let v = t.number(c)?;
+            let max = v.iter().flatten().fold(f64::NEG_INFINITY, |a, &b| a.max(b));
+            v.iter().map(|x| *x == Some(max)).collect()
+        }
+    };
+    let mut panel_values: Vec<String> = Vec::new();
+    for (i, _) in keep.iter().enumerate().filter(|(_, k)| **k) {
+        let v = panel_col.map(|c| c[i].clone()).unwrap_or_default();
+        if !panel_values.contains(&v) {
+            panel_values.push(v);
+        }
+    }
+    let mut out = Vec::new();
+    for y_name in &s.y {
+        let y = t.number(y_name)?;
+        for pv in &panel_values {
+            // group → x → run → y
+            let mut series: Vec<(String, BTreeMap<i64, Vec<f64>>)> = Vec::new();
+            for i in 0..t.rows {
+                let in_panel = panel_col.is_none_or(|c| &c[i] == pv);
+                if !keep[i] || !in_panel || s.exclude.contains(&group[i]) {
+                    continue;
+                }
+                let (Some(xv), Some(yv)) = (x[i], y[i]) else { continue };
+                let g = &group[i];
+                let idx = match series.iter().position(|(n, _)| n == g) {
+                    Some(k) => k,
+                    None => {
+                        series.push((g.clone(), BTreeMap::new()));
+                        series.len() - 1
+                    }
+                };
+                // x as an ordered key (exact for the integer x of iterations and sizes).
+                series[idx].1.entry((xv * 1e6).round() as i64).or_default().push(yv);
+            }
+            let curves = series
+                .into_iter()
+                .map(|(g, points)| {
+                    let samples = points.into_iter().map(|(k, v)| (k as f64 / 1e6, v)).collect();
+                    Curve::from_samples(&g, samples)
+                })
+                .collect();
+            let label = |c: &str| s.labels.get(c).cloned().unwrap_or_else(|| c.to_string());
+            let title = [s.title.as_str(), pv.as_str(), &label(y_name)]
+                .iter()
+                .filter(|t| !t.is_empty())
+                .cloned()
+                .collect::<Vec<_>>()
+                .join(" · ");
+            out.push(Panel {
+                title,
+                x_label: label(&s.x),
+                y_label: label(y_name),
+                curves,
+                log_x: s.log_x,
+            });
+        }
+    }
+    Ok(out)
+}
+
+impl Stage for Plot {
+    fn kind(&self) -> &'static str {
+        "plot"
+    }
+    fn version(&self) -> u32 {
+        1
+    }
+    fn summary(&self) -> &'static str {
+        "curves from a metrics table (mean ± std over runs; one panel per y and per `panel` value, one curve per `group` value) → .png and/or .svg"
+    }
+
+    fn check(&self, spec_: &StageSpec) -> Result<(), String> {
+        spec(&spec_.params)?;
+        if spec_.deps.len() != 1 {
+            return Err("needs exactly one dep: the metrics table".into());
+        }
+        if spec_.outs.is_empty() || !spec_.outs.iter().all(|o| o.value.ends_with(".png") || o.value.ends_with(".svg")) {
+            return Err("needs outs ending in .png or .svg (the same figure in each)".into());
+        }
+        Ok(())
+    }
+
+    fn run(&self, ctx: &StageContext) -> Result<(), StageError> {
+        let s = spec(ctx.params)?;
+        let table = MetricsTable::read(&ctx.inputs[0]).map_err(|e| e.to_string())?;
+        let panels = panels(&table, &s).map_err(|e| format!("{}: {e}", ctx.inputs[0].display()))?;
+        let cols = (panels.len() / s.y.len()).max(1);
+        for out in ctx.outs {
+            write_panels(out, &panels, cols)?;
+        }
+        Ok(())
+    }
+}
