@@ -1,0 +1,162 @@
+//! Forward passes: visitation and model feature expectations μ^π|_P (thesis eq 2.8).
+//!
+//! d_0 = P, D_t(s,a) = d_t(s)·π_t(a|s), d_{t+1}(s') = Σ_{s,a} D_t(s,a)·T(s,a,s').
+//! Several start distributions share one pass (IRLF needs D and F every iteration): the
+//! transition table and the policy, which dominate memory traffic, are then read once.
+
+use super::soft::{check_discount, check_policy, SoftPolicy, STATE_BLOCK};
+use super::Mdp;
+use rayon::prelude::*;
+
+/// Σ_t γ^t D_t(s,a), indexed s·n_actions + a, from the initial distribution `initial`.
+pub fn visitation(mdp: &Mdp, policy: &SoftPolicy, initial: &[f64], discount: f64) -> Result<Vec<f64>, String> {
+    check(mdp, policy, &[initial], discount)?;
+    Ok(forward(mdp, policy, &[initial], discount, true)
+        .pop()
+        .expect("one distribution in, one out"))
+}
+
+/// μ^π|_P = Σ_t γ^t Σ_{s,a} D_t(s,a)·φ(s,a) (thesis eq 2.8; γ = 1 for the thesis).
+pub fn model_feature_expectations(
+    mdp: &Mdp,
+    policy: &SoftPolicy,
+    initial: &[f64],
+    discount: f64,
+) -> Result<Vec<f64>, String> {
+    Ok(model_feature_expectations_many(mdp, policy, &[initial], discount)?
+        .pop()
+        .expect("one in, one out"))
+}
+
+/// μ^π|_P for several initial distributions in one forward pass.
+pub fn model_feature_expectations_many(
+    mdp: &Mdp,
+    policy: &SoftPolicy,
+    initials: &[&[f64]],
+    discount: f64,
+) -> Result<Vec<Vec<f64>>, String> {
+    check(mdp, policy, initials, discount)?;
+    // With φ(s) the action sum Σ_a D_t(s,a) = d_t(s) is all that is needed: S entries instead
+    // of S·A per distribution.
+    let per_pair = !mdp.features.per_state;
+    let visits = forward(mdp, policy, initials, discount, per_pair);
+    Ok(visits.iter().map(|v| mdp.features.weighted_sum(v)).collect())
+}
+
+fn check(mdp: &Mdp, policy: &SoftPolicy, initials: &[&[f64]], discount: f64) -> Result<(), String> {
+    check_policy(mdp, policy)?;
+    check_discount(discount)?;
+    for (j, p) in initials.iter().enumerate() {
+        let name = if initials.len() == 1 {
+            "initial".to_string()
+        } else {
+            format!("initial #{j}")
+        };
+        mdp.check_distribution(p, &name)?;
+    }
+    Ok(())
+}
+
+/// The shared pass. Returns per distribution Σ_t γ^t d_t(s) (S entries) or, with `per_pair`,
+/// Σ_t γ^t D_t(s,a) (S·A entries).
+///
+/// Parallel scatter: states are cut into `chunks` contiguous ranges, each scattering into its
+/// own buffer, summed in a fixed order. Results are therefore identical run to run for a given
+/// thread count (the chunk count follows it; at most 8, to bound the buffers).
+fn forward(mdp: &Mdp, policy: &SoftPolicy, initials: &[&[f64]], discount: f64, per_pair: bool) -> Vec<Vec<f64>> {
+    let (n, na, m) = (mdp.n_states(), mdp.n_actions(), initials.len());
+    let h = policy.horizon();
+    // Interleaved: entry s·m + j is distribution j at state s, so one read of a CSR row serves all.
+    let mut d = vec![0f64; n * m];
+    for (j, p) in initials.iter().enumerate() {
+        for (s, &x) in p.iter().enumerate() {
+            d[s * m + j] = x;
+        }
+    }
+    let acc_len = if per_pair { n * na * m } else { n * m };
+    let mut acc = vec![0f64; acc_len];
+    let chunks = rayon::current_num_threads().clamp(1, 8);
+    let span = n.div_ceil(chunks);
+    let mut bufs: Vec<Vec<f64>> = (0..chunks).map(|_| vec![0f64; n * m]).collect();
+    let mut weight = 1.0;
+    for t in 0..h {
+        let pi = policy.step(t);
+        // Accumulate γ^t d_t (or γ^t D_t) — parallel over states, each writes its own entries.
+        if per_pair {
+            acc.par_chunks_mut(STATE_BLOCK * na * m)
+                .enumerate()
+                .for_each(|(b, out)| {
+                    for (i, cell) in out.chunks_mut(na * m).enumerate() {
+                        let s = b * STATE_BLOCK + i;
+                        for a in 0..na {
+                            let pr = pi[s * na + a] as f64;
+                            for j in 0..m {
+                                cell[a * m + j] += weight * d[s * m + j] * pr;
+                            }
+                        }
+                    }
+                });
+        } else {
+            acc.par_iter_mut()
+                .zip(d.par_iter())
+                .for_each(|(x, &y)| *x += weight * y);
+        }
+        if t + 1 == h {
+            break;
+        }
+        bufs.par_iter_mut().enumerate().for_each(|(c, buf)| {
+            let mut mass = vec![0f64; m];
+            for s in c * span..((c + 1) * span).min(n) {
+                let ds = &d[s * m..(s + 1) * m];
+                if ds.iter().all(|&x| x == 0.0) {
+                    continue; // unreached (common in the first steps from a few start states)
+                }
+                for a in 0..na {
+                    let r = s * na + a;
+                    let pr = pi[r] as f64;
+                    if pr == 0.0 {
+                        continue;
+                    }
+                    for (x, &y) in mass.iter_mut().zip(ds) {
+                        *x = y * pr;
+                    }
+                    let row = mdp.ptr[r]..mdp.ptr[r + 1];
+                    for (&nx, &p) in mdp.next[row.clone()].iter().zip(&mdp.prob[row]) {
+                        let dst = &mut buf[nx as usize * m..(nx as usize + 1) * m];
+                        for (o, &x) in dst.iter_mut().zip(&mass) {
+                            *o += p * x;
+                        }
+                    }
+                }
+            }
+        });
+        // d_{t+1} = Σ_c buf_c, clearing the buffers for the next step in the same sweep.
+        let mut all: Vec<&mut Vec<f64>> = bufs.iter_mut().collect();
+        sum_and_clear(&mut d, &mut all, m);
+        weight *= discount;
+    }
+    (0..m)
+        .map(|j| acc.iter().skip(j).step_by(m).copied().collect())
+        .collect()
+}
+
+/// out[i] = Σ_c bufs[c][i] (in chunk order) and bufs[c][i] = 0, in parallel over blocks.
+fn sum_and_clear(out: &mut [f64], bufs: &mut [&mut Vec<f64>], m: usize) {
+    let block = STATE_BLOCK * m;
+    let mut slices: Vec<std::slice::ChunksMut<'_, f64>> = bufs.iter_mut().map(|b| b.chunks_mut(block)).collect();
+    let mut work: Vec<(&mut [f64], Vec<&mut [f64]>)> = Vec::new();
+    for o in out.chunks_mut(block) {
+        let parts: Vec<&mut [f64]> = slices.iter_mut().map(|it| it.next().expect("same length")).collect();
+        work.push((o, parts));
+    }
+    work.into_par_iter().for_each(|(o, mut parts)| {
+        for (i, x) in o.iter_mut().enumerate() {
+            let mut sum = 0.0;
+            for part in parts.iter_mut() {
+                sum += part[i];
+                part[i] = 0.0;
+            }
+            *x = sum;
+        }
+    });
+}

@@ -1,0 +1,189 @@
+//! Finite-horizon soft value iteration (thesis eq 3.12) and the time-indexed policy it yields.
+
+use super::Mdp;
+use rayon::prelude::*;
+
+/// States per parallel task: large enough that the scratch buffer and task overhead vanish,
+/// small enough that two cores stay balanced on the 837,808-state MDP.
+pub(crate) const STATE_BLOCK: usize = 2048;
+
+/// π_t(a|s) for t = 0..horizon (t = 0 is the first decision).
+///
+/// Probabilities are stored as `f32`: the thesis-sized policy (15 × 837,808 × 9) is 113 M
+/// entries, 452 MB in `f32` against 905 MB in `f64`. They are computed in `f64` and rounded
+/// once, so each is within a relative 6e-8 of the exact value; all sums over them (visitations,
+/// feature expectations) are accumulated in `f64`.
+#[derive(Debug, Clone)]
+pub struct SoftPolicy {
+    horizon: usize,
+    n_states: usize,
+    n_actions: usize,
+    probs: Vec<f32>,
+    /// V_0(s), the soft value of the first decision (log partition function per start state).
+    values0: Vec<f64>,
+}
+
+impl SoftPolicy {
+    pub fn horizon(&self) -> usize {
+        self.horizon
+    }
+
+    pub fn n_states(&self) -> usize {
+        self.n_states
+    }
+
+    pub fn n_actions(&self) -> usize {
+        self.n_actions
+    }
+
+    /// π_t(a|s); 0 when t, s or a is out of range.
+    pub fn prob(&self, t: usize, s: usize, a: usize) -> f64 {
+        if t < self.horizon && s < self.n_states && a < self.n_actions {
+            self.probs[(t * self.n_states + s) * self.n_actions + a] as f64
+        } else {
+            0.0
+        }
+    }
+
+    /// The n_actions probabilities π_t(·|s); empty when t or s is out of range.
+    pub fn values_at(&self, t: usize, s: usize) -> &[f32] {
+        if t < self.horizon && s < self.n_states {
+            let at = (t * self.n_states + s) * self.n_actions;
+            &self.probs[at..at + self.n_actions]
+        } else {
+            &[]
+        }
+    }
+
+    /// All probabilities of step t, indexed s·n_actions + a.
+    pub(crate) fn step(&self, t: usize) -> &[f32] {
+        let len = self.n_states * self.n_actions;
+        &self.probs[t * len..(t + 1) * len]
+    }
+
+    /// V_0(s) = log Σ_a exp Q_0(s, a): the soft value of each start state. Σ_s P(s)·V_0(s) is
+    /// the log partition function of the maximum causal entropy dual; −∞ where every action of
+    /// s leads to a −∞ reward.
+    pub fn soft_values(&self) -> &[f64] {
+        &self.values0
+    }
+}
+
+/// Finite-horizon soft value iteration (thesis eq 3.12) with V_h = 0:
+/// Q_t(s,a) = r(s,a) + γ Σ_s' T(s,a,s') V_{t+1}(s'), V_t(s) = log Σ_a exp Q_t(s,a),
+/// π_t(a|s) = exp(Q_t(s,a) − V_t(s)). `discount` = 1.0 is the thesis' undiscounted horizon.
+///
+/// `reward` is indexed s·n_actions + a (see [`Mdp::reward`]); −∞ entries forbid an action: it
+/// gets probability 0 and no NaN arises. A state whose actions are all −∞ has V_t = −∞ and gets
+/// the uniform policy (any choice is infinitely bad there; uniform keeps the forward pass a
+/// proper distribution). NaN and +∞ rewards are errors.
+pub fn soft_value_iteration(mdp: &Mdp, reward: &[f64], horizon: usize, discount: f64) -> Result<SoftPolicy, String> {
+    let (n, na) = (mdp.n_states(), mdp.n_actions());
+    if reward.len() != n * na {
+        return Err(format!(
+            "reward: {} entries given, expected n_states·n_actions = {}·{} = {}",
+            reward.len(),
+            n,
+            na,
+            n * na
+        ));
+    }
+    if let Some(i) = reward.iter().position(|r| r.is_nan() || *r == f64::INFINITY) {
+        return Err(format!(
+            "reward[{i}] (state {}, action {}) is {}; rewards must be finite or −∞",
+            i / na,
+            i % na,
+            reward[i]
+        ));
+    }
+    if horizon == 0 {
+        return Err("horizon must be at least 1".into());
+    }
+    check_discount(discount)?;
+    let len = n
+        .checked_mul(na)
+        .and_then(|l| l.checked_mul(horizon))
+        .ok_or("horizon × n_states × n_actions overflows")?;
+    let mut probs = vec![0f32; len];
+    let mut v_next = vec![0f64; n];
+    let mut v_cur = vec![0f64; n];
+    for t in (0..horizon).rev() {
+        // At the last step V_{t+1} = 0 and with γ = 0 the future never counts: skipping the
+        // backup there also avoids 0·(−∞).
+        let future = t + 1 < horizon && discount != 0.0;
+        let step = &mut probs[t * n * na..(t + 1) * n * na];
+        step.par_chunks_mut(STATE_BLOCK * na)
+            .zip(v_cur.par_chunks_mut(STATE_BLOCK))
+            .enumerate()
+            .for_each(|(b, (pi, v))| {
+                let mut q = vec![0f64; na];
+                for (i, v_s) in v.iter_mut().enumerate() {
+                    let s = b * STATE_BLOCK + i;
+                    for (a, q_a) in q.iter_mut().enumerate() {
+                        let r = s * na + a;
+                        *q_a = reward[r];
+                        if future && *q_a != f64::NEG_INFINITY {
+                            let span = mdp.ptr[r]..mdp.ptr[r + 1];
+                            let mut ev = 0.0;
+                            for (&nx, &p) in mdp.next[span.clone()].iter().zip(&mdp.prob[span]) {
+                                ev += p * v_next[nx as usize];
+                            }
+                            *q_a += discount * ev;
+                        }
+                    }
+                    *v_s = soft_max(&mut q, &mut pi[i * na..(i + 1) * na]);
+                }
+            });
+        std::mem::swap(&mut v_cur, &mut v_next);
+    }
+    // After the final swap V_0 is in v_next.
+    Ok(SoftPolicy {
+        horizon,
+        n_states: n,
+        n_actions: na,
+        probs,
+        values0: v_next,
+    })
+}
+
+/// log Σ exp q (with the maximum subtracted, so no overflow) and the softmax written into `pi`;
+/// `q` is overwritten with exp(q − max) so each entry costs one `exp`.
+fn soft_max(q: &mut [f64], pi: &mut [f32]) -> f64 {
+    let m = q.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    if m == f64::NEG_INFINITY {
+        pi.fill(1.0 / q.len() as f32);
+        return m;
+    }
+    let mut sum = 0.0;
+    for x in q.iter_mut() {
+        *x = (*x - m).exp(); // exp(−∞) = 0: a forbidden action.
+        sum += *x;
+    }
+    let inv = 1.0 / sum;
+    for (p, &e) in pi.iter_mut().zip(q.iter()) {
+        *p = (e * inv) as f32;
+    }
+    m + sum.ln()
+}
+
+pub(crate) fn check_discount(discount: f64) -> Result<(), String> {
+    if !(0.0..=1.0).contains(&discount) {
+        return Err(format!(
+            "discount {discount} must be in [0, 1] (1 = the thesis' undiscounted horizon)"
+        ));
+    }
+    Ok(())
+}
+
+pub(crate) fn check_policy(mdp: &Mdp, policy: &SoftPolicy) -> Result<(), String> {
+    if policy.n_states != mdp.n_states() || policy.n_actions != mdp.n_actions() {
+        return Err(format!(
+            "policy is for {} states × {} actions but the MDP has {} × {}; plan it on this MDP",
+            policy.n_states,
+            policy.n_actions,
+            mdp.n_states(),
+            mdp.n_actions()
+        ));
+    }
+    Ok(())
+}

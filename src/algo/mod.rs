@@ -1,0 +1,11 @@
+//! The learning algorithms of the thesis, pure: no files, no clocks, no global state. Inputs are
+//! validated and errors returned as messages naming the parameter; nothing here panics on bad
+//! input.
+//!
+//! - [`mdp`]: finite MDPs, soft value iteration, forward passes, feature expectations.
+//! - [`irl`]: maximum causal entropy IRL and IRL from failure (thesis chapter 3, Algorithm 1).
+
+pub mod irl;
+pub mod mdp;
+#[cfg(test)]
+pub(crate) mod testing;
