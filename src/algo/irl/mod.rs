@@ -163,6 +163,19 @@ pub fn learn(
     d: &Demos,
     f: Option<&Demos>,
     cfg: &Config,
+    on_iteration: impl FnMut(&Iteration, &SoftPolicy),
+) -> Result<Learned, String> {
+    learn_with_line_13_sign(mdp, d, f, cfg, 1.0, on_iteration)
+}
+
+/// [`learn`] with line 13 as w^F ← sign·(μ^π|_F − μ̃^F)/λ: sign = 1 is the thesis; the tests
+/// use −1 (the authors' annealed-mode code) to show what each sign does.
+pub(crate) fn learn_with_line_13_sign(
+    mdp: &Mdp,
+    d: &Demos,
+    f: Option<&Demos>,
+    cfg: &Config,
+    sign: f64,
     mut on_iteration: impl FnMut(&Iteration, &SoftPolicy),
 ) -> Result<Learned, String> {
     cfg.check()?;
@@ -196,7 +209,8 @@ pub fn learn(
         let reward = mdp
             .reward(&w)
             .map_err(|e| format!("iteration {i}: the weights diverged ({e}); lower learning_rate"))?;
-        let policy = soft_value_iteration(mdp, &reward, cfg.horizon, cfg.discount)?;
+        let policy = soft_value_iteration(mdp, &reward, cfg.horizon, cfg.discount)
+            .map_err(|e| format!("iteration {i}: {e} (the weights may have diverged; lower learning_rate)"))?;
         drop(reward);
         let initials: Vec<&[f64]> = std::iter::once(&d.initial[..])
             .chain(f.map(|f| &f.initial[..]))
@@ -225,7 +239,7 @@ pub fn learn(
             }
             if let (Some(f), Some(mu_f)) = (f, &it.mu_f) {
                 for ((w, m), e) in w_f.iter_mut().zip(mu_f).zip(&f.feature_expectations) {
-                    *w = (m - e) / lambda;
+                    *w = sign * (m - e) / lambda;
                 }
                 if cfg.method == Method::IrlfAnnealed && lambda > cfg.lambda_min {
                     lambda = (cfg.lambda_decay * lambda).max(cfg.lambda_min);
