@@ -7,8 +7,8 @@
 
 use crate::algo::irl::{learn, Config, Demos, Method};
 use crate::algo::mdp::{
-    empirical_feature_expectations, model_feature_expectations, sample_trajectory, soft_value_iteration, Features,
-    Mdp, SoftPolicy, Transition,
+    empirical_feature_expectations, model_feature_expectations, sample_trajectory, soft_value_iteration, Features, Mdp,
+    SoftPolicy, Transition,
 };
 use crate::sim::tabular::{Scenario, TabularWorld};
 use rand::seq::index::sample;
@@ -74,7 +74,9 @@ pub fn parse_method(s: &str) -> Result<Method, String> {
         "irl" => Ok(Method::Irl),
         "irlf" => Ok(Method::Irlf),
         "irlf-annealed" => Ok(Method::IrlfAnnealed),
-        other => Err(format!("unknown method `{other}`; the methods are irl, irlf, irlf-annealed")),
+        other => Err(format!(
+            "unknown method `{other}`; the methods are irl, irlf, irlf-annealed"
+        )),
     }
 }
 
@@ -95,7 +97,10 @@ pub struct Row {
 
 /// The MDP of a tabular world.
 pub fn mdp_of(world: &TabularWorld) -> Result<Mdp, String> {
-    let transitions = world.transitions.iter().map(|&(s, a, next, p)| Transition { s, a, next, p });
+    let transitions = world
+        .transitions
+        .iter()
+        .map(|&(s, a, next, p)| Transition { s, a, next, p });
     let features = Features::StateDense {
         k: world.n_features(),
         values: world.features.clone(),
@@ -154,14 +159,16 @@ pub fn run(
         return Err("runs and iterations must be at least 1".into());
     }
     let n = mdp.n_states();
-    for (what, k) in [("train_states_d", p.train_states_d), ("train_states_f", p.train_states_f)] {
+    for (what, k) in [
+        ("train_states_d", p.train_states_d),
+        ("train_states_f", p.train_states_f),
+    ] {
         if k == 0 || k > n {
             return Err(format!("{what} = {k} must be between 1 and the {n} states"));
         }
     }
-    let plan = |w: &[f64]| -> Result<SoftPolicy, String> {
-        soft_value_iteration(mdp, &mdp.reward(w)?, p.horizon, p.discount)
-    };
+    let plan =
+        |w: &[f64]| -> Result<SoftPolicy, String> { soft_value_iteration(mdp, &mdp.reward(w)?, p.horizon, p.discount) };
     let expert_d = plan(&scenario.w_success)?;
     let expert_f = plan(&scenario.w_failure)?;
     // The thesis draws test states uniformly over the state space: use all of them.
@@ -203,7 +210,11 @@ pub fn run(
                 seed: p.seed ^ (r as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15),
                 horizon: p.horizon,
                 discount: p.discount,
-                lambda: if method == Method::IrlfAnnealed { p.lambda0 } else { p.lambda_fixed },
+                lambda: if method == Method::IrlfAnnealed {
+                    p.lambda0
+                } else {
+                    p.lambda_fixed
+                },
                 lambda_decay: p.lambda_decay,
                 lambda_min: p.lambda_min,
                 init_scale: p.init_scale,

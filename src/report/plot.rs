@@ -196,11 +196,8 @@ mod tests {
     fn writes_png_and_svg_panels() {
         let dir = tempfile::tempdir().unwrap();
         let x: Vec<f64> = (0..10).map(|i| i as f64).collect();
-        let runs = vec![
-            x.iter().map(|v| v * 2.0).collect(),
-            x.iter().map(|v| v * 2.0 + 1.0).collect(),
-        ];
-        let c = Curve::from_runs("irl", x.clone(), &runs);
+        let samples = x.iter().map(|&v| (v, vec![v * 2.0, v * 2.0 + 1.0])).collect();
+        let c = Curve::from_samples("irl", samples);
         assert_eq!(c.mean[3], 6.5);
         assert_eq!((c.lo[3], c.hi[3]), (6.0, 7.0));
         let panel = Panel {

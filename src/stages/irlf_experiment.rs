@@ -55,7 +55,9 @@ fn setup(params: &toml::Table) -> Result<Setup, String> {
     let scenarios = p.strings("scenarios", default_scenarios)?;
     for s in &scenarios {
         if world == "factory" && s != "factory" {
-            return Err(format!("scenario `{s}`: the factory world has the one scenario `factory`"));
+            return Err(format!(
+                "scenario `{s}`: the factory world has the one scenario `factory`"
+            ));
         }
         if world == "irlf-gridworld" {
             gridworld::scenario(s)?;
@@ -103,7 +105,12 @@ fn setup(params: &toml::Table) -> Result<Setup, String> {
 /// (and on Factory).
 fn claims(rows: &[Row], world: &str) -> serde_json::Value {
     let means = final_means(rows);
-    let get = |s: &str, m: &str, n: usize| means.iter().find(|x| x.0 == s && x.1 == m && x.2 == n).map(|x| (x.3, x.4));
+    let get = |s: &str, m: &str, n: usize| {
+        means
+            .iter()
+            .find(|x| x.0 == s && x.1 == m && x.2 == n)
+            .map(|x| (x.3, x.4))
+    };
     let mut checks = Vec::new();
     for (s, m, n, _, _) in means.iter().filter(|x| x.1 == "irl") {
         for variant in ["irlf", "irlf-annealed"] {
@@ -204,7 +211,9 @@ impl Stage for IrlfExperiment {
                 };
                 ctx.progress
                     .message(&format!("{name}, {n} training states, {} runs", protocol.runs));
-                rows.extend(irlf::run(&mdp, &scenario, &s.methods, &protocol, &|_| ctx.progress.advance(1))?);
+                rows.extend(irlf::run(&mdp, &scenario, &s.methods, &protocol, &|_| {
+                    ctx.progress.advance(1)
+                })?);
             }
         }
         metrics(&rows, &s.world, &s.protocol)
@@ -212,7 +221,8 @@ impl Stage for IrlfExperiment {
             .map_err(|e| e.to_string())?;
         let claims = claims(&rows, &s.world);
         let text = serde_json::to_string_pretty(&claims).map_err(|e| e.to_string())?;
-        crate::fsx::write_atomic(&ctx.outs[1], text.as_bytes()).map_err(|e| format!("{}: {e}", ctx.outs[1].display()))?;
+        crate::fsx::write_atomic(&ctx.outs[1], text.as_bytes())
+            .map_err(|e| format!("{}: {e}", ctx.outs[1].display()))?;
         Ok(())
     }
 }

@@ -10,7 +10,9 @@ use std::collections::BTreeMap;
 
 pub struct Plot;
 
-const KNOWN: &[&str] = &["x", "y", "panel", "group", "last", "log_x", "exclude", "title", "labels"];
+const KNOWN: &[&str] = &[
+    "x", "y", "panel", "group", "last", "log_x", "exclude", "title", "labels",
+];
 
 struct Spec {
     x: String,
@@ -137,7 +139,12 @@ impl Stage for Plot {
         if spec_.deps.len() != 1 {
             return Err("needs exactly one dep: the metrics table".into());
         }
-        if spec_.outs.is_empty() || !spec_.outs.iter().all(|o| o.value.ends_with(".png") || o.value.ends_with(".svg")) {
+        if spec_.outs.is_empty()
+            || !spec_
+                .outs
+                .iter()
+                .all(|o| o.value.ends_with(".png") || o.value.ends_with(".svg"))
+        {
             return Err("needs outs ending in .png or .svg (the same figure in each)".into());
         }
         Ok(())
