@@ -223,10 +223,13 @@ fn build_rows(
     n_rows: usize,
     transitions: impl IntoIterator<Item = Transition>,
 ) -> Result<Rows, String> {
-    // Bucket by row with a counting sort (two passes over a buffered copy): no per-row vectors,
-    // which matters at millions of rows.
-    let mut entries: Vec<(u32, u32, f64)> = Vec::new();
+    // One buffered copy (16 bytes an entry) and in-place compaction: the thesis-sized MDP has
+    // ~34 M entries, so per-row vectors or a second copy would cost more than the result.
+    let mut rows: Vec<u32> = Vec::new();
+    let mut next: Vec<u32> = Vec::new();
+    let mut prob: Vec<f64> = Vec::new();
     let mut count = vec![0usize; n_rows + 1];
+    let mut in_order = true;
     for t in transitions {
         if t.s >= n_states || t.a >= n_actions || t.next >= n_states {
             return Err(format!(
@@ -243,40 +246,60 @@ fn build_rows(
         if t.p == 0.0 {
             continue;
         }
-        let r = t.s * n_actions + t.a;
-        count[r + 1] += 1;
-        entries.push((r as u32, t.next as u32, t.p));
+        let r = (t.s * n_actions + t.a) as u32;
+        in_order &= rows.last().is_none_or(|&last| last <= r);
+        count[r as usize + 1] += 1;
+        rows.push(r);
+        next.push(t.next as u32);
+        prob.push(t.p);
     }
     for r in 0..n_rows {
         count[r + 1] += count[r];
     }
-    let mut fill = count.clone();
-    let mut slots: Vec<(u32, f64)> = vec![(0, 0.0); entries.len()];
-    for (r, n, p) in entries {
-        let at = &mut fill[r as usize];
-        slots[*at] = (n, p);
-        *at += 1;
+    if !in_order {
+        // Counting sort by row (stable), only when the caller did not list rows in order.
+        let mut fill = count.clone();
+        let mut sorted_next = vec![0u32; next.len()];
+        let mut sorted_prob = vec![0f64; prob.len()];
+        for (i, &r) in rows.iter().enumerate() {
+            let at = &mut fill[r as usize];
+            sorted_next[*at] = next[i];
+            sorted_prob[*at] = prob[i];
+            *at += 1;
+        }
+        next = sorted_next;
+        prob = sorted_prob;
     }
+    drop(rows);
+    // Sort each row by successor, add duplicates, and compact in place (the write position never
+    // passes the read position).
     let mut ptr = Vec::with_capacity(n_rows + 1);
-    let mut next = Vec::with_capacity(slots.len());
-    let mut prob = Vec::with_capacity(slots.len());
     ptr.push(0);
+    let mut row: Vec<(u32, f64)> = Vec::new();
+    let mut w = 0;
     for r in 0..n_rows {
-        let row = &mut slots[count[r]..count[r + 1]];
+        row.clear();
+        row.extend(
+            next[count[r]..count[r + 1]]
+                .iter()
+                .copied()
+                .zip(prob[count[r]..count[r + 1]].iter().copied()),
+        );
         row.sort_unstable_by_key(|e| e.0);
-        let start = next.len();
+        let start = w;
         let mut sum = 0.0;
-        for &(n, p) in row.iter() {
+        for &(n, p) in &row {
             sum += p;
-            if next.len() > start && *next.last().unwrap_or(&u32::MAX) == n {
-                *prob.last_mut().expect("a previous entry exists") += p;
+            if w > start && next[w - 1] == n {
+                prob[w - 1] += p;
             } else {
-                next.push(n);
-                prob.push(p);
+                next[w] = n;
+                prob[w] = p;
+                w += 1;
             }
         }
         let (s, a) = (r / n_actions, r % n_actions);
-        if next.len() == start {
+        if w == start {
             return Err(format!(
                 "state {s} action {a} has no transitions; every (s, a) needs successors summing to 1 (add a self-loop for an absorbing state)"
             ));
@@ -286,8 +309,12 @@ fn build_rows(
                 "transitions of state {s} action {a} sum to {sum}, not 1 (tolerance {ROW_SUM_TOLERANCE})"
             ));
         }
-        ptr.push(next.len());
+        ptr.push(w);
     }
+    next.truncate(w);
+    prob.truncate(w);
+    next.shrink_to_fit();
+    prob.shrink_to_fit();
     Ok((ptr, next, prob))
 }
 
@@ -389,6 +416,26 @@ mod tests {
         .expect("valid");
         assert_eq!(m.successors(0, 0).collect::<Vec<_>>(), vec![(0, 0.5), (1, 0.5)]);
         assert_eq!(m.n_transitions(), 3);
+    }
+
+    #[test]
+    fn rows_given_out_of_order_are_sorted() {
+        let m = Mdp::new(
+            2,
+            2,
+            [
+                t(1, 1, 0, 1.0),
+                t(0, 1, 1, 0.5),
+                t(0, 0, 0, 1.0),
+                t(1, 0, 1, 1.0),
+                t(0, 1, 0, 0.5),
+            ],
+            feats(2),
+        )
+        .expect("valid");
+        assert_eq!(m.successors(0, 1).collect::<Vec<_>>(), vec![(0, 0.5), (1, 0.5)]);
+        assert_eq!(m.successors(1, 1).collect::<Vec<_>>(), vec![(0, 1.0)]);
+        assert_eq!(m.successors(1, 0).collect::<Vec<_>>(), vec![(1, 1.0)]);
     }
 
     #[test]

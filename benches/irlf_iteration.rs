@@ -1,0 +1,316 @@
+//! One IRLF iteration (thesis Algorithm 1, lines 8–15) at the size of the thesis' real navigation
+//! MDP — 837,808 states, 9 actions, 1,401 features, horizon 15 — against a vectorised
+//! numpy/scipy.sparse implementation of the same iteration on the same MDP, in the same run.
+//!
+//! The MDP is random and seeded: each (s, a) has 1..=8 successors with random probabilities;
+//! each state has ~10 binary features out of 1,401. One iteration = reward → soft value
+//! iteration (h = 15) → μ^π|_D and μ^π|_F (one joint forward pass) → lines 12–13 and λ.
+//! Reported: median of the repeats, peak RSS (VmHWM) of this process; the peer's same numbers;
+//! the ratio; and μ^π|_D, μ^π|_F, w^D, w^F compared between the two (relative 1e-6).
+//!
+//! Run: `cargo bench --bench irlf_iteration` (needs `pip install numpy scipy`).
+//! Environment: LFDPIPE_BENCH_STATES (default 837808), LFDPIPE_BENCH_REPEATS (default 3),
+//! LFDPIPE_BENCH_DIR (where the MDP is written for the peer; default a temp dir),
+//! LFDPIPE_BENCH_SKIP_PEER=1 to time lfdpipe alone.
+
+use lfdpipe::algo::mdp::{model_feature_expectations_many, soft_value_iteration, Features, Mdp, Transition};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::Instant;
+
+const N_ACTIONS: usize = 9;
+const N_FEATURES: usize = 1401;
+const HORIZON: usize = 15;
+const MAX_SUCCESSORS: usize = 8;
+const FEATURES_PER_STATE: usize = 10;
+const START_STATES: usize = 100;
+const LEARNING_RATE: f64 = 0.08;
+const LAMBDA: f64 = 5.0;
+const DISCOUNT: f64 = 1.0;
+
+fn env_usize(name: &str, default: usize) -> usize {
+    std::env::var(name).ok().and_then(|v| v.parse().ok()).unwrap_or(default)
+}
+
+/// Random transitions in row order, generated lazily (no 34 M-entry intermediate list).
+struct RandomTransitions {
+    rng: ChaCha8Rng,
+    n_states: usize,
+    row: usize,
+    pending: Vec<Transition>,
+}
+
+impl Iterator for RandomTransitions {
+    type Item = Transition;
+    fn next(&mut self) -> Option<Transition> {
+        while self.pending.is_empty() {
+            if self.row == self.n_states * N_ACTIONS {
+                return None;
+            }
+            let (s, a) = (self.row / N_ACTIONS, self.row % N_ACTIONS);
+            let m = self.rng.random_range(1..=MAX_SUCCESSORS);
+            let weights: Vec<f64> = (0..m).map(|_| self.rng.random_range(0.01..1.0)).collect();
+            let total: f64 = weights.iter().sum();
+            for w in weights {
+                let next = self.rng.random_range(0..self.n_states);
+                self.pending.push(Transition {
+                    s,
+                    a,
+                    next,
+                    p: w / total,
+                });
+            }
+            self.row += 1;
+        }
+        self.pending.pop()
+    }
+}
+
+fn build_mdp(n_states: usize, seed: u64) -> Mdp {
+    let transitions = RandomTransitions {
+        rng: ChaCha8Rng::seed_from_u64(seed),
+        n_states,
+        row: 0,
+        pending: Vec::new(),
+    };
+    let mut rng = ChaCha8Rng::seed_from_u64(seed + 1);
+    let rows = (0..n_states)
+        .map(|_| {
+            let mut row: Vec<(u32, f64)> = (0..FEATURES_PER_STATE)
+                .map(|_| (rng.random_range(0..N_FEATURES as u32), 1.0))
+                .collect();
+            row.sort_unstable_by_key(|e| e.0);
+            row.dedup_by_key(|e| e.0);
+            row
+        })
+        .collect();
+    Mdp::new(
+        n_states,
+        N_ACTIONS,
+        transitions,
+        Features::StateSparse { k: N_FEATURES, rows },
+    )
+    .expect("random MDP")
+}
+
+fn start_distribution(n_states: usize, rng: &mut ChaCha8Rng) -> Vec<f64> {
+    let mut p = vec![0.0; n_states];
+    for _ in 0..START_STATES {
+        p[rng.random_range(0..n_states)] += 1.0 / START_STATES as f64;
+    }
+    p
+}
+
+struct Problem {
+    initial_d: Vec<f64>,
+    initial_f: Vec<f64>,
+    mu_tilde_d: Vec<f64>,
+    mu_tilde_f: Vec<f64>,
+    w_d: Vec<f64>,
+    w_f: Vec<f64>,
+}
+
+struct Outcome {
+    mu_d: Vec<f64>,
+    mu_f: Vec<f64>,
+    w_d: Vec<f64>,
+    w_f: Vec<f64>,
+    seconds: [f64; 3], // reward, soft value iteration, forward passes
+}
+
+/// Lines 8–13 of Algorithm 1 (λ is constant for one iteration from λ_0).
+fn iteration(mdp: &Mdp, pb: &Problem) -> Outcome {
+    let t0 = Instant::now();
+    let w: Vec<f64> = pb.w_d.iter().zip(&pb.w_f).map(|(a, b)| a + b).collect();
+    let reward = mdp.reward(&w).expect("reward");
+    let t1 = Instant::now();
+    let policy = soft_value_iteration(mdp, &reward, HORIZON, DISCOUNT).expect("soft VI");
+    drop(reward);
+    let t2 = Instant::now();
+    let mut mus =
+        model_feature_expectations_many(mdp, &policy, &[&pb.initial_d, &pb.initial_f], DISCOUNT).expect("forward");
+    let t3 = Instant::now();
+    let mu_f = mus.pop().expect("F");
+    let mu_d = mus.pop().expect("D");
+    let w_d = pb
+        .w_d
+        .iter()
+        .zip(mu_d.iter().zip(&pb.mu_tilde_d))
+        .map(|(w, (m, e))| w - LEARNING_RATE * (m - e))
+        .collect();
+    let w_f = mu_f.iter().zip(&pb.mu_tilde_f).map(|(m, e)| (m - e) / LAMBDA).collect();
+    let secs = |a: Instant, b: Instant| (b - a).as_secs_f64();
+    Outcome {
+        mu_d,
+        mu_f,
+        w_d,
+        w_f,
+        seconds: [secs(t0, t1), secs(t1, t2), secs(t2, t3)],
+    }
+}
+
+fn peak_rss_bytes() -> u64 {
+    let status = std::fs::read_to_string("/proc/self/status").unwrap_or_default();
+    status
+        .lines()
+        .find_map(|l| l.strip_prefix("VmHWM:"))
+        .and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<u64>().ok())
+        .map_or(0, |kb| kb * 1024)
+}
+
+fn write_raw<T, const N: usize>(dir: &Path, name: &str, values: impl Iterator<Item = T>, to_bytes: fn(T) -> [u8; N]) {
+    let mut out = std::io::BufWriter::new(std::fs::File::create(dir.join(name)).expect("create"));
+    for v in values {
+        out.write_all(&to_bytes(v)).expect("write");
+    }
+    out.flush().expect("flush");
+}
+
+/// The MDP and the problem as little-endian raw arrays plus meta.json, for the peer.
+fn write_problem(dir: &Path, mdp: &Mdp, pb: &Problem, repeats: usize) {
+    let (n, na) = (mdp.n_states(), mdp.n_actions());
+    let f64s = f64::to_le_bytes;
+    let mut indptr = Vec::with_capacity(n * na + 1);
+    indptr.push(0i64);
+    for s in 0..n {
+        for a in 0..na {
+            indptr.push(indptr.last().copied().unwrap_or(0) + mdp.successors(s, a).count() as i64);
+        }
+    }
+    write_raw(dir, "t_indptr.i64", indptr.into_iter(), i64::to_le_bytes);
+    let all = || (0..n).flat_map(move |s| (0..na).flat_map(move |a| mdp.successors(s, a)));
+    write_raw(dir, "t_indices.i32", all().map(|e| e.0 as i32), i32::to_le_bytes);
+    write_raw(dir, "t_data.f64", all().map(|e| e.1), f64s);
+    let mut fptr = vec![0i64];
+    for s in 0..n {
+        fptr.push(fptr.last().copied().unwrap_or(0) + mdp.features_of(s, 0).count() as i64);
+    }
+    write_raw(dir, "f_indptr.i64", fptr.into_iter(), i64::to_le_bytes);
+    let feats = || (0..n).flat_map(move |s| mdp.features_of(s, 0));
+    write_raw(dir, "f_indices.i32", feats().map(|e| e.0 as i32), i32::to_le_bytes);
+    write_raw(dir, "f_data.f64", feats().map(|e| e.1), f64s);
+    for (name, v) in [
+        ("initial_d.f64", &pb.initial_d),
+        ("initial_f.f64", &pb.initial_f),
+        ("mu_tilde_d.f64", &pb.mu_tilde_d),
+        ("mu_tilde_f.f64", &pb.mu_tilde_f),
+        ("w_d.f64", &pb.w_d),
+        ("w_f.f64", &pb.w_f),
+    ] {
+        write_raw(dir, name, v.iter().copied(), f64s);
+    }
+    let meta = serde_json::json!({
+        "n_states": n, "n_actions": na, "n_features": mdp.n_features(), "horizon": HORIZON,
+        "discount": DISCOUNT, "learning_rate": LEARNING_RATE, "lambda": LAMBDA, "repeats": repeats,
+    });
+    std::fs::write(dir.join("meta.json"), meta.to_string()).expect("meta");
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+/// ‖a − b‖ / ‖b‖.
+fn relative(a: &[f64], b: &[f64]) -> f64 {
+    let diff: f64 = a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum::<f64>().sqrt();
+    let norm: f64 = b.iter().map(|y| y * y).sum::<f64>().sqrt();
+    diff / norm.max(f64::MIN_POSITIVE)
+}
+
+fn floats(v: &serde_json::Value, key: &str) -> Vec<f64> {
+    v[key]
+        .as_array()
+        .expect(key)
+        .iter()
+        .map(|x| x.as_f64().expect("number"))
+        .collect()
+}
+
+fn main() {
+    let n_states = env_usize("LFDPIPE_BENCH_STATES", 837_808);
+    let repeats = env_usize("LFDPIPE_BENCH_REPEATS", 3).max(1);
+    eprintln!(
+        "IRLF iteration: {n_states} states × {N_ACTIONS} actions, {N_FEATURES} features, h = {HORIZON}, {} threads",
+        rayon::current_num_threads()
+    );
+    let t = Instant::now();
+    let mdp = build_mdp(n_states, 42);
+    let build = t.elapsed().as_secs_f64();
+    eprintln!("built the MDP ({} transitions) in {build:.1}s", mdp.n_transitions());
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    let initial_d = start_distribution(n_states, &mut rng);
+    let initial_f = start_distribution(n_states, &mut rng);
+    let mut random = |scale: f64| -> Vec<f64> { (0..N_FEATURES).map(|_| rng.random_range(-scale..scale)).collect() };
+    let pb = Problem {
+        mu_tilde_d: random(1.0).iter().map(|x| x.abs() * 0.2).collect(),
+        mu_tilde_f: random(1.0).iter().map(|x| x.abs() * 0.2).collect(),
+        w_d: random(1.0),
+        w_f: random(0.1),
+        initial_d,
+        initial_f,
+    };
+    let mut times = Vec::new();
+    let mut ours = None;
+    for i in 0..repeats {
+        let t = Instant::now();
+        let out = iteration(&mdp, &pb);
+        let secs = t.elapsed().as_secs_f64();
+        let [r, vi, fw] = out.seconds;
+        eprintln!("  lfdpipe run {i}: {secs:.3}s (reward {r:.3}, soft VI {vi:.3}, forward D+F {fw:.3})");
+        times.push(secs);
+        ours = Some(out);
+    }
+    let ours = ours.expect("at least one repeat");
+    let ours_s = median(times);
+    let ours_rss = peak_rss_bytes();
+    println!(
+        "lfdpipe: {ours_s:.3} s per IRLF iteration (median of {repeats}), peak RSS {:.2} GiB (MDP build {build:.1}s)",
+        ours_rss as f64 / (1u64 << 30) as f64
+    );
+    if std::env::var("LFDPIPE_BENCH_SKIP_PEER").is_ok_and(|v| v == "1") {
+        return;
+    }
+    let dir = std::env::var_os("LFDPIPE_BENCH_DIR")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| std::env::temp_dir().join(format!("lfdpipe-bench-irlf-{n_states}")));
+    std::fs::create_dir_all(&dir).expect("bench dir");
+    write_problem(&dir, &mdp, &pb, repeats);
+    drop(mdp); // the peer gets the machine's memory to itself
+    let peer = Path::new(env!("CARGO_MANIFEST_DIR")).join("benches/peers/irlf_numpy.py");
+    let out = Command::new("python3")
+        .arg(&peer)
+        .arg(&dir)
+        .output()
+        .expect("run python3");
+    eprint!("{}", String::from_utf8_lossy(&out.stderr));
+    assert!(out.status.success(), "peer failed");
+    let text = String::from_utf8_lossy(&out.stdout);
+    let json: serde_json::Value = serde_json::from_str(text.lines().last().unwrap_or("{}")).expect("peer JSON");
+    let numpy_s = json["seconds_median"].as_f64().expect("seconds_median");
+    let numpy_rss = json["peak_rss_bytes"].as_f64().expect("peak_rss_bytes");
+    println!(
+        "numpy/scipy: {numpy_s:.3} s per IRLF iteration (median of {repeats}), peak RSS {:.2} GiB",
+        numpy_rss / (1u64 << 30) as f64
+    );
+    println!("ratio: lfdpipe is {:.1}× numpy/scipy", numpy_s / ours_s);
+    let mut worst: f64 = 0.0;
+    for (name, a, key) in [
+        ("μ^π|_D", &ours.mu_d, "mu_d"),
+        ("μ^π|_F", &ours.mu_f, "mu_f"),
+        ("w^D", &ours.w_d, "w_d"),
+        ("w^F", &ours.w_f, "w_f"),
+    ] {
+        let rel = relative(a, &floats(&json, key));
+        println!("  {name}: relative difference {rel:.2e}");
+        worst = worst.max(rel);
+    }
+    assert!(
+        worst < 1e-6,
+        "lfdpipe and numpy disagree: relative difference {worst:.2e}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
