@@ -57,6 +57,9 @@ pub(crate) fn random_distribution(seed: u64, n: usize) -> Vec<f64> {
     w.into_iter().map(|x| x / total).collect()
 }
 
+/// Receives (probability, [(s_t, a_t)]) for each enumerated trajectory.
+pub(crate) type Visit<'a> = dyn FnMut(f64, &[(usize, usize)]) + 'a;
+
 /// Every trajectory of `h` steps from `initial` under the policy `pi(t, s, a)`, visited as
 /// (probability, [(s_t, a_t)]). Plain recursion over the tree of outcomes: no dynamic
 /// programming, so it checks the recursions of the code under test independently.
@@ -65,7 +68,7 @@ pub(crate) fn enumerate(
     h: usize,
     initial: &[f64],
     pi: &dyn Fn(usize, usize, usize) -> f64,
-    visit: &mut dyn FnMut(f64, &[(usize, usize)]),
+    visit: &mut Visit,
 ) {
     fn rec(
         mdp: &Mdp,
@@ -74,7 +77,7 @@ pub(crate) fn enumerate(
         prob: f64,
         path: &mut Vec<(usize, usize)>,
         pi: &dyn Fn(usize, usize, usize) -> f64,
-        visit: &mut dyn FnMut(f64, &[(usize, usize)]),
+        visit: &mut Visit,
     ) {
         let t = path.len();
         for a in 0..mdp.n_actions() {

@@ -10,6 +10,7 @@
 //!   MORE than the failed demonstrations, so it pushes μ^π|_F away from μ̃^F (tests show it).
 //! - annealed: λ ← max(α_λ·λ, λ_min) while λ > λ_min (the thesis decreases while λ > λ_min;
 //!   flooring keeps λ ≥ λ_min exactly, so λ_i = max(λ_0·α_λ^i, λ_min)).
+//!
 //! IRL is the same without F (w^F = 0).
 
 use super::mdp::{model_feature_expectations_many, soft_value_iteration, Mdp, SoftPolicy};

@@ -112,10 +112,10 @@ fn irlf_updates_follow_algorithm_1() {
             let (prev, it) = (&its[i - 1], &its[i]);
             let lambda = prev.lambda.expect("IRLF has λ");
             let mu_f = prev.mu_f.as_ref().expect("IRLF has μ_F");
-            for k in 0..4 {
+            for (k, mu_f_k) in mu_f.iter().enumerate() {
                 assert_eq!(
                     it.w_f[k],
-                    (mu_f[k] - f.feature_expectations[k]) / lambda,
+                    (mu_f_k - f.feature_expectations[k]) / lambda,
                     "line 13, iteration {i}"
                 );
                 let g = prev.mu_d[k] - d.feature_expectations[k];

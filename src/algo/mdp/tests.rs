@@ -33,8 +33,8 @@ fn policy_matches_the_partition_function_of_a_deterministic_mdp() {
                 z_a[path[0].1] += ret.exp();
             });
             assert!(close(policy.soft_values()[s0], z.ln(), 1e-12), "V_0 h={h} s={s0}");
-            for a in 0..2 {
-                assert!(close(policy.prob(0, s0, a), z_a[a] / z, 1e-6), "π_0 h={h} s={s0} a={a}");
+            for (a, z_a) in z_a.iter().enumerate() {
+                assert!(close(policy.prob(0, s0, a), z_a / z, 1e-6), "π_0 h={h} s={s0} a={a}");
             }
         }
         // π_t of horizon h is π_0 of horizon h − t (time-indexed, V_h = 0).
@@ -250,9 +250,9 @@ fn empirical_expectations_and_initial_distribution() {
     let demos = vec![vec![(0, 1), (2, 0)], vec![(1, 1)]];
     let mu = empirical_feature_expectations(&mdp, &demos, 0.5).expect("mu");
     let phi = |s: usize, a: usize, i: usize| mdp.features_of(s, a).find(|e| e.0 == i).map_or(0.0, |e| e.1);
-    for i in 0..2 {
+    for (i, mu_i) in mu.iter().enumerate() {
         let want = (phi(0, 1, i) + 0.5 * phi(2, 0, i) + phi(1, 1, i)) / 2.0;
-        assert!(close(mu[i], want, 1e-15));
+        assert!(close(*mu_i, want, 1e-15));
     }
     assert_eq!(initial_distribution(3, &demos).expect("P"), vec![0.5, 0.5, 0.0]);
     assert!(empirical_feature_expectations(&mdp, &[], 1.0).is_err());
