@@ -5,6 +5,7 @@
 //! - [`mdp`]: finite MDPs, soft value iteration, forward passes, feature expectations.
 //! - [`irl`]: maximum causal entropy IRL and IRL from failure (thesis chapter 3, Algorithm 1).
 
+pub mod estimate;
 pub mod irl;
 pub mod mdp;
 #[cfg(test)]

@@ -24,6 +24,19 @@ pub const ACTIONS: [&str; N_ACTIONS] = [
     "paint_a", "paint_b", "shape_a", "shape_b", "drill_a", "drill_b", "wash_a", "wash_b", "bolt", "glue",
 ];
 
+/// The state variables in index order (bit i of the state index).
+pub const VARIABLES: [&str; 9] = [
+    "a_clean",
+    "b_clean",
+    "a_shaped",
+    "b_shaped",
+    "a_painted",
+    "b_painted",
+    "a_drilled",
+    "b_drilled",
+    "joined",
+];
+
 pub const FEATURES: [&str; 5] = ["a_clean", "b_clean", "a_painted", "b_painted", "joined"];
 
 /// A change to some variables: (variable, new value).
@@ -147,6 +160,7 @@ pub fn world() -> TabularWorld {
         n_states: N_STATES,
         n_actions: N_ACTIONS,
         action_names: ACTIONS.to_vec(),
+        state_vars: VARIABLES.iter().map(|&v| (v, 2)).collect(),
         feature_names: FEATURES.iter().map(|f| f.to_string()).collect(),
         transitions,
         features: feats,

@@ -79,6 +79,7 @@ pub fn world() -> TabularWorld {
         n_states: N_STATES,
         n_actions: N_ACTIONS,
         action_names: vec!["stay", "x+1", "x-1", "y+1", "y-1"],
+        state_vars: vec![("rx", 5), ("ry", 5), ("ox", 5), ("oy", 5), ("dir", 5)],
         feature_names: feature_names(),
         transitions,
         features: feats,
@@ -134,7 +135,9 @@ mod tests {
             let (rx, ry, ox, oy, d) = decode(s);
             assert_eq!(state_index(rx, ry, ox, oy, d), s);
         }
-        world().check().unwrap();
+        let w = world();
+        w.check().unwrap();
+        assert_eq!(w.decode(state_index(1, 2, 3, 4, 0)), vec![1, 2, 3, 4, 0]);
     }
 
     #[test]

@@ -8,6 +8,9 @@ pub struct TabularWorld {
     pub n_states: usize,
     pub n_actions: usize,
     pub action_names: Vec<&'static str>,
+    /// State variables and their number of values; the index is mixed radix, first variable
+    /// fastest: s = v_0 + n_0·(v_1 + n_1·(…)).
+    pub state_vars: Vec<(&'static str, usize)>,
     pub feature_names: Vec<String>,
     /// `(s, a, s', p)`; outcomes of one `(s, a)` that lead to the same `s'` are added up.
     pub transitions: Vec<(usize, usize, usize, f64)>,
@@ -18,6 +21,18 @@ pub struct TabularWorld {
 impl TabularWorld {
     pub fn n_features(&self) -> usize {
         self.feature_names.len()
+    }
+
+    /// The values of the state variables of state `s`.
+    pub fn decode(&self, mut s: usize) -> Vec<usize> {
+        self.state_vars
+            .iter()
+            .map(|&(_, n)| {
+                let v = s % n;
+                s /= n;
+                v
+            })
+            .collect()
     }
 
     pub fn features_of(&self, s: usize) -> &[f64] {

@@ -2,12 +2,17 @@
 //! Adding a kind = one file here and one line in [`registry`].
 
 mod command;
+mod demos;
+mod feature_expectations;
 mod ingest;
+mod irl;
 mod irlf_experiment;
+mod mdp;
 mod params;
 mod plot;
 mod stats;
 mod synth;
+mod tabular;
 
 use crate::pipeline::Registry;
 
@@ -15,8 +20,12 @@ use crate::pipeline::Registry;
 pub fn registry() -> Registry {
     let mut r = Registry::new();
     r.register(Box::new(command::Command));
+    r.register(Box::new(demos::Demos));
+    r.register(Box::new(feature_expectations::FeatureExpectations));
     r.register(Box::new(ingest::Ingest));
+    r.register(Box::new(irl::Irl));
     r.register(Box::new(irlf_experiment::IrlfExperiment));
+    r.register(Box::new(mdp::MdpStage));
     r.register(Box::new(plot::Plot));
     r.register(Box::new(stats::Stats));
     r.register(Box::new(synth::Synth));

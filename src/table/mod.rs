@@ -4,6 +4,7 @@
 mod error;
 pub mod frames;
 pub mod inspect;
+pub mod mdp;
 pub mod metrics;
 pub mod parquet_io;
 pub mod spec;

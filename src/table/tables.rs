@@ -313,6 +313,147 @@ pub fn inventory() -> TableSpec {
     }
 }
 
+fn mdp_table(
+    name: &'static str,
+    doc: &'static str,
+    columns: Vec<ColumnSpec>,
+    metadata: Vec<(&'static str, &'static str)>,
+) -> TableSpec {
+    let mut meta = vec![(
+        "lfdpipe.table",
+        match name {
+            "transitions" => "\"transitions\"",
+            "features" => "\"features\"",
+            "initial" => "\"initial\"",
+            "reward" => "\"reward\"",
+            "policy" => "\"policy\"",
+            "weights" => "\"weights\"",
+            _ => "\"expectations\"",
+        },
+    )];
+    meta.extend(metadata);
+    TableSpec {
+        name,
+        doc,
+        columns,
+        extra: Extra::None,
+        metadata: meta,
+    }
+}
+
+const MDP_META: (&str, &str) = (
+    "mdp",
+    "JSON: n_states, n_actions, n_features, state and feature names, the discretizer's bins; states and actions are 0-based indices",
+);
+
+pub fn transitions() -> TableSpec {
+    mdp_table(
+        "transitions",
+        "Transition model of a tabular MDP: one row per (s, a, s_next) with P(s_next | s, a) > 0; each (s, a) sums to 1.",
+        vec![
+            col("s", DataType::Int64, "State index."),
+            col("a", DataType::Int64, "Action index."),
+            col("s_next", DataType::Int64, "Next state index."),
+            col("p", DataType::Float64, "P(s_next | s, a)."),
+        ],
+        vec![MDP_META],
+    )
+}
+
+pub fn features_table() -> TableSpec {
+    mdp_table(
+        "features",
+        "Features φ of a tabular MDP, sparse: one row per non-zero value.",
+        vec![
+            col("s", DataType::Int64, "State index."),
+            optional("a", DataType::Int64, "Action index; null for state features φ(s)."),
+            col("k", DataType::Int64, "Feature index."),
+            col("value", DataType::Float64, "φ_k(s[, a])."),
+        ],
+        vec![MDP_META],
+    )
+}
+
+pub fn initial() -> TableSpec {
+    mdp_table(
+        "initial",
+        "An initial-state distribution: P(s_1 = s) > 0 rows.",
+        vec![
+            col("s", DataType::Int64, "State index."),
+            col("p", DataType::Float64, "P(s_1 = s)."),
+            optional(
+                "dataset",
+                DataType::Utf8,
+                "Which demonstrations it was estimated from (success | failure | …).",
+            ),
+        ],
+        vec![],
+    )
+}
+
+pub fn reward() -> TableSpec {
+    mdp_table(
+        "reward",
+        "A learned reward r(s, a) = wᵀφ(s, a).",
+        vec![
+            col("s", DataType::Int64, "State index."),
+            col("a", DataType::Int64, "Action index."),
+            col("r", DataType::Float64, "Reward."),
+        ],
+        vec![],
+    )
+}
+
+pub fn policy() -> TableSpec {
+    mdp_table(
+        "policy",
+        "A time-indexed stochastic policy π_t(a | s); t = 0 is the first decision.",
+        vec![
+            col("t", DataType::Int64, "Decision step, from 0."),
+            col("s", DataType::Int64, "State index."),
+            col("a", DataType::Int64, "Action index."),
+            col("p", DataType::Float64, "π_t(a | s)."),
+        ],
+        vec![
+            ("horizon", "number of decision steps"),
+            ("discount", "discount used in planning"),
+        ],
+    )
+}
+
+pub fn weights() -> TableSpec {
+    mdp_table(
+        "weights",
+        "Learned reward weights per feature: w = w_d + w_f (IRLF; w_f = 0 for IRL).",
+        vec![
+            col("k", DataType::Int64, "Feature index."),
+            col("feature", DataType::Utf8, "Feature name."),
+            col("w", DataType::Float64, "Reward weight."),
+            col("w_d", DataType::Float64, "Weight from the successful demonstrations."),
+            col("w_f", DataType::Float64, "Weight from the failed demonstrations."),
+        ],
+        vec![("method", "irl | irlf | irlf-annealed")],
+    )
+}
+
+pub fn expectations() -> TableSpec {
+    mdp_table(
+        "expectations",
+        "Feature expectations: empirical (eq 2.7, from demonstrations) or of a model policy (eq 2.8).",
+        vec![
+            col("dataset", DataType::Utf8, "success | failure | test | …"),
+            col("kind", DataType::Utf8, "empirical | model"),
+            col("k", DataType::Int64, "Feature index."),
+            col("feature", DataType::Utf8, "Feature name."),
+            col("value", DataType::Float64, "μ_k."),
+        ],
+        vec![
+            ("discount", "discount of the sums"),
+            ("demonstrations", "JSON: trajectories per dataset"),
+        ],
+    )
+}
+
 /// Every table spec, in the order they are documented.
 pub fn all() -> Vec<TableSpec> {
     vec![
@@ -323,6 +464,13 @@ pub fn all() -> Vec<TableSpec> {
         metrics(),
         column_stats(),
         inventory(),
+        transitions(),
+        features_table(),
+        initial(),
+        reward(),
+        policy(),
+        weights(),
+        expectations(),
     ]
 }
 

@@ -1,0 +1,220 @@
+//! Tabular MDPs estimated from demonstrations: a discretizer maps state and action vectors to
+//! indices (bins per element, mixed radix), transitions come from counts of observed steps,
+//! and features can be one-hot codes of the state bins.
+
+/// Bins per vector element; element i has `edges[i].len() + 1` bins, bin b holding values in
+/// [edges[b−1], edges[b]). The index of a vector is `b_0 + n_0·(b_1 + n_1·(b_2 + …))`, first
+/// element fastest (the IRLF gridworld's convention).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Discretizer {
+    edges: Vec<Vec<f64>>,
+    size: usize,
+}
+
+impl Discretizer {
+    pub fn new(edges: Vec<Vec<f64>>) -> Result<Discretizer, String> {
+        if edges.is_empty() {
+            return Err("a discretizer needs at least one element (a list of bin edges per element)".into());
+        }
+        let mut size: usize = 1;
+        for (i, e) in edges.iter().enumerate() {
+            if e.iter().any(|x| !x.is_finite()) || e.windows(2).any(|w| w[0] >= w[1]) {
+                return Err(format!(
+                    "bin edges of element {i} must be finite and strictly increasing, got {e:?}"
+                ));
+            }
+            size = size
+                .checked_mul(e.len() + 1)
+                .filter(|&n| n <= u32::MAX as usize)
+                .ok_or("the bins give more than 2³² states; use fewer edges")?;
+        }
+        Ok(Discretizer { edges, size })
+    }
+
+    pub fn edges(&self) -> &[Vec<f64>] {
+        &self.edges
+    }
+
+    /// Number of indices (states or actions).
+    pub fn size(&self) -> usize {
+        self.size
+    }
+
+    pub fn cardinalities(&self) -> Vec<usize> {
+        self.edges.iter().map(|e| e.len() + 1).collect()
+    }
+
+    /// The index of a vector.
+    pub fn index(&self, values: &[f64]) -> Result<usize, String> {
+        if values.len() != self.edges.len() {
+            return Err(format!(
+                "a vector of {} element(s), but the bins are for {}",
+                values.len(),
+                self.edges.len()
+            ));
+        }
+        let mut index = 0;
+        for (v, e) in values.iter().zip(&self.edges).rev() {
+            if v.is_nan() {
+                return Err("NaN cannot be binned".into());
+            }
+            let bin = e.partition_point(|edge| *edge <= *v);
+            index = index * (e.len() + 1) + bin;
+        }
+        Ok(index)
+    }
+
+    /// The bin of each element of an index.
+    pub fn bins(&self, mut index: usize) -> Vec<usize> {
+        self.edges
+            .iter()
+            .map(|e| {
+                let n = e.len() + 1;
+                let b = index % n;
+                index /= n;
+                b
+            })
+            .collect()
+    }
+}
+
+/// P(s' | s, a) from the steps of `trajectories` (consecutive (s, a) pairs). A pair never
+/// seen keeps its state (P(s | s, a) = 1): the documented prior. With `prior > 0`, seen pairs
+/// also get `prior` pseudo-counts of staying.
+pub fn transitions_from_counts(
+    n_states: usize,
+    n_actions: usize,
+    trajectories: &[Vec<(usize, usize)>],
+    prior: f64,
+) -> Result<Vec<(usize, usize, usize, f64)>, String> {
+    if !(prior.is_finite() && prior >= 0.0) {
+        return Err(format!("the self-transition prior must be ≥ 0, got {prior}"));
+    }
+    let mut counts: std::collections::BTreeMap<(usize, usize, usize), f64> = Default::default();
+    for t in trajectories {
+        for w in t.windows(2) {
+            let ((s, a), (n, _)) = (w[0], w[1]);
+            if s >= n_states || n >= n_states || a >= n_actions {
+                return Err(format!(
+                    "step ({s}, {a}) → {n} is outside {n_states} states × {n_actions} actions"
+                ));
+            }
+            *counts.entry((s, a, n)).or_default() += 1.0;
+        }
+    }
+    let mut totals = vec![0.0; n_states * n_actions];
+    for (&(s, a, _), c) in &counts {
+        totals[s * n_actions + a] += c;
+    }
+    let mut out = Vec::with_capacity(counts.len() + n_states * n_actions);
+    for s in 0..n_states {
+        for a in 0..n_actions {
+            let total = totals[s * n_actions + a];
+            if total == 0.0 {
+                out.push((s, a, s, 1.0));
+                continue;
+            }
+            let denom = total + prior;
+            let mut stay = prior / denom;
+            for (&(_, _, n), c) in counts.range((s, a, 0)..(s, a, usize::MAX)) {
+                if n == s {
+                    stay += c / denom;
+                } else {
+                    out.push((s, a, n, c / denom));
+                }
+            }
+            if stay > 0.0 {
+                out.push((s, a, s, stay));
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// One-hot features of the state bins: feature `offset_i + b` is 1 when element i is in bin b.
+/// Returns per-state sparse rows and the feature names (`name=bin`).
+pub fn onehot_state_features(d: &Discretizer, names: &[String]) -> (Vec<Vec<(u32, f64)>>, Vec<String>) {
+    let cards = d.cardinalities();
+    let mut offsets = Vec::with_capacity(cards.len());
+    let mut k = 0;
+    for c in &cards {
+        offsets.push(k);
+        k += c;
+    }
+    let feature_names = cards
+        .iter()
+        .enumerate()
+        .flat_map(|(i, &c)| {
+            let name = names.get(i).cloned().unwrap_or_else(|| format!("x{i}"));
+            (0..c).map(move |b| format!("{name}=bin{b}"))
+        })
+        .collect();
+    let rows = (0..d.size())
+        .map(|s| {
+            d.bins(s)
+                .iter()
+                .enumerate()
+                .map(|(i, &b)| ((offsets[i] + b) as u32, 1.0))
+                .collect()
+        })
+        .collect();
+    (rows, feature_names)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn bins_follow_the_mixed_radix_convention() {
+        let grid: Vec<Vec<f64>> = (0..5).map(|_| vec![0.5, 1.5, 2.5, 3.5]).collect();
+        let d = Discretizer::new(grid).unwrap();
+        assert_eq!(d.size(), 3125);
+        // The gridworld's own index: rx + 5ry + 25ox + 125oy + 625dir.
+        assert_eq!(d.index(&[1.0, 2.0, 3.0, 4.0, 0.0]).unwrap(), 1 + 10 + 75 + 500);
+        assert_eq!(d.bins(586), vec![1, 2, 3, 4, 0]);
+        assert_eq!(
+            d.index(&[-9.0, 9.0, 0.5, 1.49, 2.5]).unwrap(),
+            d.index(&[0.0, 4.0, 1.0, 1.0, 3.0]).unwrap()
+        );
+        assert!(Discretizer::new(vec![vec![1.0, 1.0]]).is_err());
+        assert!(d.index(&[0.0]).is_err());
+        assert!(d.index(&[f64::NAN, 0.0, 0.0, 0.0, 0.0]).is_err());
+    }
+
+    #[test]
+    fn counts_become_distributions_and_unseen_pairs_stay() {
+        let t = vec![vec![(0, 1), (1, 1), (0, 1), (2, 0)], vec![(0, 1), (1, 0)]];
+        let rows = transitions_from_counts(3, 2, &t, 0.0).unwrap();
+        let p = |s, a, n| {
+            rows.iter()
+                .find(|r| (r.0, r.1, r.2) == (s, a, n))
+                .map(|r| r.3)
+                .unwrap_or(0.0)
+        };
+        assert!((p(0, 1, 1) - 2.0 / 3.0).abs() < 1e-12 && (p(0, 1, 2) - 1.0 / 3.0).abs() < 1e-12);
+        assert_eq!(p(1, 1, 0), 1.0);
+        assert_eq!(p(2, 1, 2), 1.0, "unseen pair keeps its state");
+        for s in 0..3 {
+            for a in 0..2 {
+                let total: f64 = rows.iter().filter(|r| r.0 == s && r.1 == a).map(|r| r.3).sum();
+                assert!((total - 1.0).abs() < 1e-12);
+            }
+        }
+        let smoothed = transitions_from_counts(3, 2, &t, 1.0).unwrap();
+        let stay: f64 = smoothed
+            .iter()
+            .filter(|r| (r.0, r.1, r.2) == (1, 1, 1))
+            .map(|r| r.3)
+            .sum();
+        assert_eq!(stay, 0.5);
+    }
+
+    #[test]
+    fn onehot_features_mark_one_bin_per_element() {
+        let d = Discretizer::new(vec![vec![0.5], vec![0.5, 1.5]]).unwrap();
+        let (rows, names) = onehot_state_features(&d, &["a".into(), "b".into()]);
+        assert_eq!(names, vec!["a=bin0", "a=bin1", "b=bin0", "b=bin1", "b=bin2"]);
+        assert_eq!(rows[d.index(&[1.0, 2.0]).unwrap()], vec![(1, 1.0), (4, 1.0)]);
+    }
+}

@@ -1,0 +1,115 @@
+//! `kind = "demos"`: successful and failed demonstrations of a tabular world's scenario,
+//! sampled from the maximum causal entropy experts for w^D* and w^F*, written as trajectory
+//! tables (frames.parquet: the state variables and the action index; episodes.parquet: label
+//! success or failure) in the one out directory.
+
+use super::params::Params;
+use super::tabular::{scenario, world};
+use crate::algo::mdp::{sample_trajectory, soft_value_iteration};
+use crate::experiments::irlf::mdp_of;
+use crate::pipeline::{Stage, StageContext, StageError, StageSpec};
+use crate::table::{write_episodes, Episode, Frames, Label};
+use rand::Rng;
+
+pub struct Demos;
+
+const KNOWN: &[&str] = &["world", "scenario", "success", "failure", "horizon", "discount", "seed"];
+
+struct Setup {
+    world: String,
+    scenario: String,
+    success: usize,
+    failure: usize,
+    horizon: usize,
+    discount: f64,
+    seed: u64,
+}
+
+fn setup(params: &toml::Table) -> Result<Setup, String> {
+    let p = Params::new(params, "demos", KNOWN)?;
+    let s = Setup {
+        world: p.string("world", None)?,
+        scenario: p.string("scenario", None)?,
+        success: p.usize("success", 20)?,
+        failure: p.usize("failure", 20)?,
+        horizon: p.usize("horizon", 15)?,
+        discount: p.f64("discount", 0.9)?,
+        seed: p.u64("seed", 0)?,
+    };
+    world(&s.world)?;
+    scenario(&s.world, &s.scenario)?;
+    if s.success + s.failure == 0 || s.horizon == 0 {
+        return Err("params `success` + `failure` and `horizon` must be at least 1".into());
+    }
+    Ok(s)
+}
+
+impl Stage for Demos {
+    fn kind(&self) -> &'static str {
+        "demos"
+    }
+    fn version(&self) -> u32 {
+        1
+    }
+    fn summary(&self) -> &'static str {
+        "demonstrations of a tabular world (irlf-gridworld, factory) by its scenario's experts → frames.parquet + episodes.parquet (labels success/failure)"
+    }
+
+    fn check(&self, spec: &StageSpec) -> Result<(), String> {
+        setup(&spec.params)?;
+        if spec.outs.len() != 1 {
+            return Err("needs exactly one out: the directory for frames.parquet and episodes.parquet".into());
+        }
+        Ok(())
+    }
+
+    fn run(&self, ctx: &StageContext) -> Result<(), StageError> {
+        let s = setup(ctx.params)?;
+        let w = world(&s.world)?;
+        let sc = scenario(&s.world, &s.scenario)?;
+        let mdp = mdp_of(&w)?;
+        let mut frames = Frames {
+            fps: 1.0,
+            state_names: w.state_vars.iter().map(|(n, _)| n.to_string()).collect(),
+            action_names: vec!["action".into()],
+            ..Default::default()
+        };
+        let mut episodes = Vec::new();
+        let source = format!("{}:{}", s.world, s.scenario);
+        for (label, weights, count) in [
+            (Label::Success, &sc.w_success, s.success),
+            (Label::Failure, &sc.w_failure, s.failure),
+        ] {
+            let expert = soft_value_iteration(&mdp, &mdp.reward(weights)?, s.horizon, s.discount)?;
+            // One stream per label, so adding failures never changes the successes.
+            let mut rng = crate::sim::episode_rng(s.seed, label as u64);
+            for _ in 0..count {
+                let s0 = rng.random_range(0..w.n_states);
+                let trajectory = sample_trajectory(&mdp, &expert, s0, &mut rng)?;
+                let index = episodes.len() as i64;
+                let from = frames.len() as i64;
+                for (t, &(state, action)) in trajectory.iter().enumerate() {
+                    let vars: Vec<f32> = w.decode(state).iter().map(|&v| v as f32).collect();
+                    frames.push(index, t as i64, t as i64 * 1_000_000_000, &vars, &[action as f32]);
+                }
+                episodes.push(Episode {
+                    episode_index: index,
+                    source: source.clone(),
+                    source_blake3: String::new(),
+                    label,
+                    sketch: Vec::new(),
+                    length: trajectory.len() as i64,
+                    dataset_from_index: from,
+                    dataset_to_index: frames.len() as i64,
+                    t_start_ns: 0,
+                    t_end_ns: (trajectory.len() as i64 - 1) * 1_000_000_000,
+                });
+            }
+        }
+        let out = &ctx.outs[0];
+        std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
+        frames.write(&out.join("frames.parquet")).map_err(|e| e.to_string())?;
+        write_episodes(&out.join("episodes.parquet"), &episodes).map_err(|e| e.to_string())?;
+        Ok(())
+    }
+}

@@ -1,0 +1,219 @@
+//! `kind = "irl"`: learn a reward with maximum causal entropy IRL or IRLF (`method = "irl" |
+//! "irlf" | "irlf-annealed"`). Deps: an MDP's tables (an `mdp` stage's out, or your own
+//! transitions and features tables) and a `feature-expectations` stage's out (the success and
+//! failure expectations and initial distributions). Writes into the one out directory:
+//! weights.parquet, reward.parquet, policy.parquet, expectations.parquet (the model's μ from
+//! each dataset's initial states) and curve.parquet (iteration, grad_norm, lambda, and
+//! v_d_test / v_f_test when params `world` and `scenario` give the ground truth).
+
+use super::params::Params;
+use super::tabular::{inputs_of_kind, mdp_from_inputs, one_input, scenario};
+use crate::algo::irl::{learn, Config, Demos, Method};
+use crate::algo::mdp::model_feature_expectations;
+use crate::experiments::irlf::{method_name, parse_method};
+use crate::pipeline::{Stage, StageContext, StageError, StageSpec};
+use crate::table::mdp::{
+    read_expectations, read_initial, write_expectations, write_policy, write_reward, write_weights, Expectation,
+};
+use crate::table::metrics::Metrics;
+
+pub struct Irl;
+
+const KNOWN: &[&str] = &[
+    "method",
+    "learning_rate",
+    "iterations",
+    "seed",
+    "horizon",
+    "discount",
+    "lambda",
+    "lambda_decay",
+    "lambda_min",
+    "init_scale",
+    "tolerance",
+    "world",
+    "scenario",
+];
+
+fn config(params: &toml::Table) -> Result<(Config, Option<(String, String)>), String> {
+    let p = Params::new(params, "irl", KNOWN)?;
+    let method = parse_method(&p.string("method", Some("irlf-annealed"))?)?;
+    let d = Config::thesis(method, 0);
+    let cfg = Config {
+        method,
+        learning_rate: p.f64("learning_rate", d.learning_rate)?,
+        iterations: p.usize("iterations", d.iterations)?,
+        seed: p.u64("seed", 0)?,
+        horizon: p.usize("horizon", d.horizon)?,
+        discount: p.f64("discount", d.discount)?,
+        lambda: p.f64("lambda", if method == Method::Irlf { d.lambda_min } else { d.lambda })?,
+        lambda_decay: p.f64("lambda_decay", d.lambda_decay)?,
+        lambda_min: p.f64("lambda_min", d.lambda_min)?,
+        init_scale: p.f64("init_scale", d.init_scale)?,
+        tolerance: p.f64("tolerance", 0.0)?,
+    };
+    let truth = match (p.has("world"), p.has("scenario")) {
+        (true, true) => {
+            let w = p.string("world", None)?;
+            let s = p.string("scenario", None)?;
+            scenario(&w, &s)?;
+            Some((w, s))
+        }
+        (false, false) => None,
+        _ => return Err("params `world` and `scenario` go together (the ground truth for v_d_test, v_f_test)".into()),
+    };
+    Ok((cfg, truth))
+}
+
+fn demos_of(expectations: &[Expectation], initial: &[(usize, f64, String)], n: usize, set: &str) -> Option<Demos> {
+    let mu = expectations
+        .iter()
+        .find(|e| e.dataset == set && e.kind == "empirical")?;
+    let mut p = vec![0.0; n];
+    for (s, q, d) in initial {
+        if d == set && *s < n {
+            p[*s] += q;
+        }
+    }
+    Some(Demos {
+        feature_expectations: mu.values.clone(),
+        initial: p,
+    })
+}
+
+impl Stage for Irl {
+    fn kind(&self) -> &'static str {
+        "irl"
+    }
+    fn version(&self) -> u32 {
+        1
+    }
+    fn summary(&self) -> &'static str {
+        "maximum causal entropy IRL or IRLF on an MDP's tables and feature expectations → weights, reward, policy, model expectations, learning curve"
+    }
+
+    fn check(&self, spec: &StageSpec) -> Result<(), String> {
+        config(&spec.params)?;
+        if spec.outs.len() != 1 {
+            return Err(
+                "needs exactly one out: the directory for weights, reward, policy, expectations and curve".into(),
+            );
+        }
+        if spec.deps.is_empty() {
+            return Err("needs deps: an mdp stage's out (or transitions + features tables) and a feature-expectations stage's out".into());
+        }
+        Ok(())
+    }
+
+    fn run(&self, ctx: &StageContext) -> Result<(), StageError> {
+        let (cfg, truth) = config(ctx.params)?;
+        let (info, mdp) = mdp_from_inputs(ctx.inputs)?;
+        let fe_path = one_input(
+            ctx.inputs,
+            "expectations",
+            "add a feature-expectations stage's out directory to deps",
+        )?;
+        let expectations = read_expectations(&fe_path).map_err(|e| e.to_string())?;
+        let mut initial = Vec::new();
+        for p in inputs_of_kind(ctx.inputs, "initial") {
+            initial.extend(read_initial(&p).map_err(|e| e.to_string())?);
+        }
+        let n = info.n_states;
+        let d = demos_of(&expectations, &initial, n, "success")
+            .ok_or("no empirical expectations of `success` demonstrations among the deps")?;
+        let f = demos_of(&expectations, &initial, n, "failure");
+        if cfg.method != Method::Irl && f.is_none() {
+            return Err(format!(
+                "method `{}` learns from failed demonstrations too, but there are none; use method = \"irl\"",
+                method_name(cfg.method)
+            )
+            .into());
+        }
+        let truth = truth
+            .map(|(w, s)| scenario(&w, &s))
+            .transpose()?
+            .map(|sc| (sc, vec![1.0 / n as f64; n]));
+        let mut curve: Vec<(usize, f64, Option<f64>, Option<(f64, f64)>)> = Vec::new();
+        let mut failed = None;
+        ctx.progress.set_total(cfg.iterations as u64);
+        let learned = learn(&mdp, &d, f.as_ref(), &cfg, |it, policy| {
+            let values = truth.as_ref().map(|(sc, test)| {
+                let mu = model_feature_expectations(&mdp, policy, test, cfg.discount)?;
+                let dot = |w: &[f64]| w.iter().zip(&mu).map(|(a, b)| a * b).sum::<f64>();
+                Ok::<_, String>((dot(&sc.w_success), dot(&sc.w_failure)))
+            });
+            let values = match values.transpose() {
+                Ok(v) => v,
+                Err(e) => {
+                    failed = Some(e);
+                    None
+                }
+            };
+            curve.push((it.iteration, it.grad_norm, it.lambda, values));
+            ctx.progress.advance(1);
+        })?;
+        if let Some(e) = failed {
+            return Err(e.into());
+        }
+        let out = &ctx.outs[0];
+        std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
+        let name = method_name(cfg.method);
+        write_weights(
+            &out.join("weights.parquet"),
+            name,
+            &info.feature_names,
+            &learned.w_d,
+            &learned.w_f,
+        )
+        .map_err(|e| e.to_string())?;
+        write_reward(
+            &out.join("reward.parquet"),
+            info.n_actions,
+            &mdp.reward(&learned.weights)?,
+        )
+        .map_err(|e| e.to_string())?;
+        let pol = &learned.policy;
+        write_policy(
+            &out.join("policy.parquet"),
+            pol.horizon(),
+            n,
+            info.n_actions,
+            cfg.discount,
+            &|t, s, a| pol.prob(t, s, a),
+        )
+        .map_err(|e| e.to_string())?;
+        let mut sets = Vec::new();
+        for (set, demos) in [("success", Some(&d)), ("failure", f.as_ref())] {
+            if let Some(demos) = demos {
+                sets.push(Expectation {
+                    dataset: set.into(),
+                    kind: "model".into(),
+                    values: model_feature_expectations(&mdp, pol, &demos.initial, cfg.discount)?,
+                });
+                sets.push(Expectation {
+                    dataset: set.into(),
+                    kind: "empirical".into(),
+                    values: demos.feature_expectations.clone(),
+                });
+            }
+        }
+        write_expectations(
+            &out.join("expectations.parquet"),
+            &info.feature_names,
+            cfg.discount,
+            &sets,
+            serde_json::json!({}),
+        )
+        .map_err(|e| e.to_string())?;
+        Metrics::new()
+            .text("method", curve.iter().map(|_| name.to_string()).collect())
+            .int("iteration", curve.iter().map(|c| c.0 as i64).collect())
+            .float("grad_norm", curve.iter().map(|c| Some(c.1)).collect())
+            .float("lambda", curve.iter().map(|c| c.2).collect())
+            .float("v_d_test", curve.iter().map(|c| c.3.map(|v| v.0)).collect())
+            .float("v_f_test", curve.iter().map(|c| c.3.map(|v| v.1)).collect())
+            .write(&out.join("curve.parquet"), ctx.name)
+            .map_err(|e| e.to_string())?;
+        Ok(())
+    }
+}

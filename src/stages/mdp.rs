@@ -1,0 +1,218 @@
+//! `kind = "mdp"`: a tabular MDP as tables (transitions.parquet, features.parquet,
+//! initial.parquet) in the one out directory — from a world's model (param `world`), or
+//! estimated from trajectory tables (deps: frames.parquet; params `state_edges`,
+//! `action_edges`): states and actions binned per element, transitions from the counts of
+//! observed steps (a pair never seen keeps its state; `prior` adds pseudo-counts of staying),
+//! features one-hot over the state bins.
+
+use super::params::Params;
+use super::tabular::world;
+use crate::algo::estimate::{onehot_state_features, transitions_from_counts, Discretizer};
+use crate::pipeline::{Stage, StageContext, StageError, StageSpec};
+use crate::table::mdp::{write_features, write_initial, write_transitions, MdpInfo};
+use crate::table::Frames;
+use std::path::Path;
+
+pub struct MdpStage;
+
+const KNOWN: &[&str] = &["world", "state_edges", "action_edges", "prior", "state_names"];
+
+fn edges(params: &toml::Table, name: &str) -> Result<Vec<Vec<f64>>, String> {
+    let bad =
+        || format!("param `{name}` must be a list of bin-edge lists, one per vector element, e.g. [[0.5, 1.5], [0.0]]");
+    let list = params.get(name).and_then(|v| v.as_array()).ok_or_else(bad)?;
+    list.iter()
+        .map(|e| {
+            e.as_array()
+                .ok_or_else(bad)?
+                .iter()
+                .map(|x| {
+                    x.as_float()
+                        .or_else(|| x.as_integer().map(|i| i as f64))
+                        .ok_or_else(bad)
+                })
+                .collect()
+        })
+        .collect()
+}
+
+enum Source {
+    World(String),
+    Frames {
+        states: Discretizer,
+        actions: Discretizer,
+        prior: f64,
+        names: Vec<String>,
+    },
+}
+
+fn source(params: &toml::Table) -> Result<Source, String> {
+    let p = Params::new(params, "mdp", KNOWN)?;
+    if p.has("world") {
+        if p.has("state_edges") || p.has("action_edges") {
+            return Err("give either `world` (a world's model) or `state_edges` + `action_edges` (estimated from frames), not both".into());
+        }
+        let name = p.string("world", None)?;
+        world(&name)?;
+        return Ok(Source::World(name));
+    }
+    if !p.has("state_edges") || !p.has("action_edges") {
+        return Err("needs `world` (e.g. world = \"irlf-gridworld\"), or `state_edges` and `action_edges` to estimate the MDP from frames.parquet in deps".into());
+    }
+    let states = Discretizer::new(edges(params, "state_edges")?).map_err(|e| format!("param `state_edges`: {e}"))?;
+    let actions = Discretizer::new(edges(params, "action_edges")?).map_err(|e| format!("param `action_edges`: {e}"))?;
+    Ok(Source::Frames {
+        states,
+        actions,
+        prior: p.f64("prior", 0.0)?,
+        names: p.strings("state_names", &[])?,
+    })
+}
+
+fn write_all(
+    out: &Path,
+    info: &MdpInfo,
+    transitions: &[(usize, usize, usize, f64)],
+    features: &[(usize, Option<usize>, usize, f64)],
+    initial: &[(usize, f64, String)],
+) -> Result<(), String> {
+    std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
+    write_transitions(&out.join("transitions.parquet"), info, transitions).map_err(|e| e.to_string())?;
+    write_features(&out.join("features.parquet"), info, features).map_err(|e| e.to_string())?;
+    write_initial(&out.join("initial.parquet"), initial).map_err(|e| e.to_string())
+}
+
+impl Stage for MdpStage {
+    fn kind(&self) -> &'static str {
+        "mdp"
+    }
+    fn version(&self) -> u32 {
+        1
+    }
+    fn summary(&self) -> &'static str {
+        "a tabular MDP (transitions, features, initial tables) from a world, or estimated from frames.parquet with bins per element"
+    }
+
+    fn check(&self, spec: &StageSpec) -> Result<(), String> {
+        let s = source(&spec.params)?;
+        if spec.outs.len() != 1 {
+            return Err("needs exactly one out: the directory for the MDP tables".into());
+        }
+        if matches!(s, Source::Frames { .. }) && spec.deps.is_empty() {
+            return Err(
+                "estimating from demonstrations needs deps: a frames.parquet (or the directory holding it)".into(),
+            );
+        }
+        Ok(())
+    }
+
+    fn run(&self, ctx: &StageContext) -> Result<(), StageError> {
+        let out = &ctx.outs[0];
+        match source(ctx.params)? {
+            Source::World(name) => {
+                let w = world(&name)?;
+                w.check()?;
+                let info = MdpInfo {
+                    n_states: w.n_states,
+                    n_actions: w.n_actions,
+                    n_features: w.n_features(),
+                    source: name,
+                    feature_names: w.feature_names.clone(),
+                    action_names: w.action_names.iter().map(|a| a.to_string()).collect(),
+                    state_vars: w.state_vars.iter().map(|(n, c)| (n.to_string(), *c)).collect(),
+                    state_edges: None,
+                    action_edges: None,
+                };
+                let mut features = Vec::new();
+                for st in 0..w.n_states {
+                    for (j, &v) in w.features_of(st).iter().enumerate().filter(|(_, v)| **v != 0.0) {
+                        features.push((st, None, j, v));
+                    }
+                }
+                let uniform = 1.0 / w.n_states as f64;
+                let initial: Vec<_> = (0..w.n_states).map(|s| (s, uniform, "uniform".to_string())).collect();
+                write_all(out, &info, &w.transitions, &features, &initial)?;
+            }
+            Source::Frames {
+                states,
+                actions,
+                prior,
+                names,
+            } => {
+                let path = ctx
+                    .inputs
+                    .iter()
+                    .find(|p| p.file_name().is_some_and(|n| n == "frames.parquet"))
+                    .ok_or("no frames.parquet among the deps")?;
+                let frames = Frames::read(path).map_err(|e| e.to_string())?;
+                let names = if names.is_empty() {
+                    frames.state_names.clone()
+                } else {
+                    names
+                };
+                let trajectories =
+                    trajectories(&frames, &states, &actions).map_err(|e| format!("{}: {e}", path.display()))?;
+                let transitions = transitions_from_counts(states.size(), actions.size(), &trajectories, prior)?;
+                let (rows, feature_names) = onehot_state_features(&states, &names);
+                let features: Vec<_> = rows
+                    .iter()
+                    .enumerate()
+                    .flat_map(|(s, r)| r.iter().map(move |&(k, v)| (s, None, k as usize, v)))
+                    .collect();
+                let mut counts = vec![0.0; states.size()];
+                for t in &trajectories {
+                    counts[t[0].0] += 1.0;
+                }
+                let initial: Vec<_> = counts
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, c)| **c > 0.0)
+                    .map(|(s, c)| (s, c / trajectories.len() as f64, "all".to_string()))
+                    .collect();
+                let info = MdpInfo {
+                    n_states: states.size(),
+                    n_actions: actions.size(),
+                    n_features: feature_names.len(),
+                    source: "frames".into(),
+                    feature_names,
+                    action_names: (0..actions.size()).map(|a| format!("a{a}")).collect(),
+                    state_vars: names.iter().cloned().zip(states.cardinalities()).collect(),
+                    state_edges: Some(states.edges().to_vec()),
+                    action_edges: Some(actions.edges().to_vec()),
+                };
+                write_all(out, &info, &transitions, &features, &initial)?;
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Each episode's frames as (state index, action index) steps. A hole in `frame_index` (a
+/// frame dropped at ingest) ends a trajectory, so no step is invented across it.
+pub fn trajectories(
+    frames: &Frames,
+    states: &Discretizer,
+    actions: &Discretizer,
+) -> Result<Vec<Vec<(usize, usize)>>, String> {
+    let mut out: Vec<Vec<(usize, usize)>> = Vec::new();
+    let mut current: Option<(i64, i64)> = None;
+    for row in 0..frames.len() {
+        let to_f64 = |v: &[f32]| v.iter().map(|&x| x as f64).collect::<Vec<_>>();
+        let s = states
+            .index(&to_f64(frames.state_of(row)))
+            .map_err(|e| format!("frame {row}: observation.state: {e}"))?;
+        let a = actions
+            .index(&to_f64(frames.action_of(row)))
+            .map_err(|e| format!("frame {row}: action: {e}"))?;
+        let (episode, frame) = (frames.episode_index[row], frames.frame_index[row]);
+        if current != Some((episode, frame - 1)) {
+            out.push(Vec::new());
+        }
+        current = Some((episode, frame));
+        out.last_mut().expect("pushed").push((s, a));
+    }
+    if out.is_empty() {
+        return Err("no frames".into());
+    }
+    Ok(out)
+}
