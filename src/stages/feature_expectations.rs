@@ -15,6 +15,9 @@ use crate::table::{read_episodes, Frames, Label};
 
 pub struct FeatureExpectations;
 
+/// (state, action) index pairs of one demonstration.
+type Trajectory = Vec<(usize, usize)>;
+
 const KNOWN: &[&str] = &["discount", "horizon"];
 
 /// Integer-valued variables with `n` values: edges between them.
@@ -89,7 +92,7 @@ impl Stage for FeatureExpectations {
             .into());
         }
         // Trajectories per episode (a frame hole splits one; the pieces keep their episode).
-        let mut by_label: Vec<(Label, Vec<Vec<(usize, usize)>>)> =
+        let mut by_label: Vec<(Label, Vec<Trajectory>)> =
             vec![(Label::Success, Vec::new()), (Label::Failure, Vec::new())];
         for e in &episodes {
             let from = e.dataset_from_index as usize;

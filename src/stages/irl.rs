@@ -19,6 +19,9 @@ use crate::table::metrics::Metrics;
 
 pub struct Irl;
 
+/// (iteration, gradient norm, λ, ground-truth (V_D,test, V_F,test) if known).
+type CurvePoint = (usize, f64, Option<f64>, Option<(f64, f64)>);
+
 const KNOWN: &[&str] = &[
     "method",
     "learning_rate",
@@ -133,7 +136,7 @@ impl Stage for Irl {
             .map(|(w, s)| scenario(&w, &s))
             .transpose()?
             .map(|sc| (sc, vec![1.0 / n as f64; n]));
-        let mut curve: Vec<(usize, f64, Option<f64>, Option<(f64, f64)>)> = Vec::new();
+        let mut curve: Vec<CurvePoint> = Vec::new();
         let mut failed = None;
         ctx.progress.set_total(cfg.iterations as u64);
         let learned = learn(&mdp, &d, f.as_ref(), &cfg, |it, policy| {
