@@ -167,3 +167,148 @@ fn the_data_path_explains_what_is_missing() {
         assert!(err.contains(needle), "`{needle}` not in: {err}");
     }
 }
+
+#[test]
+fn synth_recordings_reach_irl_through_ingest() {
+    let p = r#"
+[stages.rec]
+kind = "synth"
+outs = ["out/rec"]
+[stages.rec.params]
+world = "irlf-gridworld-contrasting"
+episodes = 8
+seed = 4
+format = "mcap"
+
+[stages.demos]
+kind = "ingest"
+deps = ["out/rec"]
+outs = ["out/demos"]
+[stages.demos.params]
+map = "out/rec/map.toml"
+
+[stages.world-mdp]
+kind = "mdp"
+outs = ["out/world-mdp"]
+[stages.world-mdp.params]
+world = "irlf-gridworld"
+
+[stages.fe]
+kind = "feature-expectations"
+deps = ["out/demos", "out/world-mdp"]
+outs = ["out/fe"]
+[stages.fe.params]
+discount = 0.9
+
+[stages.irlf]
+kind = "irl"
+deps = ["out/world-mdp", "out/fe"]
+outs = ["out/irlf"]
+[stages.irlf.params]
+method = "irlf"
+discount = 0.9
+iterations = 5
+"#;
+    let ws = common::Workspace::new(p);
+    let (code, st, v) = ws.run(&[]);
+    assert_eq!(code, 0, "{v}");
+    assert!(st.values().all(|s| s == "ran"), "{st:?}");
+    // The frames are exactly the simulated demonstrations.
+    let frames = lfdpipe::table::Frames::read(&ws.path("out/demos/frames.parquet")).unwrap();
+    let episodes = lfdpipe::table::read_episodes(&ws.path("out/demos/episodes.parquet")).unwrap();
+    assert_eq!(episodes.len(), 8);
+    let mut row = 0;
+    for k in 0..8u64 {
+        let (steps, success) = lfdpipe::synth::tabular::GRID_CONTRASTING.demonstration(4, k).unwrap();
+        let e = &episodes[k as usize];
+        assert_eq!(e.label == lfdpipe::table::Label::Success, success);
+        assert_eq!(e.length as usize, steps.len());
+        for &(s, a) in &steps {
+            let (rx, ry, ox, oy, dir) = gridworld::decode(s);
+            assert_eq!(
+                frames.state_of(row),
+                &[rx as f32, ry as f32, ox as f32, oy as f32, dir as f32]
+            );
+            assert_eq!(frames.action_of(row), &[a as f32]);
+            row += 1;
+        }
+    }
+    let fe = lfdpipe::table::mdp::read_expectations(&ws.path("out/fe/expectations.parquet")).unwrap();
+    assert_eq!(fe.len(), 2, "success and failure");
+    assert!(ws.path("out/irlf/weights.parquet").exists());
+}
+
+#[test]
+fn irlf_recordings_open_in_rosbags_and_mcap_with_the_simulated_steps() {
+    let ok = Command::new("python3")
+        .args(["-c", "import rosbags, mcap_ros2"])
+        .status()
+        .is_ok_and(|s| s.success());
+    if !ok {
+        assert!(
+            std::env::var_os("LFDPIPE_SKIP_PEERS").is_some(),
+            "python peers missing: pip install -r tests/peers/requirements.txt"
+        );
+        return;
+    }
+    let script = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/peers/dump_recording.py");
+    for format in ["mcap", "ros1", "ros2-db3", "ros2-mcap"] {
+        let dir = tempfile::tempdir().unwrap();
+        let out = Command::new(common::bin())
+            .args([
+                "synth",
+                "irlf-gridworld-complementary",
+                "--episodes",
+                "2",
+                "--seed",
+                "9",
+                "--format",
+                format,
+                "--json",
+                "--out",
+            ])
+            .arg(dir.path())
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        let files: Vec<String> = v["files"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|f| f.as_str().unwrap().to_string())
+            .collect();
+        assert_eq!(files.len(), 2, "{v}");
+        for (k, file) in files.iter().enumerate() {
+            let dump = Command::new("python3").arg(&script).arg(file).output().unwrap();
+            assert!(
+                dump.status.success(),
+                "{format}: {}",
+                String::from_utf8_lossy(&dump.stderr)
+            );
+            let msgs: Vec<serde_json::Value> = String::from_utf8_lossy(&dump.stdout)
+                .lines()
+                .map(|l| serde_json::from_str(l).unwrap())
+                .collect();
+            let (steps, success) = lfdpipe::synth::tabular::GRID_COMPLEMENTARY
+                .demonstration(9, k as u64)
+                .unwrap();
+            let states: Vec<&serde_json::Value> = msgs.iter().filter(|m| m["topic"] == "/irlf/state").collect();
+            let actions: Vec<&serde_json::Value> = msgs.iter().filter(|m| m["topic"] == "/irlf/action").collect();
+            assert_eq!(states.len(), steps.len(), "{format} {file}");
+            for (j, &(s, a)) in steps.iter().enumerate() {
+                assert_eq!(states[j]["fields"]["index"], s as u64, "{format} step {j}");
+                let (rx, ry, ox, oy, dir) = gridworld::decode(s);
+                let vars: Vec<f64> = [rx, ry, ox, oy, dir].iter().map(|&x| x as f64).collect();
+                assert_eq!(states[j]["fields"]["vars"], serde_json::json!(vars));
+                assert_eq!(actions[j]["fields"]["index"], a as u64);
+            }
+            let outcome: Vec<&serde_json::Value> = msgs.iter().filter(|m| m["topic"] == "/irlf/outcome").collect();
+            assert_eq!(outcome.len(), 1);
+            assert_eq!(
+                outcome[0]["fields"]["data"],
+                if success { "success" } else { "failure" }
+            );
+        }
+    }
+}

@@ -14,6 +14,15 @@
 //!                          uint8 index             position in the sketch (ground truth)
 //!                          string name             the sub-task's name, e.g. landmark_3
 //! lfdpipe_msgs/Sketch      string[] subtasks       the task: sub-task names in order
+//! lfdpipe_msgs/GridState   std_msgs/Header header
+//!                          uint32 index            IRLF gridworld state index
+//!                          float64[5] vars         (rx, ry, ox, oy, dir)
+//! lfdpipe_msgs/FactoryState std_msgs/Header header
+//!                          uint32 index            Factory state index
+//!                          float64[9] vars         the nine binary variables, in index order
+//! lfdpipe_msgs/DiscreteAction std_msgs/Header header
+//!                          uint32 index            action index
+//!                          string name             its name
 //! ```
 //!
 //! Adding a type: one entry in [`DEFS`], with both field lists; the unit tests check that every
@@ -90,6 +99,21 @@ const DEFS: &[MsgDef] = &[
         name: "lfdpipe_msgs/Sketch",
         ros1: "string[] subtasks",
         ros2: "string[] subtasks",
+    },
+    MsgDef {
+        name: "lfdpipe_msgs/GridState",
+        ros1: "std_msgs/Header header\nuint32 index\nfloat64[5] vars",
+        ros2: "std_msgs/Header header\nuint32 index\nfloat64[5] vars",
+    },
+    MsgDef {
+        name: "lfdpipe_msgs/FactoryState",
+        ros1: "std_msgs/Header header\nuint32 index\nfloat64[9] vars",
+        ros2: "std_msgs/Header header\nuint32 index\nfloat64[9] vars",
+    },
+    MsgDef {
+        name: "lfdpipe_msgs/DiscreteAction",
+        ros1: "std_msgs/Header header\nuint32 index\nstring name",
+        ros2: "std_msgs/Header header\nuint32 index\nstring name",
     },
 ];
 

@@ -6,6 +6,7 @@
 //! line in [`worlds`].
 
 pub mod navworld;
+pub mod tabular;
 
 use crate::record::{self, Format, Value};
 use std::collections::HashSet;
@@ -49,7 +50,13 @@ pub trait World: Sync {
 
 /// Every world, in the order `--list` shows them.
 pub fn worlds() -> Vec<&'static dyn World> {
-    vec![&navworld::NavWorldSynth]
+    vec![
+        &navworld::NavWorldSynth,
+        &tabular::GRID_CONTRASTING,
+        &tabular::GRID_OVERLAPPING,
+        &tabular::GRID_COMPLEMENTARY,
+        &tabular::FACTORY,
+    ]
 }
 
 /// The world called `name`, or an error that lists the worlds.
