@@ -97,7 +97,7 @@ impl TabularSynth {
     /// The (state, action) steps of episode `k` and whether it is a success.
     pub fn demonstration(&self, seed: u64, k: u64) -> Result<(Vec<(usize, usize)>, bool), String> {
         let (w, mdp, d, f) = self.experts()?;
-        let success = k % 2 == 0;
+        let success = k.is_multiple_of(2);
         let mut rng = crate::sim::episode_rng(seed, k);
         let s0 = rng.random_range(0..w.n_states);
         let steps = sample_trajectory(mdp, if success { d } else { f }, s0, &mut rng)?;
