@@ -105,29 +105,13 @@ fn forward(mdp: &Mdp, policy: &SoftPolicy, initials: &[&[f64]], discount: f64, p
             break;
         }
         bufs.par_iter_mut().enumerate().for_each(|(c, buf)| {
-            let mut mass = vec![0f64; m];
-            for s in c * span..((c + 1) * span).min(n) {
-                let ds = &d[s * m..(s + 1) * m];
-                if ds.iter().all(|&x| x == 0.0) {
-                    continue; // unreached (common in the first steps from a few start states)
-                }
-                for a in 0..na {
-                    let r = s * na + a;
-                    let pr = pi[r] as f64;
-                    if pr == 0.0 {
-                        continue;
-                    }
-                    for (x, &y) in mass.iter_mut().zip(ds) {
-                        *x = y * pr;
-                    }
-                    let row = mdp.ptr[r]..mdp.ptr[r + 1];
-                    for (&nx, &p) in mdp.next[row.clone()].iter().zip(&mdp.prob[row]) {
-                        let dst = &mut buf[nx as usize * m..(nx as usize + 1) * m];
-                        for (o, &x) in dst.iter_mut().zip(&mass) {
-                            *o += p * x;
-                        }
-                    }
-                }
+            let states = c * span..((c + 1) * span).min(n);
+            // The distribution count as a constant for the usual cases (μ_D alone, μ_D with
+            // μ_F): the scatter's inner loop then compiles to straight-line code.
+            match m {
+                1 => scatter::<1>(mdp, pi, &d, buf, states),
+                2 => scatter::<2>(mdp, pi, &d, buf, states),
+                _ => scatter_any(mdp, pi, &d, buf, states, m),
             }
         });
         // d_{t+1} = Σ_c buf_c, clearing the buffers for the next step in the same sweep.
@@ -138,6 +122,63 @@ fn forward(mdp: &Mdp, policy: &SoftPolicy, initials: &[&[f64]], discount: f64, p
     (0..m)
         .map(|j| acc.iter().skip(j).step_by(m).copied().collect())
         .collect()
+}
+
+/// buf[s'·M + j] += Σ_{s in states, a} d[s·M + j]·π(a|s)·T(s,a,s') for M distributions.
+fn scatter<const M: usize>(mdp: &Mdp, pi: &[f32], d: &[f64], buf: &mut [f64], states: std::ops::Range<usize>) {
+    let na = mdp.n_actions();
+    for s in states {
+        let ds: [f64; M] = std::array::from_fn(|j| d[s * M + j]);
+        if ds.iter().all(|&x| x == 0.0) {
+            continue; // unreached (common in the first steps from a few start states)
+        }
+        for a in 0..na {
+            let r = s * na + a;
+            let pr = pi[r] as f64;
+            if pr == 0.0 {
+                continue;
+            }
+            let mass: [f64; M] = std::array::from_fn(|j| ds[j] * pr);
+            let row = mdp.ptr[r]..mdp.ptr[r + 1];
+            for (&nx, &p) in mdp.next[row.clone()].iter().zip(&mdp.prob[row]) {
+                let at = nx as usize * M;
+                if let Some(dst) = buf.get_mut(at..at + M) {
+                    for (o, x) in dst.iter_mut().zip(mass) {
+                        *o += p * x;
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// [`scatter`] for any number of distributions.
+fn scatter_any(mdp: &Mdp, pi: &[f32], d: &[f64], buf: &mut [f64], states: std::ops::Range<usize>, m: usize) {
+    let na = mdp.n_actions();
+    let mut mass = vec![0f64; m];
+    for s in states {
+        let ds = &d[s * m..(s + 1) * m];
+        if ds.iter().all(|&x| x == 0.0) {
+            continue;
+        }
+        for a in 0..na {
+            let r = s * na + a;
+            let pr = pi[r] as f64;
+            if pr == 0.0 {
+                continue;
+            }
+            for (x, &y) in mass.iter_mut().zip(ds) {
+                *x = y * pr;
+            }
+            let row = mdp.ptr[r]..mdp.ptr[r + 1];
+            for (&nx, &p) in mdp.next[row.clone()].iter().zip(&mdp.prob[row]) {
+                let dst = &mut buf[nx as usize * m..(nx as usize + 1) * m];
+                for (o, &x) in dst.iter_mut().zip(&mass) {
+                    *o += p * x;
+                }
+            }
+        }
+    }
 }
 
 /// out[i] = Σ_c bufs[c][i] (in chunk order) and bufs[c][i] = 0, in parallel over blocks.
