@@ -10,13 +10,14 @@
 //!
 //! Run: `cargo bench --bench irlf_iteration` (needs `pip install numpy scipy`).
 //!
-//! Measured 2026-12-13 on the 2-core development VM, shared (another engineer's pipeline ran at
-//! ~100% of one core for part of the run; load average 1–2.4): lfdpipe 4.86 s per iteration
-//! (median of 3; best 4.58 s: soft VI 2.5 s, forward D+F 2.0 s), peak RSS 1.07 GiB (the MDP is
-//! ~0.6 GiB, the f32 policy 0.45 GiB); numpy/scipy 16.1 s, peak RSS 2.35 GiB; 3.3×. Results
-//! agree to 1e-9. The goal (≥ 10×, < 2 s) is not reached: both sides are bound by
-//! ~0.95 G random accesses per iteration (14 gathers of V and 14 scatters of d over 34 M
-//! entries); the peer is single-threaded but also pays for its temporaries. The peer's
+//! Measured 2026-12-13 on the 2-core development VM (shared with another engineer; this run had
+//! the machine to itself, load average 1.3–1.7 from the bench alone): lfdpipe 4.09 s per
+//! iteration (median of 3, range 4.06–4.15; soft VI ~2.45 s, forward D+F ~1.6 s), peak RSS
+//! 1.07 GiB (the MDP ~0.6 GiB, the f32 policy 0.45 GiB); numpy/scipy 16.2 s, peak RSS
+//! 2.35 GiB: 4.0×. Results agree to 1e-9 relative. With the machine shared, 4.9 s and 3.3×.
+//! The goal (≥ 10×, < 2 s) is not reached: both sides are bound by ~0.95 G random
+//! memory accesses per iteration (14 gathers of V and 14 scatters of d over 34 M entries, ~5 ns
+//! each on this VM); the peer is single-threaded and also pays for its temporaries. The peer's
 //! transpose of T is built once outside its timing, which favours it.
 //! Environment: LFDPIPE_BENCH_STATES (default 837808), LFDPIPE_BENCH_REPEATS (default 3),
 //! LFDPIPE_BENCH_DIR (where the MDP is written for the peer; default a temp dir),
