@@ -312,3 +312,62 @@ fn irlf_recordings_open_in_rosbags_and_mcap_with_the_simulated_steps() {
         }
     }
 }
+
+#[test]
+fn a_users_own_mdp_tables_written_by_pyarrow_are_learned_from() {
+    let ok = Command::new("python3")
+        .args(["-c", "import numpy, pyarrow"])
+        .status()
+        .is_ok_and(|s| s.success());
+    if !ok {
+        assert!(
+            std::env::var_os("LFDPIPE_SKIP_PEERS").is_some(),
+            "python peers missing: pip install -r tests/peers/requirements.txt"
+        );
+        return;
+    }
+    let ws = common::Workspace::new(
+        r#"
+[stages.learn]
+kind = "irl"
+deps = ["mdp", "fe"]
+outs = ["out"]
+[stages.learn.params]
+method = "irl"
+horizon = 6
+discount = 1.0
+iterations = 3000
+learning_rate = 1.0
+init_scale = 0.0
+"#,
+    );
+    let script = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/peers/user_mdp.py");
+    let gen = Command::new("python3").arg(script).arg(ws.path("")).output().unwrap();
+    assert!(gen.status.success(), "{}", String::from_utf8_lossy(&gen.stderr));
+    let (code, _, v) = ws.run(&[]);
+    assert_eq!(code, 0, "{v}");
+    let sets = lfdpipe::table::mdp::read_expectations(&ws.path("out/expectations.parquet")).unwrap();
+    let get = |kind: &str| {
+        sets.iter()
+            .find(|e| e.dataset == "success" && e.kind == kind)
+            .unwrap()
+            .values
+            .clone()
+    };
+    let (model, empirical) = (get("model"), get("empirical"));
+    let numpy: Vec<f64> = String::from_utf8_lossy(&gen.stdout)
+        .split_whitespace()
+        .map(|x| x.parse().unwrap())
+        .collect();
+    assert_eq!(empirical, numpy, "the expectations numpy wrote are read back exactly");
+    let gap: f64 = model
+        .iter()
+        .zip(&empirical)
+        .map(|(a, b)| (a - b).powi(2))
+        .sum::<f64>()
+        .sqrt();
+    assert!(
+        gap < 1e-3,
+        "IRL matches numpy's soft-optimal expert: ‖μ^π − μ̃‖ = {gap}, {model:?} vs {empirical:?}"
+    );
+}

@@ -70,8 +70,13 @@ pub fn mdp_from_inputs(inputs: &[PathBuf]) -> Result<(MdpInfo, Mdp), String> {
     let hint = "add the out directory of an `mdp` stage (or your own transitions and features tables) to deps";
     let t = one_input(inputs, "transitions", hint)?;
     let f = one_input(inputs, "features", hint)?;
-    let (info, rows) = read_transitions(&t).map_err(|e| e.to_string())?;
+    let (mut info, rows) = read_transitions(&t).map_err(|e| e.to_string())?;
     let feats = read_features(&f).map_err(|e| e.to_string())?;
+    if info.n_features == 0 {
+        // Tables written by other tools: the features table says how many there are.
+        info.n_features = feats.iter().map(|r| r.2 + 1).max().unwrap_or(0);
+        info.feature_names = (0..info.n_features).map(|k| format!("f{k}")).collect();
+    }
     let per_pair = feats.iter().any(|r| r.1.is_some());
     let n_rows = if per_pair {
         info.n_states * info.n_actions

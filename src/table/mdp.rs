@@ -250,22 +250,35 @@ fn float_col(b: &RecordBatch, name: &str) -> Vec<f64> {
         .collect()
 }
 
-fn info_of(r: &Read, path: &Path) -> Result<MdpInfo, TableError> {
-    let text = r.metadata.get("mdp").ok_or_else(|| {
-        invalid(
-            path,
-            "no `mdp` file metadata (n_states, n_actions, names); write the table with lfdpipe's mdp stage, or add it"
-                .into(),
-        )
-    })?;
-    serde_json::from_str(text).map_err(|e| invalid(path, format!("the `mdp` file metadata is not valid: {e}")))
+/// The MDP description in the file metadata; a table written by other tools may lack it, and
+/// then sizes are inferred from the largest indices (the caller completes the features).
+fn info_of(r: &Read, path: &Path, rows: &[(usize, usize, usize, f64)]) -> Result<MdpInfo, TableError> {
+    match r.metadata.get("mdp") {
+        Some(text) => {
+            serde_json::from_str(text).map_err(|e| invalid(path, format!("the `mdp` file metadata is not valid: {e}")))
+        }
+        None => {
+            let n_states = rows.iter().map(|r| r.0.max(r.2) + 1).max().unwrap_or(0);
+            let n_actions = rows.iter().map(|r| r.1 + 1).max().unwrap_or(0);
+            Ok(MdpInfo {
+                n_states,
+                n_actions,
+                n_features: 0,
+                source: path.display().to_string(),
+                feature_names: Vec::new(),
+                action_names: (0..n_actions).map(|a| format!("a{a}")).collect(),
+                state_vars: vec![("s".into(), n_states)],
+                state_edges: None,
+                action_edges: None,
+            })
+        }
+    }
 }
 
 pub type TransitionRows = Vec<(usize, usize, usize, f64)>;
 
 pub fn read_transitions(path: &Path) -> Result<(MdpInfo, TransitionRows), TableError> {
     let r = read(path, &tables::transitions())?;
-    let info = info_of(&r, path)?;
     let mut rows = Vec::new();
     for b in &r.batches {
         let s = required(index_col(b, "s", path)?, "s", path)?;
@@ -274,6 +287,7 @@ pub fn read_transitions(path: &Path) -> Result<(MdpInfo, TransitionRows), TableE
         let p = float_col(b, "p");
         rows.extend((0..b.num_rows()).map(|i| (s[i], a[i], n[i], p[i])));
     }
+    let info = info_of(&r, path, &rows)?;
     Ok((info, rows))
 }
 
