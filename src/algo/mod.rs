@@ -8,5 +8,6 @@
 pub mod estimate;
 pub mod irl;
 pub mod mdp;
+pub mod taco;
 #[cfg(test)]
 pub(crate) mod testing;
