@@ -59,8 +59,9 @@ pub fn plan(reports: &[StageReport], as_json: bool) {
 }
 
 pub fn kinds(registry: &Registry) {
+    let width = registry.kinds().map(|k| k.kind().len()).max().unwrap_or(0);
     for k in registry.kinds() {
-        println!("{:<10} v{}  {}", k.kind(), k.version(), k.summary());
+        println!("{:<width$}  v{}  {}", k.kind(), k.version(), k.summary());
     }
 }
 
@@ -185,8 +186,9 @@ pub fn count_bar(total: u64, unit: &str, show: bool) -> ProgressBar {
 }
 
 pub fn worlds(worlds: &[&dyn crate::synth::World]) {
+    let width = worlds.iter().map(|w| w.name().len()).max().unwrap_or(0);
     for w in worlds {
-        println!("{:<10} {}", w.name(), w.summary());
+        println!("{:<width$}  {}", w.name(), w.summary());
     }
 }
 
