@@ -2,3 +2,4 @@
 //! of results. Pure, like both: no files; stages write what these return.
 
 pub mod irlf;
+pub mod taco;

@@ -214,6 +214,23 @@ impl NavWorld {
         }
     }
 
+    /// Moves the agent by `action` with the transition noise, leaving the sub-task
+    /// bookkeeping alone: for controllers that decide themselves when a sub-task ends (a
+    /// learned policy's STOP), as TACO's evaluation does.
+    pub fn move_agent(&mut self, action: [f64; ACTION_DIM]) -> [f64; STATE_DIM] {
+        let speed = norm(action);
+        let (ex, ey) = (normal(&mut self.rng), normal(&mut self.rng));
+        self.pos[0] += action[0] + self.cfg.transition_noise * ex * speed;
+        self.pos[1] += action[1] + self.cfg.transition_noise * ey * speed;
+        self.state()
+    }
+
+    /// Distance from the agent to landmark `landmark`.
+    pub fn distance_to(&self, landmark: usize) -> f64 {
+        let l = self.landmarks[landmark.min(LANDMARKS - 1)];
+        norm([l[0] - self.pos[0], l[1] - self.pos[1]])
+    }
+
     /// Applies `action`. Once the episode is over, nothing moves and nothing is drawn.
     pub fn step(&mut self, action: [f64; ACTION_DIM]) -> StepResult {
         if self.status != Status::Running {
@@ -223,10 +240,7 @@ impl NavWorld {
                 status: self.status,
             };
         }
-        let speed = norm(action);
-        let (ex, ey) = (normal(&mut self.rng), normal(&mut self.rng));
-        self.pos[0] += action[0] + self.cfg.transition_noise * ex * speed;
-        self.pos[1] += action[1] + self.cfg.transition_noise * ey * speed;
+        self.move_agent(action);
         self.steps_in_subtask += 1;
         let l = self.landmarks[self.sketch[self.current]];
         let reached = norm([l[0] - self.pos[0], l[1] - self.pos[1]]) <= self.cfg.reach_radius;
