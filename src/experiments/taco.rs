@@ -33,7 +33,9 @@ impl Outcome {
 pub fn rollout(policies: &dyn SubPolicies, sketch: &[usize], seed: u64, episode: u64) -> Result<Outcome, String> {
     let cfg = Config::EVALUATION;
     let mut rng = crate::sim::episode_rng(seed, episode);
-    let world_rng = crate::sim::episode_rng(seed ^ 0x5eed_0f_7ac0, episode);
+    // The world and the STOP draws use separate streams, so a policy that stops differently
+    // still meets the same landmarks and noise.
+    let world_rng = crate::sim::episode_rng(seed ^ 0x005e_ed0f_7ac0, episode);
     let mut world = NavWorld::reset(cfg, sketch, world_rng)?;
     let mut state = world.state();
     let mut done = 0;
