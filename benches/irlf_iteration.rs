@@ -15,10 +15,31 @@
 //! iteration (median of 3, range 4.06–4.15; soft VI ~2.45 s, forward D+F ~1.6 s), peak RSS
 //! 1.07 GiB (the MDP ~0.6 GiB, the f32 policy 0.45 GiB); numpy/scipy 16.2 s, peak RSS
 //! 2.35 GiB: 4.0×. Results agree to 1e-9 relative. With the machine shared, 4.9 s and 3.3×.
-//! The goal (≥ 10×, < 2 s) is not reached: both sides are bound by ~0.95 G random
-//! memory accesses per iteration (14 gathers of V and 14 scatters of d over 34 M entries, ~5 ns
-//! each on this VM); the peer is single-threaded and also pays for its temporaries. The peer's
-//! transpose of T is built once outside its timing, which favours it.
+//!
+//! Re-measured after the flat soft-VI backup (see `soft::expected_values`), same VM, load
+//! average 1.3–1.6 and the other engineer's jobs coming and going (their processes are not
+//! visible from here; the numpy peer ran 17.4–20.2 s against 16.2 s before, so the machine was
+//! busier): lfdpipe 4.65 s median of 3 (4.23–4.65; soft VI 2.38–2.70, forward 1.81–1.93),
+//! 1.07 GiB; numpy 17.7 s, 2.35 GiB: 3.8×; results agree to 1.6e-9 relative. Old and new
+//! binaries back to back in one window: 5.00 s → 4.37 s per iteration, soft VI 2.89–3.06 →
+//! 2.44–2.50, forward unchanged (1.8–2.3 vs 1.7–1.9); with one thread, soft VI 5.1–5.3 →
+//! 4.5 s. The process uses ~8.4 CPU s per 4.4 s iteration: both cores are busy throughout.
+//!
+//! What bounds it, measured with a C microbenchmark on this VM (one core, 34 M entries, the
+//! 837,808-entry V in f64): streaming next + prob 0.06 s; gathering p·V[next] in a flat loop
+//! 0.17–0.18 s (~5 ns an entry; the same over a 1 MB array: 0.065 s, so it is L2 misses);
+//! software prefetch gives nothing in the flat loop (0.19 s at distances 8–128) and ~5 % on
+//! the scatter (0.23–0.25 s); V in f32 (3.3 MB, still over the 2 MB L2) is no faster; THP
+//! madvise no change. One soft-VI step therefore costs at least ~0.17 s gather + ~0.08 s stream
+//! (next, prob, ptr, reward, π) per core-equivalent — ~250 ms single-threaded, ~1.8 s for the
+//! 14 backups on 2 cores against the 2.45 s measured; the old row-by-row loop paid ~2× the
+//! gather cost because the branch at the end of each 1..=8-entry row mispredicts and discards
+//! the gathers issued past it. The forward scatter is already at its floor (~0.25 s a step
+//! single-threaded). Tried and dropped: a flat scatter loop with prefetch in the forward pass
+//! (no gain), per-entry prefetch in soft VI (slower). The goal (< 2 s, ≥ 10×) is not reached
+//! and is not reachable with one random access per entry per step: it would need tiling T by
+//! target blocks that fit L2 (re-laid-out copy of T, ~+0.5 GiB) or f32 probabilities (changes
+//! the model by ≤ 6e-8 relative per entry; saves ~25 % of the stream only).
 //! Environment: LFDPIPE_BENCH_STATES (default 837808), LFDPIPE_BENCH_REPEATS (default 3),
 //! LFDPIPE_BENCH_DIR (where the MDP is written for the peer; default a temp dir),
 //! LFDPIPE_BENCH_SKIP_PEER=1 to time lfdpipe alone.
@@ -162,6 +183,18 @@ fn iteration(mdp: &Mdp, pb: &Problem) -> Outcome {
     }
 }
 
+/// CPU seconds (user + system) of this process so far, from /proc/self/stat; 0 where unreadable.
+/// Reported next to the wall times: on a shared machine it shows what the work itself cost.
+fn cpu_seconds() -> f64 {
+    let stat = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
+    // After the parenthesised command name come fields 3, 4, …; utime and stime are 14 and 15,
+    // in clock ticks (100 a second on Linux).
+    let rest = stat.rsplit_once(')').map_or("", |(_, r)| r);
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let tick = |i: usize| f.get(i).and_then(|x| x.parse::<f64>().ok()).unwrap_or(0.0);
+    (tick(11) + tick(12)) / 100.0
+}
+
 fn peak_rss_bytes() -> u64 {
     let status = std::fs::read_to_string("/proc/self/status").unwrap_or_default();
     status
@@ -266,11 +299,14 @@ fn main() {
     let mut times = Vec::new();
     let mut ours = None;
     for i in 0..repeats {
-        let t = Instant::now();
+        let (t, cpu) = (Instant::now(), cpu_seconds());
         let out = iteration(&mdp, &pb);
         let secs = t.elapsed().as_secs_f64();
+        let cpu = cpu_seconds() - cpu;
         let [r, vi, fw] = out.seconds;
-        eprintln!("  lfdpipe run {i}: {secs:.3}s (reward {r:.3}, soft VI {vi:.3}, forward D+F {fw:.3})");
+        eprintln!(
+            "  lfdpipe run {i}: {secs:.3}s (reward {r:.3}, soft VI {vi:.3}, forward D+F {fw:.3}; {cpu:.2} CPU s)"
+        );
         times.push(secs);
         ours = Some(out);
     }

@@ -117,21 +117,26 @@ pub fn soft_value_iteration(mdp: &Mdp, reward: &[f64], horizon: usize, discount:
             .enumerate()
             .for_each(|(b, (pi, v))| {
                 let mut q = vec![0f64; na];
-                for (i, v_s) in v.iter_mut().enumerate() {
-                    let s = b * STATE_BLOCK + i;
-                    for (a, q_a) in q.iter_mut().enumerate() {
-                        let r = s * na + a;
-                        *q_a = reward[r];
-                        if future && *q_a != f64::NEG_INFINITY {
-                            let span = mdp.ptr[r]..mdp.ptr[r + 1];
-                            let mut ev = 0.0;
-                            for (&nx, &p) in mdp.next[span.clone()].iter().zip(&mdp.prob[span]) {
-                                ev += p * v_next[nx as usize];
-                            }
-                            *q_a += discount * ev;
-                        }
+                let mut ev = vec![0f64; GROUP * na];
+                let mut row_of: Vec<u32> = Vec::new();
+                let first = b * STATE_BLOCK;
+                for g in (0..v.len()).step_by(GROUP) {
+                    let states = g..(g + GROUP).min(v.len());
+                    let rows = (first + states.start) * na..(first + states.end) * na;
+                    if future {
+                        expected_values(mdp, &v_next, rows.clone(), &mut row_of, &mut ev);
                     }
-                    *v_s = soft_max(&mut q, &mut pi[i * na..(i + 1) * na]);
+                    for i in states {
+                        let s = first + i;
+                        for (a, q_a) in q.iter_mut().enumerate() {
+                            let r = s * na + a;
+                            *q_a = reward[r];
+                            if future && *q_a != f64::NEG_INFINITY {
+                                *q_a += discount * ev[r - rows.start];
+                            }
+                        }
+                        v[i] = soft_max(&mut q, &mut pi[i * na..(i + 1) * na]);
+                    }
                 }
             });
         std::mem::swap(&mut v_cur, &mut v_next);
@@ -144,6 +149,43 @@ pub fn soft_value_iteration(mdp: &Mdp, reward: &[f64], horizon: usize, discount:
         probs,
         values0: v_next,
     })
+}
+
+/// States whose expected values are computed in one flat pass: ~40 entries each on the
+/// thesis-sized MDP, so the scratch stays in L1.
+const GROUP: usize = 64;
+
+/// ev[r − rows.start] = Σ_j prob[j]·v[next[j]] over the entries j of row r, for r in rows.
+///
+/// One flat loop over the rows' entries, each adding into its row's slot, rather than a loop per
+/// row: rows have 1..=8 entries in random order, and the branch mispredicted at the end of each
+/// row discards the gathers issued beyond it, so a row-wise loop has ~4 cache misses in flight
+/// instead of dozens (~2× slower on the thesis-sized MDP). The additions per row happen in the
+/// same order, from 0, as in a row-wise loop: the result is the same to the bit.
+fn expected_values(mdp: &Mdp, v: &[f64], rows: std::ops::Range<usize>, row_of: &mut Vec<u32>, ev: &mut [f64]) {
+    let ptr = &mdp.ptr[rows.start..=rows.end];
+    let (base, end) = (ptr[0], ptr[ptr.len() - 1]);
+    // The row of each entry. Rows are written in order, each over 8 slots from its start
+    // (overwritten by the rows after it), so rows of up to 8 entries need no branch on their
+    // length; longer rows complete theirs in a loop.
+    row_of.clear();
+    row_of.resize(end - base + 8, 0);
+    for (i, w) in ptr.windows(2).enumerate() {
+        let (lo, hi) = (w[0] - base, w[1] - base);
+        row_of[lo..lo + 8].fill(i as u32);
+        for x in row_of.iter_mut().take(hi).skip(lo + 8) {
+            *x = i as u32;
+        }
+    }
+    let ev = &mut ev[..rows.len()];
+    ev.fill(0.0);
+    for ((&nx, &p), &i) in mdp.next[base..end]
+        .iter()
+        .zip(&mdp.prob[base..end])
+        .zip(&row_of[..end - base])
+    {
+        ev[i as usize] += p * v[nx as usize];
+    }
 }
 
 /// log Σ exp q (with the maximum subtracted, so no overflow) and the softmax written into `pi`;

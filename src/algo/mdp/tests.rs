@@ -283,3 +283,47 @@ fn sampled_trajectories_follow_the_policy() {
     }
     assert!(sample_trajectory(&mdp, &policy, 4, &mut rng).is_err());
 }
+
+/// The flat, per-group backup against a plain row-by-row one, on an MDP with several groups of
+/// states and rows longer than 8 entries (up to 20): the same additions in the same order, so
+/// the values agree to the bit and the policies exactly.
+#[test]
+fn soft_value_iteration_matches_a_row_by_row_backup() {
+    let (n, na, h) = (150, 3, 5);
+    let mdp = random_mdp(11, n, na, 4, 20, true);
+    let mut reward = mdp.reward(&random_vec(12, 4, 1.0)).expect("reward");
+    reward[7] = f64::NEG_INFINITY;
+    let policy = soft_value_iteration(&mdp, &reward, h, 0.95).expect("plan");
+    let mut v = vec![0f64; n];
+    for t in (0..h).rev() {
+        let mut v_t = vec![0f64; n];
+        for s in 0..n {
+            let q: Vec<f64> = (0..na)
+                .map(|a| {
+                    let r = reward[s * na + a];
+                    if t + 1 == h || r == f64::NEG_INFINITY {
+                        return r;
+                    }
+                    let mut ev = 0.0;
+                    for (nx, p) in mdp.successors(s, a) {
+                        ev += p * v[nx];
+                    }
+                    r + 0.95 * ev
+                })
+                .collect();
+            let m = q.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            let e: Vec<f64> = q.iter().map(|x| (x - m).exp()).collect();
+            let sum: f64 = e.iter().sum();
+            v_t[s] = m + sum.ln();
+            for (a, e_a) in e.iter().enumerate() {
+                assert_eq!(
+                    policy.prob(t, s, a),
+                    (e_a * (1.0 / sum)) as f32 as f64,
+                    "π t={t} s={s} a={a}"
+                );
+            }
+        }
+        v = v_t;
+    }
+    assert_eq!(policy.soft_values(), &v[..]);
+}
