@@ -4,7 +4,7 @@
 //! whether the thesis' claims hold on these runs.
 
 use super::params::Params;
-use crate::experiments::irlf::{self, final_means, parse_method, Protocol, Row};
+use crate::experiments::irlf::{self, claims, parse_method, Protocol, Row};
 use crate::pipeline::{Stage, StageContext, StageError, StageSpec};
 use crate::sim::{factory, gridworld};
 use crate::table::metrics::Metrics;
@@ -98,39 +98,6 @@ fn setup(params: &toml::Table) -> Result<Setup, String> {
         sizes,
         protocol,
     })
-}
-
-/// The thesis' claims, checked on the final iteration's means: IRLF (both variants) reaches a
-/// higher V_D,test than IRL in every scenario, and a lower V_F,test in the complementary one
-/// (and on Factory).
-fn claims(rows: &[Row], world: &str) -> serde_json::Value {
-    let means = final_means(rows);
-    let get = |s: &str, m: &str, n: usize| {
-        means
-            .iter()
-            .find(|x| x.0 == s && x.1 == m && x.2 == n)
-            .map(|x| (x.3, x.4))
-    };
-    let mut checks = Vec::new();
-    for (s, m, n, _, _) in means.iter().filter(|x| x.1 == "irl") {
-        for variant in ["irlf", "irlf-annealed"] {
-            let (Some((irl_d, irl_f)), Some((v_d, v_f))) = (get(s, m, *n), get(s, variant, *n)) else {
-                continue;
-            };
-            checks.push(serde_json::json!({
-                "claim": format!("{variant} V_D,test > irl V_D,test"),
-                "scenario": s, "train_states_d": n, "irl": irl_d, variant: v_d, "holds": v_d > irl_d,
-            }));
-            if s == "complementary" || world == "factory" {
-                checks.push(serde_json::json!({
-                    "claim": format!("{variant} V_F,test < irl V_F,test"),
-                    "scenario": s, "train_states_d": n, "irl": irl_f, variant: v_f, "holds": v_f < irl_f,
-                }));
-            }
-        }
-    }
-    let all = checks.iter().all(|c| c["holds"] == true);
-    serde_json::json!({ "world": world, "all_hold": all, "checks": checks })
 }
 
 fn metrics(rows: &[Row], world: &str, protocol: &Protocol) -> Metrics {

@@ -142,28 +142,8 @@ fn element(array: &ArrayRef, i: usize, walked: &str) -> Result<ArrayRef, String>
             let idx = (0..n).map(|r| Some((start + r * w + i) as u64)).collect();
             (l.values().clone(), idx)
         }
-        DataType::List(_) => {
-            let l = array.as_list::<i32>();
-            let off = l.value_offsets();
-            let idx = (0..n)
-                .map(|r| {
-                    let (a, b) = (off[r] as usize, off[r + 1] as usize);
-                    (a + i < b).then_some((a + i) as u64)
-                })
-                .collect();
-            (l.values().clone(), idx)
-        }
-        DataType::LargeList(_) => {
-            let l = array.as_list::<i64>();
-            let off = l.value_offsets();
-            let idx = (0..n)
-                .map(|r| {
-                    let (a, b) = (off[r] as usize, off[r + 1] as usize);
-                    (a + i < b).then_some((a + i) as u64)
-                })
-                .collect();
-            (l.values().clone(), idx)
-        }
+        DataType::List(_) => variable_element(array.as_list::<i32>(), i),
+        DataType::LargeList(_) => variable_element(array.as_list::<i64>(), i),
         t => {
             return Err(format!(
                 "`{walked}` is {}, not an array: it cannot be indexed with [{i}]",
@@ -173,6 +153,21 @@ fn element(array: &ArrayRef, i: usize, walked: &str) -> Result<ArrayRef, String>
     };
     let taken = arrow::compute::take(values.as_ref(), &indices, None).map_err(|e| e.to_string())?;
     Ok(with_parent_nulls(taken, array.logical_nulls().as_ref()))
+}
+
+/// Element `i` of each row of a variable array: (the values, their indices; null past a row's end).
+fn variable_element<O: arrow::array::OffsetSizeTrait>(
+    l: &arrow::array::GenericListArray<O>,
+    i: usize,
+) -> (ArrayRef, UInt64Array) {
+    let off = l.value_offsets();
+    let idx = (0..l.len())
+        .map(|r| {
+            let (a, b) = (off[r].as_usize(), off[r + 1].as_usize());
+            (a + i < b).then_some((a + i) as u64)
+        })
+        .collect();
+    (l.values().clone(), idx)
 }
 
 /// Whether values of this type can go into a state or action vector.
