@@ -1,0 +1,33 @@
+//! Neural sub-policies for TACO (thesis §6.4) on burn, pure: no files, no clocks.
+//!
+//! burn 0.22 tensors carry no backend type parameter: the backend is a property of the
+//! [`Device`] a tensor lives on. [`cpu`] is the pure-Rust `flex` backend and [`cpu_autodiff`]
+//! the same backend with gradients, which training uses; with the `cuda` feature, [`cuda`]
+//! gives an NVIDIA GPU. Tensors are f32.
+//!
+//! - [`mlp`]: a multilayer perceptron with configurable hidden sizes and ReLU/tanh.
+//! - [`policy`]: a sub-policy with separate action and STOP networks and a batch API giving
+//!   per-step log π(a|s), log P(STOP|s) and log P(continue|s).
+//! - [`bc`]: behavioural cloning with Adam on weighted (state, action, STOP) rows.
+
+pub mod bc;
+pub mod mlp;
+pub mod policy;
+
+pub use burn::tensor::Device;
+
+/// The pure-Rust CPU backend (`flex`), without gradients: evaluation and rollouts.
+pub fn cpu() -> Device {
+    Device::flex()
+}
+
+/// The pure-Rust CPU backend with autodiff: training.
+pub fn cpu_autodiff() -> Device {
+    Device::flex().autodiff()
+}
+
+/// CUDA device `index` with autodiff (the `cuda` feature).
+#[cfg(feature = "cuda")]
+pub fn cuda(index: usize) -> Device {
+    Device::cuda(index).autodiff()
+}
