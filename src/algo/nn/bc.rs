@@ -131,7 +131,7 @@ pub fn dropout_at(initial: f64, epoch: usize, epochs: usize) -> f64 {
 }
 
 /// The weighted loss of one batch (indices into `rows`), a `[1]` tensor.
-pub fn batch_loss(policy: &SubPolicy, rows: &Rows, index: &[usize], device: &Device) -> Tensor<1> {
+pub fn batch_loss(policy: &SubPolicy, rows: &Rows, index: &[usize], device: &Device) -> Result<Tensor<1>, String> {
     let d = rows.state_dim;
     let b = index.len();
     let states: Vec<f32> = index
@@ -139,16 +139,16 @@ pub fn batch_loss(policy: &SubPolicy, rows: &Rows, index: &[usize], device: &Dev
         .flat_map(|&i| rows.states[i * d..(i + 1) * d].iter().copied())
         .collect();
     let states = Tensor::<2>::from_data(TensorData::new(states, [b, d]), device);
-    let actions = rows.actions.select(policy.action_space(), index, device);
+    let actions = rows.actions.select(policy.action_space(), index, device)?;
     let weights = |w: &[f32]| {
         let v: Vec<f32> = index.iter().map(|&i| w[i]).collect();
         Tensor::<1>::from_data(TensorData::new(v, [b]), device)
     };
-    let lp = policy.log_probs(states, &actions);
+    let lp = policy.log_probs(states, &actions)?;
     let total = lp.action * weights(&rows.action_weight)
         + lp.stop * weights(&rows.stop_weight)
         + lp.go * weights(&rows.go_weight);
-    total.sum().div_scalar(-(b as f64))
+    Ok(total.sum().div_scalar(-(b as f64)))
 }
 
 /// The trained policy and the mean loss per epoch.
@@ -186,7 +186,7 @@ pub fn train(policy: SubPolicy, rows: &Rows, config: &TrainConfig, device: &Devi
         order.shuffle(&mut rng);
         let mut sum = 0.0;
         for batch in order.chunks(config.batch_size) {
-            let loss = batch_loss(&policy, rows, batch, device);
+            let loss = batch_loss(&policy, rows, batch, device)?;
             sum += f64::from(super::policy::to_vec(loss.clone())[0]) * batch.len() as f64;
             let grads = GradientsParams::from_grads(loss.backward(), &policy);
             policy = optimizer.step(config.learning_rate, policy, grads);
@@ -224,7 +224,7 @@ mod tests {
     }
 
     fn mean_sq_error(policy: &SubPolicy, states: &[f32], actions: &[f32]) -> f64 {
-        let (mean, _) = policy.predict(states, 2);
+        let (mean, _) = policy.predict(states, 2).unwrap();
         mean.iter()
             .zip(actions)
             .map(|(m, a)| f64::from(m - a).powi(2))
@@ -270,7 +270,7 @@ mod tests {
         assert!(trained.epoch_loss.last().unwrap() < &trained.epoch_loss[0]);
         let after = mean_sq_error(&trained.policy, &states, &actions);
         assert!(after < 0.05 * before, "action error {before} → {after}");
-        let (_, p_stop) = trained.policy.predict(&states, 2);
+        let (_, p_stop) = trained.policy.predict(&states, 2).unwrap();
         let last = p_stop.len() - 1;
         assert!(p_stop[last] > 0.5, "P(STOP) at the last step {}", p_stop[last]);
         assert!(
@@ -292,9 +292,11 @@ mod tests {
         let states = [0.1f32, 0.2, 0.5, -0.3, 0.9, 0.0];
         let actions = [0.05f32, -0.02, 0.0, 0.1, -0.04, 0.03];
         let x = Tensor::<2>::from_data(TensorData::new(states.to_vec(), [3, 2]), &device);
-        let a = ActionRows::Continuous(&actions).select(policy.action_space(), &[0, 1, 2], &device);
-        let lp = policy.log_probs(x, &a);
-        let (mean, p_stop) = policy.valid().predict(&states, 2);
+        let a = ActionRows::Continuous(&actions)
+            .select(policy.action_space(), &[0, 1, 2], &device)
+            .unwrap();
+        let lp = policy.log_probs(x, &a).unwrap();
+        let (mean, p_stop) = policy.valid().predict(&states, 2).unwrap();
         let (lp_a, lp_s, lp_g) = (
             crate::algo::nn::policy::to_vec(lp.action),
             crate::algo::nn::policy::to_vec(lp.stop),
@@ -324,10 +326,12 @@ mod tests {
         let policy = cfg.init(&device).unwrap();
         let states = [0.1f32, 0.2, 0.5, -0.3];
         let x = Tensor::<2>::from_data(TensorData::new(states.to_vec(), [2, 2]), &device);
-        let (probs, _) = policy.predict(&states, 2);
+        let (probs, _) = policy.predict(&states, 2).unwrap();
         for k in 0..3 {
-            let a = ActionRows::Discrete(&[k, k]).select(policy.action_space(), &[0, 1], &device);
-            let lp = crate::algo::nn::policy::to_vec(policy.log_probs(x.clone(), &a).action);
+            let a = ActionRows::Discrete(&[k, k])
+                .select(policy.action_space(), &[0, 1], &device)
+                .unwrap();
+            let lp = crate::algo::nn::policy::to_vec(policy.log_probs(x.clone(), &a).unwrap().action);
             for t in 0..2 {
                 assert!((f64::from(lp[t]).exp() - f64::from(probs[3 * t + k])).abs() < 1e-5);
             }
@@ -380,6 +384,12 @@ mod tests {
             &device
         )
         .is_err());
+        assert!(policy.predict(&states[..3], 2).is_err());
+        let x = Tensor::<2>::from_data(TensorData::new(states.to_vec(), [2, 2]), &device);
+        let wrong = ActionRows::Discrete(&[0, 1])
+            .select(ActionSpace::Discrete { n: 2 }, &[0, 1], &device)
+            .unwrap();
+        assert!(policy.log_probs(x, &wrong).is_err());
         let mut bad = config();
         bad.stop_dropout = 1.5;
         assert!(bad.init(&device).is_err());

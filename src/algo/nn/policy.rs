@@ -101,21 +101,40 @@ impl ActionRows<'_> {
         Ok(())
     }
 
-    /// The tensor batch of the rows at `index`.
-    pub fn select(&self, space: ActionSpace, index: &[usize], device: &Device) -> Actions {
+    /// The tensor batch of the rows at `index`; an error if the kind does not match `space`
+    /// or an index is past the rows.
+    pub fn select(&self, space: ActionSpace, index: &[usize], device: &Device) -> Result<Actions, String> {
+        let past = |rows: usize| {
+            index
+                .iter()
+                .find(|&&i| i >= rows)
+                .map(|i| format!("row {i} of {rows} actions"))
+        };
         match (*self, space) {
             (ActionRows::Continuous(a), ActionSpace::Continuous { dim, .. }) => {
+                if let Some(e) = past(a.len() / dim) {
+                    return Err(e);
+                }
                 let v: Vec<f32> = index
                     .iter()
                     .flat_map(|&i| a[i * dim..(i + 1) * dim].iter().copied())
                     .collect();
-                Actions::Continuous(Tensor::from_data(TensorData::new(v, [index.len(), dim]), device))
+                Ok(Actions::Continuous(Tensor::from_data(
+                    TensorData::new(v, [index.len(), dim]),
+                    device,
+                )))
             }
-            (ActionRows::Continuous(_), _) => unreachable!("checked by ActionRows::check"),
-            (ActionRows::Discrete(a), _) => {
+            (ActionRows::Discrete(a), ActionSpace::Discrete { .. }) => {
+                if let Some(e) = past(a.len()) {
+                    return Err(e);
+                }
                 let v: Vec<i64> = index.iter().map(|&i| a[i] as i64).collect();
-                Actions::Discrete(Tensor::from_data(TensorData::new(v, [index.len()]), device))
+                Ok(Actions::Discrete(Tensor::from_data(
+                    TensorData::new(v, [index.len()]),
+                    device,
+                )))
             }
+            _ => Err("actions do not match the sub-policy's action space".into()),
         }
     }
 }
@@ -197,12 +216,21 @@ impl SubPolicy {
 
     /// Each network runs once over all N states `[N, d]`; the actions must match the action
     /// space (`[N, dim]` continuous, `[N]` indices below n).
-    pub fn log_probs(&self, states: Tensor<2>, actions: &Actions) -> StepLogProbs {
+    pub fn log_probs(&self, states: Tensor<2>, actions: &Actions) -> Result<StepLogProbs, String> {
         let n = states.dims()[0];
-        let out = self.action.forward(states.clone());
+        let rows = match actions {
+            Actions::Continuous(a) => a.dims()[0],
+            Actions::Discrete(a) => a.dims()[0],
+        };
+        if rows != n {
+            return Err(format!("{n} states but {rows} actions"));
+        }
         let action = match (actions, self.space) {
             (Actions::Continuous(a), ActionSpace::Continuous { dim, scale }) => {
-                let z = (a.clone() - out).div_scalar(scale);
+                if a.dims()[1] != dim {
+                    return Err(format!("actions have {} columns, expected {dim}", a.dims()[1]));
+                }
+                let z = (a.clone() - self.action.forward(states.clone())).div_scalar(scale);
                 let constant = dim as f64 * (scale.ln() + LOG_SQRT_2PI);
                 (z.clone() * z)
                     .sum_dim(1)
@@ -210,33 +238,39 @@ impl SubPolicy {
                     .sub_scalar(constant)
                     .reshape([n])
             }
-            (Actions::Discrete(a), ActionSpace::Discrete { .. }) => {
-                log_softmax(out, 1).gather(1, a.clone().reshape([n, 1])).reshape([n])
-            }
-            _ => panic!("actions do not match the sub-policy's action space"),
+            (Actions::Discrete(a), ActionSpace::Discrete { .. }) => log_softmax(self.action.forward(states.clone()), 1)
+                .gather(1, a.clone().reshape([n, 1]))
+                .reshape([n]),
+            _ => return Err(format!("actions do not match the action space {:?}", self.space)),
         };
         let stop = self.stop_log_probs(states);
-        StepLogProbs {
+        Ok(StepLogProbs {
             action,
             go: stop.clone().narrow(1, 0, 1).reshape([n]),
             stop: stop.narrow(1, 1, 1).reshape([n]),
-        }
+        })
     }
 
     /// Evaluation of `n` states (row-major `states`, `n × d`) without gradients or dropout:
     /// the action network's output per state (the mean, or the categorical probabilities) and
     /// P(STOP) per state.
-    pub fn predict(&self, states: &[f32], state_dim: usize) -> (Vec<f32>, Vec<f32>) {
+    pub fn predict(&self, states: &[f32], state_dim: usize) -> Result<(Vec<f32>, Vec<f32>), String> {
+        if state_dim == 0 || !states.len().is_multiple_of(state_dim) {
+            return Err(format!(
+                "{} state values are not rows of state_dim {state_dim}",
+                states.len()
+            ));
+        }
         let model = self.valid();
         let device = model.devices().into_iter().next().unwrap_or_else(super::cpu);
-        let n = states.len() / state_dim.max(1);
+        let n = states.len() / state_dim;
         let x = Tensor::<2>::from_data(TensorData::new(states.to_vec(), [n, state_dim]), &device);
         let mut out = model.action.forward(x.clone());
         if let ActionSpace::Discrete { .. } = self.space {
             out = softmax(out, 1);
         }
         let p_stop = softmax(model.stop.forward(x), 1).narrow(1, 1, 1);
-        (to_vec(out), to_vec(p_stop))
+        Ok((to_vec(out), to_vec(p_stop)))
     }
 }
 
