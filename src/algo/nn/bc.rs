@@ -19,6 +19,18 @@ use rand_chacha::ChaCha8Rng;
 
 use super::mlp::check_rate;
 use super::policy::{ActionRows, SubPolicy};
+use crate::algo::taco::align::Posteriors;
+
+/// Per-row weights, each ≥ 0.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Weights {
+    /// w^a: weight of log π(a|s).
+    pub action: Vec<f32>,
+    /// w^s: weight of log P(STOP|s).
+    pub stop: Vec<f32>,
+    /// w^c: weight of log P(continue|s).
+    pub go: Vec<f32>,
+}
 
 /// Training rows, `n` of them.
 #[derive(Debug, Clone)]
@@ -27,12 +39,7 @@ pub struct Rows<'a> {
     pub states: &'a [f32],
     pub state_dim: usize,
     pub actions: ActionRows<'a>,
-    /// w^a: weight of log π(a|s).
-    pub action_weight: Vec<f32>,
-    /// w^s: weight of log P(STOP|s).
-    pub stop_weight: Vec<f32>,
-    /// w^c: weight of log P(continue|s).
-    pub go_weight: Vec<f32>,
+    pub weights: Weights,
 }
 
 impl<'a> Rows<'a> {
@@ -48,32 +55,33 @@ impl<'a> Rows<'a> {
         if stop.len() != weight.len() {
             return Err(format!("{} STOP labels but {} weights", stop.len(), weight.len()));
         }
-        let stop_weight = stop
-            .iter()
-            .zip(weight)
-            .map(|(&s, &w)| if s { w } else { 0.0 })
-            .collect();
-        let go_weight = stop
-            .iter()
-            .zip(weight)
-            .map(|(&s, &w)| if s { 0.0 } else { w })
-            .collect();
+        let weights = Weights {
+            action: weight.to_vec(),
+            stop: stop
+                .iter()
+                .zip(weight)
+                .map(|(&s, &w)| if s { w } else { 0.0 })
+                .collect(),
+            go: stop
+                .iter()
+                .zip(weight)
+                .map(|(&s, &w)| if s { 0.0 } else { w })
+                .collect(),
+        };
         Ok(Rows {
             states,
             state_dim,
             actions,
-            action_weight: weight.to_vec(),
-            stop_weight,
-            go_weight,
+            weights,
         })
     }
 
     pub fn len(&self) -> usize {
-        self.action_weight.len()
+        self.weights.action.len()
     }
 
     pub fn is_empty(&self) -> bool {
-        self.action_weight.is_empty()
+        self.weights.action.is_empty()
     }
 
     fn check(&self, policy: &SubPolicy) -> Result<(), String> {
@@ -91,15 +99,15 @@ impl<'a> Rows<'a> {
         if self.states.iter().any(|x| !x.is_finite()) {
             return Err("states must be finite".into());
         }
-        for (name, w) in [("stop_weight", &self.stop_weight), ("go_weight", &self.go_weight)] {
+        for (name, w) in [("stop weights", &self.weights.stop), ("go weights", &self.weights.go)] {
             if w.len() != n {
-                return Err(format!("{name} has {} values, expected {n}", w.len()));
+                return Err(format!("{name}: {} values, expected {n}", w.len()));
             }
         }
         for (name, w) in [
-            ("action_weight", &self.action_weight),
-            ("stop_weight", &self.stop_weight),
-            ("go_weight", &self.go_weight),
+            ("action weights", &self.weights.action),
+            ("stop weights", &self.weights.stop),
+            ("go weights", &self.weights.go),
         ] {
             if w.iter().any(|x| !(x.is_finite() && *x >= 0.0)) {
                 return Err(format!("{name} must be finite and ≥ 0"));
@@ -107,6 +115,40 @@ impl<'a> Rows<'a> {
         }
         self.actions.check(policy.action_space(), n)
     }
+}
+
+/// One demonstration's per-step weights for sub-policy `sub_task` from its alignment posteriors
+/// (`T × L`, L = `sketch.len()`): w^a_t = Σ_{l: b_l = sub_task} γ_t(l), and w^s_t, w^c_t the
+/// same sums of the switch (l → l+1 at t) and stay posteriors. With these held fixed, the
+/// weighted loss of [`batch_loss`] has the gradient of −log p(τ, a | s) (up to the batch mean),
+/// because d log p / d log π_{b_l}(· | s_t) is exactly that posterior.
+pub fn posterior_weights(post: &Posteriors, sketch: &[usize], sub_task: usize) -> Result<Weights, String> {
+    let l_max = sketch.len();
+    if l_max == 0 || !post.pi.len().is_multiple_of(l_max) {
+        return Err(format!(
+            "{} posteriors are not rows of {l_max} sketch positions",
+            post.pi.len()
+        ));
+    }
+    if post.stop.len() != post.pi.len() || post.go.len() != post.pi.len() {
+        return Err("posteriors pi, stop and go differ in length".into());
+    }
+    let sum = |v: &[f64]| -> Vec<f32> {
+        v.chunks(l_max)
+            .map(|row| {
+                row.iter()
+                    .zip(sketch)
+                    .filter(|(_, &b)| b == sub_task)
+                    .map(|(w, _)| *w)
+                    .sum::<f64>() as f32
+            })
+            .collect()
+    };
+    Ok(Weights {
+        action: sum(&post.pi),
+        stop: sum(&post.stop),
+        go: sum(&post.go),
+    })
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -145,9 +187,8 @@ pub fn batch_loss(policy: &SubPolicy, rows: &Rows, index: &[usize], device: &Dev
         Tensor::<1>::from_data(TensorData::new(v, [b]), device)
     };
     let lp = policy.log_probs(states, &actions)?;
-    let total = lp.action * weights(&rows.action_weight)
-        + lp.stop * weights(&rows.stop_weight)
-        + lp.go * weights(&rows.go_weight);
+    let w = &rows.weights;
+    let total = lp.action * weights(&w.action) + lp.stop * weights(&w.stop) + lp.go * weights(&w.go);
     Ok(total.sum().div_scalar(-(b as f64)))
 }
 
@@ -395,5 +436,45 @@ mod tests {
         assert!(bad.init(&device).is_err());
         assert_eq!(dropout_at(0.4, 0, 5), 0.4);
         assert_eq!(dropout_at(0.4, 4, 5), 0.0);
+    }
+
+    #[test]
+    fn posterior_weights_sum_the_positions_of_a_sub_task() {
+        use crate::algo::taco::align::{posteriors, Inputs};
+        // Four steps, sketch [3, 5, 3]: positions 0 and 2 are sub-task 3.
+        let (steps, positions) = (4, 3);
+        let log = |v: &[f64]| v.iter().map(|p| p.ln()).collect::<Vec<_>>();
+        let x = Inputs {
+            steps,
+            positions,
+            log_pi: log(&[0.5, 0.2, 0.3, 0.4, 0.6, 0.1, 0.3, 0.3, 0.3, 0.2, 0.5, 0.7]),
+            log_stop: log(&[0.5; 12]),
+            log_go: log(&[0.5; 12]),
+        };
+        let (_, post) = posteriors(&x).unwrap();
+        let sketch = [3, 5, 3];
+        let Weights {
+            action: a3,
+            stop: s3,
+            go: g3,
+        } = posterior_weights(&post, &sketch, 3).unwrap();
+        let Weights {
+            action: a5,
+            stop: s5,
+            go: g5,
+        } = posterior_weights(&post, &sketch, 5).unwrap();
+        for t in 0..steps {
+            // Each step is at exactly one position; each later step stays or switches.
+            assert!((a3[t] + a5[t] - 1.0).abs() < 1e-6);
+            let moves = s3[t] + s5[t] + g3[t] + g5[t];
+            assert!(
+                (moves - if t == 0 { 0.0 } else { 1.0 }).abs() < 1e-6,
+                "step {t}: {moves}"
+            );
+            let row = &post.pi[t * positions..(t + 1) * positions];
+            assert!((f64::from(a3[t]) - (row[0] + row[2])).abs() < 1e-6);
+        }
+        assert!(posterior_weights(&post, &[3, 5, 3, 5, 3], 3).is_err());
+        assert_eq!(posterior_weights(&post, &sketch, 9).unwrap().action, vec![0.0; steps]);
     }
 }
