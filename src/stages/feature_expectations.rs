@@ -100,19 +100,8 @@ impl Stage for FeatureExpectations {
             if from >= to {
                 continue;
             }
-            let sub = Frames {
-                fps: frames.fps,
-                state_names: frames.state_names.clone(),
-                action_names: frames.action_names.clone(),
-                episode_index: frames.episode_index[from..to].to_vec(),
-                frame_index: frames.frame_index[from..to].to_vec(),
-                t_ns: frames.t_ns[from..to].to_vec(),
-                state: frames.state[from * frames.state_names.len()..to * frames.state_names.len()].to_vec(),
-                action: frames.action[from * frames.action_names.len()..to * frames.action_names.len()].to_vec(),
-                ..Default::default()
-            };
-            let mut ts =
-                trajectories(&sub, &states, &actions).map_err(|err| format!("{}: {err}", frames_path.display()))?;
+            let mut ts = trajectories(&frames, from..to, &states, &actions)
+                .map_err(|err| format!("{}: {err}", frames_path.display()))?;
             if horizon > 0 {
                 ts.iter_mut().for_each(|t| t.truncate(horizon));
             }

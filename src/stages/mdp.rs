@@ -150,8 +150,8 @@ impl Stage for MdpStage {
                 } else {
                     names
                 };
-                let trajectories =
-                    trajectories(&frames, &states, &actions).map_err(|e| format!("{}: {e}", path.display()))?;
+                let trajectories = trajectories(&frames, 0..frames.len(), &states, &actions)
+                    .map_err(|e| format!("{}: {e}", path.display()))?;
                 let transitions = transitions_from_counts(states.size(), actions.size(), &trajectories, prior)?;
                 let (rows, feature_names) = onehot_state_features(&states, &names);
                 let features: Vec<_> = rows
@@ -191,12 +191,13 @@ impl Stage for MdpStage {
 /// frame dropped at ingest) ends a trajectory, so no step is invented across it.
 pub fn trajectories(
     frames: &Frames,
+    rows: std::ops::Range<usize>,
     states: &Discretizer,
     actions: &Discretizer,
 ) -> Result<Vec<Vec<(usize, usize)>>, String> {
     let mut out: Vec<Vec<(usize, usize)>> = Vec::new();
     let mut current: Option<(i64, i64)> = None;
-    for row in 0..frames.len() {
+    for row in rows.start..rows.end.min(frames.len()) {
         let to_f64 = |v: &[f32]| v.iter().map(|&x| x as f64).collect::<Vec<_>>();
         let s = states
             .index(&to_f64(frames.state_of(row)))
