@@ -20,7 +20,7 @@
 //! fixed coefficients of the per-step log-likelihoods gives the exact gradient.
 
 /// One demonstration's inputs, each `T × L` row-major (row t, column l = sketch position):
-/// `log_pi[t][l] = log π_{b_l}(a_t | s_t)`, `log_stop[t][l] = log π_{b_l}(STOP | s_t)`,
+/// `log_pi[t][l] = log π_{b_l}(a_t | s_t)` (a log-density for continuous actions: may be > 0), `log_stop[t][l] = log π_{b_l}(STOP | s_t)`,
 /// `log_go[t][l] = log(1 − π_{b_l}(STOP | s_t))`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Inputs {
@@ -67,6 +67,12 @@ impl Inputs {
                     v.len()
                 ));
             }
+        }
+        // Continuous actions have densities, whose logs may be positive; STOP is a probability.
+        if self.log_pi.iter().any(|x| x.is_nan() || *x == f64::INFINITY) {
+            return Err("log_pi must hold log-likelihoods (finite or −∞, not NaN)".into());
+        }
+        for (name, v) in [("log_stop", &self.log_stop), ("log_go", &self.log_go)] {
             if v.iter().any(|x| x.is_nan() || *x > 1e-9) {
                 return Err(format!("{name} must hold log-probabilities (≤ 0, not NaN)"));
             }
@@ -429,8 +435,14 @@ mod tests {
         assert_eq!(forward(&x).unwrap().log_likelihood, f64::NEG_INFINITY);
         assert_eq!(viterbi(&x).unwrap(), None);
         let mut bad = random(3, 2, &mut seed);
-        bad.log_pi[0] = 0.5;
+        bad.log_stop[0] = 0.5;
         assert!(forward(&bad).unwrap_err().contains("log-probabilities"));
+        bad.log_stop[0] = -0.5;
+        bad.log_pi[0] = 3.0; // a density above 1 is a valid likelihood
+        assert!(forward(&bad).is_ok());
+        bad.log_pi[0] = f64::NAN;
+        assert!(forward(&bad).is_err());
+        bad.log_pi[0] = -0.5;
         bad.log_pi.pop();
         assert!(forward(&bad).unwrap_err().contains("expected"));
         // A zero-probability action everywhere in the last sub-task: no path.

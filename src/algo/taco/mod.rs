@@ -3,3 +3,4 @@
 //! sub-policies are parameterised.
 
 pub mod align;
+pub mod train;

@@ -1,0 +1,292 @@
+//! Training TACO: every epoch, each sub-policy scores every step of every demonstration in one
+//! batched pass; the alignment posteriors of each demonstration ([`super::align::posteriors`])
+//! become per-step weights; each sub-policy then takes an Adam step on its weighted
+//! log-likelihoods. With the weights held fixed, that step follows the exact gradient of
+//! −Σ_demos log p(τ, a | s) / N (the posteriors are d log p / d log-probabilities).
+
+use super::align::{decode_filtered, forward, posteriors, Inputs};
+use crate::algo::nn::bc::{batch_loss, dropout_at, posterior_weights, Rows, Weights};
+use crate::algo::nn::policy::{to_vec, ActionRows, Actions, SubPolicy, SubPolicyConfig};
+use burn::optim::{AdamConfig, GradientsParams};
+use burn::tensor::{Device, Tensor, TensorData};
+
+/// One demonstration: `T × state_dim` states, `T × action_dim` continuous actions, and its
+/// sketch as sub-task indices (0..n_subtasks).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Demo {
+    pub states: Vec<f32>,
+    pub actions: Vec<f32>,
+    pub sketch: Vec<usize>,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct TacoConfig {
+    pub n_subtasks: usize,
+    pub policy: SubPolicyConfig,
+    pub epochs: usize,
+    /// Demonstrations per gradient step (thesis Nav-World: 10).
+    pub batch: usize,
+    pub learning_rate: f64,
+    pub seed: u64,
+}
+
+/// The trained sub-policies and the mean negative log-likelihood per demonstration, per epoch.
+pub struct Taco {
+    pub policies: Vec<SubPolicy>,
+    pub epoch_nll: Vec<f64>,
+}
+
+/// Every sub-policy's per-step log-probabilities over all steps of `demos`, as f64 rows.
+fn score_all(
+    policies: &[SubPolicy],
+    states: &Tensor<2>,
+    actions: &Actions,
+) -> Result<Vec<(Vec<f64>, Vec<f64>, Vec<f64>)>, String> {
+    policies
+        .iter()
+        .map(|p| {
+            let lp = p.log_probs(states.clone(), actions)?;
+            let f = |t: Tensor<1>| to_vec(t).into_iter().map(f64::from).collect::<Vec<_>>();
+            Ok((f(lp.action), f(lp.stop), f(lp.go)))
+        })
+        .collect()
+}
+
+/// The alignment inputs of demonstration `d` (its steps start at `offset` in the scores).
+fn inputs_of(demo: &Demo, offset: usize, steps: usize, scores: &[(Vec<f64>, Vec<f64>, Vec<f64>)]) -> Inputs {
+    let l_max = demo.sketch.len();
+    let mut x = Inputs {
+        steps,
+        positions: l_max,
+        log_pi: vec![0.0; steps * l_max],
+        log_stop: vec![0.0; steps * l_max],
+        log_go: vec![0.0; steps * l_max],
+    };
+    for t in 0..steps {
+        for (l, &b) in demo.sketch.iter().enumerate() {
+            let (pi, stop, go) = &scores[b];
+            x.log_pi[t * l_max + l] = pi[offset + t];
+            // f32 networks can round a log-probability a hair above 0.
+            x.log_stop[t * l_max + l] = stop[offset + t].min(0.0);
+            x.log_go[t * l_max + l] = go[offset + t].min(0.0);
+        }
+    }
+    x
+}
+
+fn check(demos: &[Demo], cfg: &TacoConfig) -> Result<(usize, usize), String> {
+    let d = cfg.policy.state_dim;
+    let a = match cfg.policy.action {
+        crate::algo::nn::policy::ActionSpace::Continuous { dim, .. } => dim,
+        crate::algo::nn::policy::ActionSpace::Discrete { .. } => {
+            return Err("this TACO trainer takes continuous actions".into())
+        }
+    };
+    if demos.is_empty() || cfg.epochs == 0 || cfg.n_subtasks == 0 {
+        return Err("TACO needs demonstrations, epochs ≥ 1 and at least one sub-task".into());
+    }
+    for (i, demo) in demos.iter().enumerate() {
+        let t = demo.states.len() / d.max(1);
+        if demo.states.len() != t * d || demo.actions.len() != t * a || t == 0 {
+            return Err(format!(
+                "demonstration {i}: states and actions do not have the same number of steps"
+            ));
+        }
+        if demo.sketch.is_empty() || demo.sketch.iter().any(|&b| b >= cfg.n_subtasks) {
+            return Err(format!(
+                "demonstration {i}: its sketch must name sub-tasks 0..{}",
+                cfg.n_subtasks
+            ));
+        }
+    }
+    Ok((d, a))
+}
+
+/// Train one sub-policy per sub-task with TACO's objective on `device` (autodiff): each epoch
+/// visits the demonstrations in a seeded random order, `batch` at a time.
+pub fn train(demos: &[Demo], cfg: &TacoConfig, device: &Device) -> Result<Taco, String> {
+    use rand::seq::SliceRandom;
+    use rand::SeedableRng;
+    let (d, a) = check(demos, cfg)?;
+    if cfg.batch == 0 {
+        return Err("batch must be at least one demonstration".into());
+    }
+    device.seed(cfg.seed);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(cfg.seed);
+    let mut policies: Vec<SubPolicy> = (0..cfg.n_subtasks)
+        .map(|_| cfg.policy.init(device))
+        .collect::<Result<_, _>>()?;
+    let mut optimizers: Vec<_> = (0..cfg.n_subtasks).map(|_| AdamConfig::new().init()).collect();
+    let mut order: Vec<usize> = (0..demos.len()).collect();
+    let mut epoch_nll = Vec::with_capacity(cfg.epochs);
+    for epoch in 0..cfg.epochs {
+        for p in policies.iter_mut() {
+            p.set_stop_dropout(dropout_at(cfg.policy.stop_dropout, epoch, cfg.epochs))?;
+        }
+        order.shuffle(&mut rng);
+        let mut nll = 0.0;
+        for chunk in order.chunks(cfg.batch) {
+            let batch: Vec<&Demo> = chunk.iter().map(|&i| &demos[i]).collect();
+            nll += step(&mut policies, &mut optimizers, &batch, (d, a), cfg, device)?;
+        }
+        epoch_nll.push(nll / demos.len() as f64);
+    }
+    Ok(Taco { policies, epoch_nll })
+}
+
+/// One gradient step on a batch of demonstrations; returns the batch's total −log p.
+fn step(
+    policies: &mut [SubPolicy],
+    optimizers: &mut [burn::optim::ModuleOptimizer],
+    batch: &[&Demo],
+    (d, a): (usize, usize),
+    cfg: &TacoConfig,
+    device: &Device,
+) -> Result<f64, String> {
+    let states: Vec<f32> = batch.iter().flat_map(|x| x.states.iter().copied()).collect();
+    let actions: Vec<f32> = batch.iter().flat_map(|x| x.actions.iter().copied()).collect();
+    let n = states.len() / d;
+    let state_t = Tensor::<2>::from_data(TensorData::new(states.clone(), [n, d]), device);
+    let action_t = Actions::Continuous(Tensor::<2>::from_data(TensorData::new(actions.clone(), [n, a]), device));
+    let scores = score_all(policies, &state_t, &action_t)?;
+    let mut weights: Vec<Weights> = (0..cfg.n_subtasks)
+        .map(|_| Weights {
+            action: Vec::with_capacity(n),
+            stop: Vec::with_capacity(n),
+            go: Vec::with_capacity(n),
+        })
+        .collect();
+    let mut nll = 0.0;
+    let mut offset = 0;
+    for demo in batch {
+        let t = demo.states.len() / d;
+        let (alignment, post) = posteriors(&inputs_of(demo, offset, t, &scores))?;
+        nll -= alignment.log_likelihood;
+        for (k, w) in weights.iter_mut().enumerate() {
+            let pw = posterior_weights(&post, &demo.sketch, k)?;
+            w.action.extend(pw.action);
+            w.stop.extend(pw.stop);
+            w.go.extend(pw.go);
+        }
+        offset += t;
+    }
+    let all: Vec<usize> = (0..n).collect();
+    for (k, w) in weights.into_iter().enumerate() {
+        if w.action.iter().chain(&w.stop).chain(&w.go).all(|v| *v == 0.0) {
+            continue; // a sub-task no demonstration of the batch uses
+        }
+        let rows = Rows {
+            states: &states,
+            state_dim: d,
+            actions: ActionRows::Continuous(&actions),
+            weights: w,
+        };
+        let policy = policies[k].clone();
+        // batch_loss averages over the n steps; rescale to the mean over demonstrations.
+        let loss = batch_loss(&policy, &rows, &all, device)?.mul_scalar(n as f64 / batch.len() as f64);
+        let grads = GradientsParams::from_grads(loss.backward(), &policy);
+        policies[k] = optimizers[k].step(cfg.learning_rate, policy, grads);
+    }
+    Ok(nll)
+}
+
+/// How a segmentation is read off the alignment.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Decode {
+    /// argmax_l α̂_t(l): the thesis' evaluation (no look-ahead).
+    Filtered,
+    /// The most likely path.
+    Viterbi,
+}
+
+/// Each demonstration's per-step sketch position.
+pub fn align_demos(
+    policies: &[SubPolicy],
+    demos: &[Demo],
+    state_dim: usize,
+    decode: Decode,
+) -> Result<Vec<Vec<usize>>, String> {
+    let device = crate::algo::nn::cpu();
+    use burn::module::Module;
+    let valid: Vec<SubPolicy> = policies.iter().map(|p| p.valid()).collect();
+    let mut out = Vec::with_capacity(demos.len());
+    for demo in demos {
+        let t = demo.states.len() / state_dim;
+        let a = demo.actions.len() / t.max(1);
+        let s = Tensor::<2>::from_data(TensorData::new(demo.states.clone(), [t, state_dim]), &device);
+        let acts = Actions::Continuous(Tensor::<2>::from_data(
+            TensorData::new(demo.actions.clone(), [t, a]),
+            &device,
+        ));
+        let scores = score_all(&valid, &s, &acts)?;
+        let inputs = inputs_of(demo, 0, t, &scores);
+        out.push(match decode {
+            Decode::Filtered => decode_filtered(&forward(&inputs)?, demo.sketch.len()),
+            Decode::Viterbi => super::align::viterbi(&inputs)?.ok_or("no alignment is possible")?,
+        });
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::algo::nn::mlp::Nonlinearity;
+    use crate::algo::nn::policy::ActionSpace;
+    use crate::sim::navworld::collection_demo;
+
+    fn demos(seed: u64, range: std::ops::Range<u64>) -> (Vec<Demo>, Vec<Vec<usize>>) {
+        let mut out = Vec::new();
+        let mut truth = Vec::new();
+        for k in range {
+            let d = collection_demo(seed, k);
+            out.push(Demo {
+                states: d.steps.iter().flat_map(|s| s.state.iter().map(|&x| x as f32)).collect(),
+                actions: d
+                    .steps
+                    .iter()
+                    .flat_map(|s| s.action.iter().map(|&x| x as f32))
+                    .collect(),
+                sketch: d.sketch.clone(),
+            });
+            truth.push(d.steps.iter().map(|s| s.subtask).collect());
+        }
+        (out, truth)
+    }
+
+    #[test]
+    fn taco_learns_to_align_nav_world_demonstrations() {
+        let (train_set, _) = demos(3, 0..36);
+        let (test_set, truth) = demos(3, 100..112);
+        let cfg = TacoConfig {
+            n_subtasks: 4,
+            policy: SubPolicyConfig {
+                state_dim: 8,
+                action: ActionSpace::Continuous { dim: 2, scale: 0.05 },
+                action_hidden: vec![32],
+                stop_hidden: vec![32],
+                nonlinearity: Nonlinearity::Tanh,
+                stop_dropout: 0.2,
+            },
+            epochs: 40,
+            batch: 6,
+            learning_rate: 0.005,
+            seed: 1,
+        };
+        let device = crate::algo::nn::cpu_autodiff();
+        let taco = train(&train_set, &cfg, &device).unwrap();
+        let first = taco.epoch_nll[0];
+        let last = *taco.epoch_nll.last().unwrap();
+        assert!(last < first, "the negative log-likelihood falls: {first} → {last}");
+        let accuracy = |decode| {
+            let decoded = align_demos(&taco.policies, &test_set, 8, decode).unwrap();
+            let (hits, total) = decoded.iter().zip(&truth).fold((0, 0), |(h, n), (d, t)| {
+                (h + d.iter().zip(t).filter(|(a, b)| a == b).count(), n + t.len())
+            });
+            hits as f64 / total as f64
+        };
+        let (filtered, viterbi) = (accuracy(Decode::Filtered), accuracy(Decode::Viterbi));
+        eprintln!("alignment accuracy: filtered {filtered}, Viterbi {viterbi}; nll {first} → {last}");
+        assert!(viterbi > 0.8, "alignment accuracy on held-out demonstrations {viterbi}");
+    }
+}
