@@ -36,12 +36,11 @@ pub struct Taco {
     pub epoch_nll: Vec<f64>,
 }
 
+/// One sub-policy's (log π, log P(STOP), log P(continue)) at every step.
+type Scores = (Vec<f64>, Vec<f64>, Vec<f64>);
+
 /// Every sub-policy's per-step log-probabilities over all steps of `demos`, as f64 rows.
-fn score_all(
-    policies: &[SubPolicy],
-    states: &Tensor<2>,
-    actions: &Actions,
-) -> Result<Vec<(Vec<f64>, Vec<f64>, Vec<f64>)>, String> {
+fn score_all(policies: &[SubPolicy], states: &Tensor<2>, actions: &Actions) -> Result<Vec<Scores>, String> {
     policies
         .iter()
         .map(|p| {
@@ -53,7 +52,7 @@ fn score_all(
 }
 
 /// The alignment inputs of demonstration `d` (its steps start at `offset` in the scores).
-fn inputs_of(demo: &Demo, offset: usize, steps: usize, scores: &[(Vec<f64>, Vec<f64>, Vec<f64>)]) -> Inputs {
+fn inputs_of(demo: &Demo, offset: usize, steps: usize, scores: &[Scores]) -> Inputs {
     let l_max = demo.sketch.len();
     let mut x = Inputs {
         steps,
