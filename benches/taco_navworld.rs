@@ -1,0 +1,75 @@
+//! TACO on Nav-World at the thesis' scale: train on N demonstrations for E epochs (thesis:
+//! 400 demonstrations, 400 epochs, batch 10, MLP [100], lr 0.005) and report wall time,
+//! epochs/s and the alignment accuracy on 100 held-out demonstrations. The PyTorch peer the
+//! issue asks for is not here yet (torch's CPU wheels are not on PyPI).
+//!
+//! Run: `cargo bench --bench taco_navworld` (`LFDPIPE_BENCH_DEMOS`, `LFDPIPE_BENCH_EPOCHS`).
+
+use lfdpipe::algo::nn::mlp::Nonlinearity;
+use lfdpipe::algo::nn::policy::{ActionSpace, SubPolicyConfig};
+use lfdpipe::algo::taco::train::{align_demos, train, Decode, Demo, TacoConfig};
+use lfdpipe::sim::navworld::collection_demo;
+use std::time::Instant;
+
+fn demos(seed: u64, range: std::ops::Range<u64>) -> (Vec<Demo>, Vec<Vec<usize>>) {
+    range
+        .map(|k| {
+            let d = collection_demo(seed, k);
+            let demo = Demo {
+                states: d.steps.iter().flat_map(|s| s.state.iter().map(|&x| x as f32)).collect(),
+                actions: d
+                    .steps
+                    .iter()
+                    .flat_map(|s| s.action.iter().map(|&x| x as f32))
+                    .collect(),
+                sketch: d.sketch.clone(),
+            };
+            (demo, d.steps.iter().map(|s| s.subtask).collect())
+        })
+        .unzip()
+}
+
+fn env(name: &str, default: usize) -> usize {
+    std::env::var(name).ok().and_then(|v| v.parse().ok()).unwrap_or(default)
+}
+
+fn main() {
+    let n = env("LFDPIPE_BENCH_DEMOS", 400) as u64;
+    let epochs = env("LFDPIPE_BENCH_EPOCHS", 400);
+    let (train_set, _) = demos(1, 0..n);
+    let (test_set, truth) = demos(1, 100_000..100_100);
+    let cfg = TacoConfig {
+        n_subtasks: 4,
+        policy: SubPolicyConfig {
+            state_dim: 8,
+            action: ActionSpace::Continuous { dim: 2, scale: 0.05 },
+            action_hidden: vec![100],
+            stop_hidden: vec![100],
+            nonlinearity: Nonlinearity::Tanh,
+            stop_dropout: 0.3,
+        },
+        epochs,
+        batch: 10,
+        learning_rate: 0.005,
+        seed: 1,
+    };
+    let started = Instant::now();
+    let taco = train(&train_set, &cfg, &lfdpipe::algo::nn::cpu_autodiff()).expect("train");
+    let secs = started.elapsed().as_secs_f64();
+    for decode in [Decode::Filtered, Decode::Viterbi] {
+        let decoded = align_demos(&taco.policies, &test_set, 8, decode).expect("align");
+        let (hits, total) = decoded.iter().zip(&truth).fold((0, 0), |(h, c), (d, t)| {
+            (h + d.iter().zip(t).filter(|(a, b)| a == b).count(), c + t.len())
+        });
+        println!(
+            "{decode:?} alignment accuracy on 100 held-out: {:.1} %",
+            100.0 * hits as f64 / total as f64
+        );
+    }
+    println!(
+        "TACO {n} demonstrations × {epochs} epochs: {secs:.1} s = {:.2} epochs/s; nll/demo {:.2} → {:.2}",
+        epochs as f64 / secs,
+        taco.epoch_nll[0],
+        taco.epoch_nll.last().unwrap()
+    );
+}
