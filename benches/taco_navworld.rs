@@ -4,6 +4,10 @@
 //! issue asks for is not here yet (torch's CPU wheels are not on PyPI).
 //!
 //! Run: `cargo bench --bench taco_navworld` (`LFDPIPE_BENCH_DEMOS`, `LFDPIPE_BENCH_EPOCHS`).
+//!
+//! Measured 2026-12-14 on the 2-core development VM (nothing else running): 400 × 400 in
+//! 258.7 s (1.55 epochs/s), 98.6 % alignment accuracy (filtered argmax; Viterbi 98.5 %);
+//! 400 × 40 in 25.7 s, 97.5 %.
 
 use lfdpipe::algo::nn::mlp::Nonlinearity;
 use lfdpipe::algo::nn::policy::{ActionSpace, SubPolicyConfig};
