@@ -11,27 +11,9 @@
 
 use lfdpipe::algo::nn::mlp::Nonlinearity;
 use lfdpipe::algo::nn::policy::{ActionSpace, SubPolicyConfig};
-use lfdpipe::algo::taco::train::{align_demos, train, Decode, Demo, TacoConfig};
-use lfdpipe::sim::navworld::collection_demo;
+use lfdpipe::algo::taco::train::{align_demos, train, Decode, TacoConfig};
+use lfdpipe::experiments::taco::{navworld_demos, pooled_alignment_accuracy};
 use std::time::Instant;
-
-fn demos(seed: u64, range: std::ops::Range<u64>) -> (Vec<Demo>, Vec<Vec<usize>>) {
-    range
-        .map(|k| {
-            let d = collection_demo(seed, k);
-            let demo = Demo {
-                states: d.steps.iter().flat_map(|s| s.state.iter().map(|&x| x as f32)).collect(),
-                actions: d
-                    .steps
-                    .iter()
-                    .flat_map(|s| s.action.iter().map(|&x| x as f32))
-                    .collect(),
-                sketch: d.sketch.clone(),
-            };
-            (demo, d.steps.iter().map(|s| s.subtask).collect())
-        })
-        .unzip()
-}
 
 fn env(name: &str, default: usize) -> usize {
     std::env::var(name).ok().and_then(|v| v.parse().ok()).unwrap_or(default)
@@ -40,8 +22,8 @@ fn env(name: &str, default: usize) -> usize {
 fn main() {
     let n = env("LFDPIPE_BENCH_DEMOS", 400) as u64;
     let epochs = env("LFDPIPE_BENCH_EPOCHS", 400);
-    let (train_set, _) = demos(1, 0..n);
-    let (test_set, truth) = demos(1, 100_000..100_100);
+    let (train_set, _) = navworld_demos(1, 0..n);
+    let (test_set, truth) = navworld_demos(1, 100_000..100_100);
     let cfg = TacoConfig {
         n_subtasks: 4,
         policy: SubPolicyConfig {
@@ -62,13 +44,8 @@ fn main() {
     let secs = started.elapsed().as_secs_f64();
     for decode in [Decode::Filtered, Decode::Viterbi] {
         let decoded = align_demos(&taco.policies, &test_set, 8, decode).expect("align");
-        let (hits, total) = decoded.iter().zip(&truth).fold((0, 0), |(h, c), (d, t)| {
-            (h + d.iter().zip(t).filter(|(a, b)| a == b).count(), c + t.len())
-        });
-        println!(
-            "{decode:?} alignment accuracy on 100 held-out: {:.1} %",
-            100.0 * hits as f64 / total as f64
-        );
+        let acc = pooled_alignment_accuracy(&decoded, &truth).expect("accuracy");
+        println!("{decode:?} alignment accuracy on 100 held-out: {:.1} %", 100.0 * acc);
     }
     println!(
         "TACO {n} demonstrations × {epochs} epochs: {secs:.1} s = {:.2} epochs/s; nll/demo {:.2} → {:.2}",

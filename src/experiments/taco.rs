@@ -5,7 +5,8 @@
 //! elsewhere or has not stopped after 100 steps; a task succeeds only if every sub-task does.
 //! Also the alignment accuracy of decoded segmentations.
 
-use crate::sim::navworld::{Config, NavWorld, ACTION_DIM, LANDMARKS, STATE_DIM};
+use crate::algo::taco::train::Demo;
+use crate::sim::navworld::{collection_demo, Config, NavWorld, ACTION_DIM, LANDMARKS, STATE_DIM};
 use rand::Rng;
 
 /// What a learned policy gives at a state: for the sub-policy of `landmark`, its mean action
@@ -116,6 +117,26 @@ pub fn sketches_of_length(length: usize) -> Vec<Vec<usize>> {
     out
 }
 
+/// Nav-World collection demonstrations `range` of a run seeded with `seed`, as TACO trains on
+/// them (sketch = landmark indices), with each one's ground-truth sketch position per step.
+pub fn navworld_demos(seed: u64, range: std::ops::Range<u64>) -> (Vec<Demo>, Vec<Vec<usize>>) {
+    range
+        .map(|k| {
+            let d = collection_demo(seed, k);
+            let demo = Demo {
+                states: d.steps.iter().flat_map(|s| s.state.iter().map(|&x| x as f32)).collect(),
+                actions: d
+                    .steps
+                    .iter()
+                    .flat_map(|s| s.action.iter().map(|&x| x as f32))
+                    .collect(),
+                sketch: d.sketch.clone(),
+            };
+            (demo, d.steps.iter().map(|s| s.subtask).collect())
+        })
+        .unzip()
+}
+
 /// The share of steps whose decoded sub-task equals the ground truth.
 pub fn alignment_accuracy(decoded: &[usize], truth: &[usize]) -> Result<f64, String> {
     if decoded.len() != truth.len() || truth.is_empty() {
@@ -128,9 +149,30 @@ pub fn alignment_accuracy(decoded: &[usize], truth: &[usize]) -> Result<f64, Str
     Ok(decoded.iter().zip(truth).filter(|(a, b)| a == b).count() as f64 / truth.len() as f64)
 }
 
+/// The share of steps, pooled over demonstrations, whose decoded sub-task is the ground truth.
+pub fn pooled_alignment_accuracy(decoded: &[Vec<usize>], truth: &[Vec<usize>]) -> Result<f64, String> {
+    if decoded.len() != truth.len() {
+        return Err(format!(
+            "{} decoded segmentations for {} demonstrations",
+            decoded.len(),
+            truth.len()
+        ));
+    }
+    let mut hits = 0.0;
+    let mut steps = 0;
+    for (d, t) in decoded.iter().zip(truth) {
+        hits += alignment_accuracy(d, t)? * t.len() as f64;
+        steps += t.len();
+    }
+    Ok(hits / steps.max(1) as f64)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::algo::nn::mlp::Nonlinearity;
+    use crate::algo::nn::policy::{ActionSpace, SubPolicyConfig};
+    use crate::algo::taco::train::{align_demos, train, Decode, TacoConfig};
 
     /// The expert as sub-policies: heads for its landmark (read from the relative state) and
     /// STOPs once close.
@@ -176,5 +218,38 @@ mod tests {
     fn alignment_accuracy_counts_matching_steps() {
         assert_eq!(alignment_accuracy(&[0, 0, 1, 2], &[0, 1, 1, 2]).unwrap(), 0.75);
         assert!(alignment_accuracy(&[0], &[0, 1]).is_err());
+    }
+
+    #[test]
+    fn taco_learns_to_align_nav_world_demonstrations() {
+        let (train_set, _) = navworld_demos(3, 0..36);
+        let (test_set, truth) = navworld_demos(3, 100..112);
+        let cfg = TacoConfig {
+            n_subtasks: 4,
+            policy: SubPolicyConfig {
+                state_dim: 8,
+                action: ActionSpace::Continuous { dim: 2, scale: 0.05 },
+                action_hidden: vec![32],
+                stop_hidden: vec![32],
+                nonlinearity: Nonlinearity::Tanh,
+                stop_dropout: 0.2,
+            },
+            epochs: 40,
+            batch: 6,
+            learning_rate: 0.005,
+            seed: 1,
+        };
+        let device = crate::algo::nn::cpu_autodiff();
+        let taco = train(&train_set, &cfg, &device).unwrap();
+        let first = taco.epoch_nll[0];
+        let last = *taco.epoch_nll.last().unwrap();
+        assert!(last < first, "the negative log-likelihood falls: {first} → {last}");
+        let accuracy = |decode| {
+            let decoded = align_demos(&taco.policies, &test_set, 8, decode).unwrap();
+            pooled_alignment_accuracy(&decoded, &truth).unwrap()
+        };
+        let (filtered, viterbi) = (accuracy(Decode::Filtered), accuracy(Decode::Viterbi));
+        eprintln!("alignment accuracy: filtered {filtered}, Viterbi {viterbi}; nll {first} → {last}");
+        assert!(viterbi > 0.8, "alignment accuracy on held-out demonstrations {viterbi}");
     }
 }

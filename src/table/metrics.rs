@@ -93,15 +93,18 @@ impl MetricsTable {
                         .flat_map(|a| a.as_string::<i32>().iter().map(|v| v.unwrap_or("").to_string()))
                         .collect(),
                 ),
-                t if t.is_numeric() => Column::Number(
-                    parts
-                        .iter()
-                        .flat_map(|a| {
-                            let f = arrow::compute::cast(a, &DataType::Float64).expect("numeric casts to f64");
-                            f.as_primitive::<Float64Type>().iter().collect::<Vec<_>>()
-                        })
-                        .collect(),
-                ),
+                t if t.is_numeric() => {
+                    let mut values = Vec::new();
+                    for a in &parts {
+                        // A decimal too large for f64 is the one numeric cast that can fail.
+                        let f = arrow::compute::cast(a, &DataType::Float64).map_err(|e| TableError::Invalid {
+                            path: path.to_path_buf(),
+                            message: format!("column `{}` does not convert to float64: {e}", f.name()),
+                        })?;
+                        values.extend(f.as_primitive::<Float64Type>().iter());
+                    }
+                    Column::Number(values)
+                }
                 _ => Column::Text(vec![String::new(); parts.iter().map(|a| a.len()).sum()]),
             };
             out.columns.push(col);
