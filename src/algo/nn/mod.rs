@@ -9,10 +9,13 @@
 //! - [`policy`]: a sub-policy with separate action and STOP networks and a batch API giving
 //!   per-step log π(a|s), log P(STOP|s) and log P(continue|s).
 //! - [`bc`]: behavioural cloning with Adam on weighted (state, action, STOP) rows.
+//! - [`sequence`]: a per-step classifier over sequences (MLP or bidirectional GRU), CTC-BC's
+//!   aligner.
 
 pub mod bc;
 pub mod mlp;
 pub mod policy;
+pub mod sequence;
 
 pub use burn::tensor::Device;
 

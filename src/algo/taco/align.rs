@@ -266,6 +266,43 @@ pub fn viterbi(x: &Inputs) -> Result<Option<Vec<usize>>, String> {
     Ok(Some(path))
 }
 
+/// The posteriors of one known path (per-step sketch positions): weight 1 on each term the path
+/// uses, 0 elsewhere. Behavioural cloning on a fixed segmentation (GT-BC, CTC-BC) is TACO's loss
+/// with these in place of the alignment posteriors: the action term of the path's position at
+/// every step, and at every later step either a continue (same position) or, where the path
+/// advances, the previous sub-task's STOP at the state where the next one starts (eq 6.10).
+pub fn path_posteriors(path: &[usize], positions: usize) -> Result<Posteriors, String> {
+    let valid = !path.is_empty()
+        && path[0] == 0
+        && path.last() == Some(&(positions.max(1) - 1))
+        && path.windows(2).all(|w| w[1] == w[0] || w[1] == w[0] + 1);
+    if positions == 0 || !valid {
+        return Err(format!(
+            "a segmentation must start at sketch position 0, end at {} and advance by at most one per step",
+            positions.max(1) - 1
+        ));
+    }
+    let n = path.len() * positions;
+    let mut post = Posteriors {
+        pi: vec![0.0; n],
+        stop: vec![0.0; n],
+        go: vec![0.0; n],
+    };
+    for (t, &l) in path.iter().enumerate() {
+        post.pi[t * positions + l] = 1.0;
+        if t == 0 {
+            continue;
+        }
+        let before = path[t - 1];
+        if before == l {
+            post.go[t * positions + l] = 1.0;
+        } else {
+            post.stop[t * positions + before] = 1.0;
+        }
+    }
+    Ok(post)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -453,5 +490,35 @@ mod tests {
         assert_eq!(forward(&zero).unwrap().log_likelihood, f64::NEG_INFINITY);
         let (_, post) = posteriors(&zero).unwrap();
         assert!(post.pi.iter().all(|v| *v == 0.0));
+    }
+    #[test]
+    fn a_paths_posteriors_pick_exactly_the_terms_of_its_probability() {
+        let mut seed = 11;
+        let x = random(6, 3, &mut seed);
+        let paths = all_paths(&x);
+        assert_eq!(paths.len(), 10); // C(5, 2) ways to place the two advances
+        for (path, p) in &paths {
+            let w = path_posteriors(path, 3).unwrap();
+            let dot =
+                |w: &[f64], v: &[f64]| -> f64 { w.iter().zip(v).filter(|(w, _)| **w != 0.0).map(|(w, v)| w * v).sum() };
+            let logp = dot(&w.pi, &x.log_pi) + dot(&w.stop, &x.log_stop) + dot(&w.go, &x.log_go);
+            assert!((logp - p.ln()).abs() < 1e-12, "{path:?}: {logp} vs {}", p.ln());
+        }
+        // With as many steps as positions there is one path, and the posteriors are its own.
+        let x = random(3, 3, &mut seed);
+        let (_, post) = posteriors(&x).unwrap();
+        let only = path_posteriors(&[0, 1, 2], 3).unwrap();
+        for (a, b) in post
+            .pi
+            .iter()
+            .chain(&post.stop)
+            .chain(&post.go)
+            .zip(only.pi.iter().chain(&only.stop).chain(&only.go))
+        {
+            assert!((a - b).abs() < 1e-12);
+        }
+        for bad in [&[1, 1, 2][..], &[0, 2, 2], &[0, 1, 1], &[0, 1, 0, 1, 2], &[]] {
+            assert!(path_posteriors(bad, 3).is_err(), "{bad:?}");
+        }
     }
 }

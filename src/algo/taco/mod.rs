@@ -1,6 +1,10 @@
-//! TACO (thesis chapter 6): temporal alignment of demonstrations with task sketches. The
-//! alignment objective and its exact gradients live in [`align`], independent of how the
-//! sub-policies are parameterised.
+//! TACO (thesis chapter 6): aligning demonstrations with task sketches and learning one
+//! sub-policy per sub-task, and its baselines' aligners.
+//!
+//! - [`align`]: the alignment recursion, its posteriors (the exact gradients), decoding.
+//! - [`train`]: TACO training, and behavioural cloning on fixed segmentations (GT-BC, CTC-BC).
+//! - [`ctc`]: CTC-BC's gapless CTC aligner (MLP or bidirectional GRU).
 
 pub mod align;
+pub mod ctc;
 pub mod train;

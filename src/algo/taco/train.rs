@@ -3,8 +3,12 @@
 //! become per-step weights; each sub-policy then takes an Adam step on its weighted
 //! log-likelihoods. With the weights held fixed, that step follows the exact gradient of
 //! −Σ_demos log p(τ, a | s) / N (the posteriors are d log p / d log-probabilities).
+//!
+//! The baselines share the loop: behavioural cloning on a fixed segmentation (GT-BC on the
+//! ground truth, CTC-BC on its aligner's) is the same step with each demonstration's path in
+//! place of the posteriors ([`path_posteriors`]), see [`train_on_paths`].
 
-use super::align::{decode_filtered, forward, posteriors, Inputs};
+use super::align::{decode_filtered, forward, path_posteriors, posteriors, Inputs};
 use crate::algo::nn::bc::{batch_loss, dropout_at, posterior_weights, Rows, Weights};
 use crate::algo::nn::policy::{to_vec, ActionRows, Actions, SubPolicy, SubPolicyConfig};
 use burn::optim::{AdamConfig, GradientsParams};
@@ -30,7 +34,8 @@ pub struct TacoConfig {
     pub seed: u64,
 }
 
-/// The trained sub-policies and the mean negative log-likelihood per demonstration, per epoch.
+/// The trained sub-policies and the mean negative log-likelihood per demonstration, per epoch
+/// (TACO: −log p(τ, a | s) marginalised over alignments; on fixed paths: −log p of the path).
 pub struct Taco {
     pub policies: Vec<SubPolicy>,
     pub epoch_nll: Vec<f64>,
@@ -101,9 +106,48 @@ fn check(demos: &[Demo], cfg: &TacoConfig) -> Result<(usize, usize), String> {
     Ok((d, a))
 }
 
+/// What the sub-policies are fitted to.
+#[derive(Debug, Clone, Copy)]
+enum Targets<'a> {
+    /// TACO: the alignment posteriors under the current sub-policies, recomputed every step.
+    Alignment,
+    /// Behavioural cloning: one fixed segmentation (per-step sketch positions) per demonstration.
+    Paths(&'a [Vec<usize>]),
+}
+
 /// Train one sub-policy per sub-task with TACO's objective on `device` (autodiff): each epoch
 /// visits the demonstrations in a seeded random order, `batch` at a time.
 pub fn train(demos: &[Demo], cfg: &TacoConfig, device: &Device) -> Result<Taco, String> {
+    fit(demos, Targets::Alignment, cfg, device)
+}
+
+/// Behavioural cloning of one sub-policy per sub-task on given segmentations (`paths[i][t]` =
+/// demonstration i's sketch position at step t): the action at every step, continue while the
+/// position stays, STOP of the finished sub-task at the first state of the next one. Same
+/// batching, optimiser and dropout schedule as [`train`].
+pub fn train_on_paths(demos: &[Demo], paths: &[Vec<usize>], cfg: &TacoConfig, device: &Device) -> Result<Taco, String> {
+    if paths.len() != demos.len() {
+        return Err(format!(
+            "{} segmentations for {} demonstrations",
+            paths.len(),
+            demos.len()
+        ));
+    }
+    let d = cfg.policy.state_dim.max(1);
+    for (i, (demo, path)) in demos.iter().zip(paths).enumerate() {
+        let steps = demo.states.len() / d;
+        if path.len() != steps {
+            return Err(format!(
+                "demonstration {i}: {steps} steps but a segmentation of {}",
+                path.len()
+            ));
+        }
+        path_posteriors(path, demo.sketch.len()).map_err(|e| format!("demonstration {i}: {e}"))?;
+    }
+    fit(demos, Targets::Paths(paths), cfg, device)
+}
+
+fn fit(demos: &[Demo], targets: Targets, cfg: &TacoConfig, device: &Device) -> Result<Taco, String> {
     use rand::seq::SliceRandom;
     use rand::SeedableRng;
     let (d, a) = check(demos, cfg)?;
@@ -125,29 +169,46 @@ pub fn train(demos: &[Demo], cfg: &TacoConfig, device: &Device) -> Result<Taco, 
         order.shuffle(&mut rng);
         let mut nll = 0.0;
         for chunk in order.chunks(cfg.batch) {
-            let batch: Vec<&Demo> = chunk.iter().map(|&i| &demos[i]).collect();
-            nll += step(&mut policies, &mut optimizers, &batch, (d, a), cfg, device)?;
+            nll += step(
+                &mut policies,
+                &mut optimizers,
+                demos,
+                chunk,
+                targets,
+                (d, a),
+                cfg,
+                device,
+            )?;
         }
         epoch_nll.push(nll / demos.len() as f64);
     }
     Ok(Taco { policies, epoch_nll })
 }
 
-/// One gradient step on a batch of demonstrations; returns the batch's total −log p.
+/// One gradient step on the demonstrations `batch` (indices); returns the batch's total −log p.
+#[allow(clippy::too_many_arguments)]
 fn step(
     policies: &mut [SubPolicy],
     optimizers: &mut [burn::optim::ModuleOptimizer],
-    batch: &[&Demo],
+    demos: &[Demo],
+    batch: &[usize],
+    targets: Targets,
     (d, a): (usize, usize),
     cfg: &TacoConfig,
     device: &Device,
 ) -> Result<f64, String> {
-    let states: Vec<f32> = batch.iter().flat_map(|x| x.states.iter().copied()).collect();
-    let actions: Vec<f32> = batch.iter().flat_map(|x| x.actions.iter().copied()).collect();
+    let states: Vec<f32> = batch.iter().flat_map(|&i| demos[i].states.iter().copied()).collect();
+    let actions: Vec<f32> = batch.iter().flat_map(|&i| demos[i].actions.iter().copied()).collect();
     let n = states.len() / d;
-    let state_t = Tensor::<2>::from_data(TensorData::new(states.clone(), [n, d]), device);
-    let action_t = Actions::Continuous(Tensor::<2>::from_data(TensorData::new(actions.clone(), [n, a]), device));
-    let scores = score_all(policies, &state_t, &action_t)?;
+    let scores = match targets {
+        Targets::Alignment => {
+            let state_t = Tensor::<2>::from_data(TensorData::new(states.clone(), [n, d]), device);
+            let action_t =
+                Actions::Continuous(Tensor::<2>::from_data(TensorData::new(actions.clone(), [n, a]), device));
+            score_all(policies, &state_t, &action_t)?
+        }
+        Targets::Paths(_) => Vec::new(),
+    };
     let mut weights: Vec<Weights> = (0..cfg.n_subtasks)
         .map(|_| Weights {
             action: Vec::with_capacity(n),
@@ -157,10 +218,17 @@ fn step(
         .collect();
     let mut nll = 0.0;
     let mut offset = 0;
-    for demo in batch {
+    for &i in batch {
+        let demo = &demos[i];
         let t = demo.states.len() / d;
-        let (alignment, post) = posteriors(&inputs_of(demo, offset, t, &scores))?;
-        nll -= alignment.log_likelihood;
+        let post = match targets {
+            Targets::Alignment => {
+                let (alignment, post) = posteriors(&inputs_of(demo, offset, t, &scores))?;
+                nll -= alignment.log_likelihood;
+                post
+            }
+            Targets::Paths(paths) => path_posteriors(&paths[i], demo.sketch.len())?,
+        };
         for (k, w) in weights.iter_mut().enumerate() {
             let pw = posterior_weights(&post, &demo.sketch, k)?;
             w.action.extend(pw.action);
@@ -183,6 +251,10 @@ fn step(
         let policy = policies[k].clone();
         // batch_loss averages over the n steps; rescale to the mean over demonstrations.
         let loss = batch_loss(&policy, &rows, &all, device)?.mul_scalar(n as f64 / batch.len() as f64);
+        if let Targets::Paths(_) = targets {
+            // On a fixed path the weighted loss is −log p of the path itself.
+            nll += f64::from(to_vec(loss.clone())[0]) * batch.len() as f64;
+        }
         let grads = GradientsParams::from_grads(loss.backward(), &policy);
         policies[k] = optimizers[k].step(cfg.learning_rate, policy, grads);
     }
