@@ -12,7 +12,7 @@
 use lfdpipe::algo::nn::mlp::Nonlinearity;
 use lfdpipe::algo::nn::policy::{ActionSpace, SubPolicyConfig};
 use lfdpipe::algo::taco::train::{align_demos, train, Decode, TacoConfig};
-use lfdpipe::experiments::taco::{navworld_demos, pooled_alignment_accuracy};
+use lfdpipe::experiments::taco::{navworld_demos, pooled_alignment_accuracy, positions};
 use std::time::Instant;
 
 fn env(name: &str, default: usize) -> usize {
@@ -43,7 +43,7 @@ fn main() {
     let taco = train(&train_set, &cfg, &lfdpipe::algo::nn::cpu_autodiff()).expect("train");
     let secs = started.elapsed().as_secs_f64();
     for decode in [Decode::Filtered, Decode::Viterbi] {
-        let decoded = align_demos(&taco.policies, &test_set, 8, decode).expect("align");
+        let decoded = positions(align_demos(&taco.policies, &test_set, 8, decode).expect("align"));
         let acc = pooled_alignment_accuracy(&decoded, &truth).expect("accuracy");
         println!("{decode:?} alignment accuracy on 100 held-out: {:.1} %", 100.0 * acc);
     }

@@ -5,7 +5,11 @@
 //! elsewhere or has not stopped after 100 steps; a task succeeds only if every sub-task does.
 //! Also the alignment accuracy of decoded segmentations.
 
-use crate::algo::taco::train::Demo;
+use crate::algo::nn::policy::SubPolicy;
+use crate::algo::nn::sequence::Encoder;
+use crate::algo::nn::Device;
+use crate::algo::taco::ctc::{train_ctc, Ctc, CtcConfig};
+use crate::algo::taco::train::{align_demos, train, train_on_paths, Decode, Demo, Segmentation, TacoConfig};
 use crate::sim::navworld::{collection_demo, Config, NavWorld, ACTION_DIM, LANDMARKS, STATE_DIM};
 use rand::Rng;
 
@@ -167,6 +171,173 @@ pub fn pooled_alignment_accuracy(decoded: &[Vec<usize>], truth: &[Vec<usize>]) -
     Ok(hits / steps.max(1) as f64)
 }
 
+/// Each segmentation's per-step sketch positions.
+pub fn positions(segmentations: Vec<Segmentation>) -> Vec<Vec<usize>> {
+    segmentations.into_iter().map(|s| s.positions).collect()
+}
+
+/// TACO and its baselines (thesis Table 6.2).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Method {
+    /// Alignment and sub-policies learned together (eqs 6.7–6.11).
+    Taco,
+    /// Gapless CTC aligner (per-step MLP), then behavioural cloning on its segmentation.
+    CtcBcMlp,
+    /// The same with a bidirectional GRU aligner.
+    CtcBcGru,
+    /// Behavioural cloning on the ground-truth segmentation.
+    GtBc,
+}
+
+impl Method {
+    pub const ALL: [Method; 4] = [Method::Taco, Method::CtcBcMlp, Method::CtcBcGru, Method::GtBc];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::Taco => "taco",
+            Method::CtcBcMlp => "ctc-bc-mlp",
+            Method::CtcBcGru => "ctc-bc-gru",
+            Method::GtBc => "gt-bc",
+        }
+    }
+
+    pub fn parse(name: &str) -> Result<Method, String> {
+        Method::ALL.into_iter().find(|m| m.name() == name).ok_or_else(|| {
+            let known: Vec<&str> = Method::ALL.iter().map(|m| m.name()).collect();
+            format!("unknown method `{name}`; the methods are {}", known.join(", "))
+        })
+    }
+}
+
+/// Everything a method's training needs besides the demonstrations.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Settings {
+    /// The sub-policies and their training (TACO, and the behavioural cloning of the baselines).
+    pub taco: TacoConfig,
+    /// The CTC aligner's hidden units (MLP: one layer of this size; GRU: per direction).
+    pub ctc_hidden: usize,
+    pub ctc_epochs: usize,
+}
+
+/// A trained method: its sub-policies, and CTC-BC's aligner.
+pub struct Fitted {
+    pub method: Method,
+    pub policies: Vec<SubPolicy>,
+    pub aligner: Option<Ctc>,
+    pub state_dim: usize,
+    /// Mean −log p per demonstration per epoch of the sub-policies' training.
+    pub epoch_nll: Vec<f64>,
+}
+
+/// Train `method` on `demos`; GT-BC needs each demonstration's ground-truth sketch positions.
+pub fn fit(
+    method: Method,
+    demos: &[Demo],
+    truth: Option<&[Vec<usize>]>,
+    settings: &Settings,
+    device: &Device,
+) -> Result<Fitted, String> {
+    let cfg = &settings.taco;
+    let (policies, aligner, epoch_nll) = match method {
+        Method::Taco => {
+            let t = train(demos, cfg, device)?;
+            (t.policies, None, t.epoch_nll)
+        }
+        Method::GtBc => {
+            let truth = truth.ok_or("gt-bc needs the ground-truth segmentation (a subtask_index column)")?;
+            let t = train_on_paths(demos, truth, cfg, device)?;
+            (t.policies, None, t.epoch_nll)
+        }
+        Method::CtcBcMlp | Method::CtcBcGru => {
+            let encoder = match method {
+                Method::CtcBcMlp => Encoder::Mlp {
+                    hidden: vec![settings.ctc_hidden],
+                    nonlinearity: cfg.policy.nonlinearity,
+                },
+                _ => Encoder::BiGru {
+                    hidden: settings.ctc_hidden,
+                },
+            };
+            let ctc = train_ctc(
+                demos,
+                &CtcConfig {
+                    n_subtasks: cfg.n_subtasks,
+                    state_dim: cfg.policy.state_dim,
+                    encoder,
+                    epochs: settings.ctc_epochs,
+                    batch: cfg.batch,
+                    learning_rate: cfg.learning_rate,
+                    seed: cfg.seed,
+                },
+                device,
+            )?;
+            // The argmax alignment of the training set is the segmentation to clone.
+            let paths = positions(ctc.align(demos, Decode::Viterbi)?);
+            let t = train_on_paths(demos, &paths, cfg, device)?;
+            (t.policies, Some(ctc), t.epoch_nll)
+        }
+    };
+    Ok(Fitted {
+        method,
+        policies,
+        aligner,
+        state_dim: cfg.policy.state_dim,
+        epoch_nll,
+    })
+}
+
+impl Fitted {
+    /// The method's segmentation of `demos`: CTC-BC's by its aligner, the others' by TACO's
+    /// alignment under their sub-policies (how the thesis scores GT-BC's alignment).
+    pub fn align(&self, demos: &[Demo], how: Decode) -> Result<Vec<Segmentation>, String> {
+        match &self.aligner {
+            Some(ctc) => ctc.align(demos, how),
+            None => align_demos(&self.policies, demos, self.state_dim, how),
+        }
+    }
+}
+
+/// Learned sub-policies (indexed by landmark) as the rollout's [`SubPolicies`].
+pub struct Learned {
+    policies: Vec<SubPolicy>,
+}
+
+impl Learned {
+    pub fn new(policies: &[SubPolicy]) -> Result<Learned, String> {
+        use burn::module::Module;
+        if policies.len() != LANDMARKS {
+            return Err(format!(
+                "Nav-World needs {LANDMARKS} sub-policies, one per landmark, got {}",
+                policies.len()
+            ));
+        }
+        Ok(Learned {
+            policies: policies.iter().map(|p| p.valid()).collect(),
+        })
+    }
+}
+
+impl SubPolicies for Learned {
+    fn act(&self, landmark: usize, state: &[f64; STATE_DIM]) -> ([f64; ACTION_DIM], f64) {
+        let s: Vec<f32> = state.iter().map(|&x| x as f32).collect();
+        match self.policies[landmark].predict(&s, STATE_DIM) {
+            Ok((mean, p_stop)) if mean.len() == ACTION_DIM && p_stop.len() == 1 => {
+                (std::array::from_fn(|j| f64::from(mean[j])), f64::from(p_stop[0]))
+            }
+            // predict only fails on malformed input, which a rollout never builds.
+            _ => ([0.0; ACTION_DIM], 1.0),
+        }
+    }
+}
+
+/// The 12 training sketches of benchmarks.md §5 (normal-shot evaluation).
+pub fn training_sketches() -> Vec<Vec<usize>> {
+    crate::sim::navworld::TRAINING_SKETCHES
+        .iter()
+        .map(|s| s.to_vec())
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -245,11 +416,69 @@ mod tests {
         let last = *taco.epoch_nll.last().unwrap();
         assert!(last < first, "the negative log-likelihood falls: {first} → {last}");
         let accuracy = |decode| {
-            let decoded = align_demos(&taco.policies, &test_set, 8, decode).unwrap();
+            let decoded = positions(align_demos(&taco.policies, &test_set, 8, decode).unwrap());
             pooled_alignment_accuracy(&decoded, &truth).unwrap()
         };
         let (filtered, viterbi) = (accuracy(Decode::Filtered), accuracy(Decode::Viterbi));
         eprintln!("alignment accuracy: filtered {filtered}, Viterbi {viterbi}; nll {first} → {last}");
         assert!(viterbi > 0.8, "alignment accuracy on held-out demonstrations {viterbi}");
+    }
+    fn quick_settings() -> Settings {
+        Settings {
+            taco: TacoConfig {
+                n_subtasks: 4,
+                policy: SubPolicyConfig {
+                    state_dim: 8,
+                    action: ActionSpace::Continuous { dim: 2, scale: 0.05 },
+                    action_hidden: vec![32],
+                    stop_hidden: vec![32],
+                    nonlinearity: Nonlinearity::Relu,
+                    stop_dropout: 0.2,
+                },
+                epochs: 40,
+                batch: 6,
+                learning_rate: 0.005,
+                seed: 1,
+            },
+            ctc_hidden: 32,
+            ctc_epochs: 40,
+        }
+    }
+
+    #[test]
+    fn every_method_learns_to_segment_and_the_baselines_policies_act() {
+        let (train_set, train_truth) = navworld_demos(5, 0..36);
+        let (test_set, truth) = navworld_demos(5, 100..112);
+        let device = crate::algo::nn::cpu_autodiff();
+        for method in [Method::GtBc, Method::CtcBcMlp, Method::CtcBcGru] {
+            let fitted = fit(method, &train_set, Some(&train_truth), &quick_settings(), &device).unwrap();
+            let acc = pooled_alignment_accuracy(&positions(fitted.align(&test_set, Decode::Viterbi).unwrap()), &truth)
+                .unwrap();
+            eprintln!("{}: held-out alignment accuracy {acc:.3}", method.name());
+            // Chance is about 1/3; CTC-BC is the weak aligner of the three (thesis Table 6.2).
+            let floor = if method == Method::GtBc { 0.9 } else { 0.45 };
+            assert!(acc > floor, "{}: alignment accuracy {acc}", method.name());
+        }
+        assert!(fit(Method::GtBc, &train_set, None, &quick_settings(), &device).is_err());
+        assert_eq!(Method::parse("ctc-bc-gru").unwrap(), Method::CtcBcGru);
+        assert!(Method::parse("ctc").unwrap_err().contains("taco, ctc-bc-mlp"));
+    }
+
+    #[test]
+    fn sub_policies_cloned_on_the_true_segmentation_complete_tasks_in_the_simulator() {
+        let (train_set, truth) = navworld_demos(5, 0..200);
+        let mut settings = quick_settings();
+        settings.taco.policy.action_hidden = vec![100];
+        settings.taco.policy.stop_hidden = vec![100];
+        settings.taco.batch = 10;
+        settings.taco.epochs = 60;
+        let device = crate::algo::nn::cpu_autodiff();
+        let fitted = fit(Method::GtBc, &train_set, Some(&truth), &settings, &device).unwrap();
+        let learned = Learned::new(&fitted.policies).unwrap();
+        let a = evaluate(&learned, &training_sketches(), 3, 9).unwrap();
+        eprintln!("gt-bc on training sketches: {a:?}");
+        // Random or never-stopping sub-policies complete ~0 sub-tasks; at this small size GT-BC
+        // completes about half (400 demonstrations × 100 epochs: 99 %, see pipelines/taco-navworld.toml).
+        assert!(a.subtask > 0.3, "{a:?}");
     }
 }

@@ -13,6 +13,10 @@ mod plot;
 mod stats;
 mod synth;
 mod tabular;
+mod taco;
+mod taco_data;
+mod taco_eval;
+mod taco_model;
 
 use crate::pipeline::Registry;
 
@@ -29,5 +33,7 @@ pub fn registry() -> Registry {
     r.register(Box::new(plot::Plot));
     r.register(Box::new(stats::Stats));
     r.register(Box::new(synth::Synth));
+    r.register(Box::new(taco::Taco));
+    r.register(Box::new(taco_eval::TacoEval));
     r
 }

@@ -1,4 +1,5 @@
-//! `kind = "plot"`: learning curves (or any x/y series) from a metrics table, as PNG or SVG:
+//! `kind = "plot"`: learning curves (or any x/y series) from metrics tables (several deps are
+//! stacked: same columns), as PNG or SVG:
 //! one panel per (y column × value of the `panel` column), one curve per value of `group`,
 //! mean ± one standard deviation over runs.
 
@@ -136,8 +137,8 @@ impl Stage for Plot {
 
     fn check(&self, spec_: &StageSpec) -> Result<(), String> {
         spec(&spec_.params)?;
-        if spec_.deps.len() != 1 {
-            return Err("needs exactly one dep: the metrics table".into());
+        if spec_.deps.is_empty() {
+            return Err("needs deps: the metrics table(s), which are stacked (same columns)".into());
         }
         if spec_.outs.is_empty()
             || !spec_
@@ -152,7 +153,11 @@ impl Stage for Plot {
 
     fn run(&self, ctx: &StageContext) -> Result<(), StageError> {
         let s = spec(ctx.params)?;
-        let table = MetricsTable::read(&ctx.inputs[0]).map_err(|e| e.to_string())?;
+        let mut table = MetricsTable::default();
+        for input in ctx.inputs {
+            let part = MetricsTable::read(input).map_err(|e| e.to_string())?;
+            table.append(part).map_err(|e| format!("{}: {e}", input.display()))?;
+        }
         let panels = panels(&table, &s).map_err(|e| format!("{}: {e}", ctx.inputs[0].display()))?;
         let cols = (panels.len() / s.y.len()).max(1);
         for out in ctx.outs {

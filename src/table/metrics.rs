@@ -113,6 +113,30 @@ impl MetricsTable {
         Ok(out)
     }
 
+    /// Append `other`'s rows; both must have the same columns (names and kinds) in the same order.
+    pub fn append(&mut self, other: MetricsTable) -> Result<(), String> {
+        if self.rows == 0 && self.names.is_empty() {
+            *self = other;
+            return Ok(());
+        }
+        if self.names != other.names {
+            return Err(format!(
+                "metrics tables with different columns: [{}] and [{}]",
+                self.names.join(", "),
+                other.names.join(", ")
+            ));
+        }
+        for (name, (mine, theirs)) in self.names.iter().zip(self.columns.iter_mut().zip(other.columns)) {
+            match (mine, theirs) {
+                (Column::Text(a), Column::Text(b)) => a.extend(b),
+                (Column::Number(a), Column::Number(b)) => a.extend(b),
+                _ => return Err(format!("column `{name}` is text in one table and numeric in the other")),
+            }
+        }
+        self.rows += other.rows;
+        Ok(())
+    }
+
     pub fn column(&self, name: &str) -> Option<&Column> {
         self.names.iter().position(|n| n == name).map(|i| &self.columns[i])
     }

@@ -7,6 +7,7 @@ pub mod inspect;
 pub mod mdp;
 pub mod metrics;
 pub mod parquet_io;
+pub mod segments;
 pub mod spec;
 pub mod stats;
 pub mod tables;

@@ -104,3 +104,18 @@ pub fn age(path: &Path) {
         .expect("touch");
     assert!(status.success());
 }
+
+/// Whether python3 can import `modules` (comma-separated). Missing peers fail the test unless
+/// LFDPIPE_SKIP_PEERS is set.
+#[allow(dead_code)]
+pub fn peers_available(modules: &str) -> bool {
+    let ok = std::process::Command::new("python3")
+        .args(["-c", &format!("import {modules}")])
+        .status()
+        .is_ok_and(|s| s.success());
+    assert!(
+        ok || std::env::var_os("LFDPIPE_SKIP_PEERS").is_some(),
+        "python3 with {modules} is needed: pip install -r tests/peers/requirements.txt (or set LFDPIPE_SKIP_PEERS=1)"
+    );
+    ok
+}

@@ -11,11 +11,13 @@
 //! - [`bc`]: behavioural cloning with Adam on weighted (state, action, STOP) rows.
 //! - [`sequence`]: a per-step classifier over sequences (MLP or bidirectional GRU), CTC-BC's
 //!   aligner.
+//! - [`store`]: trained networks to and from SafeTensors bytes.
 
 pub mod bc;
 pub mod mlp;
 pub mod policy;
 pub mod sequence;
+pub mod store;
 
 pub use burn::tensor::Device;
 

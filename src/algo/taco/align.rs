@@ -266,6 +266,51 @@ pub fn viterbi(x: &Inputs) -> Result<Option<Vec<usize>>, String> {
     Ok(Some(path))
 }
 
+/// How a segmentation is read off the alignment.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Decode {
+    /// argmax_l α̂_t(l): the thesis' evaluation (no look-ahead).
+    Filtered,
+    /// The most likely path.
+    Viterbi,
+}
+
+/// A decoded segmentation: per step, the sketch position and its probability (the filtered
+/// α̂_t(l) for [`Decode::Filtered`], the smoothed posterior γ_t(l) for [`Decode::Viterbi`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Segmentation {
+    pub positions: Vec<usize>,
+    pub probability: Vec<f64>,
+}
+
+/// Decode one demonstration; an error when no alignment is possible (fewer steps than
+/// sub-tasks, or zero-probability terms everywhere).
+pub fn decode(x: &Inputs, how: Decode) -> Result<Segmentation, String> {
+    let l_max = x.positions;
+    let (positions, table) = match how {
+        Decode::Filtered => {
+            let a = forward(x)?;
+            if a.log_likelihood == f64::NEG_INFINITY {
+                return Err(NO_ALIGNMENT.into());
+            }
+            (decode_filtered(&a, l_max), a.alpha)
+        }
+        Decode::Viterbi => {
+            let path = viterbi(x)?.ok_or(NO_ALIGNMENT)?;
+            (path, posteriors(x)?.1.pi)
+        }
+    };
+    let probability = positions
+        .iter()
+        .enumerate()
+        .map(|(t, &l)| table[t * l_max + l])
+        .collect();
+    Ok(Segmentation { positions, probability })
+}
+
+const NO_ALIGNMENT: &str =
+    "no alignment with the sketch is possible (fewer steps than sub-tasks, or every path has zero probability)";
+
 /// The posteriors of one known path (per-step sketch positions): weight 1 on each term the path
 /// uses, 0 elsewhere. Behavioural cloning on a fixed segmentation (GT-BC, CTC-BC) is TACO's loss
 /// with these in place of the alignment posteriors: the action term of the path's position at

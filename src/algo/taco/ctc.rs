@@ -7,8 +7,8 @@
 //! as fixed weights of the per-step log-probabilities. The alignment of a demonstration is then
 //! read off the trained network (Viterbi: the argmax alignment; or forward-filtered).
 
-use super::align::{decode_filtered, forward, posteriors, viterbi, Inputs};
-use super::train::{Decode, Demo};
+use super::align::{decode, posteriors, Decode, Inputs, Segmentation};
+use super::train::Demo;
 use crate::algo::nn::policy::to_vec;
 use crate::algo::nn::sequence::{Encoder, SequenceClassifier, SequenceClassifierConfig, Sequences};
 use burn::optim::{AdamConfig, GradientsParams};
@@ -159,20 +159,18 @@ pub fn train_ctc(demos: &[Demo], cfg: &CtcConfig, device: &Device) -> Result<Ctc
 
 impl Ctc {
     /// Each demonstration's per-step sketch position under the trained aligner.
-    pub fn align(&self, demos: &[Demo], decode: Decode) -> Result<Vec<Vec<usize>>, String> {
+    pub fn align(&self, demos: &[Demo], how: Decode) -> Result<Vec<Segmentation>, String> {
         use burn::module::Module;
         let device = crate::algo::nn::cpu();
         let net = self.net.valid();
         let mut out = Vec::with_capacity(demos.len());
-        for demo in demos {
-            let seqs = sequences(&[demo], self.state_dim)?;
+        for (i, demo) in demos.iter().enumerate() {
+            let seqs = sequences(&[demo], self.state_dim)
+                .map_err(|e| e.replace("demonstration 0", &format!("demonstration {i}")))?;
             let values = to_vec(net.log_probs(&seqs, &device)?);
             let classes = values.len() / seqs.steps();
             let inputs = inputs_of(&values, classes, &demo.sketch);
-            out.push(match decode {
-                Decode::Filtered => decode_filtered(&forward(&inputs)?, demo.sketch.len()),
-                Decode::Viterbi => viterbi(&inputs)?.ok_or("no alignment is possible (fewer steps than sub-tasks)")?,
-            });
+            out.push(decode(&inputs, how).map_err(|e| format!("demonstration {i}: {e}"))?);
         }
         Ok(out)
     }
@@ -237,7 +235,13 @@ mod tests {
                 "{encoder:?}: {:?}",
                 ctc.epoch_nll
             );
-            assert_eq!(ctc.align(&test, Decode::Viterbi).unwrap(), truth, "{encoder:?}");
+            let decoded: Vec<Vec<usize>> = ctc
+                .align(&test, Decode::Viterbi)
+                .unwrap()
+                .into_iter()
+                .map(|s| s.positions)
+                .collect();
+            assert_eq!(decoded, truth, "{encoder:?}");
         }
     }
 

@@ -8,7 +8,8 @@
 //! ground truth, CTC-BC on its aligner's) is the same step with each demonstration's path in
 //! place of the posteriors ([`path_posteriors`]), see [`train_on_paths`].
 
-use super::align::{decode_filtered, forward, path_posteriors, posteriors, Inputs};
+use super::align::{decode, path_posteriors, posteriors, Inputs};
+pub use super::align::{Decode, Segmentation};
 use crate::algo::nn::bc::{batch_loss, dropout_at, posterior_weights, Rows, Weights};
 use crate::algo::nn::policy::{to_vec, ActionRows, Actions, SubPolicy, SubPolicyConfig};
 use burn::optim::{AdamConfig, GradientsParams};
@@ -261,40 +262,32 @@ fn step(
     Ok(nll)
 }
 
-/// How a segmentation is read off the alignment.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Decode {
-    /// argmax_l α̂_t(l): the thesis' evaluation (no look-ahead).
-    Filtered,
-    /// The most likely path.
-    Viterbi,
-}
-
-/// Each demonstration's per-step sketch position.
+/// Each demonstration's segmentation under the sub-policies (TACO's alignment of it).
 pub fn align_demos(
     policies: &[SubPolicy],
     demos: &[Demo],
     state_dim: usize,
-    decode: Decode,
-) -> Result<Vec<Vec<usize>>, String> {
+    how: Decode,
+) -> Result<Vec<Segmentation>, String> {
     let device = crate::algo::nn::cpu();
     use burn::module::Module;
     let valid: Vec<SubPolicy> = policies.iter().map(|p| p.valid()).collect();
     let mut out = Vec::with_capacity(demos.len());
-    for demo in demos {
+    for (i, demo) in demos.iter().enumerate() {
         let t = demo.states.len() / state_dim;
-        let a = demo.actions.len() / t.max(1);
+        if t == 0 || demo.states.len() != t * state_dim || !demo.actions.len().is_multiple_of(t) {
+            return Err(format!(
+                "demonstration {i}: states and actions do not have the same number of steps"
+            ));
+        }
+        let a = demo.actions.len() / t;
         let s = Tensor::<2>::from_data(TensorData::new(demo.states.clone(), [t, state_dim]), &device);
         let acts = Actions::Continuous(Tensor::<2>::from_data(
             TensorData::new(demo.actions.clone(), [t, a]),
             &device,
         ));
         let scores = score_all(&valid, &s, &acts)?;
-        let inputs = inputs_of(demo, 0, t, &scores);
-        out.push(match decode {
-            Decode::Filtered => decode_filtered(&forward(&inputs)?, demo.sketch.len()),
-            Decode::Viterbi => super::align::viterbi(&inputs)?.ok_or("no alignment is possible")?,
-        });
+        out.push(decode(&inputs_of(demo, 0, t, &scores), how).map_err(|e| format!("demonstration {i}: {e}"))?);
     }
     Ok(out)
 }

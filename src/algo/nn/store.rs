@@ -1,0 +1,90 @@
+//! Trained networks as SafeTensors bytes (burn-store), so any SafeTensors reader (Python's
+//! `safetensors`, PyTorch) can open them. Bytes only: writing them to disk is the caller's job.
+//! Tensor names are the module paths, e.g. `subtasks.2.stop.layers.0.weight`.
+
+use burn::module::Module;
+use burn::store::{ModuleSnapshot, SafetensorsStore};
+
+use super::policy::{SubPolicy, SubPolicyConfig};
+
+/// One sub-policy per sub-task, saved together.
+#[derive(Module, Debug)]
+pub struct PolicySet {
+    pub subtasks: Vec<SubPolicy>,
+}
+
+/// `module`'s tensors and `metadata` (string pairs in the file header) as SafeTensors bytes.
+pub fn to_safetensors<M: Module>(module: &M, metadata: &[(String, String)]) -> Result<Vec<u8>, String> {
+    let mut store = SafetensorsStore::from_bytes(None);
+    for (k, v) in metadata {
+        store = store.metadata(k.clone(), v.clone());
+    }
+    module
+        .save_into(&mut store)
+        .map_err(|e| format!("saving the weights: {e}"))?;
+    store.get_bytes().map_err(|e| format!("saving the weights: {e}"))
+}
+
+/// Load SafeTensors bytes into `module`, which must have exactly the saved shapes and names.
+pub fn load_safetensors<M: Module>(module: &mut M, bytes: Vec<u8>) -> Result<(), String> {
+    let mut store = SafetensorsStore::from_bytes(Some(bytes));
+    let result = module
+        .load_from(&mut store)
+        .map_err(|e| format!("the weights do not fit the model: {e}"))?;
+    if !result.errors.is_empty() || !result.missing.is_empty() {
+        return Err(format!(
+            "the weights do not fit the model: {} tensors missing, errors: {:?}",
+            result.missing.len(),
+            result.errors
+        ));
+    }
+    Ok(())
+}
+
+/// `n` sub-policies of shape `cfg` with the weights in `bytes`.
+pub fn load_policies(bytes: Vec<u8>, cfg: &SubPolicyConfig, n: usize) -> Result<Vec<SubPolicy>, String> {
+    let device = super::cpu();
+    let mut set = PolicySet {
+        subtasks: (0..n).map(|_| cfg.init(&device)).collect::<Result<_, _>>()?,
+    };
+    load_safetensors(&mut set, bytes)?;
+    Ok(set.subtasks)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::algo::nn::mlp::Nonlinearity;
+    use crate::algo::nn::policy::ActionSpace;
+
+    fn cfg(hidden: usize) -> SubPolicyConfig {
+        SubPolicyConfig {
+            state_dim: 3,
+            action: ActionSpace::Continuous { dim: 2, scale: 0.1 },
+            action_hidden: vec![hidden],
+            stop_hidden: vec![hidden],
+            nonlinearity: Nonlinearity::Tanh,
+            stop_dropout: 0.0,
+        }
+    }
+
+    #[test]
+    fn saved_policies_load_back_to_the_same_predictions() {
+        let device = crate::algo::nn::cpu();
+        device.seed(4);
+        let policies: Vec<SubPolicy> = (0..2).map(|_| cfg(5).init(&device).unwrap()).collect();
+        let set = PolicySet { subtasks: policies };
+        let bytes = to_safetensors(&set, &[("lfdpipe.method".into(), "taco".into())]).unwrap();
+        // A plain SafeTensors file: an 8-byte header length, then JSON naming our tensors.
+        let header_len = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
+        let header = std::str::from_utf8(&bytes[8..8 + header_len]).unwrap();
+        assert!(header.contains("subtasks.1.stop.layers.0.weight"), "{header}");
+        assert!(header.contains("\"lfdpipe.method\":\"taco\""), "{header}");
+        let loaded = load_policies(bytes.clone(), &cfg(5), 2).unwrap();
+        let states = [0.1f32, -0.2, 0.3, 1.0, 0.5, -0.5];
+        for (a, b) in set.subtasks.iter().zip(&loaded) {
+            assert_eq!(a.predict(&states, 3).unwrap(), b.predict(&states, 3).unwrap());
+        }
+        assert!(load_policies(bytes, &cfg(6), 2).is_err(), "other shapes are refused");
+    }
+}

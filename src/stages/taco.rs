@@ -1,0 +1,235 @@
+//! `kind = "taco"`: learn one sub-policy per sub-task from demonstrations with task sketches,
+//! with TACO or a baseline (`method = "taco" | "ctc-bc-mlp" | "ctc-bc-gru" | "gt-bc"`).
+//! Deps: one trajectory dataset directory (frames.parquet + episodes.parquet with sketches;
+//! gt-bc also needs the frames' `subtask_index`). Writes into the one out directory: the model
+//! (manifest.json, policies.safetensors, aligner.safetensors for CTC-BC), segments.parquet (the
+//! method's segmentation of its training demonstrations) and training.parquet (−log p per
+//! epoch, a metrics table).
+
+use super::params::Params;
+use super::taco_data::{self, Dataset};
+use super::taco_model::{self, nonlinearity, Manifest};
+use crate::algo::nn::policy::{ActionSpace, SubPolicyConfig};
+use crate::algo::taco::train::{Decode, TacoConfig};
+use crate::experiments::taco::{fit, Fitted, Method, Settings};
+use crate::pipeline::{Stage, StageContext, StageError, StageSpec};
+use crate::table::metrics::Metrics;
+use crate::table::segments::Segments;
+
+pub struct Taco;
+
+pub(super) const TRAINING_PARAMS: &[&str] = &[
+    "epochs",
+    "batch",
+    "learning_rate",
+    "hidden",
+    "stop_hidden",
+    "nonlinearity",
+    "action_scale",
+    "stop_dropout",
+    "ctc_hidden",
+    "ctc_epochs",
+];
+
+const OWN: &[&str] = &["method", "episodes", "seed", "decode"];
+
+/// The thesis' Nav-World settings (benchmarks.md §5) as defaults: MLP [100], lr 0.005, 400
+/// epochs, batch 10; σ = 0.05 and STOP dropout 0.3 are ours (the thesis gives none); ReLU,
+/// because tanh networks could not make the STOP decision sharp enough to stop within the
+/// 0.03 success radius (GT-BC: 7 % task accuracy with tanh, 98 % with ReLU, same data).
+pub(super) fn settings(
+    p: &Params,
+    state_dim: usize,
+    action_dim: usize,
+    n_subtasks: usize,
+    seed: u64,
+) -> Result<Settings, String> {
+    let hidden = p.usizes("hidden", &[100])?;
+    let epochs = p.usize("epochs", 400)?;
+    let s = Settings {
+        taco: TacoConfig {
+            n_subtasks,
+            policy: SubPolicyConfig {
+                state_dim,
+                action: ActionSpace::Continuous {
+                    dim: action_dim,
+                    scale: p.f64("action_scale", 0.05)?,
+                },
+                stop_hidden: p.usizes("stop_hidden", &hidden)?,
+                action_hidden: hidden,
+                nonlinearity: nonlinearity(&p.string("nonlinearity", Some("relu"))?)?,
+                stop_dropout: p.f64("stop_dropout", 0.3)?,
+            },
+            epochs,
+            batch: p.usize("batch", 10)?,
+            learning_rate: p.f64("learning_rate", 0.005)?,
+            seed,
+        },
+        ctc_hidden: p.usize("ctc_hidden", 100)?,
+        ctc_epochs: p.usize("ctc_epochs", epochs)?,
+    };
+    let t = &s.taco;
+    if t.epochs == 0 || t.batch == 0 || s.ctc_epochs == 0 || s.ctc_hidden == 0 {
+        return Err("params `epochs`, `batch`, `ctc_epochs` and `ctc_hidden` must be at least 1".into());
+    }
+    if t.learning_rate <= 0.0 || t.learning_rate.is_nan() {
+        return Err("param `learning_rate` must be positive, e.g. learning_rate = 0.005".into());
+    }
+    Ok(s)
+}
+
+pub(super) fn decode_of(name: &str) -> Result<Decode, String> {
+    match name {
+        "filtered" => Ok(Decode::Filtered),
+        "viterbi" => Ok(Decode::Viterbi),
+        other => Err(format!(
+            "param `decode` = \"{other}\": use \"filtered\" (the thesis) or \"viterbi\""
+        )),
+    }
+}
+
+struct Setup {
+    method: Method,
+    episodes: Option<usize>,
+    seed: u64,
+    decode: Decode,
+}
+
+fn setup(params: &toml::Table) -> Result<Setup, String> {
+    let known: Vec<&str> = OWN.iter().chain(TRAINING_PARAMS).copied().collect();
+    let p = Params::new(params, "taco", &known)?;
+    let s = Setup {
+        method: Method::parse(&p.string("method", None)?)?,
+        episodes: if p.has("episodes") {
+            Some(p.usize("episodes", 0)?)
+        } else {
+            None
+        },
+        seed: p.u64("seed", 1)?,
+        decode: decode_of(&p.string("decode", Some("filtered"))?)?,
+    };
+    settings(&p, 1, 1, 1, s.seed)?;
+    Ok(s)
+}
+
+/// The segments rows of `data`'s first demonstrations under `fitted`.
+fn segments(fitted: &Fitted, data: &Dataset, n: usize, decode: Decode) -> Result<Segments, String> {
+    let decoded = fitted.align(&data.demos[..n], decode)?;
+    let mut out = Segments::default();
+    for (i, seg) in decoded.iter().enumerate() {
+        for (t, (&l, &p)) in seg.positions.iter().zip(&seg.probability).enumerate() {
+            out.episode_index.push(data.episode_index[i]);
+            out.frame_index.push(data.frame_index[i][t]);
+            out.subtask.push(data.subtasks[data.demos[i].sketch[l]].clone());
+            out.sketch_position.push(l as i64);
+            out.posterior.push(p);
+        }
+    }
+    Ok(out)
+}
+
+impl Stage for Taco {
+    fn kind(&self) -> &'static str {
+        "taco"
+    }
+    fn version(&self) -> u32 {
+        1
+    }
+    fn summary(&self) -> &'static str {
+        "sub-policies from demonstrations with task sketches (TACO, CTC-BC with MLP or GRU, GT-BC) → safetensors model + manifest, segments, training curve"
+    }
+
+    fn check(&self, spec: &StageSpec) -> Result<(), String> {
+        setup(&spec.params)?;
+        if spec.outs.len() != 1 {
+            return Err("needs exactly one out: the model directory".into());
+        }
+        if spec.deps.len() != 1 {
+            return Err("needs one dep: a trajectory dataset directory (frames.parquet + episodes.parquet)".into());
+        }
+        Ok(())
+    }
+
+    fn run(&self, ctx: &StageContext) -> Result<(), StageError> {
+        let s = setup(ctx.params)?;
+        let known: Vec<&str> = OWN.iter().chain(TRAINING_PARAMS).copied().collect();
+        let p = Params::new(ctx.params, "taco", &known)?;
+        let data = taco_data::load(&ctx.deps[0], None)?;
+        let (demos, truth) = data.take(s.episodes, &ctx.deps[0].display().to_string())?;
+        let settings = settings(
+            &p,
+            data.state_names.len(),
+            data.action_names.len(),
+            data.subtasks.len(),
+            s.seed,
+        )?;
+        if s.method == Method::GtBc && truth.is_none() {
+            return Err("method gt-bc clones the ground-truth segmentation, but the frames have no `subtask_index` column (map it in [columns])".into());
+        }
+        ctx.progress
+            .message(&format!("{} on {} demonstrations", s.method.name(), demos.len()));
+        let started = std::time::Instant::now();
+        let fitted = fit(
+            s.method,
+            &demos,
+            truth.as_deref(),
+            &settings,
+            &crate::algo::nn::cpu_autodiff(),
+        )?;
+        let train_seconds = started.elapsed().as_secs_f64();
+        let out = &ctx.outs[0];
+        std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
+        let t = &settings.taco;
+        let manifest = Manifest {
+            format: taco_model::FORMAT.into(),
+            method: s.method.name().into(),
+            subtasks: data.subtasks.clone(),
+            state_names: data.state_names.clone(),
+            action_names: data.action_names.clone(),
+            action_hidden: t.policy.action_hidden.clone(),
+            stop_hidden: t.policy.stop_hidden.clone(),
+            nonlinearity: p.string("nonlinearity", Some("relu"))?,
+            action_scale: match t.policy.action {
+                ActionSpace::Continuous { scale, .. } => scale,
+                ActionSpace::Discrete { .. } => 0.0,
+            },
+            episodes: demos.len(),
+            epochs: t.epochs,
+            batch: t.batch,
+            learning_rate: t.learning_rate,
+            stop_dropout: t.policy.stop_dropout,
+            seed: t.seed,
+            aligner: match s.method {
+                Method::CtcBcMlp => Some(("mlp".into(), settings.ctc_hidden, settings.ctc_epochs)),
+                Method::CtcBcGru => Some(("bigru".into(), settings.ctc_hidden, settings.ctc_epochs)),
+                _ => None,
+            },
+            train_seconds,
+            final_nll: fitted.epoch_nll.last().copied().unwrap_or(f64::NAN),
+        };
+        let aligner = match &fitted.aligner {
+            Some(ctc) => {
+                use burn::module::Module;
+                Some(crate::algo::nn::store::to_safetensors(&ctc.net.clone().valid(), &[])?)
+            }
+            None => None,
+        };
+        taco_model::write(out, &manifest, &fitted.policies, aligner)?;
+        let decoder = match s.decode {
+            Decode::Filtered => "filtered: argmax of the forward variables",
+            Decode::Viterbi => "viterbi: the most likely path; posterior = smoothed marginal",
+        };
+        segments(&fitted, &data, demos.len(), s.decode)?
+            .write(&out.join("segments.parquet"), decoder)
+            .map_err(|e| e.to_string())?;
+        let epochs = fitted.epoch_nll.len();
+        Metrics::new()
+            .text("method", vec![s.method.name().into(); epochs])
+            .int("epoch", (0..epochs as i64).collect())
+            .float("nll", fitted.epoch_nll.iter().map(|&v| Some(v)).collect())
+            .meta("train_seconds", format!("{train_seconds:.3}"))
+            .write(&out.join("training.parquet"), ctx.name)
+            .map_err(|e| e.to_string())?;
+        Ok(())
+    }
+}

@@ -1,0 +1,137 @@
+//! TACO's view of a trajectory dataset (a directory with frames.parquet and episodes.parquet):
+//! one demonstration per episode with its sketch as sub-task indices, and — where the frames
+//! carry a `subtask_index` column (the sketch position per frame) — the ground-truth
+//! segmentation. Sub-tasks are indexed by name, sorted, unless a trained model fixes them.
+
+use crate::algo::taco::train::Demo;
+use crate::table::{read_episodes, Frames};
+use arrow::array::AsArray;
+use arrow::datatypes::{DataType, Int64Type};
+use std::collections::BTreeSet;
+use std::path::Path;
+
+pub struct Dataset {
+    pub demos: Vec<Demo>,
+    /// Per demonstration, the ground-truth sketch position of every frame.
+    pub truth: Option<Vec<Vec<usize>>>,
+    pub episode_index: Vec<i64>,
+    pub frame_index: Vec<Vec<i64>>,
+    /// Sub-task names; a sketch entry k names `subtasks[k]`.
+    pub subtasks: Vec<String>,
+    pub state_names: Vec<String>,
+    pub action_names: Vec<String>,
+}
+
+/// Demonstrations and, where known, their ground-truth segmentations.
+pub type Subset = (Vec<Demo>, Option<Vec<Vec<usize>>>);
+
+impl Dataset {
+    /// The first `n` demonstrations (all when `n` is None); an error naming the dataset if it
+    /// has fewer.
+    pub fn take(&self, n: Option<usize>, what: &str) -> Result<Subset, String> {
+        let n = n.unwrap_or(self.demos.len());
+        if n > self.demos.len() || n == 0 {
+            return Err(format!(
+                "{what} has {} episodes; asked for {n} (param `episodes`)",
+                self.demos.len()
+            ));
+        }
+        Ok((self.demos[..n].to_vec(), self.truth.as_ref().map(|t| t[..n].to_vec())))
+    }
+}
+
+/// Read the dataset in `dir`. With `subtasks`, sketches must use those names (a trained
+/// model's); otherwise the names found, sorted, become the sub-tasks.
+pub fn load(dir: &Path, subtasks: Option<&[String]>) -> Result<Dataset, String> {
+    let frames_path = dir.join("frames.parquet");
+    let episodes_path = dir.join("episodes.parquet");
+    for p in [&frames_path, &episodes_path] {
+        if !p.is_file() {
+            return Err(format!(
+                "{}: not found; the dep must be a trajectory dataset directory (what `lfdpipe ingest --map` writes)",
+                p.display()
+            ));
+        }
+    }
+    let frames = Frames::read(&frames_path).map_err(|e| e.to_string())?;
+    let episodes = read_episodes(&episodes_path).map_err(|e| e.to_string())?;
+    let names: Vec<String> = match subtasks {
+        Some(s) => s.to_vec(),
+        None => {
+            let found: BTreeSet<&String> = episodes.iter().flat_map(|e| &e.sketch).collect();
+            found.into_iter().cloned().collect()
+        }
+    };
+    if names.is_empty() {
+        return Err(format!(
+            "{}: no episode has a sketch; TACO needs each episode's ordered sub-tasks (the map's [episode] sketch)",
+            episodes_path.display()
+        ));
+    }
+    let subtask_index = match frames.column("subtask_index") {
+        Some(col) => {
+            let ints = arrow::compute::cast(col, &DataType::Int64)
+                .map_err(|e| format!("{}: column subtask_index: {e}", frames_path.display()))?;
+            Some(ints.as_primitive::<Int64Type>().values().to_vec())
+        }
+        None => None,
+    };
+    let (d, a) = (frames.state_names.len(), frames.action_names.len());
+    let mut data = Dataset {
+        demos: Vec::with_capacity(episodes.len()),
+        truth: subtask_index.as_ref().map(|_| Vec::with_capacity(episodes.len())),
+        episode_index: Vec::with_capacity(episodes.len()),
+        frame_index: Vec::with_capacity(episodes.len()),
+        subtasks: names.clone(),
+        state_names: frames.state_names.clone(),
+        action_names: frames.action_names.clone(),
+    };
+    for ep in &episodes {
+        let where_ = || format!("{} episode {}", episodes_path.display(), ep.episode_index);
+        let sketch = ep
+            .sketch
+            .iter()
+            .map(|s| {
+                names.iter().position(|n| n == s).ok_or_else(|| {
+                    format!(
+                        "{}: sub-task `{s}` is not one of the model's: {}",
+                        where_(),
+                        names.join(", ")
+                    )
+                })
+            })
+            .collect::<Result<Vec<usize>, String>>()?;
+        if sketch.is_empty() {
+            return Err(format!("{}: empty sketch; every training episode needs one", where_()));
+        }
+        let (from, to) = (ep.dataset_from_index as usize, ep.dataset_to_index as usize);
+        if from >= to || to > frames.len() || frames.episode_index[from..to].iter().any(|&e| e != ep.episode_index) {
+            return Err(format!(
+                "{}: its frames {from}..{to} are not in frames.parquet; were the two tables written together?",
+                where_()
+            ));
+        }
+        if to - from < sketch.len() {
+            return Err(format!(
+                "{}: {} frames cannot cover a sketch of {} sub-tasks",
+                where_(),
+                to - from,
+                sketch.len()
+            ));
+        }
+        if let (Some(truth), Some(index)) = (data.truth.as_mut(), &subtask_index) {
+            let path: Vec<usize> = index[from..to].iter().map(|&i| i.max(0) as usize).collect();
+            crate::algo::taco::align::path_posteriors(&path, sketch.len())
+                .map_err(|e| format!("{}: column subtask_index: {e}", where_()))?;
+            truth.push(path);
+        }
+        data.demos.push(Demo {
+            states: frames.state[from * d..to * d].to_vec(),
+            actions: frames.action[from * a..to * a].to_vec(),
+            sketch,
+        });
+        data.episode_index.push(ep.episode_index);
+        data.frame_index.push(frames.frame_index[from..to].to_vec());
+    }
+    Ok(data)
+}

@@ -1,0 +1,151 @@
+//! `kind = "taco-eval"`: a trained TACO model (a `taco` stage's out) rolled out in the
+//! Nav-World simulator (benchmarks.md §5: evaluation noise, mean action, sampled STOP, success
+//! radius 0.03, 100 steps per sub-task) on the 12 training sketches (normal-shot) and on every
+//! sketch of length `zero_shot_length` (zero-shot), and — with a held-out dataset as the second
+//! dep — its alignment accuracy there. Writes one metrics table: a row per sketch set with
+//! method, task, split, run, n_demos, seed, alignment_acc, task_acc, subtask_acc, rollouts.
+
+use super::params::Params;
+use super::taco::decode_of;
+use super::taco_data;
+use super::taco_model;
+use crate::experiments::taco::{
+    evaluate, pooled_alignment_accuracy, positions, sketches_of_length, training_sketches, Fitted, Learned, Method,
+};
+use crate::pipeline::{Stage, StageContext, StageError, StageSpec};
+use crate::sim::navworld::{subtask_name, LANDMARKS};
+use crate::table::metrics::Metrics;
+
+pub struct TacoEval;
+
+const KNOWN: &[&str] = &["world", "rollouts", "zero_shot_length", "seed", "decode"];
+
+struct Setup {
+    rollouts: usize,
+    zero_shot_length: usize,
+    seed: u64,
+    decode: crate::algo::taco::train::Decode,
+}
+
+fn setup(params: &toml::Table) -> Result<Setup, String> {
+    let p = Params::new(params, "taco-eval", KNOWN)?;
+    let world = p.string("world", Some("navworld"))?;
+    if world != "navworld" {
+        return Err(format!(
+            "param `world` = \"{world}\": the TACO simulator here is navworld"
+        ));
+    }
+    let s = Setup {
+        rollouts: p.usize("rollouts", 108)?,
+        zero_shot_length: p.usize("zero_shot_length", 4)?,
+        seed: p.u64("seed", 1)?,
+        decode: decode_of(&p.string("decode", Some("filtered"))?)?,
+    };
+    if s.rollouts == 0 || s.zero_shot_length == 0 {
+        return Err("params `rollouts` and `zero_shot_length` must be at least 1".into());
+    }
+    Ok(s)
+}
+
+/// The model's sub-policies in landmark order (sub-policy of `landmark_k` at index k).
+fn by_landmark(manifest: &taco_model::Manifest, fitted: &Fitted) -> Result<Learned, String> {
+    let ordered = (0..LANDMARKS)
+        .map(|l| {
+            let name = subtask_name(l);
+            manifest
+                .subtasks
+                .iter()
+                .position(|s| *s == name)
+                .map(|k| fitted.policies[k].clone())
+                .ok_or_else(|| format!("the model has no sub-policy `{name}`; Nav-World needs landmark_0..landmark_3"))
+        })
+        .collect::<Result<Vec<_>, String>>()?;
+    Learned::new(&ordered)
+}
+
+/// `sketches` repeated to about `rollouts` rollouts: each sketch `ceil(rollouts / len)` times.
+fn episodes_per_sketch(rollouts: usize, sketches: usize) -> usize {
+    rollouts.div_ceil(sketches.max(1))
+}
+
+impl Stage for TacoEval {
+    fn kind(&self) -> &'static str {
+        "taco-eval"
+    }
+    fn version(&self) -> u32 {
+        1
+    }
+    fn summary(&self) -> &'static str {
+        "a taco model rolled out in Nav-World (normal-shot and zero-shot task and sub-task accuracy) and its alignment accuracy on held-out demonstrations → metrics"
+    }
+
+    fn check(&self, spec: &StageSpec) -> Result<(), String> {
+        setup(&spec.params)?;
+        if spec.outs.len() != 1 {
+            return Err("needs exactly one out: the metrics table".into());
+        }
+        if spec.deps.is_empty() || spec.deps.len() > 2 {
+            return Err(
+                "needs deps: a taco stage's out directory, then optionally a held-out dataset directory".into(),
+            );
+        }
+        Ok(())
+    }
+
+    fn run(&self, ctx: &StageContext) -> Result<(), StageError> {
+        let s = setup(ctx.params)?;
+        let model_dir = &ctx.deps[0];
+        let (manifest, policies) = taco_model::read(model_dir)?;
+        let method = Method::parse(&manifest.method)?;
+        let fitted = Fitted {
+            method,
+            policies,
+            aligner: taco_model::read_aligner(model_dir, &manifest)?,
+            state_dim: manifest.state_names.len(),
+            epoch_nll: Vec::new(),
+        };
+        let alignment = match ctx.deps.get(1) {
+            Some(dir) => {
+                let data = taco_data::load(dir, Some(&manifest.subtasks))?;
+                let truth = data.truth.as_ref().ok_or_else(|| {
+                    format!(
+                        "{}: the held-out frames have no `subtask_index`, so alignment accuracy cannot be measured",
+                        dir.display()
+                    )
+                })?;
+                let decoded = positions(fitted.align(&data.demos, s.decode)?);
+                Some(pooled_alignment_accuracy(&decoded, truth)?)
+            }
+            None => None,
+        };
+        let learned = by_landmark(&manifest, &fitted)?;
+        let sets = [
+            ("normal-shot", training_sketches()),
+            ("zero-shot", sketches_of_length(s.zero_shot_length)),
+        ];
+        let mut rows = Vec::new();
+        for (split, sketches) in sets {
+            ctx.progress.message(&format!("{split} rollouts"));
+            let episodes = episodes_per_sketch(s.rollouts, sketches.len());
+            let acc = evaluate(&learned, &sketches, episodes, s.seed)?;
+            rows.push((split, sketches[0].len(), acc));
+        }
+        let n = rows.len();
+        Metrics::new()
+            .text("method", vec![manifest.method.clone(); n])
+            .text("task", vec!["navworld".into(); n])
+            .text("split", rows.iter().map(|r| r.0.to_string()).collect())
+            .int("run", vec![manifest.seed as i64; n])
+            .int("n_demos", vec![manifest.episodes as i64; n])
+            .int("seed", vec![manifest.seed as i64; n])
+            .int("sketch_length", rows.iter().map(|r| r.1 as i64).collect())
+            .float("alignment_acc", vec![alignment; n])
+            .float("task_acc", rows.iter().map(|r| Some(r.2.task)).collect())
+            .float("subtask_acc", rows.iter().map(|r| Some(r.2.subtask)).collect())
+            .int("rollouts", rows.iter().map(|r| r.2.rollouts as i64).collect())
+            .float("train_seconds", vec![Some(manifest.train_seconds); n])
+            .write(&ctx.outs[0], ctx.name)
+            .map_err(|e| e.to_string())?;
+        Ok(())
+    }
+}

@@ -1,0 +1,146 @@
+//! A trained TACO model on disk: `manifest.json` (method, sub-task names, shapes, training
+//! settings) next to `policies.safetensors` (one sub-policy per sub-task, tensors named
+//! `subtasks.K.{action,stop}.layers.I.{weight,bias}`, K indexing `subtasks` in the manifest)
+//! and, for CTC-BC, `aligner.safetensors`. Files are written temp + rename.
+
+use crate::algo::nn::mlp::Nonlinearity;
+use crate::algo::nn::policy::{ActionSpace, SubPolicy, SubPolicyConfig};
+use crate::algo::nn::store::{load_policies, to_safetensors, PolicySet};
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+pub const MANIFEST: &str = "manifest.json";
+pub const POLICIES: &str = "policies.safetensors";
+pub const ALIGNER: &str = "aligner.safetensors";
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct Manifest {
+    pub format: String,
+    pub method: String,
+    pub subtasks: Vec<String>,
+    pub state_names: Vec<String>,
+    pub action_names: Vec<String>,
+    pub action_hidden: Vec<usize>,
+    pub stop_hidden: Vec<usize>,
+    pub nonlinearity: String,
+    /// σ of the Gaussian action model.
+    pub action_scale: f64,
+    pub episodes: usize,
+    pub epochs: usize,
+    pub batch: usize,
+    pub learning_rate: f64,
+    pub stop_dropout: f64,
+    pub seed: u64,
+    /// CTC-BC's aligner: "mlp" or "bigru", its hidden size, and its epochs.
+    pub aligner: Option<(String, usize, usize)>,
+    pub train_seconds: f64,
+    pub final_nll: f64,
+}
+
+pub const FORMAT: &str = "lfdpipe.taco/1";
+
+pub fn nonlinearity(name: &str) -> Result<Nonlinearity, String> {
+    match name {
+        "relu" => Ok(Nonlinearity::Relu),
+        "tanh" => Ok(Nonlinearity::Tanh),
+        other => Err(format!("nonlinearity `{other}`: use \"relu\" or \"tanh\"")),
+    }
+}
+
+impl Manifest {
+    pub fn policy_config(&self) -> Result<SubPolicyConfig, String> {
+        Ok(SubPolicyConfig {
+            state_dim: self.state_names.len(),
+            action: ActionSpace::Continuous {
+                dim: self.action_names.len(),
+                scale: self.action_scale,
+            },
+            action_hidden: self.action_hidden.clone(),
+            stop_hidden: self.stop_hidden.clone(),
+            nonlinearity: nonlinearity(&self.nonlinearity)?,
+            stop_dropout: 0.0,
+        })
+    }
+}
+
+/// Write the manifest and the weights into `dir` (which exists).
+pub fn write(dir: &Path, manifest: &Manifest, policies: &[SubPolicy], aligner: Option<Vec<u8>>) -> Result<(), String> {
+    use burn::module::Module;
+    let io = |p: &Path, e: std::io::Error| format!("{}: {e}", p.display());
+    let set = PolicySet {
+        subtasks: policies.iter().map(|p| p.valid()).collect(),
+    };
+    let meta = vec![
+        ("lfdpipe.format".to_string(), FORMAT.to_string()),
+        ("lfdpipe.method".to_string(), manifest.method.clone()),
+        (
+            "lfdpipe.subtasks".to_string(),
+            serde_json::to_string(&manifest.subtasks).unwrap_or_default(),
+        ),
+    ];
+    let bytes = to_safetensors(&set, &meta)?;
+    let path = dir.join(POLICIES);
+    crate::fsx::write_atomic(&path, &bytes).map_err(|e| io(&path, e))?;
+    if let Some(bytes) = aligner {
+        let path = dir.join(ALIGNER);
+        crate::fsx::write_atomic(&path, &bytes).map_err(|e| io(&path, e))?;
+    }
+    let json = serde_json::to_vec_pretty(manifest).map_err(|e| e.to_string())?;
+    let path = dir.join(MANIFEST);
+    crate::fsx::write_atomic(&path, &json).map_err(|e| io(&path, e))
+}
+
+/// Read a model directory: the manifest and its sub-policies.
+pub fn read(dir: &Path) -> Result<(Manifest, Vec<SubPolicy>), String> {
+    let path = dir.join(MANIFEST);
+    let text = std::fs::read(&path).map_err(|e| {
+        format!(
+            "{}: {e}; the dep must be a `taco` stage's out directory",
+            path.display()
+        )
+    })?;
+    let manifest: Manifest =
+        serde_json::from_slice(&text).map_err(|e| format!("{}: not a TACO model manifest: {e}", path.display()))?;
+    if manifest.format != FORMAT {
+        return Err(format!(
+            "{}: format `{}`, expected `{FORMAT}`",
+            path.display(),
+            manifest.format
+        ));
+    }
+    let weights = dir.join(POLICIES);
+    let bytes = std::fs::read(&weights).map_err(|e| format!("{}: {e}", weights.display()))?;
+    let policies = load_policies(bytes, &manifest.policy_config()?, manifest.subtasks.len())
+        .map_err(|e| format!("{}: {e}", weights.display()))?;
+    Ok((manifest, policies))
+}
+
+/// CTC-BC's aligner, when the model has one.
+pub fn read_aligner(dir: &Path, manifest: &Manifest) -> Result<Option<crate::algo::taco::ctc::Ctc>, String> {
+    use crate::algo::nn::sequence::{Encoder, SequenceClassifierConfig};
+    let Some((kind, hidden, _)) = &manifest.aligner else {
+        return Ok(None);
+    };
+    let encoder = match kind.as_str() {
+        "mlp" => Encoder::Mlp {
+            hidden: vec![*hidden],
+            nonlinearity: nonlinearity(&manifest.nonlinearity)?,
+        },
+        "bigru" => Encoder::BiGru { hidden: *hidden },
+        other => return Err(format!("{}: unknown aligner `{other}`", dir.join(MANIFEST).display())),
+    };
+    let mut net = SequenceClassifierConfig {
+        input: manifest.state_names.len() + manifest.action_names.len(),
+        classes: manifest.subtasks.len().max(2),
+        encoder,
+    }
+    .init(&crate::algo::nn::cpu())?;
+    let path = dir.join(ALIGNER);
+    let bytes = std::fs::read(&path).map_err(|e| format!("{}: {e}", path.display()))?;
+    crate::algo::nn::store::load_safetensors(&mut net, bytes).map_err(|e| format!("{}: {e}", path.display()))?;
+    Ok(Some(crate::algo::taco::ctc::Ctc {
+        net,
+        state_dim: manifest.state_names.len(),
+        epoch_nll: Vec::new(),
+    }))
+}
