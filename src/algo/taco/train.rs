@@ -10,8 +10,8 @@
 
 use super::align::{decode, path_posteriors, posteriors, Inputs};
 pub use super::align::{Decode, Segmentation};
-use crate::algo::nn::bc::{batch_loss, dropout_at, posterior_weights, Rows, Weights};
-use crate::algo::nn::policy::{to_vec, ActionRows, Actions, SubPolicy, SubPolicyConfig};
+use crate::algo::nn::bc::{dropout_at, posterior_weights, Weights};
+use crate::algo::nn::policy::{to_vec, Actions, StepLogProbs, SubPolicy, SubPolicyConfig};
 use burn::optim::{AdamConfig, GradientsParams};
 use burn::tensor::{Device, Tensor, TensorData};
 
@@ -45,15 +45,17 @@ pub struct Taco {
 /// One sub-policy's (log π, log P(STOP), log P(continue)) at every step.
 type Scores = (Vec<f64>, Vec<f64>, Vec<f64>);
 
+/// One sub-policy's per-step log-probabilities as f64 rows.
+fn scores_of(lp: &StepLogProbs) -> Scores {
+    let f = |t: &Tensor<1>| to_vec(t.clone()).into_iter().map(f64::from).collect::<Vec<_>>();
+    (f(&lp.action), f(&lp.stop), f(&lp.go))
+}
+
 /// Every sub-policy's per-step log-probabilities over all steps of `demos`, as f64 rows.
 fn score_all(policies: &[SubPolicy], states: &Tensor<2>, actions: &Actions) -> Result<Vec<Scores>, String> {
     policies
         .iter()
-        .map(|p| {
-            let lp = p.log_probs(states.clone(), actions)?;
-            let f = |t: Tensor<1>| to_vec(t).into_iter().map(f64::from).collect::<Vec<_>>();
-            Ok((f(lp.action), f(lp.stop), f(lp.go)))
-        })
+        .map(|p| Ok(scores_of(&p.log_probs(states.clone(), actions)?)))
         .collect()
 }
 
@@ -187,6 +189,8 @@ fn fit(demos: &[Demo], targets: Targets, cfg: &TacoConfig, device: &Device) -> R
 }
 
 /// One gradient step on the demonstrations `batch` (indices); returns the batch's total −log p.
+/// Each sub-policy runs once, with gradients, over every step of the batch: its values feed the
+/// alignment, and the same graph then takes the posterior-weighted loss (weights held fixed).
 #[allow(clippy::too_many_arguments)]
 fn step(
     policies: &mut [SubPolicy],
@@ -201,13 +205,14 @@ fn step(
     let states: Vec<f32> = batch.iter().flat_map(|&i| demos[i].states.iter().copied()).collect();
     let actions: Vec<f32> = batch.iter().flat_map(|&i| demos[i].actions.iter().copied()).collect();
     let n = states.len() / d;
-    let scores = match targets {
-        Targets::Alignment => {
-            let state_t = Tensor::<2>::from_data(TensorData::new(states.clone(), [n, d]), device);
-            let action_t =
-                Actions::Continuous(Tensor::<2>::from_data(TensorData::new(actions.clone(), [n, a]), device));
-            score_all(policies, &state_t, &action_t)?
-        }
+    let state_t = Tensor::<2>::from_data(TensorData::new(states, [n, d]), device);
+    let action_t = Actions::Continuous(Tensor::<2>::from_data(TensorData::new(actions, [n, a]), device));
+    let log_probs: Vec<StepLogProbs> = policies
+        .iter()
+        .map(|p| p.log_probs(state_t.clone(), &action_t))
+        .collect::<Result<_, _>>()?;
+    let scores: Vec<Scores> = match targets {
+        Targets::Alignment => log_probs.iter().map(scores_of).collect(),
         Targets::Paths(_) => Vec::new(),
     };
     let mut weights: Vec<Weights> = (0..cfg.n_subtasks)
@@ -238,26 +243,34 @@ fn step(
         }
         offset += t;
     }
-    let all: Vec<usize> = (0..n).collect();
-    for (k, w) in weights.into_iter().enumerate() {
+    let column = |w: Vec<f32>| Tensor::<1>::from_data(TensorData::new(w, [n]), device);
+    let mut total: Option<Tensor<1>> = None;
+    let mut used = Vec::new();
+    for (k, (w, lp)) in weights.into_iter().zip(log_probs).enumerate() {
         if w.action.iter().chain(&w.stop).chain(&w.go).all(|v| *v == 0.0) {
             continue; // a sub-task no demonstration of the batch uses
         }
-        let rows = Rows {
-            states: &states,
-            state_dim: d,
-            actions: ActionRows::Continuous(&actions),
-            weights: w,
-        };
-        let policy = policies[k].clone();
-        // batch_loss averages over the n steps; rescale to the mean over demonstrations.
-        let loss = batch_loss(&policy, &rows, &all, device)?.mul_scalar(n as f64 / batch.len() as f64);
-        if let Targets::Paths(_) = targets {
-            // On a fixed path the weighted loss is −log p of the path itself.
-            nll += f64::from(to_vec(loss.clone())[0]) * batch.len() as f64;
-        }
-        let grads = GradientsParams::from_grads(loss.backward(), &policy);
-        policies[k] = optimizers[k].step(cfg.learning_rate, policy, grads);
+        // −Σ_t [w^a log π + w^s log STOP + w^c log continue] / (demonstrations in the batch)
+        let loss = (lp.action * column(w.action) + lp.stop * column(w.stop) + lp.go * column(w.go))
+            .sum()
+            .div_scalar(-(batch.len() as f64));
+        total = Some(match total {
+            Some(t) => t + loss,
+            None => loss,
+        });
+        used.push(k);
+    }
+    let Some(total) = total else {
+        return Ok(nll);
+    };
+    if let Targets::Paths(_) = targets {
+        // On a fixed path the weighted loss is −log p of the path itself.
+        nll += f64::from(to_vec(total.clone())[0]) * batch.len() as f64;
+    }
+    let mut grads = total.backward();
+    for k in used {
+        let g = GradientsParams::from_module(&mut grads, &policies[k]);
+        policies[k] = optimizers[k].step(cfg.learning_rate, policies[k].clone(), g);
     }
     Ok(nll)
 }
