@@ -83,6 +83,12 @@ for m in methods:
             ]
             evals.append(f"{o}/eval/{stage}.parquet")
 lines += [
+    "[stages.claims]",
+    'kind = "taco-claims"',
+    'desc = "Do the thesis\' claims hold on these runs (seed means)?"',
+    "deps = [" + ", ".join(f'"{e}"' for e in evals) + "]",
+    f'outs = ["{o}/claims.json"]',
+    "",
     "[stages.figure]",
     'kind = "plot"',
     'desc = "Fig 6.4: task accuracy (zero-shot L=4, normal-shot L=3) and alignment accuracy against demonstrations, mean ± std over seeds."',

@@ -63,6 +63,7 @@ deps = ["out/data"]
 outs = ["out/gru"]
 [stages.gru.params]
 method = "ctc-bc-gru"
+episodes = 20
 epochs = 3
 hidden = [16]
 ctc_hidden = 8
@@ -81,6 +82,11 @@ deps = ["out/gru", "out/held"]
 outs = ["out/eval-gru.parquet"]
 [stages.eval-gru.params]
 rollouts = 12
+
+[stages.claims]
+kind = "taco-claims"
+deps = ["out/eval.parquet", "out/eval-gru.parquet"]
+outs = ["out/claims.json"]
 "#;
 
 #[test]
@@ -131,6 +137,19 @@ fn recordings_to_models_to_rollouts() {
             );
         }
     }
+
+    let claims: serde_json::Value = serde_json::from_str(&ws.read("out/claims.json")).unwrap();
+    let checks = claims["checks"].as_array().unwrap();
+    let names: Vec<&str> = checks.iter().map(|c| c["claim"].as_str().unwrap()).collect();
+    assert_eq!(
+        names,
+        [
+            "taco alignment accuracy > ctc-bc-gru",
+            "taco zero-shot task accuracy > ctc-bc-gru"
+        ],
+        "{claims}"
+    );
+    assert!(claims["all_hold"].is_boolean());
 
     for (file, method) in [("out/eval.parquet", "taco"), ("out/eval-gru.parquet", "ctc-bc-gru")] {
         let m = lfdpipe::table::metrics::MetricsTable::read(&ws.path(file)).unwrap();

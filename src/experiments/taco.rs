@@ -338,6 +338,65 @@ pub fn training_sketches() -> Vec<Vec<usize>> {
         .collect()
 }
 
+/// One evaluated model: (method, n_demos, split, alignment_acc, task_acc).
+pub type EvalRow = (String, i64, String, f64, f64);
+
+/// The thesis' Nav-World claims (Table 6.2, Fig 6.4) checked on seed means per (method,
+/// n_demos, split): TACO's alignment accuracy ≥ 95 % at 400 demonstrations; TACO above each
+/// CTC-BC variant in alignment and in task accuracy at every size; TACO's zero-shot task
+/// accuracy within `close` of GT-BC's at the largest size.
+pub fn claims(rows: &[EvalRow], close: f64) -> serde_json::Value {
+    use std::collections::BTreeMap;
+    let mut sums: BTreeMap<(String, i64, String), (f64, f64, usize)> = BTreeMap::new();
+    for (m, n, split, align, task) in rows {
+        let e = sums.entry((m.clone(), *n, split.clone())).or_default();
+        e.0 += align;
+        e.1 += task;
+        e.2 += 1;
+    }
+    let mean = |m: &str, n: i64, split: &str| {
+        sums.get(&(m.to_string(), n, split.to_string()))
+            .map(|(a, t, k)| (a / *k as f64, t / *k as f64))
+    };
+    let mut sizes: Vec<i64> = sums.keys().map(|k| k.1).collect();
+    sizes.dedup();
+    let mut checks = Vec::new();
+    if let Some((align, _)) = mean("taco", 400, "zero-shot") {
+        checks.push(serde_json::json!({
+            "claim": "taco alignment accuracy ≥ 0.95 at 400 demonstrations (thesis 0.953)",
+            "n_demos": 400, "taco": align, "holds": align >= 0.95,
+        }));
+    }
+    for &n in &sizes {
+        let Some((taco_align, taco_task)) = mean("taco", n, "zero-shot") else {
+            continue;
+        };
+        for ctc in ["ctc-bc-mlp", "ctc-bc-gru"] {
+            let Some((align, task)) = mean(ctc, n, "zero-shot") else {
+                continue;
+            };
+            checks.push(serde_json::json!({
+                "claim": format!("taco alignment accuracy > {ctc}"), "n_demos": n,
+                "taco": taco_align, ctc: align, "holds": taco_align > align,
+            }));
+            checks.push(serde_json::json!({
+                "claim": format!("taco zero-shot task accuracy > {ctc}"), "n_demos": n,
+                "taco": taco_task, ctc: task, "holds": taco_task > task,
+            }));
+        }
+    }
+    if let Some(&n) = sizes.iter().max() {
+        if let (Some((_, taco)), Some((_, gt))) = (mean("taco", n, "zero-shot"), mean("gt-bc", n, "zero-shot")) {
+            checks.push(serde_json::json!({
+                "claim": format!("taco zero-shot task accuracy within {close} of gt-bc at the largest size"),
+                "n_demos": n, "taco": taco, "gt-bc": gt, "holds": taco >= gt - close,
+            }));
+        }
+    }
+    let all = !checks.is_empty() && checks.iter().all(|c| c["holds"] == true);
+    serde_json::json!({ "world": "navworld", "all_hold": all, "checks": checks })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -462,6 +521,24 @@ mod tests {
         assert!(fit(Method::GtBc, &train_set, None, &quick_settings(), &device).is_err());
         assert_eq!(Method::parse("ctc-bc-gru").unwrap(), Method::CtcBcGru);
         assert!(Method::parse("ctc").unwrap_err().contains("taco, ctc-bc-mlp"));
+    }
+
+    #[test]
+    fn claims_compare_seed_means() {
+        let row = |m: &str, n, a, t| (m.to_string(), n, "zero-shot".to_string(), a, t);
+        let rows = vec![
+            row("taco", 400, 0.96, 0.8),
+            row("taco", 400, 0.98, 0.9),
+            row("ctc-bc-mlp", 400, 0.9, 0.1),
+            row("gt-bc", 400, 0.99, 0.95),
+        ];
+        let c = claims(&rows, 0.1);
+        let checks = c["checks"].as_array().unwrap();
+        assert_eq!(checks.len(), 4, "{c}");
+        assert!((checks[0]["taco"].as_f64().unwrap() - 0.97).abs() < 1e-12);
+        assert_eq!(c["all_hold"], true);
+        let c = claims(&rows, 0.05);
+        assert_eq!(c["all_hold"], false, "0.85 is not within 0.05 of 0.95");
     }
 
     #[test]

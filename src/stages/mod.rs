@@ -14,6 +14,7 @@ mod stats;
 mod synth;
 mod tabular;
 mod taco;
+mod taco_claims;
 mod taco_data;
 mod taco_eval;
 mod taco_model;
@@ -34,6 +35,7 @@ pub fn registry() -> Registry {
     r.register(Box::new(stats::Stats));
     r.register(Box::new(synth::Synth));
     r.register(Box::new(taco::Taco));
+    r.register(Box::new(taco_claims::TacoClaims));
     r.register(Box::new(taco_eval::TacoEval));
     r
 }
