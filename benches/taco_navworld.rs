@@ -106,6 +106,16 @@ fn write_demos(dir: &Path, name: &str, demos: &[Demo], truth: Option<&[Vec<usize
     );
 }
 
+/// This process's user + system CPU time, all threads (Linux; 0 elsewhere).
+fn cpu_seconds() -> f64 {
+    let stat = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
+    // After the parenthesised command name: utime and stime are fields 14 and 15, in ticks.
+    let rest = stat.rsplit_once(')').map_or("", |(_, r)| r);
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let tick = |i: usize| f.get(i).and_then(|x| x.parse::<f64>().ok()).unwrap_or(0.0);
+    (tick(11) + tick(12)) / 100.0
+}
+
 /// The PyTorch peer on the data in `dir`: its JSON result, or why there is none.
 fn run_peer(dir: &Path, threads: usize) -> Result<serde_json::Value, String> {
     let probe = Command::new("python3").args(["-c", "import torch"]).output();
@@ -182,9 +192,10 @@ fn main() {
         });
         std::fs::write(dir.join("settings.json"), settings.to_string()).expect("settings.json");
     }
-    let started = Instant::now();
+    let (started, cpu_started) = (Instant::now(), cpu_seconds());
     let taco = train(&train_set, &cfg, &lfdpipe::algo::nn::cpu_autodiff()).expect("train");
     let secs = started.elapsed().as_secs_f64();
+    let cpu = cpu_seconds() - cpu_started;
     let mut filtered = 0.0;
     for decode in [Decode::Filtered, Decode::Viterbi] {
         let decoded = align_demos(&taco.policies, &test_set, STATE_DIM, decode).expect("align");
@@ -195,7 +206,7 @@ fn main() {
         println!("{decode:?} alignment accuracy on 100 held-out: {:.1} %", 100.0 * acc);
     }
     println!(
-        "TACO {n} demonstrations × {epochs} epochs: {secs:.1} s = {:.2} epochs/s; nll/demo {:.2} → {:.2}",
+        "TACO {n} demonstrations × {epochs} epochs: {secs:.1} s ({cpu:.1} CPU s) = {:.2} epochs/s; nll/demo {:.2} → {:.2}",
         epochs as f64 / secs,
         taco.epoch_nll[0],
         taco.epoch_nll.last().unwrap()
@@ -217,11 +228,12 @@ fn main() {
                 let f = |k: &str| json[k].as_f64().unwrap_or(f64::NAN);
                 let torch_s = f("seconds");
                 println!(
-                    "PyTorch CPU (torch {}, {} threads, OMP_WAIT_POLICY {}, grad: {}): {torch_s:.1} s = {:.2} epochs/s; nll/demo {:.2} → {:.2}; filtered alignment accuracy {:.1} %",
+                    "PyTorch CPU (torch {}, {} threads, OMP_WAIT_POLICY {}, grad: {}): {torch_s:.1} s ({:.1} CPU s) = {:.2} epochs/s; nll/demo {:.2} → {:.2}; filtered alignment accuracy {:.1} %",
                     json["torch"].as_str().unwrap_or("?"),
                     json["threads"],
                     json["omp_wait_policy"].as_str().unwrap_or("?"),
                     json["grad"].as_str().unwrap_or("?"),
+                    f("cpu_seconds"),
                     f("epochs_per_s"),
                     f("nll_first"),
                     f("nll_last"),

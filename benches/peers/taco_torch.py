@@ -6,7 +6,7 @@ Usage: python3 taco_torch.py DIR [--grad autograd|posteriors] [--threads N] [--e
 DIR holds what the bench wrote: train.parquet / test.parquet (one row per step: demo, t,
 state0..7, action0..1; test also truth = the ground-truth sketch position), their
 *_sketch.parquet (demo, position, subtask) and settings.json. Loading is not timed; training
-is. Prints one JSON line: seconds, epochs_per_s, alignment_acc (filtered argmax on the test
+is. Prints one JSON line: seconds (wall), cpu_seconds (all threads), epochs_per_s, alignment_acc (filtered argmax on the test
 demonstrations), nll_first, nll_last (mean -log p per demonstration in the first and last
 epoch), and the torch version, threads and gradient mode.
 
@@ -246,7 +246,7 @@ def main():
         p.train()
 
     nll_epochs = []
-    started = time.perf_counter()
+    started, cpu_started = time.perf_counter(), time.process_time()
     for epoch in range(epochs):
         rate = 0.0 if epochs <= 1 else cfg["stop_dropout"] * max(0.0, 1.0 - epoch / (epochs - 1))
         for p in policies:
@@ -282,6 +282,7 @@ def main():
             total -= float(ll.detach().sum())
         nll_epochs.append(total / n)
     seconds = time.perf_counter() - started
+    cpu_seconds = time.process_time() - cpu_started
 
     # Held-out alignment: no dropout, filtered argmax of alpha-hat per step.
     tst, tac, tlen, tsk, truth = load(args.dir, "test", S, A)
@@ -303,6 +304,7 @@ def main():
         json.dumps(
             {
                 "seconds": seconds,
+                "cpu_seconds": cpu_seconds,
                 "epochs_per_s": epochs / seconds,
                 "alignment_acc": acc,
                 "nll_first": nll_epochs[0],
