@@ -20,14 +20,30 @@
 //! 258.7 s (1.55 epochs/s), 98.6 % alignment accuracy (filtered argmax; Viterbi 98.5 %);
 //! 400 × 40 in 25.7 s, 97.5 %.
 //!
-//! With the PyTorch peer (torch 2.15.0 from PyPI, posteriors mode), 2026-12-14, same VM,
-//! shared with other engineers' builds (load average 2.7–3.0 throughout, so every number
-//! here may be inflated): 400 × 40: lfdpipe 25.9 s (1.55 epochs/s), 97.5 %; torch with 2
-//! threads 25.0 s (1.60 epochs/s), 97.5 %, ratio 0.96; torch with 1 thread 17.3 s
-//! (2.31 epochs/s), 97.5 %, ratio 0.67 — PyTorch on one thread is 1.5× faster than lfdpipe.
-//! Before the peer set OMP_WAIT_POLICY=PASSIVE, torch on 2 threads took 172.2 s (libgomp's
-//! spin-waiting against the other jobs). In the peer, `autograd` mode is ~1.3× slower than
-//! `posteriors` (40 demonstrations, 10 epochs, 1 thread: 0.48 s vs 0.37 s) with the same result.
+//! With the PyTorch peer (torch 2.15.0 from PyPI, `posteriors` mode), 2026-12-14, same VM but
+//! shared with other engineers' builds throughout (load averages in brackets; our process is
+//! 1 of it), so every wall time here is inflated and the lfdpipe numbers above are the clean
+//! ones. Training only; "CPU s" is user + system time of all the process's threads.
+//!
+//! | run                | lfdpipe              | torch, 2 threads      | torch, 1 thread             |
+//! |--------------------|----------------------|-----------------------|-----------------------------|
+//! | 400 × 40 (3.0)     | 25.9 s, 97.5 %       | 25.0 s, 97.5 % (0.96) | 17.3 s, 97.5 % (0.67)       |
+//! | 400 × 40 (3.4–4.7) | 36.9 s, 25.5 CPU s   | 31.2 s, 22.7 CPU s    | 23.9 s, 16.0 CPU s (0.65)   |
+//! | 400 × 400 (a)      | 281.8 s, 98.6 %      | 349.5 s, 97.8 % (1.24)| 236.1 s, 97.8 % (0.84)      |
+//! | 400 × 400 (b)      | 352.2 s, 240.4 CPU s | not run               | 225.5 s, 160.4 CPU s (0.64) |
+//!
+//! (ratio = torch seconds / lfdpipe seconds; accuracy = filtered argmax on the 100 held-out; mean
+//! load per phase: (a) 2.6 while lfdpipe ran, 4.9 and 5.2 while torch did; (b) 5.5 and 5.2.) Run
+//! (a) is not a fair comparison: the load doubled while torch ran. Under the same load, PyTorch on
+//! one thread is ~1.5× faster than lfdpipe (wall 0.64–0.67, CPU 0.63–0.67), so the goal
+//! (faster than PyTorch) is not met; and lfdpipe's training uses one core (25.5 CPU s for 400 × 40
+//! against 25.7 s wall on the free VM). Torch is slower on 2 threads than on 1 here (tiny ops; the
+//! second core is not free); with libgomp's default active spin-wait, before the peer set
+//! OMP_WAIT_POLICY=PASSIVE, 2 threads took 172.2 s for 400 × 40. The two implementations use
+//! different random streams (initialisation, batch order, dropout), hence the different first-epoch
+//! nll (lfdpipe −9.92, torch −28.85) and final accuracies; the last epoch's nll agrees (−113.02 vs
+//! −113.05). In the peer, `autograd` mode is ~1.3× slower than `posteriors` (40 demonstrations × 10
+//! epochs, 1 thread: 0.48 s vs 0.37 s), same result.
 
 use arrow::array::{ArrayRef, Float32Array, UInt32Array};
 use arrow::record_batch::RecordBatch;
