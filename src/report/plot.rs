@@ -87,7 +87,9 @@ fn bounds(panel: &Panel) -> ((f64, f64), (f64, f64)) {
         (y0, y1) = (0.0, 1.0);
     }
     if x1 <= x0 {
-        x1 = x0 + 1.0;
+        // One x value: centre it.
+        let half = (x0.abs() * 0.1).max(0.5);
+        (x0, x1) = (x0 - half, x1 + half);
     }
     let pad = ((y1 - y0) * 0.05).max(1e-9);
     ((x0, x1), (y0 - pad, y1 + pad))
@@ -119,7 +121,8 @@ fn draw_curves<'a, DB: DrawingBackend + 'a, X: Ranged<ValueType = f64> + ValueFo
             .map_err(err)?
             .label(c.label.as_str())
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(2)));
-        if panel.log_x {
+        // Sparse curves (a few sizes, a log axis) get markers, so a lone point still shows.
+        if panel.log_x || c.x.len() <= 12 {
             let points =
                 c.x.iter()
                     .zip(&c.mean)
