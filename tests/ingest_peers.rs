@@ -19,20 +19,9 @@ fn fixtures() -> Vec<PathBuf> {
     v
 }
 
-fn peers_available() -> bool {
-    let ok = Command::new("python3")
-        .args(["-c", "import rosbags, mcap, mcap_ros1, mcap_ros2, pyarrow"])
-        .status()
-        .is_ok_and(|s| s.success());
-    if !ok && std::env::var_os("LFDPIPE_SKIP_PEERS").is_none() {
-        panic!("python3 with rosbags, mcap, mcap-ros1-support, mcap-ros2-support and pyarrow is needed: pip install -r tests/peers/requirements.txt (or set LFDPIPE_SKIP_PEERS=1 to skip, knowing that nothing is then checked)");
-    }
-    ok
-}
-
 #[test]
 fn every_fixture_decodes_exactly_as_the_independent_tools_decode_it() {
-    if !peers_available() {
+    if !common::peers_available("rosbags, mcap, mcap_ros1, mcap_ros2, pyarrow") {
         eprintln!("SKIPPED: python peers not installed and LFDPIPE_SKIP_PEERS is set");
         return;
     }
@@ -140,7 +129,7 @@ fn a_file_that_is_no_recording_exits_2_naming_it() {
 
 #[test]
 fn json_and_protobuf_channels_decode_as_the_mcap_and_protobuf_packages_decode_them() {
-    if !peers_available() {
+    if !common::peers_available("rosbags, mcap, mcap_ros1, mcap_ros2, pyarrow") {
         eprintln!("SKIPPED: python peers not installed and LFDPIPE_SKIP_PEERS is set");
         return;
     }

@@ -236,20 +236,9 @@ fn check_with_our_ingest(recordings: &[PathBuf], ros1: bool, raw: &Path) {
     assert!(compared > 200, "only {compared} messages compared");
 }
 
-fn peers_available() -> bool {
-    let ok = Command::new("python3")
-        .args(["-c", "import rosbags, mcap, mcap_ros1, mcap_ros2"])
-        .status()
-        .is_ok_and(|s| s.success());
-    if !ok && std::env::var_os("LFDPIPE_SKIP_PEERS").is_none() {
-        panic!("python3 with rosbags, mcap, mcap-ros1-support and mcap-ros2-support is needed: pip install -r tests/peers/requirements.txt (or set LFDPIPE_SKIP_PEERS=1 to skip, knowing that nothing is then checked)");
-    }
-    ok
-}
-
 /// (b): the independent tools.
 fn check_with_peers(format: &str, recordings: &[PathBuf], ros1: bool, dir: &Path) {
-    if !peers_available() {
+    if !common::peers_available("rosbags, mcap, mcap_ros1, mcap_ros2") {
         eprintln!("SKIPPED: python peers not installed and LFDPIPE_SKIP_PEERS is set");
         return;
     }

@@ -40,17 +40,6 @@ max_staleness = 0.3
 label = { file = "labels.csv" }
 "#;
 
-fn peers_available() -> bool {
-    let ok = Command::new("python3")
-        .args(["-c", "import rosbags, pandas, pyarrow, tomllib"])
-        .status()
-        .is_ok_and(|s| s.success());
-    if !ok && std::env::var_os("LFDPIPE_SKIP_PEERS").is_none() {
-        panic!("python3 (3.11+) with rosbags, pandas and pyarrow is needed: pip install -r tests/peers/requirements.txt (or set LFDPIPE_SKIP_PEERS=1 to skip, knowing that nothing is then checked)");
-    }
-    ok
-}
-
 fn script() -> std::path::PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/peers/align_reference.py")
 }
@@ -65,7 +54,7 @@ fn lfdpipe(dir: &Path, args: &[&str]) -> Output {
 
 #[test]
 fn aligned_frames_equal_pandas_merge_asof_on_rosbags_recordings() {
-    if !peers_available() {
+    if !common::peers_available("rosbags, pandas, pyarrow, tomllib") {
         eprintln!("SKIPPED: python peers not installed and LFDPIPE_SKIP_PEERS is set");
         return;
     }
