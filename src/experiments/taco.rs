@@ -359,6 +359,7 @@ pub fn claims(rows: &[EvalRow], close: f64) -> serde_json::Value {
             .map(|(a, t, k)| (a / *k as f64, t / *k as f64))
     };
     let mut sizes: Vec<i64> = sums.keys().map(|k| k.1).collect();
+    sizes.sort_unstable();
     sizes.dedup();
     let mut checks = Vec::new();
     if let Some((align, _)) = mean("taco", 400, "zero-shot") {
@@ -531,10 +532,13 @@ mod tests {
             row("taco", 400, 0.98, 0.9),
             row("ctc-bc-mlp", 400, 0.9, 0.1),
             row("gt-bc", 400, 0.99, 0.95),
+            row("taco", 100, 0.9, 0.5),
+            row("ctc-bc-mlp", 100, 0.8, 0.0),
         ];
         let c = claims(&rows, 0.1);
         let checks = c["checks"].as_array().unwrap();
-        assert_eq!(checks.len(), 4, "{c}");
+        // ≥ 95 % at 400; taco vs ctc-bc-mlp at 100 and at 400 (alignment, task); gt-bc at 400.
+        assert_eq!(checks.len(), 6, "{c}");
         assert!((checks[0]["taco"].as_f64().unwrap() - 0.97).abs() < 1e-12);
         assert_eq!(c["all_hold"], true);
         let c = claims(&rows, 0.05);
