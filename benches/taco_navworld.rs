@@ -16,14 +16,25 @@
 //! The peer needs torch (`pip install -r benches/peers/requirements-torch.txt`, ~5 GB with the
 //! CUDA libraries PyPI's wheel needs even on CPU); without it the bench says so and skips it.
 //!
-//! Measured 2026-12-14 on the 2-core development VM (nothing else running): 400 × 400 in
-//! 258.7 s (1.55 epochs/s), 98.6 % alignment accuracy (filtered argmax; Viterbi 98.5 %);
-//! 400 × 40 in 25.7 s, 97.5 %.
+//! Measured 2026-12-14 01:29–01:44 on the 2-core development VM (load average 1–2.5 from another
+//! engineer's work), ReLU networks, one run, training only:
 //!
-//! With the PyTorch peer (torch 2.15.0 from PyPI, `posteriors` mode), 2026-12-14, same VM but
+//! | 400 demonstrations × 400 epochs | wall    | CPU s   | epochs/s | held-out alignment |
+//! |---------------------------------|---------|---------|----------|--------------------|
+//! | lfdpipe (burn flex, 1 thread)   | 64.7 s  | 63.5    | 6.18     | 98.0 % (Viterbi 98.7) |
+//! | PyTorch 2.15, 2 threads         | 322.2 s | 291.6   | 1.24     | 98.1 %             |
+//! | PyTorch 2.15, 1 thread          | 161.3 s | 147.9   | 2.48     | 98.1 %             |
+//!
+//! Ratio torch / lfdpipe: 4.98 (2 threads), 2.49 (1 thread); final nll per demonstration
+//! −114.53 (lfdpipe) vs −114.82 (torch). Before lfdpipe ran each sub-policy once per batch (it
+//! used to score with one forward pass and take the loss with a second) and with tanh layers,
+//! the same run took 258.7 s and PyTorch on one thread was ~1.5× faster (the helper's table
+//! below, tanh on both sides, shared VM).
+//!
+//! Earlier, with tanh, the PyTorch peer (torch 2.15.0 from PyPI, `posteriors` mode), 2026-12-14, same VM but
 //! shared with other engineers' builds throughout (load averages in brackets; our process is
-//! 1 of it), so every wall time here is inflated and the lfdpipe numbers above are the clean
-//! ones. Training only; "CPU s" is user + system time of all the process's threads.
+//! 1 of it), so every wall time here is inflated. Training only; "CPU s" is user + system time
+//! of all the process's threads.
 //!
 //! | run                | lfdpipe              | torch, 2 threads      | torch, 1 thread             |
 //! |--------------------|----------------------|-----------------------|-----------------------------|
@@ -35,8 +46,8 @@
 //! (ratio = torch seconds / lfdpipe seconds; accuracy = filtered argmax on the 100 held-out; mean
 //! load per phase: (a) 2.6 while lfdpipe ran, 4.9 and 5.2 while torch did; (b) 5.5 and 5.2.) Run
 //! (a) is not a fair comparison: the load doubled while torch ran. Under the same load, PyTorch on
-//! one thread is ~1.5× faster than lfdpipe (wall 0.64–0.67, CPU 0.63–0.67), so the goal
-//! (faster than PyTorch) is not met; and lfdpipe's training uses one core (25.5 CPU s for 400 × 40
+//! one thread was ~1.5× faster than lfdpipe then (wall 0.64–0.67, CPU 0.63–0.67), so the goal
+//! (faster than PyTorch) was not met before the change above; lfdpipe's training uses one core (25.5 CPU s for 400 × 40
 //! against 25.7 s wall on the free VM). Torch is slower on 2 threads than on 1 here (tiny ops; the
 //! second core is not free); with libgomp's default active spin-wait, before the peer set
 //! OMP_WAIT_POLICY=PASSIVE, 2 threads took 172.2 s for 400 × 40. The two implementations use
