@@ -455,21 +455,7 @@ mod tests {
     fn taco_learns_to_align_nav_world_demonstrations() {
         let (train_set, _) = navworld_demos(3, 0..36);
         let (test_set, truth) = navworld_demos(3, 100..112);
-        let cfg = TacoConfig {
-            n_subtasks: 4,
-            policy: SubPolicyConfig {
-                state_dim: 8,
-                action: ActionSpace::Continuous { dim: 2, scale: 0.05 },
-                action_hidden: vec![32],
-                stop_hidden: vec![32],
-                nonlinearity: Nonlinearity::Tanh,
-                stop_dropout: 0.2,
-            },
-            epochs: 40,
-            batch: 6,
-            learning_rate: 0.005,
-            seed: 1,
-        };
+        let cfg = quick_settings().taco;
         let device = crate::algo::nn::cpu_autodiff();
         let taco = train(&train_set, &cfg, &device).unwrap();
         let first = taco.epoch_nll[0];
@@ -522,6 +508,30 @@ mod tests {
         assert!(fit(Method::GtBc, &train_set, None, &quick_settings(), &device).is_err());
         assert_eq!(Method::parse("ctc-bc-gru").unwrap(), Method::CtcBcGru);
         assert!(Method::parse("ctc").unwrap_err().contains("taco, ctc-bc-mlp"));
+    }
+
+    #[test]
+    fn training_is_reproducible_from_its_seed_even_beside_another_training() {
+        let (demos, _) = navworld_demos(2, 0..8);
+        let run = |seed| {
+            let mut cfg = quick_settings().taco;
+            cfg.epochs = 3;
+            cfg.seed = seed;
+            train(&demos, &cfg, &crate::algo::nn::cpu_autodiff()).unwrap()
+        };
+        let (beside, _) = std::thread::scope(|s| {
+            let one = s.spawn(|| run(1));
+            let two = s.spawn(|| run(2));
+            (one.join().unwrap(), two.join().unwrap())
+        });
+        let alone = run(1);
+        assert_eq!(beside.epoch_nll, alone.epoch_nll);
+        for (a, b) in beside.policies.iter().zip(&alone.policies) {
+            assert_eq!(
+                a.predict(&demos[0].states, 8).unwrap(),
+                b.predict(&demos[0].states, 8).unwrap()
+            );
+        }
     }
 
     #[test]

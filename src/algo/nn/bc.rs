@@ -156,8 +156,8 @@ pub struct TrainConfig {
     pub epochs: usize,
     pub batch_size: usize,
     pub learning_rate: f64,
-    /// Seeds the batch order and the device's random stream (dropout masks). burn may seed
-    /// that stream globally, so runs in parallel threads can draw each other's masks.
+    /// Seeds the batch order and the device's random stream (dropout masks); see
+    /// [`super::seeded`] for why trainings in one process take turns.
     pub seed: u64,
     /// STOP-network dropout at the first epoch, in [0, 1); decays linearly to 0.
     pub stop_dropout: f64,
@@ -216,7 +216,10 @@ pub fn train(policy: SubPolicy, rows: &Rows, config: &TrainConfig, device: &Devi
     if !device.is_autodiff() {
         return Err("training needs an autodiff device (cpu_autodiff)".into());
     }
-    device.seed(config.seed);
+    super::seeded(device, config.seed, || train_seeded(policy, rows, config, device))
+}
+
+fn train_seeded(policy: SubPolicy, rows: &Rows, config: &TrainConfig, device: &Device) -> Result<Trained, String> {
     let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
     let mut optimizer = AdamConfig::new().init();
     let mut policy = policy;
@@ -287,8 +290,7 @@ mod tests {
     #[test]
     fn a_sub_policy_trained_on_one_segment_imitates_it() {
         let device = cpu_autodiff();
-        device.seed(7);
-        let policy = config().init(&device).unwrap();
+        let policy = crate::algo::nn::seeded(&device, 7, || config().init(&device).unwrap());
         let (states, actions, stop) = segment(12);
         let rows = Rows::from_labels(
             &states,

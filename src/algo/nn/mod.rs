@@ -21,6 +21,19 @@ pub mod store;
 
 pub use burn::tensor::Device;
 
+/// Runs `f` (which seeds a device and draws from it: weight initialisation, dropout masks)
+/// while no other seeded work runs in this process. burn's random stream is one per process,
+/// not per device, so two trainings in parallel threads (tests, or pipeline stages run with
+/// `--jobs 2`) would draw each other's numbers and neither would be reproducible from its seed.
+/// Training on the CPU backend uses one core, so what this costs is parallelism between
+/// trainings, not within one.
+pub fn seeded<T>(device: &Device, seed: u64, f: impl FnOnce() -> T) -> T {
+    static STREAM: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    let _guard = STREAM.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
+    device.seed(seed);
+    f()
+}
+
 /// The pure-Rust CPU backend (`flex`), without gradients: evaluation and rollouts.
 pub fn cpu() -> Device {
     Device::flex()

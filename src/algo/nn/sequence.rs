@@ -245,8 +245,7 @@ mod tests {
         // Class of each step = the sign of the sequence's last value: an MLP on one step cannot
         // know it, the backward GRU can.
         let device = cpu_autodiff();
-        device.seed(3);
-        let mut net = bigru().init(&device).unwrap();
+        let mut net = crate::algo::nn::seeded(&device, 3, || bigru().init(&device).unwrap());
         let mut opt = AdamConfig::new().init();
         let seqs: Vec<Vec<f32>> = (0..16)
             .map(|i| {

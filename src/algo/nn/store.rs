@@ -71,8 +71,8 @@ mod tests {
     #[test]
     fn saved_policies_load_back_to_the_same_predictions() {
         let device = crate::algo::nn::cpu();
-        device.seed(4);
-        let policies: Vec<SubPolicy> = (0..2).map(|_| cfg(5).init(&device).unwrap()).collect();
+        let policies: Vec<SubPolicy> =
+            crate::algo::nn::seeded(&device, 4, || (0..2).map(|_| cfg(5).init(&device).unwrap()).collect());
         let set = PolicySet { subtasks: policies };
         let bytes = to_safetensors(&set, &[("lfdpipe.method".into(), "taco".into())]).unwrap();
         // A plain SafeTensors file: an 8-byte header length, then JSON naming our tensors.

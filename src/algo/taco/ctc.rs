@@ -104,11 +104,14 @@ fn check(demos: &[Demo], cfg: &CtcConfig) -> Result<(), String> {
 /// Train the aligner on `device` (autodiff) with Adam, `batch` demonstrations per step in a
 /// seeded random order.
 pub fn train_ctc(demos: &[Demo], cfg: &CtcConfig, device: &Device) -> Result<Ctc, String> {
+    check(demos, cfg)?;
+    crate::algo::nn::seeded(device, cfg.seed, || train_seeded(demos, cfg, device))
+}
+
+fn train_seeded(demos: &[Demo], cfg: &CtcConfig, device: &Device) -> Result<Ctc, String> {
     use rand::seq::SliceRandom;
     use rand::SeedableRng;
-    check(demos, cfg)?;
     let input = sequences(&[&demos[0]], cfg.state_dim)?.dim;
-    device.seed(cfg.seed);
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(cfg.seed);
     let mut net = SequenceClassifierConfig {
         input,

@@ -151,13 +151,22 @@ pub fn train_on_paths(demos: &[Demo], paths: &[Vec<usize>], cfg: &TacoConfig, de
 }
 
 fn fit(demos: &[Demo], targets: Targets, cfg: &TacoConfig, device: &Device) -> Result<Taco, String> {
-    use rand::seq::SliceRandom;
-    use rand::SeedableRng;
     let (d, a) = check(demos, cfg)?;
     if cfg.batch == 0 {
         return Err("batch must be at least one demonstration".into());
     }
-    device.seed(cfg.seed);
+    crate::algo::nn::seeded(device, cfg.seed, || fit_seeded(demos, targets, (d, a), cfg, device))
+}
+
+fn fit_seeded(
+    demos: &[Demo],
+    targets: Targets,
+    (d, a): (usize, usize),
+    cfg: &TacoConfig,
+    device: &Device,
+) -> Result<Taco, String> {
+    use rand::seq::SliceRandom;
+    use rand::SeedableRng;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(cfg.seed);
     let mut policies: Vec<SubPolicy> = (0..cfg.n_subtasks)
         .map(|_| cfg.policy.init(device))
