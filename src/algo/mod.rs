@@ -5,11 +5,13 @@
 //! - [`mdp`]: finite MDPs, soft value iteration, forward passes, feature expectations.
 //! - [`irl`]: maximum causal entropy IRL and IRL from failure (thesis chapter 3, Algorithm 1).
 //! - [`nn`]: neural sub-policies (burn) and their behavioural cloning, for TACO (thesis §6.4).
+//! - [`plan`]: RRT* (straight-line and POSQ steering, a cacheable sampling phase) and A*.
 
 pub mod estimate;
 pub mod irl;
 pub mod mdp;
 pub mod nn;
+pub mod plan;
 pub mod taco;
 #[cfg(test)]
 pub(crate) mod testing;

@@ -1,0 +1,26 @@
+//! Motion planning over continuous configuration spaces (thesis §4.2): RRT* with straight-line
+//! and POSQ steering, its sampling phase cached for reuse under changing costs (thesis Alg 2
+//! and 3, the core of RLT*), and A* on an 8-connected grid (the planner of MMP).
+//!
+//! - [`pose`]: configurations, the holonomic and unicycle robots, the metric.
+//! - [`obstacles`]: the obstacle map (room, discs, boxes, robot clearance).
+//! - [`steer`], [`posq`]: steer functions and the POSQ controller.
+//! - [`neighbours`]: k-d tree nearest and radius queries (kiddo).
+//! - [`rrt_star`]: the sampling phase (`Grower`), the cost-dependent wiring (`Tree`), RRT*.
+//! - [`astar`]: A* on a grid.
+
+pub mod astar;
+pub mod neighbours;
+pub mod obstacles;
+pub mod pose;
+pub mod posq;
+pub mod rrt_star;
+pub mod steer;
+
+#[cfg(test)]
+mod tests;
+
+pub use obstacles::{Disc, ObstacleMap, Rect};
+pub use pose::{wrap_angle, Pose, Robot};
+pub use posq::PosqParams;
+pub use steer::Steer;
