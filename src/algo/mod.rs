@@ -6,12 +6,15 @@
 //! - [`irl`]: maximum causal entropy IRL and IRL from failure (thesis chapter 3, Algorithm 1).
 //! - [`nn`]: neural sub-policies (burn) and their behavioural cloning, for TACO (thesis §6.4).
 //! - [`plan`]: RRT* (straight-line and POSQ steering, a cacheable sampling phase) and A*.
+//! - [`rlt`]: RLT*, RLT*-NC and MMP: planner cost functions learned from demonstrated paths
+//!   (thesis chapter 4).
 
 pub mod estimate;
 pub mod irl;
 pub mod mdp;
 pub mod nn;
 pub mod plan;
+pub mod rlt;
 pub mod taco;
 #[cfg(test)]
 pub(crate) mod testing;

@@ -2,4 +2,5 @@
 //! of results. Pure, like both: no files; stages write what these return.
 
 pub mod irlf;
+pub mod rlt;
 pub mod taco;

@@ -1,0 +1,254 @@
+//! The thesis' RLT* experiments (§4.5.1: Fig 4.2, Fig 4.3, Table 4.1) as a protocol over the
+//! social-navigation world: 20 ground-truth demonstrations, random 10/10 train/test splits;
+//! each method learns at each planning budget (RRT* vertices, or A*'s grid resolution) from
+//! the shortest-path cost, and is scored on the test split by the cost difference of eq 4.15
+//! between the paths it plans there and the demonstrations, under the ground truth; the
+//! initial cost's cost difference and the learning time come with it.
+
+use crate::algo::plan::Robot;
+use crate::algo::rlt::features::dot;
+use crate::algo::rlt::learn::{tree_seed, Prepared};
+use crate::algo::rlt::{cost_difference, learn, Config, Demo, Method, PlannerConfig, Social, K};
+use crate::sim::socialnav::{w_gt, Scenario};
+use rand::seq::SliceRandom;
+use rayon::prelude::*;
+use std::time::Instant;
+
+/// One method at one planning budget.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Setting {
+    pub method: Method,
+    /// RRT* vertices (RLT*, RLT*-NC) or the grid resolution in metres (MMP).
+    pub budget: f64,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct Protocol {
+    pub robot: Robot,
+    pub scenario: Scenario,
+    pub train: usize,
+    pub splits: usize,
+    pub settings: Vec<Setting>,
+    pub iterations: usize,
+    pub lambda: f64,
+    pub delta: f64,
+    pub margin_scale: f64,
+    pub margin_radius: f64,
+    pub seed: u64,
+}
+
+impl Protocol {
+    /// The thesis' holonomic protocol (Fig 4.2) for a scenario, at the given settings.
+    pub fn holonomic(scenario: Scenario, settings: Vec<Setting>) -> Protocol {
+        Protocol {
+            robot: Robot::Holonomic,
+            scenario,
+            train: 10,
+            splits: 7,
+            settings,
+            iterations: 20,
+            lambda: 1.0,
+            delta: 0.05,
+            margin_scale: 0.5,
+            margin_radius: 0.5,
+            seed: 0,
+        }
+    }
+
+    /// Table 4.1: the unicycle with POSQ, RLT* (cache of `vertices`) against RLT*-NC (the same
+    /// budget every iteration).
+    pub fn unicycle(vertices: usize) -> Protocol {
+        let settings = [Method::Rlt, Method::RltNc]
+            .map(|method| Setting {
+                method,
+                budget: vertices as f64,
+            })
+            .to_vec();
+        Protocol {
+            robot: Robot::Unicycle { heading_scale: 0.5 },
+            ..Protocol::holonomic(Scenario::UnknownWeights, settings)
+        }
+    }
+
+    fn planner(&self, s: &Setting) -> Result<PlannerConfig, String> {
+        let mut p = PlannerConfig::new(self.robot);
+        match s.method {
+            Method::Mmp => p.grid_resolution = s.budget,
+            Method::Rlt | Method::RltNc => {
+                if !(s.budget >= 1.0 && s.budget.fract() == 0.0) {
+                    return Err(format!("{}: the budget is a vertex count (got {})", s.method.name(), s.budget));
+                }
+                p.vertices = s.budget as usize;
+            }
+        }
+        Ok(p)
+    }
+}
+
+/// One (setting, split): mean cost differences over the test split.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Row {
+    pub method: String,
+    pub robot: String,
+    pub scenario: String,
+    pub split: usize,
+    pub budget: f64,
+    /// Mean over the test demonstrations of Q(ρ, ρ_i, w_gt) (eq 4.15) under the learned w.
+    pub cost_diff: f64,
+    /// The same under the initial (shortest-path) w.
+    pub initial_cost_diff: f64,
+    /// Wall time of learning (caching included), seconds.
+    pub learn_seconds: f64,
+    pub weights: [f64; K],
+}
+
+/// The inner product of successive subgradients (thesis Fig 4.3).
+#[derive(Debug, Clone, PartialEq)]
+pub struct GradientRow {
+    pub method: String,
+    pub split: usize,
+    pub budget: f64,
+    pub iteration: usize,
+    pub inner_product: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Results {
+    pub rows: Vec<Row>,
+    pub gradients: Vec<GradientRow>,
+}
+
+pub fn robot_name(r: Robot) -> &'static str {
+    match r {
+        Robot::Holonomic => "holonomic",
+        Robot::Unicycle { .. } => "unicycle",
+    }
+}
+
+/// The train/test split `split`: a seeded permutation of the demonstrations.
+pub fn split_indices(n: usize, train: usize, seed: u64, split: usize) -> (Vec<usize>, Vec<usize>) {
+    let mut idx: Vec<usize> = (0..n).collect();
+    idx.shuffle(&mut crate::sim::episode_rng(seed ^ 0x5eed_5911_u64, split as u64));
+    let test = idx.split_off(train.min(n));
+    (idx, test)
+}
+
+/// Mean cost difference on `test` under w, each test scene planned by the setting's planner
+/// (prepared once per demonstration, without a margin).
+fn test_cost_difference(
+    demos: &[Demo],
+    test: &[usize],
+    planners: &[Prepared],
+    cfg: &PlannerConfig,
+    w: &[f64; K],
+    gt: Social,
+    seed: u64,
+) -> Result<f64, String> {
+    let w_true = w_gt(gt);
+    let q: Vec<f64> = test
+        .par_iter()
+        .map(|&i| {
+            let d = &demos[i];
+            let planned = planners[i].plan(cfg, &d.scene, Social::S1, None, tree_seed(seed, i, 0), w, 0.0)?;
+            Ok(cost_difference(&w_true, gt, &d.scene, &planned.path, &d.path))
+        })
+        .collect::<Result<_, String>>()?;
+    Ok(q.iter().sum::<f64>() / q.len().max(1) as f64)
+}
+
+/// Runs the protocol on ground-truth demonstrations (from `World::demonstrations` with the
+/// protocol's robot and scenario). `progress` is told each finished (setting, split).
+pub fn run(demos: &[Demo], p: &Protocol, progress: &(dyn Fn(&Row) + Sync)) -> Result<Results, String> {
+    if p.train == 0 || p.train >= demos.len() || p.splits == 0 {
+        return Err(format!(
+            "RLT protocol: needs 1 ≤ train < {} demonstrations and splits ≥ 1 (got train {}, splits {})",
+            demos.len(),
+            p.train,
+            p.splits
+        ));
+    }
+    let gt = p.scenario.ground_truth_social();
+    let mut out = Results::default();
+    for s in &p.settings {
+        let planner = p.planner(s)?;
+        let mut cfg = Config::new(s.method, planner);
+        cfg.iterations = p.iterations;
+        cfg.lambda = p.lambda;
+        cfg.delta = p.delta;
+        cfg.margin_scale = p.margin_scale;
+        cfg.margin_radius = p.margin_radius;
+        // Test-time planners, one per demonstration, shared by the splits.
+        let eval_seed = p.seed ^ 0xe7a1;
+        let planners: Vec<Prepared> = demos
+            .par_iter()
+            .enumerate()
+            .map(|(i, d)| Prepared::new(s.method, &planner, &d.scene, Social::S1, None, tree_seed(eval_seed, i, 0)))
+            .collect::<Result<_, String>>()?;
+        for split in 0..p.splits {
+            let (train, test) = split_indices(demos.len(), p.train, p.seed, split);
+            let train_demos: Vec<Demo> = train.iter().map(|&i| demos[i].clone()).collect();
+            cfg.seed = tree_seed(p.seed, split, 1);
+            let started = Instant::now();
+            let mut previous: Option<[f64; K]> = None;
+            let mut gradients = Vec::new();
+            let learned = learn(&train_demos, Social::S1, &cfg, |it| {
+                if let Some(g) = previous {
+                    gradients.push(dot(&g, &it.gradient));
+                }
+                previous = Some(it.gradient);
+            })?;
+            let learn_seconds = started.elapsed().as_secs_f64();
+            let cost_diff = test_cost_difference(demos, &test, &planners, &planner, &learned.weights, gt, eval_seed)?;
+            let initial_cost_diff = test_cost_difference(demos, &test, &planners, &planner, &cfg.initial, gt, eval_seed)?;
+            let row = Row {
+                method: s.method.name().to_string(),
+                robot: robot_name(p.robot).to_string(),
+                scenario: p.scenario.name().to_string(),
+                split,
+                budget: s.budget,
+                cost_diff,
+                initial_cost_diff,
+                learn_seconds,
+                weights: learned.weights,
+            };
+            progress(&row);
+            out.rows.push(row);
+            out.gradients.extend(gradients.into_iter().enumerate().map(|(k, g)| GradientRow {
+                method: s.method.name().to_string(),
+                split,
+                budget: s.budget,
+                iteration: k + 1,
+                inner_product: g,
+            }));
+        }
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::socialnav::World;
+
+    #[test]
+    #[ignore]
+    fn explore() {
+        let world = World::default();
+        let t = Instant::now();
+        let demos = world.demonstrations(Robot::Holonomic, Scenario::UnknownWeights, 8, 3000, 1).unwrap();
+        eprintln!("demos {:.1}s", t.elapsed().as_secs_f64());
+        let mut p = Protocol::holonomic(
+            Scenario::UnknownWeights,
+            vec![Setting { method: Method::Rlt, budget: 800.0 }, Setting { method: Method::Mmp, budget: 0.2 }, Setting { method: Method::RltNc, budget: 800.0 }],
+        );
+        p.train = 4;
+        p.splits = 1;
+        p.iterations = std::env::var("IT").ok().and_then(|v| v.parse().ok()).unwrap_or(15);
+        p.lambda = std::env::var("LAMBDA").ok().and_then(|v| v.parse().ok()).unwrap_or(1.0);
+        p.delta = std::env::var("DELTA").ok().and_then(|v| v.parse().ok()).unwrap_or(0.05);
+        let r = run(&demos, &p, &|row| eprintln!("{row:?}")).unwrap();
+        for g in &r.gradients {
+            eprintln!("{} {} {:.3}", g.method, g.iteration, g.inner_product);
+        }
+    }
+}
