@@ -46,9 +46,9 @@ impl Protocol {
             train: 10,
             splits: 7,
             settings,
-            iterations: 20,
-            lambda: 1.0,
-            delta: 0.05,
+            iterations: 30,
+            lambda: 10.0,
+            delta: 0.01,
             margin_scale: 0.5,
             margin_radius: 0.5,
             seed: 0,
@@ -76,7 +76,11 @@ impl Protocol {
             Method::Mmp => p.grid_resolution = s.budget,
             Method::Rlt | Method::RltNc => {
                 if !(s.budget >= 1.0 && s.budget.fract() == 0.0) {
-                    return Err(format!("{}: the budget is a vertex count (got {})", s.method.name(), s.budget));
+                    return Err(format!(
+                        "{}: the budget is a vertex count (got {})",
+                        s.method.name(),
+                        s.budget
+                    ));
                 }
                 p.vertices = s.budget as usize;
             }
@@ -182,7 +186,16 @@ pub fn run(demos: &[Demo], p: &Protocol, progress: &(dyn Fn(&Row) + Sync)) -> Re
         let planners: Vec<Prepared> = demos
             .par_iter()
             .enumerate()
-            .map(|(i, d)| Prepared::new(s.method, &planner, &d.scene, Social::S1, None, tree_seed(eval_seed, i, 0)))
+            .map(|(i, d)| {
+                Prepared::new(
+                    s.method,
+                    &planner,
+                    &d.scene,
+                    Social::S1,
+                    None,
+                    tree_seed(eval_seed, i, 0),
+                )
+            })
             .collect::<Result<_, String>>()?;
         for split in 0..p.splits {
             let (train, test) = split_indices(demos.len(), p.train, p.seed, split);
@@ -199,7 +212,8 @@ pub fn run(demos: &[Demo], p: &Protocol, progress: &(dyn Fn(&Row) + Sync)) -> Re
             })?;
             let learn_seconds = started.elapsed().as_secs_f64();
             let cost_diff = test_cost_difference(demos, &test, &planners, &planner, &learned.weights, gt, eval_seed)?;
-            let initial_cost_diff = test_cost_difference(demos, &test, &planners, &planner, &cfg.initial, gt, eval_seed)?;
+            let initial_cost_diff =
+                test_cost_difference(demos, &test, &planners, &planner, &cfg.initial, gt, eval_seed)?;
             let row = Row {
                 method: s.method.name().to_string(),
                 robot: robot_name(p.robot).to_string(),
@@ -213,13 +227,14 @@ pub fn run(demos: &[Demo], p: &Protocol, progress: &(dyn Fn(&Row) + Sync)) -> Re
             };
             progress(&row);
             out.rows.push(row);
-            out.gradients.extend(gradients.into_iter().enumerate().map(|(k, g)| GradientRow {
-                method: s.method.name().to_string(),
-                split,
-                budget: s.budget,
-                iteration: k + 1,
-                inner_product: g,
-            }));
+            out.gradients
+                .extend(gradients.into_iter().enumerate().map(|(k, g)| GradientRow {
+                    method: s.method.name().to_string(),
+                    split,
+                    budget: s.budget,
+                    iteration: k + 1,
+                    inner_product: g,
+                }));
         }
     }
     Ok(out)
@@ -230,25 +245,53 @@ mod tests {
     use super::*;
     use crate::sim::socialnav::World;
 
+    /// Spearman's rank correlation (ties get their mean rank).
+    fn spearman(a: &[f64], b: &[f64]) -> f64 {
+        let ranks = |v: &[f64]| -> Vec<f64> {
+            (0..v.len())
+                .map(|i| {
+                    let less = v.iter().filter(|&&x| x < v[i]).count() as f64;
+                    let equal = v.iter().filter(|&&x| x == v[i]).count() as f64;
+                    less + (equal - 1.0) / 2.0
+                })
+                .collect()
+        };
+        let (ra, rb) = (ranks(a), ranks(b));
+        let m = (a.len() as f64 - 1.0) / 2.0;
+        let cov: f64 = ra.iter().zip(&rb).map(|(x, y)| (x - m) * (y - m)).sum();
+        let var = |r: &[f64]| r.iter().map(|x| (x - m) * (x - m)).sum::<f64>();
+        cov / (var(&ra) * var(&rb)).sqrt()
+    }
+
     #[test]
-    #[ignore]
-    fn explore() {
-        let world = World::default();
-        let t = Instant::now();
-        let demos = world.demonstrations(Robot::Holonomic, Scenario::UnknownWeights, 8, 3000, 1).unwrap();
-        eprintln!("demos {:.1}s", t.elapsed().as_secs_f64());
+    fn spearman_of_known_orders() {
+        assert!((spearman(&[1.0, 2.0, 3.0], &[10.0, 20.0, 30.0]) - 1.0).abs() < 1e-12);
+        assert!((spearman(&[1.0, 2.0, 3.0], &[3.0, 2.0, 1.0]) + 1.0).abs() < 1e-12);
+    }
+
+    /// A small instance: 6 demonstrations, 4 to learn from; RLT* (600-vertex caches) learns
+    /// weights ranked like w_gt, and plans the 2 held-out scenes far closer to the
+    /// demonstrations than the shortest-path cost does.
+    #[test]
+    fn rlt_recovers_the_ground_truth_ranking_on_a_small_instance() {
+        let demos = World::default()
+            .demonstrations(Robot::Holonomic, Scenario::UnknownWeights, 6, 2000, 3)
+            .unwrap();
         let mut p = Protocol::holonomic(
             Scenario::UnknownWeights,
-            vec![Setting { method: Method::Rlt, budget: 800.0 }, Setting { method: Method::Mmp, budget: 0.2 }, Setting { method: Method::RltNc, budget: 800.0 }],
+            vec![Setting {
+                method: Method::Rlt,
+                budget: 600.0,
+            }],
         );
         p.train = 4;
         p.splits = 1;
-        p.iterations = std::env::var("IT").ok().and_then(|v| v.parse().ok()).unwrap_or(15);
-        p.lambda = std::env::var("LAMBDA").ok().and_then(|v| v.parse().ok()).unwrap_or(1.0);
-        p.delta = std::env::var("DELTA").ok().and_then(|v| v.parse().ok()).unwrap_or(0.05);
-        let r = run(&demos, &p, &|row| eprintln!("{row:?}")).unwrap();
-        for g in &r.gradients {
-            eprintln!("{} {} {:.3}", g.method, g.iteration, g.inner_product);
-        }
+        let r = run(&demos, &p, &|_| {}).unwrap();
+        let row = &r.rows[0];
+        let truth = w_gt(Social::S1);
+        let rho = spearman(&row.weights, &truth);
+        assert_eq!(r.gradients.len(), p.iterations - 1);
+        assert!(rho > 0.5, "Spearman {rho}");
+        assert!(row.cost_diff < row.initial_cost_diff);
     }
 }

@@ -114,7 +114,7 @@ pub fn astar(
             "A*: start {start} or goal {goal} outside the grid of {n} nodes"
         ));
     }
-    if !(heuristic_per_metre >= 0.0) {
+    if !(heuristic_per_metre >= 0.0 && heuristic_per_metre.is_finite()) {
         return Err("A*: the heuristic scale must be ≥ 0".into());
     }
     if !free(start) || !free(goal) {
@@ -149,7 +149,7 @@ pub fn astar(
                 continue;
             }
             let c = edge_cost(node, m);
-            if !(c >= 0.0) {
+            if c.is_nan() || c < 0.0 {
                 return Err(format!(
                     "A*: edge cost {c} between nodes {node} and {m} is negative or NaN"
                 ));

@@ -55,7 +55,7 @@ pub struct Params {
 
 impl Params {
     fn validate(&self) -> Result<(), String> {
-        if self.vertices == 0 || !(self.eta > 0.0) || !(self.gamma > 0.0) || !(0.0..1.0).contains(&self.goal_bias) {
+        if self.vertices == 0 || !(self.eta > 0.0 && self.gamma > 0.0) || !(0.0..1.0).contains(&self.goal_bias) {
             return Err(format!(
                 "RRT* needs vertices ≥ 1, η > 0, γ > 0 and a goal bias in [0, 1) (got {self:?})"
             ));
@@ -117,7 +117,7 @@ impl<'a, E, S: FnMut(&[Pose]) -> E> Grower<'a, S> {
         if !problem.map.is_free(problem.start.x, problem.start.y) {
             return Err(format!("the start {:?} is not free", problem.start));
         }
-        if !(problem.goal_radius > 0.0) {
+        if !(problem.goal_radius > 0.0 && problem.goal_radius.is_finite()) {
             return Err("the goal radius must be > 0".into());
         }
         let mut index = Neighbours::new(problem.robot);

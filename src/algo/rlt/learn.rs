@@ -79,9 +79,9 @@ impl Config {
         Config {
             method,
             planner,
-            iterations: 20,
-            lambda: 1.0,
-            delta: 0.05,
+            iterations: 30,
+            lambda: 10.0,
+            delta: 0.01,
             margin_scale: 0.5,
             margin_radius: 0.5,
             initial,
@@ -121,7 +121,8 @@ pub struct Learned {
 /// A seed for tree `tree` of demonstration `demo`: distinct streams that do not depend on
 /// how many demonstrations or iterations there are.
 pub fn tree_seed(seed: u64, demo: usize, tree: usize) -> u64 {
-    let mut z = seed ^ (demo as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15) ^ (tree as u64).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    let mut z =
+        seed ^ (demo as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15) ^ (tree as u64).wrapping_mul(0xbf58_476d_1ce4_e5b9);
     z = (z ^ (z >> 30)).wrapping_mul(0x94d0_49bb_1331_11eb);
     z ^ (z >> 31)
 }
@@ -192,7 +193,14 @@ pub fn learn(
         .map(|(i, d)| {
             let margin = Margin::new(&d.path, &d.scene.map.bounds, cfg.margin_radius, 0.05)?;
             let f_demo = path_features(&d.scene, social, &d.path);
-            let planner = Prepared::new(cfg.method, p, &d.scene, social, Some(&margin), tree_seed(cfg.seed, i, 0))?;
+            let planner = Prepared::new(
+                cfg.method,
+                p,
+                &d.scene,
+                social,
+                Some(&margin),
+                tree_seed(cfg.seed, i, 0),
+            )?;
             Ok((margin, f_demo, planner))
         })
         .collect::<Result<_, String>>()?;
@@ -206,7 +214,9 @@ pub fn learn(
             .enumerate()
             .map(|(i, (d, (margin, _, planner)))| {
                 let seed = tree_seed(cfg.seed, i, it + 1);
-                Ok(planner.plan(p, &d.scene, social, Some(margin), seed, &w, cfg.margin_scale)?.features)
+                Ok(planner
+                    .plan(p, &d.scene, social, Some(margin), seed, &w, cfg.margin_scale)?
+                    .features)
             })
             .collect::<Result<_, String>>()?;
         let mut gradient = w;

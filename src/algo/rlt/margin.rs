@@ -36,7 +36,7 @@ fn segment_distance(px: f64, py: f64, a: &Pose, b: &Pose) -> f64 {
 impl Margin {
     /// The margin of a demonstration over a room; `radius` = r, `cell` = the grid's cell size.
     pub fn new(demo: &[Pose], room: &Rect, radius: f64, cell: f64) -> Result<Margin, String> {
-        if demo.is_empty() || !(radius > 0.0) || !(cell > 0.0) {
+        if demo.is_empty() || !(radius > 0.0 && cell > 0.0) {
             return Err("margin: needs a non-empty demonstration, radius > 0 and cell > 0".into());
         }
         // Thin the demonstration to segments of ~cell: the distance to the thinned polyline

@@ -18,7 +18,7 @@ mod tests;
 
 pub use features::{feature_names, path_features, Person, Scene, Social, K};
 pub use learn::{learn, Config, Demo, Iteration, Learned, Method};
-pub use planner::{Cache, PlannerConfig, Planned};
+pub use planner::{Cache, Planned, PlannerConfig};
 
 /// The cost difference of eq 4.15, Q = w_gtᵀ(F_gt(ρ) − F_gt(ρ_i)): how much more the planned
 /// path costs than the demonstration under the ground truth (features `gt_social`).

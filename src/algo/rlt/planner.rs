@@ -93,7 +93,11 @@ pub struct Planned {
     pub features: [f64; K],
 }
 
-fn summariser<'a>(scene: &'a Scene, social: Social, margin: Option<&'a Margin>) -> impl FnMut(&[Pose]) -> EdgeSums + 'a {
+fn summariser<'a>(
+    scene: &'a Scene,
+    social: Social,
+    margin: Option<&'a Margin>,
+) -> impl FnMut(&[Pose]) -> EdgeSums + 'a {
     move |path: &[Pose]| EdgeSums {
         f: path_features(scene, social, path),
         loss: margin.map_or(0.0, |m| m.path_loss(path)),
@@ -154,7 +158,10 @@ impl Cache {
 
     /// Cached edges (forward and backward), for reporting the cache's size.
     pub fn edges(&self) -> usize {
-        self.extensions.iter().map(|e| 1 + e.forward.len() + e.backward.len()).sum()
+        self.extensions
+            .iter()
+            .map(|e| 1 + e.forward.len() + e.backward.len())
+            .sum()
     }
 
     /// Thesis Alg 3: wiring only, under the cost (w, μ).
@@ -196,7 +203,12 @@ pub struct GridPlanner {
 }
 
 impl GridPlanner {
-    pub fn new(cfg: &PlannerConfig, scene: &Scene, social: Social, margin: Option<&Margin>) -> Result<GridPlanner, String> {
+    pub fn new(
+        cfg: &PlannerConfig,
+        scene: &Scene,
+        social: Social,
+        margin: Option<&Margin>,
+    ) -> Result<GridPlanner, String> {
         if cfg.robot != Robot::Holonomic {
             return Err("MMP plans on a grid, which has no motion constraints: it needs robot = holonomic".into());
         }
@@ -206,7 +218,10 @@ impl GridPlanner {
             grid,
             free: poses.iter().map(|p| scene.map.is_free(p.x, p.y)).collect(),
             features: poses.iter().map(|p| point_features(scene, social, p.x, p.y)).collect(),
-            loss: poses.iter().map(|p| margin.map_or(0.0, |m| m.density(p.x, p.y))).collect(),
+            loss: poses
+                .iter()
+                .map(|p| margin.map_or(0.0, |m| m.density(p.x, p.y)))
+                .collect(),
         })
     }
 
@@ -215,12 +230,13 @@ impl GridPlanner {
         if self.free[v] {
             return Some(v);
         }
-        (0..self.grid.len())
-            .filter(|&u| self.free[u])
-            .min_by(|&a, &b| {
-                let (da, db) = (self.grid.pose(a).planar_distance(p), self.grid.pose(b).planar_distance(p));
-                da.total_cmp(&db)
-            })
+        (0..self.grid.len()).filter(|&u| self.free[u]).min_by(|&a, &b| {
+            let (da, db) = (
+                self.grid.pose(a).planar_distance(p),
+                self.grid.pose(b).planar_distance(p),
+            );
+            da.total_cmp(&db)
+        })
     }
 
     pub fn plan(&self, cfg: &PlannerConfig, scene: &Scene, w: &[f64; K], mu: f64) -> Result<Planned, String> {

@@ -50,7 +50,11 @@ fn feature_sums_of_a_straight_line_match_the_integrals() {
     let root = (2.0 * std::f64::consts::PI).sqrt();
     for (k, (offset, sigma)) in [(0.8f64, 0.5f64), (-0.5, 0.35), (0.0, 0.3)].into_iter().enumerate() {
         let expected = root * sigma * (-offset * offset / (2.0 * sigma * sigma)).exp();
-        assert!((f[1 + k] - expected).abs() < 1e-6, "S1 feature {k}: {} vs {expected}", f[1 + k]);
+        assert!(
+            (f[1 + k] - expected).abs() < 1e-6,
+            "S1 feature {k}: {} vs {expected}",
+            f[1 + k]
+        );
     }
     // S2: in front within 0.75 m every cone sees the robot; behind at 1 m none does.
     let s2 = point_features(&scene, Social::S2, 3.5, 2.0);
@@ -126,14 +130,17 @@ fn cached_planning_matches_fresh_rrt_star_under_learned_costs() {
         cfg.goal_radius = 0.5;
         let cache = Cache::build(&cfg, &scene, Social::S1, Some(&margin), 5).unwrap();
         assert_eq!(cache.len(), 300);
-        for w in [[1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0], [1.0, 2.0, 1.0, 4.0, 0.05, 0.0, 0.3, 0.5]] {
+        for w in [
+            [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+            [1.0, 2.0, 1.0, 4.0, 0.05, 0.0, 0.3, 0.5],
+        ] {
             let cached = cache.plan(&cfg, &scene, &w, 0.5).unwrap();
             let fresh = plan_fresh(&cfg, &scene, Social::S1, Some(&margin), 5, &w, 0.5).unwrap();
             assert_eq!(cached, fresh);
             // The cached feature sums are those of the dense path the tree stands for.
             let again = path_features(&scene, Social::S1, &cached.path);
-            for k in 0..K {
-                assert!((again[k] - cached.features[k]).abs() < 1e-6 * again[k].abs().max(1.0));
+            for (a, c) in again.iter().zip(&cached.features) {
+                assert!((a - c).abs() < 1e-6 * a.abs().max(1.0));
             }
             assert!(scene.map.path_is_free(&cached.path));
             assert!(cached.path.last().unwrap().planar_distance(&scene.goal) <= cfg.goal_radius);
@@ -154,5 +161,11 @@ fn mmp_plans_near_straight_paths_in_an_empty_room_and_refuses_the_unicycle() {
     // An 8-connected grid path is at most 1/cos(22.5°) ≈ 1.082 times the straight line.
     assert!(planned.features[0] <= straight * 1.0824 + cfg.grid_resolution);
     assert!((dot(&w, &planned.features) - planned.features[0]).abs() < 1e-12);
-    assert!(GridPlanner::new(&PlannerConfig::new(Robot::Unicycle { heading_scale: 0.5 }), &scene, Social::S1, None).is_err());
+    assert!(GridPlanner::new(
+        &PlannerConfig::new(Robot::Unicycle { heading_scale: 0.5 }),
+        &scene,
+        Social::S1,
+        None
+    )
+    .is_err());
 }

@@ -1,0 +1,87 @@
+//! RLT* against RLT*-NC on the thesis' Table 4.1 workload: the unicycle robot with POSQ
+//! steering in the social-navigation world (benchmarks.md §3), 20 ground-truth demonstrations
+//! (RRT* under w_gt), 10 train / 10 test, RLT*'s cache and RLT*-NC's per-iteration budget the
+//! same number of configurations (thesis: about 3000). Reported per method: learning time
+//! (caching included), the test cost difference (eq 4.15) of the learned and of the initial
+//! shortest-path cost, and the RLT*-NC / RLT* time ratio. The thesis (Python): RLT* 0.1 /
+//! 1320 s, RLT*-NC 2.31 / 18530 s.
+//!
+//! Run: `cargo bench --bench rlt_socialnav`. Environment: LFDPIPE_BENCH_VERTICES (3000),
+//! LFDPIPE_BENCH_DEMO_VERTICES (the ground truth's RRT*, 6000), LFDPIPE_BENCH_ITERATIONS (30),
+//! LFDPIPE_BENCH_SPLITS (1), LFDPIPE_BENCH_ROBOT (unicycle | holonomic),
+//! LFDPIPE_BENCH_METHODS (rlt,rlt-nc).
+
+use lfdpipe::algo::plan::Robot;
+use lfdpipe::algo::rlt::Method;
+use lfdpipe::experiments::rlt::{run, Protocol, Row, Setting};
+use lfdpipe::sim::socialnav::{Scenario, World};
+use std::time::Instant;
+
+fn env(name: &str, default: usize) -> usize {
+    std::env::var(name).ok().and_then(|v| v.parse().ok()).unwrap_or(default)
+}
+
+fn mean(rows: &[&Row], f: impl Fn(&Row) -> f64) -> f64 {
+    rows.iter().map(|r| f(r)).sum::<f64>() / rows.len().max(1) as f64
+}
+
+fn main() -> Result<(), String> {
+    let vertices = env("LFDPIPE_BENCH_VERTICES", 3000);
+    let demo_vertices = env("LFDPIPE_BENCH_DEMO_VERTICES", 6000);
+    let mut p = Protocol::unicycle(vertices);
+    if std::env::var("LFDPIPE_BENCH_ROBOT").as_deref() == Ok("holonomic") {
+        p.robot = Robot::Holonomic;
+    }
+    if let Ok(methods) = std::env::var("LFDPIPE_BENCH_METHODS") {
+        p.settings = methods
+            .split(',')
+            .map(|m| {
+                Ok(Setting {
+                    method: Method::parse(m.trim())?,
+                    budget: vertices as f64,
+                })
+            })
+            .collect::<Result<_, String>>()?;
+    }
+    p.iterations = env("LFDPIPE_BENCH_ITERATIONS", p.iterations);
+    p.splits = env("LFDPIPE_BENCH_SPLITS", 1);
+    println!(
+        "rlt_socialnav: {} robot, {} vertices, ground truth {} vertices, {} iterations, {} split(s), {} threads",
+        lfdpipe::experiments::rlt::robot_name(p.robot),
+        vertices,
+        demo_vertices,
+        p.iterations,
+        p.splits,
+        rayon::current_num_threads()
+    );
+    let started = Instant::now();
+    let demos = World::default().demonstrations(p.robot, Scenario::UnknownWeights, 20, demo_vertices, 7)?;
+    println!(
+        "ground truth: 20 demonstrations in {:.1} s",
+        started.elapsed().as_secs_f64()
+    );
+    let results = run(&demos, &p, &|r| {
+        println!(
+            "  {} split {}: learn {:.1} s, cost difference {:.3} (initial {:.3})",
+            r.method, r.split, r.learn_seconds, r.cost_diff, r.initial_cost_diff
+        )
+    })?;
+    let mut seconds = Vec::new();
+    for s in &p.settings {
+        let rows: Vec<&Row> = results.rows.iter().filter(|r| r.method == s.method.name()).collect();
+        let t = mean(&rows, |r| r.learn_seconds);
+        println!(
+            "{:7} learn {:8.1} s   cost difference {:.3}   initial {:.3}",
+            s.method.name(),
+            t,
+            mean(&rows, |r| r.cost_diff),
+            mean(&rows, |r| r.initial_cost_diff)
+        );
+        seconds.push((s.method, t));
+    }
+    let time = |m: Method| seconds.iter().find(|s| s.0 == m).map(|s| s.1);
+    if let (Some(a), Some(b)) = (time(Method::Rlt), time(Method::RltNc)) {
+        println!("RLT*-NC / RLT* learning time: {:.1}×", b / a);
+    }
+    Ok(())
+}
