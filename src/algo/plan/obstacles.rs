@@ -31,7 +31,7 @@ impl Rect {
     pub fn distance(&self, x: f64, y: f64) -> f64 {
         let dx = (self.x0 - x).max(0.0).max(x - self.x1);
         let dy = (self.y0 - y).max(0.0).max(y - self.y1);
-        dx.hypot(dy)
+        (dx * dx + dy * dy).sqrt()
     }
 }
 
@@ -85,9 +85,15 @@ impl ObstacleMap {
     /// Distance from (x, y) to the nearest obstacle surface (walls excluded: they bound the
     /// room, they are not what the obstacle feature is about); 0 inside one, +∞ with none.
     pub fn obstacle_distance(&self, x: f64, y: f64) -> f64 {
-        let discs = self.discs.iter().map(|d| ((x - d.x).hypot(y - d.y) - d.r).max(0.0));
-        let boxes = self.boxes.iter().map(|b| b.distance(x, y));
-        discs.chain(boxes).fold(f64::INFINITY, f64::min)
+        let mut nearest = f64::INFINITY;
+        for d in &self.discs {
+            let (dx, dy) = (x - d.x, y - d.y);
+            nearest = nearest.min(((dx * dx + dy * dy).sqrt() - d.r).max(0.0));
+        }
+        for b in &self.boxes {
+            nearest = nearest.min(b.distance(x, y));
+        }
+        nearest
     }
 
     /// Whether the robot's centre may be at (x, y).

@@ -17,12 +17,19 @@ impl Pose {
     }
 
     pub fn planar_distance(&self, other: &Pose) -> f64 {
-        (self.x - other.x).hypot(self.y - other.y)
+        // sqrt rather than hypot: several times faster, and the coordinates here (metres in a
+        // room) are nowhere near the overflow hypot guards against.
+        let (dx, dy) = (self.x - other.x, self.y - other.y);
+        (dx * dx + dy * dy).sqrt()
     }
 }
 
 /// Wraps an angle into (−π, π].
 pub fn wrap_angle(a: f64) -> f64 {
+    // Most angles are in range already (the controller wraps every step); skip the division.
+    if a > -PI && a <= PI {
+        return a;
+    }
     let mut w = a.rem_euclid(2.0 * PI);
     if w > PI {
         w -= 2.0 * PI;

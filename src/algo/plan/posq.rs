@@ -35,7 +35,9 @@ impl Default for PosqParams {
             dt: 0.05,
             rho_tolerance: 0.03,
             phi_tolerance: 0.05,
-            max_steps: 600,
+            // 15 s of driving: an edge of at most η ≈ 1 m that takes longer is a loop no
+            // low-cost path uses, and steering it out would only cost time.
+            max_steps: 300,
         }
     }
 }
@@ -57,7 +59,7 @@ impl PosqParams {
     /// The controls (v, ω) at `at` for the target `goal`, and whether `at` has arrived.
     pub fn control(&self, at: &Pose, goal: &Pose) -> ((f64, f64), bool) {
         let (dx, dy) = (goal.x - at.x, goal.y - at.y);
-        let rho = dx.hypot(dy);
+        let rho = (dx * dx + dy * dy).sqrt();
         let phi = wrap_angle(goal.theta - at.theta);
         if rho < self.rho_tolerance && phi.abs() < self.phi_tolerance {
             return ((0.0, 0.0), true);
@@ -72,18 +74,22 @@ impl PosqParams {
 
 /// One exact unicycle step with constant (v, ω) for `dt`.
 pub fn unicycle_step(p: &Pose, v: f64, omega: f64, dt: f64) -> Pose {
+    step_from(p, p.theta.sin_cos(), v, omega, dt).0
+}
+
+/// The step, given (sin θ, cos θ) of the pose it starts from; returns them for the pose it
+/// ends at, so that a rollout takes one sin_cos per step rather than two.
+fn step_from(p: &Pose, (sin0, cos0): (f64, f64), v: f64, omega: f64, dt: f64) -> (Pose, (f64, f64)) {
     let theta = p.theta + omega * dt;
+    let (sin1, cos1) = theta.sin_cos();
     let (x, y) = if (omega * dt).abs() < 1e-9 {
         let mid = p.theta + 0.5 * omega * dt;
         (p.x + v * dt * mid.cos(), p.y + v * dt * mid.sin())
     } else {
         let r = v / omega;
-        (
-            p.x + r * (theta.sin() - p.theta.sin()),
-            p.y - r * (theta.cos() - p.theta.cos()),
-        )
+        (p.x + r * (sin1 - sin0), p.y - r * (cos1 - cos0))
     };
-    Pose::new(x, y, wrap_angle(theta))
+    (Pose::new(x, y, wrap_angle(theta)), (sin1, cos1))
 }
 
 /// Drives from `from` towards `to`, appending every integrated pose (after `from`) to `out`.
@@ -92,13 +98,15 @@ pub fn unicycle_step(p: &Pose, v: f64, omega: f64, dt: f64) -> Pose {
 /// tree's vertices.
 pub fn posq_steer(params: &PosqParams, from: &Pose, to: &Pose, out: &mut Vec<Pose>) -> bool {
     let mut at = *from;
+    // sin and cos of θ are those of wrap(θ) too, so carrying them across the wrap is exact.
+    let mut sc = at.theta.sin_cos();
     for _ in 0..params.max_steps {
         let ((v, omega), arrived) = params.control(&at, to);
         if arrived {
             out.push(*to);
             return true;
         }
-        at = unicycle_step(&at, v, omega, params.dt);
+        (at, sc) = step_from(&at, sc, v, omega, params.dt);
         out.push(at);
     }
     false

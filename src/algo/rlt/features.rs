@@ -68,57 +68,101 @@ const S1_GAUSSIANS: [(f64, f64); 3] = [(0.8, 0.5), (-0.5, 0.35), (0.0, 0.3)];
 /// S2: (distance in m, half-angle in rad) of the field-of-view indicators: a long narrow cone,
 /// a short wide one, and personal space all around.
 const S2_CONES: [(f64, f64); 3] = [(3.0, 0.5), (1.5, 1.0), (0.75, std::f64::consts::PI)];
+/// The longest reach of the cones.
+const S2_REACH: f64 = 3.0;
 const OBSTACLE_SCALE: f64 = 0.25;
 
-/// The feature densities at (x, y).
-pub fn point_features(scene: &Scene, social: Social, x: f64, y: f64) -> [f64; K] {
-    let mut f = [0.0; K];
-    f[0] = 1.0;
-    match social {
-        Social::S1 => {
-            for p in &scene.people {
-                let (c, s) = (p.theta.cos(), p.theta.sin());
-                for (k, &(offset, sigma)) in S1_GAUSSIANS.iter().enumerate() {
-                    let (dx, dy) = (x - p.x - offset * c, y - p.y - offset * s);
-                    f[1 + k] += (-(dx * dx + dy * dy) / (2.0 * sigma * sigma)).exp();
+/// The features of one scene, ready to evaluate: the people's headings as unit vectors, so
+/// that the per-point work is a few exponentials (this runs at every integration step of
+/// every steered edge: tens of millions of times per RLT* cache).
+pub struct FeatureMap<'a> {
+    scene: &'a Scene,
+    social: Social,
+    /// (x, y, cos θ, sin θ) per person.
+    people: Vec<[f64; 4]>,
+}
+
+/// Below this exponent a Gaussian is taken as 0 (e^−40 ≈ 4e−18: below any sum it joins).
+const NEGLIGIBLE_EXPONENT: f64 = -40.0;
+
+impl<'a> FeatureMap<'a> {
+    pub fn new(scene: &'a Scene, social: Social) -> FeatureMap<'a> {
+        let people = scene
+            .people
+            .iter()
+            .map(|p| [p.x, p.y, p.theta.cos(), p.theta.sin()])
+            .collect();
+        FeatureMap { scene, social, people }
+    }
+
+    /// The feature densities at (x, y).
+    pub fn point(&self, x: f64, y: f64) -> [f64; K] {
+        let mut f = [0.0; K];
+        f[0] = 1.0;
+        match self.social {
+            Social::S1 => {
+                for &[px, py, c, s] in &self.people {
+                    for (k, &(offset, sigma)) in S1_GAUSSIANS.iter().enumerate() {
+                        let (dx, dy) = (x - px - offset * c, y - py - offset * s);
+                        let e = -(dx * dx + dy * dy) / (2.0 * sigma * sigma);
+                        if e > NEGLIGIBLE_EXPONENT {
+                            f[1 + k] += e.exp();
+                        }
+                    }
                 }
             }
-        }
-        Social::S2 => {
-            for p in &scene.people {
-                let (dx, dy) = (x - p.x, y - p.y);
-                let d = dx.hypot(dy);
-                let bearing = crate::algo::plan::wrap_angle(dy.atan2(dx) - p.theta).abs();
-                for (k, &(reach, half_angle)) in S2_CONES.iter().enumerate() {
-                    if d < reach && bearing <= half_angle {
-                        f[1 + k] = 1.0;
+            Social::S2 => {
+                for &[px, py, c, s] in &self.people {
+                    let (dx, dy) = (x - px, y - py);
+                    let d = (dx * dx + dy * dy).sqrt();
+                    if d >= S2_REACH {
+                        continue;
+                    }
+                    // The bearing of the robot from the person's heading: the angle between
+                    // (dx, dy) and (cos θ, sin θ).
+                    let bearing = (c * dy - s * dx).atan2(c * dx + s * dy).abs();
+                    for (k, &(reach, half_angle)) in S2_CONES.iter().enumerate() {
+                        if d < reach && bearing <= half_angle {
+                            f[1 + k] = 1.0;
+                        }
                     }
                 }
             }
         }
+        let (gx, gy) = (x - self.scene.goal.x, y - self.scene.goal.y);
+        let d = (gx * gx + gy * gy).sqrt();
+        f[4] = d;
+        f[5] = 1.0 - (-d).exp();
+        f[6] = d.ln_1p();
+        f[7] = OBSTACLE_SCALE / (OBSTACLE_SCALE + self.scene.map.obstacle_distance(x, y));
+        f
     }
-    let d = (x - scene.goal.x).hypot(y - scene.goal.y);
-    f[4] = d;
-    f[5] = 1.0 - (-d).exp();
-    f[6] = d.ln_1p();
-    f[7] = OBSTACLE_SCALE / (OBSTACLE_SCALE + scene.map.obstacle_distance(x, y));
-    f
+
+    /// F of a densely sampled path.
+    pub fn path(&self, path: &[Pose]) -> [f64; K] {
+        let mut total = [0.0; K];
+        for w in path.windows(2) {
+            let ds = w[0].planar_distance(&w[1]);
+            if ds == 0.0 {
+                continue;
+            }
+            let f = self.point(w[1].x, w[1].y);
+            for (t, v) in total.iter_mut().zip(f) {
+                *t += ds * v;
+            }
+        }
+        total
+    }
+}
+
+/// The feature densities at (x, y).
+pub fn point_features(scene: &Scene, social: Social, x: f64, y: f64) -> [f64; K] {
+    FeatureMap::new(scene, social).point(x, y)
 }
 
 /// F of a densely sampled path.
 pub fn path_features(scene: &Scene, social: Social, path: &[Pose]) -> [f64; K] {
-    let mut total = [0.0; K];
-    for w in path.windows(2) {
-        let ds = w[0].planar_distance(&w[1]);
-        if ds == 0.0 {
-            continue;
-        }
-        let f = point_features(scene, social, w[1].x, w[1].y);
-        for (t, v) in total.iter_mut().zip(f) {
-            *t += ds * v;
-        }
-    }
-    total
+    FeatureMap::new(scene, social).path(path)
 }
 
 pub fn dot(w: &[f64; K], f: &[f64; K]) -> f64 {

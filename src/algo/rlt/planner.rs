@@ -2,7 +2,7 @@
 //! (RLT*-NC), RRT* over a cached sampling phase (RLT*), and A* on a grid (MMP). Each returns
 //! the planned path and its feature sums as the planner saw them (the F(ρ̃*) of eq 4.11).
 
-use super::features::{dot, path_features, point_features, Scene, Social, K};
+use super::features::{dot, FeatureMap, Scene, Social, K};
 use super::margin::Margin;
 use crate::algo::plan::astar::{astar, Grid};
 use crate::algo::plan::rrt_star::{
@@ -98,8 +98,9 @@ fn summariser<'a>(
     social: Social,
     margin: Option<&'a Margin>,
 ) -> impl FnMut(&[Pose]) -> EdgeSums + 'a {
+    let features = FeatureMap::new(scene, social);
     move |path: &[Pose]| EdgeSums {
-        f: path_features(scene, social, path),
+        f: features.path(path),
         loss: margin.map_or(0.0, |m| m.path_loss(path)),
     }
 }
@@ -217,7 +218,10 @@ impl GridPlanner {
         Ok(GridPlanner {
             grid,
             free: poses.iter().map(|p| scene.map.is_free(p.x, p.y)).collect(),
-            features: poses.iter().map(|p| point_features(scene, social, p.x, p.y)).collect(),
+            features: {
+                let map = FeatureMap::new(scene, social);
+                poses.iter().map(|p| map.point(p.x, p.y)).collect()
+            },
             loss: poses
                 .iter()
                 .map(|p| margin.map_or(0.0, |m| m.density(p.x, p.y)))

@@ -1,0 +1,200 @@
+//! `kind = "rlt-experiment"`: the thesis' RLT* experiments on the simulated social-navigation
+//! world (`experiments::rlt`): ground-truth demonstrations, random train/test splits, each
+//! method at each planning budget. Writes a metrics table (method, robot, scenario, split,
+//! budget, cost_diff, initial_cost_diff, learn_seconds, the learned weights) and a table of
+//! the inner products of successive subgradients (thesis Fig 4.3).
+
+use super::params::Params;
+use crate::algo::plan::Robot;
+use crate::algo::rlt::{feature_names, Method, Social, K};
+use crate::experiments::rlt::{self, Protocol, Results, Setting};
+use crate::pipeline::{Stage, StageContext, StageError, StageSpec};
+use crate::sim::socialnav::{Scenario, World};
+use crate::table::metrics::Metrics;
+
+pub struct RltExperiment;
+
+const KNOWN: &[&str] = &[
+    "robot",
+    "scenarios",
+    "methods",
+    "rrt_vertices",
+    "grid_resolutions",
+    "demos",
+    "demo_vertices",
+    "train",
+    "splits",
+    "iterations",
+    "lambda",
+    "delta",
+    "margin_scale",
+    "margin_radius",
+    "seed",
+];
+
+struct Setup {
+    scenarios: Vec<Scenario>,
+    demos: usize,
+    demo_vertices: usize,
+    protocol: Protocol,
+}
+
+fn setup(params: &toml::Table) -> Result<Setup, String> {
+    let p = Params::new(params, "rlt-experiment", KNOWN)?;
+    let robot = match p.string("robot", Some("holonomic"))?.as_str() {
+        "holonomic" => Robot::Holonomic,
+        "unicycle" => Robot::Unicycle { heading_scale: 0.5 },
+        other => {
+            return Err(format!(
+                "param `robot` = \"{other}\": the robots are holonomic and unicycle"
+            ))
+        }
+    };
+    let scenarios = p
+        .strings("scenarios", &["unknown-weights"])?
+        .iter()
+        .map(|s| Scenario::parse(s))
+        .collect::<Result<Vec<_>, _>>()?;
+    let default_methods: &[&str] = match robot {
+        Robot::Holonomic => &["rlt", "rlt-nc", "mmp"],
+        Robot::Unicycle { .. } => &["rlt", "rlt-nc"],
+    };
+    let methods = p
+        .strings("methods", default_methods)?
+        .iter()
+        .map(|m| Method::parse(m))
+        .collect::<Result<Vec<_>, _>>()?;
+    let vertices = p.usizes("rrt_vertices", &[1000])?;
+    let resolutions = match params.get("grid_resolutions") {
+        None => vec![0.2],
+        Some(toml::Value::Array(a)) => a
+            .iter()
+            .map(|v| v.as_float().or_else(|| v.as_integer().map(|i| i as f64)))
+            .collect::<Option<Vec<f64>>>()
+            .ok_or("param `grid_resolutions` must be a list of numbers (metres), e.g. [0.4, 0.2]")?,
+        Some(_) => return Err("param `grid_resolutions` must be a list of numbers (metres), e.g. [0.4, 0.2]".into()),
+    };
+    let mut settings = Vec::new();
+    for &method in &methods {
+        match method {
+            Method::Mmp if robot != Robot::Holonomic => {
+                return Err(
+                    "method `mmp` plans on a grid without motion constraints: it needs robot = \"holonomic\"".into(),
+                )
+            }
+            Method::Mmp => settings.extend(resolutions.iter().map(|&budget| Setting { method, budget })),
+            _ => settings.extend(vertices.iter().map(|&v| Setting {
+                method,
+                budget: v as f64,
+            })),
+        }
+    }
+    let d = match robot {
+        Robot::Holonomic => Protocol::holonomic(Scenario::UnknownWeights, settings),
+        Robot::Unicycle { .. } => Protocol {
+            settings,
+            ..Protocol::unicycle(1000)
+        },
+    };
+    let protocol = Protocol {
+        train: p.usize("train", d.train)?,
+        splits: p.usize("splits", d.splits)?,
+        iterations: p.usize("iterations", d.iterations)?,
+        lambda: p.f64("lambda", d.lambda)?,
+        delta: p.f64("delta", d.delta)?,
+        margin_scale: p.f64("margin_scale", d.margin_scale)?,
+        margin_radius: p.f64("margin_radius", d.margin_radius)?,
+        seed: p.u64("seed", d.seed)?,
+        ..d
+    };
+    let demos = p.usize("demos", 20)?;
+    if protocol.train == 0 || protocol.train >= demos || protocol.splits == 0 || protocol.iterations == 0 {
+        return Err(format!(
+            "params: needs 1 ≤ train < demos ({} and {}), splits ≥ 1 and iterations ≥ 1",
+            protocol.train, demos
+        ));
+    }
+    Ok(Setup {
+        scenarios,
+        demos,
+        demo_vertices: p.usize("demo_vertices", 8000)?,
+        protocol,
+    })
+}
+
+fn tables(results: &Results, p: &Protocol) -> (Metrics, Metrics) {
+    let rows = &results.rows;
+    let mut m = Metrics::new()
+        .text("method", rows.iter().map(|r| r.method.clone()).collect())
+        .text("robot", rows.iter().map(|r| r.robot.clone()).collect())
+        .text("scenario", rows.iter().map(|r| r.scenario.clone()).collect())
+        .int("split", rows.iter().map(|r| r.split as i64).collect())
+        .float("budget", rows.iter().map(|r| Some(r.budget)).collect())
+        .float("cost_diff", rows.iter().map(|r| Some(r.cost_diff)).collect())
+        .float(
+            "initial_cost_diff",
+            rows.iter().map(|r| Some(r.initial_cost_diff)).collect(),
+        )
+        .float("learn_seconds", rows.iter().map(|r| Some(r.learn_seconds)).collect());
+    for (k, name) in feature_names(Social::S1).iter().enumerate().take(K) {
+        m = m.float(&format!("w_{name}"), rows.iter().map(|r| Some(r.weights[k])).collect());
+    }
+    let meta = serde_json::json!({
+        "train": p.train, "splits": p.splits, "iterations": p.iterations, "lambda": p.lambda,
+        "delta": p.delta, "margin_scale": p.margin_scale, "margin_radius": p.margin_radius, "seed": p.seed,
+        "budget": "RRT* vertices (rlt, rlt-nc) or grid resolution in metres (mmp)",
+        "cost_diff": "mean over the test split of w_gtᵀ(F_gt(planned) − F_gt(demonstrated)), thesis eq 4.15",
+    })
+    .to_string();
+    let g = &results.gradients;
+    let grads = Metrics::new()
+        .text("method", g.iter().map(|r| r.method.clone()).collect())
+        .int("split", g.iter().map(|r| r.split as i64).collect())
+        .float("budget", g.iter().map(|r| Some(r.budget)).collect())
+        .int("iteration", g.iter().map(|r| r.iteration as i64).collect())
+        .float("inner_product", g.iter().map(|r| Some(r.inner_product)).collect());
+    (m.meta("protocol", meta), grads)
+}
+
+impl Stage for RltExperiment {
+    fn kind(&self) -> &'static str {
+        "rlt-experiment"
+    }
+    fn version(&self) -> u32 {
+        1
+    }
+    fn summary(&self) -> &'static str {
+        "the thesis' RLT* experiments (RLT*, RLT*-NC, MMP) on the simulated social-navigation world → metrics.parquet + gradients.parquet"
+    }
+
+    fn check(&self, spec: &StageSpec) -> Result<(), String> {
+        setup(&spec.params)?;
+        let outs: Vec<&str> = spec.outs.iter().map(|o| o.value.as_str()).collect();
+        if outs.len() != 2 || !outs.iter().all(|o| o.ends_with(".parquet")) {
+            return Err("needs two outs: the metrics table and the gradient table (.parquet)".into());
+        }
+        Ok(())
+    }
+
+    fn run(&self, ctx: &StageContext) -> Result<(), StageError> {
+        let s = setup(ctx.params)?;
+        let p = &s.protocol;
+        ctx.progress
+            .set_total((s.scenarios.len() * p.settings.len() * p.splits) as u64);
+        let mut all = Results::default();
+        for &scenario in &s.scenarios {
+            ctx.progress
+                .message(&format!("{}: ground-truth demonstrations", scenario.name()));
+            let demos = World::default().demonstrations(p.robot, scenario, s.demos, s.demo_vertices, p.seed)?;
+            let protocol = Protocol { scenario, ..p.clone() };
+            ctx.progress.message(scenario.name());
+            let r = rlt::run(&demos, &protocol, &|_| ctx.progress.advance(1))?;
+            all.rows.extend(r.rows);
+            all.gradients.extend(r.gradients);
+        }
+        let (metrics, gradients) = tables(&all, p);
+        metrics.write(&ctx.outs[0], ctx.name).map_err(|e| e.to_string())?;
+        gradients.write(&ctx.outs[1], ctx.name).map_err(|e| e.to_string())?;
+        Ok(())
+    }
+}
