@@ -10,6 +10,18 @@
 //! LFDPIPE_BENCH_DEMO_VERTICES (the ground truth's RRT*, 6000), LFDPIPE_BENCH_ITERATIONS (30),
 //! LFDPIPE_BENCH_SPLITS (1), LFDPIPE_BENCH_ROBOT (unicycle | holonomic),
 //! LFDPIPE_BENCH_METHODS (rlt,rlt-nc).
+//!
+//! Measured 2026-12-14 on the 2-core development VM, defaults (3000 vertices, ground truth
+//! 6000, 30 iterations, 1 split, seed 7), release build. The machine was shared: another
+//! engineer's pipeline held one core for most of the run (load average 3.5–5.6 during the
+//! ground truth and RLT*, 0.9–3.8 during RLT*-NC), so both times are upper bounds:
+//!   ground truth: 20 demonstrations in 150.2 s
+//!   RLT*    learn  24.0 s (10 caches of 3000 configurations + 30 rewirings each),
+//!           test cost difference 0.635
+//!   RLT*-NC learn 489.6 s (300 fresh 3000-vertex RRT*s), test cost difference 0.317
+//!   initial (shortest-path) cost difference 3.186; RLT*-NC / RLT*: 20.4× (thesis: 14×).
+//! Both learners cut the cost difference by 5–10×; on this split RLT*-NC's is lower than
+//! RLT*'s, unlike the thesis' Table 4.1 (0.1 against 2.31).
 
 use lfdpipe::algo::plan::Robot;
 use lfdpipe::algo::rlt::Method;
