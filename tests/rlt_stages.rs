@@ -31,7 +31,10 @@ fn a_tiny_experiment_writes_a_row_per_setting_and_the_gradients() {
     assert_eq!(m.text("method").unwrap(), &["rlt", "rlt-nc", "mmp"]);
     assert_eq!(m.number("budget").unwrap(), &[Some(150.0), Some(150.0), Some(0.4)]);
     for col in ["cost_diff", "initial_cost_diff", "learn_seconds", "w_length", "w_s1_on"] {
-        assert!(m.number(col).unwrap().iter().all(|x| x.is_some_and(f64::is_finite)), "{col}");
+        assert!(
+            m.number(col).unwrap().iter().all(|x| x.is_some_and(f64::is_finite)),
+            "{col}"
+        );
     }
     let g = lfdpipe::table::metrics::MetricsTable::read(&ws.path("out/g.parquet")).unwrap();
     // 3 settings × (3 iterations − 1) successive pairs.
@@ -41,11 +44,17 @@ fn a_tiny_experiment_writes_a_row_per_setting_and_the_gradients() {
 #[test]
 fn bad_params_are_refused_before_anything_runs() {
     let cases = [
-        (PIPELINE.replace("\"holonomic\"", "\"unicycle\""), "needs robot = \"holonomic\""),
+        (
+            PIPELINE.replace("\"holonomic\"", "\"unicycle\""),
+            "needs robot = \"holonomic\"",
+        ),
         (PIPELINE.replace("\"holonomic\"", "\"tank\""), "holonomic and unicycle"),
         (PIPELINE.replace("\"rlt-nc\"", "\"apprenticeship\""), "rlt, rlt-nc, mmp"),
         (PIPELINE.replace("train = 2", "train = 4"), "1 ≤ train < demos"),
-        (PIPELINE.replace("splits = 1", "splits = 1\nepochs = 3"), "unknown param `epochs`"),
+        (
+            PIPELINE.replace("splits = 1", "splits = 1\nepochs = 3"),
+            "unknown param `epochs`",
+        ),
         (PIPELINE.replace("[0.4]", "[\"fine\"]"), "`grid_resolutions`"),
     ];
     for (pipeline, needle) in cases {

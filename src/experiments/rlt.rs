@@ -110,6 +110,7 @@ pub struct Row {
 #[derive(Debug, Clone, PartialEq)]
 pub struct GradientRow {
     pub method: String,
+    pub scenario: String,
     pub split: usize,
     pub budget: f64,
     pub iteration: usize,
@@ -230,6 +231,7 @@ pub fn run(demos: &[Demo], p: &Protocol, progress: &(dyn Fn(&Row) + Sync)) -> Re
             out.gradients
                 .extend(gradients.into_iter().enumerate().map(|(k, g)| GradientRow {
                     method: s.method.name().to_string(),
+                    scenario: p.scenario.name().to_string(),
                     split,
                     budget: s.budget,
                     iteration: k + 1,

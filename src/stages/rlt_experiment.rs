@@ -1,8 +1,9 @@
 //! `kind = "rlt-experiment"`: the thesis' RLT* experiments on the simulated social-navigation
 //! world (`experiments::rlt`): ground-truth demonstrations, random train/test splits, each
-//! method at each planning budget. Writes a metrics table (method, robot, scenario, split,
-//! budget, cost_diff, initial_cost_diff, learn_seconds, the learned weights) and a table of
-//! the inner products of successive subgradients (thesis Fig 4.3).
+//! method at each planning budget. Writes a metrics table (method, robot, task, scenario,
+//! split = "test", run = the random partition, budget, cost_diff, initial_cost_diff,
+//! learn_seconds, the learned weights w_*) and a table of the inner products of successive
+//! subgradients (thesis Fig 4.3).
 
 use super::params::Params;
 use crate::algo::plan::Robot;
@@ -127,8 +128,12 @@ fn tables(results: &Results, p: &Protocol) -> (Metrics, Metrics) {
     let mut m = Metrics::new()
         .text("method", rows.iter().map(|r| r.method.clone()).collect())
         .text("robot", rows.iter().map(|r| r.robot.clone()).collect())
+        .text("task", rows.iter().map(|_| "socialnav".to_string()).collect())
         .text("scenario", rows.iter().map(|r| r.scenario.clone()).collect())
-        .int("split", rows.iter().map(|r| r.split as i64).collect())
+        // The cost differences are measured on the test split; `run` is which random
+        // train/test partition.
+        .text("split", rows.iter().map(|_| "test".to_string()).collect())
+        .int("run", rows.iter().map(|r| r.split as i64).collect())
         .float("budget", rows.iter().map(|r| Some(r.budget)).collect())
         .float("cost_diff", rows.iter().map(|r| Some(r.cost_diff)).collect())
         .float(
@@ -149,7 +154,8 @@ fn tables(results: &Results, p: &Protocol) -> (Metrics, Metrics) {
     let g = &results.gradients;
     let grads = Metrics::new()
         .text("method", g.iter().map(|r| r.method.clone()).collect())
-        .int("split", g.iter().map(|r| r.split as i64).collect())
+        .text("scenario", g.iter().map(|r| r.scenario.clone()).collect())
+        .int("run", g.iter().map(|r| r.split as i64).collect())
         .float("budget", g.iter().map(|r| Some(r.budget)).collect())
         .int("iteration", g.iter().map(|r| r.iteration as i64).collect())
         .float("inner_product", g.iter().map(|r| Some(r.inner_product)).collect());
