@@ -9,7 +9,8 @@
 //! Run: `cargo bench --bench rlt_socialnav`. Environment: LFDPIPE_BENCH_VERTICES (3000),
 //! LFDPIPE_BENCH_DEMO_VERTICES (the ground truth's RRT*, 6000), LFDPIPE_BENCH_ITERATIONS (30),
 //! LFDPIPE_BENCH_SPLITS (1), LFDPIPE_BENCH_ROBOT (unicycle | holonomic),
-//! LFDPIPE_BENCH_METHODS (rlt,rlt-nc).
+//! LFDPIPE_BENCH_METHODS (rlt,rlt-nc; mmp with LFDPIPE_BENCH_ROBOT=holonomic, at
+//! LFDPIPE_BENCH_GRID metres, 0.2).
 //!
 //! Measured 2026-12-14 on the 2-core development VM, defaults (3000 vertices, ground truth
 //! 6000, 30 iterations, 1 split, seed 7), release build. The machine was shared: another
@@ -22,6 +23,12 @@
 //!   initial (shortest-path) cost difference 3.186; RLT*-NC / RLT*: 20.4× (thesis: 14×).
 //! Both learners cut the cost difference by 5–10×; on this split RLT*-NC's is lower than
 //! RLT*'s, unlike the thesis' Table 4.1 (0.1 against 2.31).
+//!
+//! Holonomic (LFDPIPE_BENCH_ROBOT=holonomic, ground truth 8000 vertices, 3 splits, same VM,
+//! load average 2–2.7): RLT* at 1000 vertices 0.6 s, cost difference 0.824; RLT*-NC 16.0 s,
+//! 0.823 (24.8×); initial 3.948. MMP (LFDPIPE_BENCH_METHODS=mmp) at 0.2 m: 0.2 s, 1.963
+//! (initial 3.924); at 0.1 m: 0.2 s, 1.779 (initial 4.009). An 8-connected grid path is
+//! crooked (up to 8 % longer than the line it stands for), which the ground truth charges.
 
 use lfdpipe::algo::plan::Robot;
 use lfdpipe::algo::rlt::Method;
@@ -48,10 +55,16 @@ fn main() -> Result<(), String> {
         p.settings = methods
             .split(',')
             .map(|m| {
-                Ok(Setting {
-                    method: Method::parse(m.trim())?,
-                    budget: vertices as f64,
-                })
+                let method = Method::parse(m.trim())?;
+                // MMP's budget is its grid resolution (m).
+                let budget = match method {
+                    Method::Mmp => std::env::var("LFDPIPE_BENCH_GRID")
+                        .ok()
+                        .and_then(|v| v.parse().ok())
+                        .unwrap_or(0.2),
+                    _ => vertices as f64,
+                };
+                Ok(Setting { method, budget })
             })
             .collect::<Result<_, String>>()?;
     }
