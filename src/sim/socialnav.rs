@@ -172,3 +172,42 @@ impl World {
             .collect()
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::episode_rng;
+
+    #[test]
+    fn scenes_are_free_where_they_must_be_and_repeat_from_their_seed() {
+        let world = World::default();
+        for k in 0..50 {
+            let scene = world.scene(&mut episode_rng(4, k)).unwrap();
+            assert_eq!(scene, world.scene(&mut episode_rng(4, k)).unwrap());
+            let (s, g) = (scene.start, scene.goal);
+            assert!(scene.map.is_free(s.x, s.y) && scene.map.is_free(g.x, g.y));
+            assert!(g.x - s.x > 4.0, "start and goal across the room");
+            assert!((world.people.0..=world.people.1).contains(&scene.people.len()));
+            for p in &scene.people {
+                assert!((p.x - s.x).hypot(p.y - s.y) > world.keep_clear);
+                assert!((p.x - g.x).hypot(p.y - g.y) > world.keep_clear);
+            }
+            assert_eq!(scene.map.discs.len(), world.obstacles);
+        }
+    }
+
+    #[test]
+    fn ground_truth_demonstrations_join_start_and_goal_without_collisions() {
+        let world = World::default();
+        let demos = world
+            .demonstrations(Robot::Holonomic, Scenario::UnknownWeightsAndFeatures, 2, 500, 9)
+            .unwrap();
+        for d in &demos {
+            assert_eq!(d.path[0], d.scene.start);
+            assert!(d.path.last().unwrap().planar_distance(&d.scene.goal) <= 0.3);
+            assert!(d.scene.map.path_is_free(&d.path));
+        }
+        assert_eq!(Scenario::parse("2").unwrap(), Scenario::UnknownWeightsAndFeatures);
+        assert!(Scenario::parse("3").is_err());
+    }
+}
