@@ -9,7 +9,7 @@ import argparse
 ap = argparse.ArgumentParser()
 ap.add_argument("--sizes", default="100,400,1000")
 ap.add_argument("--seeds", default="1,2,3")
-ap.add_argument("--epochs", type=int, default=400)
+ap.add_argument("--epochs", type=int, default=100)
 ap.add_argument("--gru-epochs", type=int, default=None, help="CTC aligner epochs of ctc-bc-gru (default: --epochs)")
 ap.add_argument("--out", default="pipelines/taco-navworld.toml")
 ap.add_argument("--name", default="taco-navworld")
@@ -29,7 +29,10 @@ lines = [
     "# demonstrations (seed = network initialisation and batch order) and is evaluated by rollouts on",
     "# the 12 training sketches (normal-shot) and all 108 length-4 sketches (zero-shot), and by its",
     "# alignment accuracy on the held-out demonstrations (filtered argmax, as the thesis scores).",
-    "# Settings: MLP [100] ReLU, lr 0.005, batch 10 (the thesis'), σ 0.05, STOP dropout 0.3 → 0.",
+    "# Settings: MLP [100] ReLU, lr 0.005, batch 10 (the thesis'), σ 0.05, STOP dropout 0.3 → 0;",
+    "# 100 epochs, not the thesis' 400: longer training makes the STOP networks fire only where the",
+    "# demonstrations stop (within 0.001) while the policies stall a few mm short, and task",
+    "# accuracy falls (TACO zero-shot, 400 demonstrations: 91 % at 100 epochs, 31 % ± 22 at 400).",
     f'description = "TACO Nav-World: {", ".join(methods)} at {a.sizes} demonstrations"',
     "",
     "[stages.recordings]",

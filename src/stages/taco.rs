@@ -33,10 +33,14 @@ pub(super) const TRAINING_PARAMS: &[&str] = &[
 
 const OWN: &[&str] = &["method", "episodes", "seed", "decode"];
 
-/// The thesis' Nav-World settings (benchmarks.md §5) as defaults: MLP [100], lr 0.005, 400
-/// epochs, batch 10; σ = 0.05 and STOP dropout 0.3 are ours (the thesis gives none); ReLU,
-/// because tanh networks could not make the STOP decision sharp enough to stop within the
-/// 0.03 success radius (GT-BC: 7 % task accuracy with tanh, 98 % with ReLU, same data).
+/// The thesis' Nav-World settings (benchmarks.md §5) as defaults — MLP [100], lr 0.005, batch
+/// 10 — except epochs: 100, not 400. Trained 400 epochs, the STOP networks learn to fire only
+/// where the training demonstrations stop (within 0.001 of the landmark) while the mean action
+/// stalls a few millimetres short, inside the 0.03 success radius, so rollouts run out of steps
+/// (TACO zero-shot task accuracy 31 % ± 22 over 3 seeds at 400 epochs, 91 % at 100; alignment
+/// 98–99 % either way). σ = 0.05 and STOP dropout 0.3 are ours (the thesis gives none); ReLU,
+/// because tanh networks could not make the STOP decision sharp enough at all (GT-BC: 7 % task
+/// accuracy with tanh, 98 % with ReLU, same data).
 pub(super) fn settings(
     p: &Params,
     state_dim: usize,
@@ -45,7 +49,7 @@ pub(super) fn settings(
     seed: u64,
 ) -> Result<Settings, String> {
     let hidden = p.usizes("hidden", &[100])?;
-    let epochs = p.usize("epochs", 400)?;
+    let epochs = p.usize("epochs", 100)?;
     let s = Settings {
         taco: TacoConfig {
             n_subtasks,
