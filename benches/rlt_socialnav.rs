@@ -24,6 +24,14 @@
 //! Both learners cut the cost difference by 5–10×; on this split RLT*-NC's is lower than
 //! RLT*'s, unlike the thesis' Table 4.1 (0.1 against 2.31).
 //!
+//! Again with 3 splits (LFDPIPE_BENCH_SPLITS=3; load average ≈ 1.5–3 during RLT*, 3–5 during
+//! RLT*-NC, so the ratio is inflated this time): ground truth 79.8 s; RLT* 12.0 / 11.7 / 14.4 s,
+//! cost difference 0.635 / 1.383 / 0.713 (mean 0.910); RLT*-NC 522 / 618 / 648 s, 0.317 /
+//! 1.366 / 0.655 (mean 0.779); initial 3.186 / 4.019 / 3.516 (mean 3.574); 47×. Peak RSS
+//! 0.79 GB (30 caches of ~29 MB: 10 for training, 20 for testing). RLT*-NC is lower on every
+//! split, by 0.02–0.32: the thesis' "caching also lowers the cost difference" does not hold
+//! here; RLT* being ≥ 10× faster does.
+//!
 //! Holonomic (LFDPIPE_BENCH_ROBOT=holonomic, ground truth 8000 vertices, 3 splits, same VM,
 //! load average 2–2.7): RLT* at 1000 vertices 0.6 s, cost difference 0.824; RLT*-NC 16.0 s,
 //! 0.823 (24.8×); initial 3.948. MMP (LFDPIPE_BENCH_METHODS=mmp) at 0.2 m: 0.2 s, 1.963
