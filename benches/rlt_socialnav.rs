@@ -37,6 +37,12 @@
 //! 0.823 (24.8×); initial 3.948. MMP (LFDPIPE_BENCH_METHODS=mmp) at 0.2 m: 0.2 s, 1.963
 //! (initial 3.924); at 0.1 m: 0.2 s, 1.779 (initial 4.009). An 8-connected grid path is
 //! crooked (up to 8 % longer than the line it stands for), which the ground truth charges.
+//!
+//! Cache size against the fresh trees (2026-12-14, same VM, lighter load, seed 7, 1 split,
+//! LFDPIPE_BENCH_METHODS=rlt): RLT* with 6000 configurations learns in 86.1 s to a test cost
+//! difference of 0.330, with 12000 in 106.1 s to 0.272 — against RLT*-NC's 0.317 at 3000 in
+//! 489.6 s. At the same budget the fresh trees fit better (each iteration sees new samples); at
+//! the same time, RLT* with a larger cache is better: it is the faster learner for any target.
 
 use lfdpipe::algo::plan::Robot;
 use lfdpipe::algo::rlt::Method;
