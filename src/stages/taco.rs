@@ -92,6 +92,11 @@ pub(super) fn decode_of(name: &str) -> Result<Decode, String> {
     }
 }
 
+/// Every param the stage takes.
+fn known() -> Vec<&'static str> {
+    OWN.iter().chain(TRAINING_PARAMS).copied().collect()
+}
+
 struct Setup {
     method: Method,
     episodes: Option<usize>,
@@ -100,8 +105,7 @@ struct Setup {
 }
 
 fn setup(params: &toml::Table) -> Result<Setup, String> {
-    let known: Vec<&str> = OWN.iter().chain(TRAINING_PARAMS).copied().collect();
-    let p = Params::new(params, "taco", &known)?;
+    let p = Params::new(params, "taco", &known())?;
     let s = Setup {
         method: Method::parse(&p.string("method", None)?)?,
         episodes: if p.has("episodes") {
@@ -156,8 +160,7 @@ impl Stage for Taco {
 
     fn run(&self, ctx: &StageContext) -> Result<(), StageError> {
         let s = setup(ctx.params)?;
-        let known: Vec<&str> = OWN.iter().chain(TRAINING_PARAMS).copied().collect();
-        let p = Params::new(ctx.params, "taco", &known)?;
+        let p = Params::new(ctx.params, "taco", &known())?;
         let data = taco_data::load(&ctx.deps[0], None)?;
         let (demos, truth) = data.take(s.episodes, &ctx.deps[0].display().to_string())?;
         let settings = settings(

@@ -39,13 +39,7 @@ fn sequences(demos: &[&Demo], state_dim: usize) -> Result<Sequences, String> {
     let mut lengths = Vec::with_capacity(demos.len());
     let mut dim = None;
     for (i, demo) in demos.iter().enumerate() {
-        let steps = demo.states.len() / state_dim.max(1);
-        if steps == 0 || demo.states.len() != steps * state_dim || !demo.actions.len().is_multiple_of(steps) {
-            return Err(format!(
-                "demonstration {i}: states and actions do not have the same number of steps"
-            ));
-        }
-        let a = demo.actions.len() / steps;
+        let (steps, a) = demo.shape(state_dim).map_err(|e| format!("demonstration {i}: {e}"))?;
         if *dim.get_or_insert(state_dim + a) != state_dim + a {
             return Err(format!(
                 "demonstration {i}: its actions differ in width from the others"

@@ -24,6 +24,18 @@ pub struct Demo {
     pub sketch: Vec<usize>,
 }
 
+impl Demo {
+    /// (steps, action width) for states of `state_dim`; an error when the states are not whole
+    /// rows or the actions do not split into as many rows.
+    pub fn shape(&self, state_dim: usize) -> Result<(usize, usize), String> {
+        let steps = self.states.len() / state_dim.max(1);
+        if steps == 0 || self.states.len() != steps * state_dim || !self.actions.len().is_multiple_of(steps) {
+            return Err("states and actions do not have the same number of steps".into());
+        }
+        Ok((steps, self.actions.len() / steps))
+    }
+}
+
 #[derive(Debug, Clone, PartialEq)]
 pub struct TacoConfig {
     pub n_subtasks: usize,
@@ -93,10 +105,10 @@ fn check(demos: &[Demo], cfg: &TacoConfig) -> Result<(usize, usize), String> {
         return Err("TACO needs demonstrations, epochs ≥ 1 and at least one sub-task".into());
     }
     for (i, demo) in demos.iter().enumerate() {
-        let t = demo.states.len() / d.max(1);
-        if demo.states.len() != t * d || demo.actions.len() != t * a || t == 0 {
+        let (_, width) = demo.shape(d).map_err(|e| format!("demonstration {i}: {e}"))?;
+        if width != a {
             return Err(format!(
-                "demonstration {i}: states and actions do not have the same number of steps"
+                "demonstration {i}: actions of width {width}, the sub-policies take {a}"
             ));
         }
         if demo.sketch.is_empty() || demo.sketch.iter().any(|&b| b >= cfg.n_subtasks) {
@@ -296,13 +308,7 @@ pub fn align_demos(
     let valid: Vec<SubPolicy> = policies.iter().map(|p| p.valid()).collect();
     let mut out = Vec::with_capacity(demos.len());
     for (i, demo) in demos.iter().enumerate() {
-        let t = demo.states.len() / state_dim;
-        if t == 0 || demo.states.len() != t * state_dim || !demo.actions.len().is_multiple_of(t) {
-            return Err(format!(
-                "demonstration {i}: states and actions do not have the same number of steps"
-            ));
-        }
-        let a = demo.actions.len() / t;
+        let (t, a) = demo.shape(state_dim).map_err(|e| format!("demonstration {i}: {e}"))?;
         let s = Tensor::<2>::from_data(TensorData::new(demo.states.clone(), [t, state_dim]), &device);
         let acts = Actions::Continuous(Tensor::<2>::from_data(
             TensorData::new(demo.actions.clone(), [t, a]),
