@@ -8,6 +8,7 @@
 //! - [`plan`]: RRT* (straight-line and POSQ steering, a cacheable sampling phase) and A*.
 //! - [`rlt`]: RLT*, RLT*-NC and MMP: planner cost functions learned from demonstrated paths
 //!   (thesis chapter 4).
+//! - [`social`]: tracked people and the learners' inputs for social behaviour cloning (chapter 5).
 
 pub mod estimate;
 pub mod irl;
@@ -15,6 +16,7 @@ pub mod mdp;
 pub mod nn;
 pub mod plan;
 pub mod rlt;
+pub mod social;
 pub mod taco;
 #[cfg(test)]
 pub(crate) mod testing;
