@@ -10,5 +10,6 @@ pub mod recording;
 pub mod run;
 pub mod source;
 pub mod trajectory;
+mod writer_pool;
 
 pub use error::IngestError;
