@@ -5,7 +5,7 @@
 //! between the paths it plans there and the demonstrations, under the ground truth; the
 //! initial cost's cost difference and the learning time come with it.
 
-use crate::algo::plan::Robot;
+use crate::algo::plan::{Pose, Robot};
 use crate::algo::rlt::features::dot;
 use crate::algo::rlt::learn::{tree_seed, Prepared};
 use crate::algo::rlt::{cost_difference, learn, Config, Demo, Method, PlannerConfig, Social, K};
@@ -70,7 +70,8 @@ impl Protocol {
         }
     }
 
-    fn planner(&self, s: &Setting) -> Result<PlannerConfig, String> {
+    /// The planner a setting plans with.
+    pub fn planner(&self, s: &Setting) -> Result<PlannerConfig, String> {
         let mut p = PlannerConfig::new(self.robot);
         match s.method {
             Method::Mmp => p.grid_resolution = s.budget,
@@ -138,27 +139,159 @@ pub fn split_indices(n: usize, train: usize, seed: u64, split: usize) -> (Vec<us
     (idx, test)
 }
 
-/// Mean cost difference on `test` under w, each test scene planned by the setting's planner
-/// (prepared once per demonstration, without a margin).
-fn test_cost_difference(
+/// One test demonstration planned under the learned and the initial weights.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TestPath {
+    /// Index into the demonstrations.
+    pub demo: usize,
+    pub learned: Vec<Pose>,
+    pub initial: Vec<Pose>,
+    /// Q(ρ, ρ_i, w_gt) of eq 4.15 for each.
+    pub cost_diff: f64,
+    pub initial_cost_diff: f64,
+}
+
+/// What one (setting, split) gives: its row, its gradient inner products, its test paths.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SplitOutcome {
+    pub row: Row,
+    pub gradients: Vec<GradientRow>,
+    pub paths: Vec<TestPath>,
+}
+
+/// The seed of the test-time planners.
+fn eval_seed(p: &Protocol) -> u64 {
+    p.seed ^ 0xe7a1
+}
+
+/// Test-time planners for the demonstrations in `which` (None elsewhere), prepared once per
+/// demonstration without a margin, so that splits can share them.
+pub fn test_planners(
+    demos: &[Demo],
+    p: &Protocol,
+    s: &Setting,
+    which: &[usize],
+) -> Result<Vec<Option<Prepared>>, String> {
+    let planner = p.planner(s)?;
+    let seed = eval_seed(p);
+    demos
+        .par_iter()
+        .enumerate()
+        .map(|(i, d)| {
+            if !which.contains(&i) {
+                return Ok(None);
+            }
+            Prepared::new(s.method, &planner, &d.scene, Social::S1, None, tree_seed(seed, i, 0)).map(Some)
+        })
+        .collect()
+}
+
+/// Each test demonstration planned under w, with its cost difference.
+fn plan_tests(
     demos: &[Demo],
     test: &[usize],
-    planners: &[Prepared],
+    planners: &[Option<Prepared>],
     cfg: &PlannerConfig,
     w: &[f64; K],
     gt: Social,
     seed: u64,
-) -> Result<f64, String> {
+) -> Result<Vec<(Vec<Pose>, f64)>, String> {
     let w_true = w_gt(gt);
-    let q: Vec<f64> = test
-        .par_iter()
+    test.par_iter()
         .map(|&i| {
             let d = &demos[i];
-            let planned = planners[i].plan(cfg, &d.scene, Social::S1, None, tree_seed(seed, i, 0), w, 0.0)?;
-            Ok(cost_difference(&w_true, gt, &d.scene, &planned.path, &d.path))
+            let planner = planners
+                .get(i)
+                .and_then(Option::as_ref)
+                .ok_or_else(|| format!("no test planner for demonstration {i}"))?;
+            let planned = planner.plan(cfg, &d.scene, Social::S1, None, tree_seed(seed, i, 0), w, 0.0)?;
+            let q = cost_difference(&w_true, gt, &d.scene, &planned.path, &d.path);
+            Ok((planned.path, q))
         })
-        .collect::<Result<_, String>>()?;
-    Ok(q.iter().sum::<f64>() / q.len().max(1) as f64)
+        .collect()
+}
+
+fn mean(v: impl Iterator<Item = f64>) -> f64 {
+    let (sum, n) = v.fold((0.0, 0usize), |(s, n), x| (s + x, n + 1));
+    sum / n.max(1) as f64
+}
+
+/// Learns on split `split`'s training demonstrations with setting `s` and scores the test
+/// ones; `planners` from [`test_planners`] (at least for the test split).
+pub fn run_split(
+    demos: &[Demo],
+    p: &Protocol,
+    s: &Setting,
+    split: usize,
+    planners: &[Option<Prepared>],
+) -> Result<SplitOutcome, String> {
+    if p.train == 0 || p.train >= demos.len() {
+        return Err(format!(
+            "RLT protocol: needs 1 ≤ train < {} demonstrations (got train {})",
+            demos.len(),
+            p.train
+        ));
+    }
+    let gt = p.scenario.ground_truth_social();
+    let planner = p.planner(s)?;
+    let mut cfg = Config::new(s.method, planner);
+    cfg.iterations = p.iterations;
+    cfg.lambda = p.lambda;
+    cfg.delta = p.delta;
+    cfg.margin_scale = p.margin_scale;
+    cfg.margin_radius = p.margin_radius;
+    let (train, test) = split_indices(demos.len(), p.train, p.seed, split);
+    let train_demos: Vec<Demo> = train.iter().map(|&i| demos[i].clone()).collect();
+    cfg.seed = tree_seed(p.seed, split, 1);
+    let started = Instant::now();
+    let mut previous: Option<[f64; K]> = None;
+    let mut inner = Vec::new();
+    let learned = learn(&train_demos, Social::S1, &cfg, |it| {
+        if let Some(g) = previous {
+            inner.push(dot(&g, &it.gradient));
+        }
+        previous = Some(it.gradient);
+    })?;
+    let learn_seconds = started.elapsed().as_secs_f64();
+    let seed = eval_seed(p);
+    let after = plan_tests(demos, &test, planners, &planner, &learned.weights, gt, seed)?;
+    let before = plan_tests(demos, &test, planners, &planner, &cfg.initial, gt, seed)?;
+    let row = Row {
+        method: s.method.name().to_string(),
+        robot: robot_name(p.robot).to_string(),
+        scenario: p.scenario.name().to_string(),
+        split,
+        budget: s.budget,
+        cost_diff: mean(after.iter().map(|(_, q)| *q)),
+        initial_cost_diff: mean(before.iter().map(|(_, q)| *q)),
+        learn_seconds,
+        weights: learned.weights,
+    };
+    let gradients = inner
+        .into_iter()
+        .enumerate()
+        .map(|(k, g)| GradientRow {
+            method: s.method.name().to_string(),
+            scenario: p.scenario.name().to_string(),
+            split,
+            budget: s.budget,
+            iteration: k + 1,
+            inner_product: g,
+        })
+        .collect();
+    let paths = test
+        .iter()
+        .zip(after)
+        .zip(before)
+        .map(|((&demo, (learned, cost_diff)), (initial, initial_cost_diff))| TestPath {
+            demo,
+            learned,
+            initial,
+            cost_diff,
+            initial_cost_diff,
+        })
+        .collect();
+    Ok(SplitOutcome { row, gradients, paths })
 }
 
 /// Runs the protocol on ground-truth demonstrations (from `World::demonstrations` with the
@@ -172,71 +305,16 @@ pub fn run(demos: &[Demo], p: &Protocol, progress: &(dyn Fn(&Row) + Sync)) -> Re
             p.splits
         ));
     }
-    let gt = p.scenario.ground_truth_social();
     let mut out = Results::default();
+    let all: Vec<usize> = (0..demos.len()).collect();
     for s in &p.settings {
-        let planner = p.planner(s)?;
-        let mut cfg = Config::new(s.method, planner);
-        cfg.iterations = p.iterations;
-        cfg.lambda = p.lambda;
-        cfg.delta = p.delta;
-        cfg.margin_scale = p.margin_scale;
-        cfg.margin_radius = p.margin_radius;
         // Test-time planners, one per demonstration, shared by the splits.
-        let eval_seed = p.seed ^ 0xe7a1;
-        let planners: Vec<Prepared> = demos
-            .par_iter()
-            .enumerate()
-            .map(|(i, d)| {
-                Prepared::new(
-                    s.method,
-                    &planner,
-                    &d.scene,
-                    Social::S1,
-                    None,
-                    tree_seed(eval_seed, i, 0),
-                )
-            })
-            .collect::<Result<_, String>>()?;
+        let planners = test_planners(demos, p, s, &all)?;
         for split in 0..p.splits {
-            let (train, test) = split_indices(demos.len(), p.train, p.seed, split);
-            let train_demos: Vec<Demo> = train.iter().map(|&i| demos[i].clone()).collect();
-            cfg.seed = tree_seed(p.seed, split, 1);
-            let started = Instant::now();
-            let mut previous: Option<[f64; K]> = None;
-            let mut gradients = Vec::new();
-            let learned = learn(&train_demos, Social::S1, &cfg, |it| {
-                if let Some(g) = previous {
-                    gradients.push(dot(&g, &it.gradient));
-                }
-                previous = Some(it.gradient);
-            })?;
-            let learn_seconds = started.elapsed().as_secs_f64();
-            let cost_diff = test_cost_difference(demos, &test, &planners, &planner, &learned.weights, gt, eval_seed)?;
-            let initial_cost_diff =
-                test_cost_difference(demos, &test, &planners, &planner, &cfg.initial, gt, eval_seed)?;
-            let row = Row {
-                method: s.method.name().to_string(),
-                robot: robot_name(p.robot).to_string(),
-                scenario: p.scenario.name().to_string(),
-                split,
-                budget: s.budget,
-                cost_diff,
-                initial_cost_diff,
-                learn_seconds,
-                weights: learned.weights,
-            };
-            progress(&row);
-            out.rows.push(row);
-            out.gradients
-                .extend(gradients.into_iter().enumerate().map(|(k, g)| GradientRow {
-                    method: s.method.name().to_string(),
-                    scenario: p.scenario.name().to_string(),
-                    split,
-                    budget: s.budget,
-                    iteration: k + 1,
-                    inner_product: g,
-                }));
+            let o = run_split(demos, p, s, split, &planners)?;
+            progress(&o.row);
+            out.rows.push(o.row);
+            out.gradients.extend(o.gradients);
         }
     }
     Ok(out)

@@ -64,6 +64,12 @@ impl CdrWriter {
                     self.put_string(s)?;
                 }
             }
+            Value::Seq(xs) => {
+                self.put_len(xs.len())?;
+                for x in xs {
+                    self.put(x)?;
+                }
+            }
             Value::Header { stamp_ns, frame_id, .. } => {
                 let (sec, nsec) = split_time(*stamp_ns)?;
                 // split_time keeps seconds within i32.

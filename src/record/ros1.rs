@@ -36,6 +36,12 @@ fn put(buf: &mut Vec<u8>, v: &Value) -> Result<(), String> {
                 put_string(buf, s)?;
             }
         }
+        Value::Seq(xs) => {
+            put_len(buf, xs.len())?;
+            for x in xs {
+                put(buf, x)?;
+            }
+        }
         Value::Header {
             seq,
             stamp_ns,

@@ -23,6 +23,12 @@
 //! lfdpipe_msgs/DiscreteAction std_msgs/Header header
 //!                          uint32 index            action index
 //!                          string name             its name
+//! lfdpipe_msgs/Disc       float64 x, float64 y    a round obstacle's centre (m)
+//!                          float64 radius          and radius (m)
+//! lfdpipe_msgs/DiscObstacles std_msgs/Header header
+//!                          float64[4] bounds       the room: x0, y0, x1, y1 (m)
+//!                          float64 clearance       the robot's radius (m)
+//!                          Disc[] discs            the obstacles
 //! ```
 //!
 //! Adding a type: one entry in [`DEFS`], with both field lists; the unit tests check that every
@@ -81,6 +87,16 @@ const DEFS: &[MsgDef] = &[
         ros2: "std_msgs/Header header\ngeometry_msgs/Pose pose",
     },
     MsgDef {
+        name: "geometry_msgs/PoseArray",
+        ros1: "std_msgs/Header header\ngeometry_msgs/Pose[] poses",
+        ros2: "std_msgs/Header header\ngeometry_msgs/Pose[] poses",
+    },
+    MsgDef {
+        name: "geometry_msgs/Pose2D",
+        ros1: "float64 x\nfloat64 y\nfloat64 theta",
+        ros2: "float64 x\nfloat64 y\nfloat64 theta",
+    },
+    MsgDef {
         name: "geometry_msgs/Twist",
         ros1: "geometry_msgs/Vector3 linear\ngeometry_msgs/Vector3 angular",
         ros2: "geometry_msgs/Vector3 linear\ngeometry_msgs/Vector3 angular",
@@ -114,6 +130,16 @@ const DEFS: &[MsgDef] = &[
         name: "lfdpipe_msgs/DiscreteAction",
         ros1: "std_msgs/Header header\nuint32 index\nstring name",
         ros2: "std_msgs/Header header\nuint32 index\nstring name",
+    },
+    MsgDef {
+        name: "lfdpipe_msgs/Disc",
+        ros1: "float64 x\nfloat64 y\nfloat64 radius",
+        ros2: "float64 x\nfloat64 y\nfloat64 radius",
+    },
+    MsgDef {
+        name: "lfdpipe_msgs/DiscObstacles",
+        ros1: "std_msgs/Header header\nfloat64[4] bounds\nfloat64 clearance\nlfdpipe_msgs/Disc[] discs",
+        ros2: "std_msgs/Header header\nfloat64[4] bounds\nfloat64 clearance\nlfdpipe_msgs/Disc[] discs",
     },
 ];
 
@@ -252,6 +278,8 @@ mod tests {
             ("geometry_msgs/Vector3", "4a842b65f413084dc2b10fb484ea7f17"),
             ("geometry_msgs/Pose", "e45d45a5a1ce597b249e23fb30fc871f"),
             ("geometry_msgs/PoseStamped", "d3812c3cbc69362b77dc0b19b345f8f5"),
+            ("geometry_msgs/PoseArray", "916c28c5764443f268b296bb671b9d97"),
+            ("geometry_msgs/Pose2D", "938fa65709584ad8e77d238529be13b8"),
         ] {
             assert_eq!(ros1_md5(name).unwrap(), md5, "{name}");
         }

@@ -14,6 +14,9 @@ pub enum Value {
     F64Array(Vec<f64>),
     /// `string[]`: a length, then the strings.
     StrSeq(Vec<String>),
+    /// A variable-length array (`float64[]`, `geometry_msgs/Pose[]`): a length, then the
+    /// elements.
+    Seq(Vec<Value>),
     /// `std_msgs/Header`. `seq` exists only in ROS 1; the stamp is nanoseconds since the epoch
     /// (ROS 1 `time`, ROS 2 `builtin_interfaces/Time`).
     Header {

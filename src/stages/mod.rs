@@ -10,6 +10,8 @@ mod irlf_experiment;
 mod mdp;
 mod params;
 mod plot;
+mod rlt;
+mod rlt_data;
 mod rlt_experiment;
 mod stats;
 mod synth;
@@ -33,6 +35,7 @@ pub fn registry() -> Registry {
     r.register(Box::new(irlf_experiment::IrlfExperiment));
     r.register(Box::new(mdp::MdpStage));
     r.register(Box::new(plot::Plot));
+    r.register(Box::new(rlt::Rlt));
     r.register(Box::new(rlt_experiment::RltExperiment));
     r.register(Box::new(stats::Stats));
     r.register(Box::new(synth::Synth));

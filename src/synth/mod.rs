@@ -6,6 +6,7 @@
 //! line in [`worlds`].
 
 pub mod navworld;
+pub mod socialnav;
 pub mod tabular;
 
 use crate::record::{self, Format, Value};
@@ -56,6 +57,10 @@ pub fn worlds() -> Vec<&'static dyn World> {
         &tabular::GRID_OVERLAPPING,
         &tabular::GRID_COMPLEMENTARY,
         &tabular::FACTORY,
+        &socialnav::HOLONOMIC_UNKNOWN_WEIGHTS,
+        &socialnav::HOLONOMIC_UNKNOWN_FEATURES,
+        &socialnav::UNICYCLE_UNKNOWN_WEIGHTS,
+        &socialnav::UNICYCLE_UNKNOWN_FEATURES,
     ]
 }
 

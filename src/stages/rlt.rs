@@ -1,0 +1,232 @@
+//! `kind = "rlt"`: learns a planner's cost function from an ingested social-navigation
+//! dataset (the dep: frames.parquet + episodes.parquet of `lfdpipe synth socialnav-*`
+//! recordings) with one method at one planning budget, over `splits` random train/test
+//! partitions (`experiments::rlt::run_split`). Outs, in order:
+//! 1. weights: method, run, feature, weight (the learned w over the learner's features S1);
+//! 2. paths: the test split's demonstrated, learned and initial (shortest-path) paths —
+//!    method, run, episode_index, path, step, x, y, theta;
+//! 3. metrics: method, robot, task, scenario, split = "test", run, budget, cost_diff,
+//!    initial_cost_diff, learn_seconds (cost differences of eq 4.15, means over the test split).
+//!
+//! `scenario` says which ground truth scores the paths (w_gt and the features the
+//! demonstrator used); it must be the one the recordings were made under.
+
+use super::params::Params;
+use super::rlt_data;
+use crate::algo::plan::Pose;
+use crate::algo::rlt::{feature_names, Method, Social};
+use crate::experiments::rlt::{robot_name, run_split, split_indices, test_planners, Protocol, Setting, SplitOutcome};
+use crate::pipeline::{Stage, StageContext, StageError, StageSpec};
+use crate::sim::socialnav::Scenario;
+use crate::synth::socialnav::UNICYCLE;
+use crate::table::metrics::Metrics;
+
+pub struct Rlt;
+
+const KNOWN: &[&str] = &[
+    "method",
+    "robot",
+    "scenario",
+    "budget",
+    "train",
+    "splits",
+    "iterations",
+    "lambda",
+    "delta",
+    "margin_scale",
+    "margin_radius",
+    "seed",
+];
+
+struct Setup {
+    protocol: Protocol,
+    setting: Setting,
+}
+
+fn setup(params: &toml::Table) -> Result<Setup, String> {
+    let p = Params::new(params, "rlt", KNOWN)?;
+    let method = Method::parse(&p.string("method", None)?).map_err(|e| format!("param `method`: {e}"))?;
+    let robot = match p.string("robot", Some("holonomic"))?.as_str() {
+        "holonomic" => crate::algo::plan::Robot::Holonomic,
+        "unicycle" => UNICYCLE,
+        other => {
+            return Err(format!(
+                "param `robot` = \"{other}\": the robots are holonomic and unicycle"
+            ))
+        }
+    };
+    if method == Method::Mmp && robot != crate::algo::plan::Robot::Holonomic {
+        return Err("method `mmp` plans on a grid without motion constraints: it needs robot = \"holonomic\"".into());
+    }
+    let scenario = Scenario::parse(&p.string("scenario", None)?).map_err(|e| format!("param `scenario`: {e}"))?;
+    let default_budget = if method == Method::Mmp { 0.2 } else { 1000.0 };
+    let budget = p.f64("budget", default_budget)?;
+    let budget_ok = match method {
+        Method::Mmp => budget > 0.0 && budget.is_finite(),
+        _ => budget >= 1.0 && budget.fract() == 0.0 && budget <= 1e7,
+    };
+    if !budget_ok {
+        return Err(format!(
+            "param `budget` = {budget}: RRT* vertices (a whole number ≥ 1) for rlt and rlt-nc, the grid resolution in metres (> 0) for mmp"
+        ));
+    }
+    let d = Protocol::holonomic(scenario, Vec::new());
+    let protocol = Protocol {
+        robot,
+        scenario,
+        train: p.usize("train", d.train)?,
+        splits: p.usize("splits", 1)?,
+        settings: vec![Setting { method, budget }],
+        iterations: p.usize("iterations", d.iterations)?,
+        lambda: p.f64("lambda", d.lambda)?,
+        delta: p.f64("delta", d.delta)?,
+        margin_scale: p.f64("margin_scale", d.margin_scale)?,
+        margin_radius: p.f64("margin_radius", d.margin_radius)?,
+        seed: p.u64("seed", d.seed)?,
+    };
+    let q = &protocol;
+    if q.train == 0 || q.splits == 0 || q.iterations == 0 || !(q.lambda > 0.0 && q.delta > 0.0) {
+        return Err(format!(
+            "params: needs train ≥ 1, splits ≥ 1, iterations ≥ 1, lambda > 0 and delta > 0 (got {}, {}, {}, {}, {})",
+            q.train, q.splits, q.iterations, q.lambda, q.delta
+        ));
+    }
+    Ok(Setup {
+        setting: Setting { method, budget },
+        protocol,
+    })
+}
+
+fn weights_table(outcomes: &[SplitOutcome]) -> Metrics {
+    let names = feature_names(Social::S1);
+    let rows: Vec<(&SplitOutcome, usize)> = outcomes
+        .iter()
+        .flat_map(|o| (0..names.len()).map(move |k| (o, k)))
+        .collect();
+    Metrics::new()
+        .text("method", rows.iter().map(|(o, _)| o.row.method.clone()).collect())
+        .int("run", rows.iter().map(|(o, _)| o.row.split as i64).collect())
+        .text("feature", rows.iter().map(|(_, k)| names[*k].to_string()).collect())
+        .float("weight", rows.iter().map(|(o, k)| Some(o.row.weights[*k])).collect())
+}
+
+fn paths_table(outcomes: &[SplitOutcome], data: &rlt_data::Dataset) -> Metrics {
+    // (method, run, episode, which path, step, pose)
+    let mut rows: Vec<(&str, i64, i64, &str, i64, Pose)> = Vec::new();
+    for o in outcomes {
+        for t in &o.paths {
+            let episode = data.episode_index[t.demo];
+            let kinds: [(&str, &[Pose]); 3] = [
+                ("demonstrated", &data.demos[t.demo].path),
+                ("learned", &t.learned),
+                ("initial", &t.initial),
+            ];
+            for (kind, path) in kinds {
+                for (j, pose) in path.iter().enumerate() {
+                    rows.push((&o.row.method, o.row.split as i64, episode, kind, j as i64, *pose));
+                }
+            }
+        }
+    }
+    Metrics::new()
+        .text("method", rows.iter().map(|r| r.0.to_string()).collect())
+        .int("run", rows.iter().map(|r| r.1).collect())
+        .int("episode_index", rows.iter().map(|r| r.2).collect())
+        .text("path", rows.iter().map(|r| r.3.to_string()).collect())
+        .int("step", rows.iter().map(|r| r.4).collect())
+        .float("x", rows.iter().map(|r| Some(r.5.x)).collect())
+        .float("y", rows.iter().map(|r| Some(r.5.y)).collect())
+        .float("theta", rows.iter().map(|r| Some(r.5.theta)).collect())
+}
+
+fn metrics_table(outcomes: &[SplitOutcome], p: &Protocol, skipped: usize) -> Metrics {
+    let rows: Vec<_> = outcomes.iter().map(|o| &o.row).collect();
+    let meta = serde_json::json!({
+        "train": p.train, "iterations": p.iterations, "lambda": p.lambda, "delta": p.delta,
+        "margin_scale": p.margin_scale, "margin_radius": p.margin_radius, "seed": p.seed,
+        "skipped_episodes": skipped,
+        "budget": "RRT* vertices (rlt, rlt-nc) or grid resolution in metres (mmp)",
+        "cost_diff": "mean over the test split of w_gtᵀ(F_gt(planned) − F_gt(demonstrated)), thesis eq 4.15",
+    })
+    .to_string();
+    Metrics::new()
+        .text("method", rows.iter().map(|r| r.method.clone()).collect())
+        .text("robot", rows.iter().map(|r| r.robot.clone()).collect())
+        .text("task", rows.iter().map(|_| "socialnav".to_string()).collect())
+        .text("scenario", rows.iter().map(|r| r.scenario.clone()).collect())
+        .text("split", rows.iter().map(|_| "test".to_string()).collect())
+        .int("run", rows.iter().map(|r| r.split as i64).collect())
+        .float("budget", rows.iter().map(|r| Some(r.budget)).collect())
+        .float("cost_diff", rows.iter().map(|r| Some(r.cost_diff)).collect())
+        .float(
+            "initial_cost_diff",
+            rows.iter().map(|r| Some(r.initial_cost_diff)).collect(),
+        )
+        .float("learn_seconds", rows.iter().map(|r| Some(r.learn_seconds)).collect())
+        .meta("protocol", meta)
+}
+
+impl Stage for Rlt {
+    fn kind(&self) -> &'static str {
+        "rlt"
+    }
+    fn version(&self) -> u32 {
+        1
+    }
+    fn summary(&self) -> &'static str {
+        "RLT* / RLT*-NC / MMP on an ingested social-navigation dataset (params method, robot, scenario, budget, train, splits, …) → weights, test paths and metrics (.parquet)"
+    }
+
+    fn check(&self, spec: &StageSpec) -> Result<(), String> {
+        setup(&spec.params)?;
+        if spec.deps.len() != 1 {
+            return Err("needs one dep: the ingested dataset directory (frames.parquet, episodes.parquet)".into());
+        }
+        let outs: Vec<&str> = spec.outs.iter().map(|o| o.value.as_str()).collect();
+        if outs.len() != 3 || !outs.iter().all(|o| o.ends_with(".parquet")) {
+            return Err("needs three outs (.parquet): the learned weights, the test paths and the metrics".into());
+        }
+        Ok(())
+    }
+
+    fn run(&self, ctx: &StageContext) -> Result<(), StageError> {
+        let s = setup(ctx.params)?;
+        let p = &s.protocol;
+        let data = rlt_data::load(&ctx.inputs[0])?;
+        let n = data.demos.len();
+        if p.train >= n {
+            return Err(format!(
+                "param `train` = {}: {} has {n} successful demonstrations; train must leave some to test on",
+                p.train,
+                ctx.inputs[0].display()
+            )
+            .into());
+        }
+        ctx.progress.set_total(p.splits as u64);
+        ctx.progress.message(&format!(
+            "{} {} on {n} demonstrations ({})",
+            s.setting.method.name(),
+            robot_name(p.robot),
+            p.scenario.name()
+        ));
+        // Test planners only for the demonstrations some split tests on.
+        let mut tested: Vec<usize> = (0..p.splits)
+            .flat_map(|k| split_indices(n, p.train, p.seed, k).1)
+            .collect();
+        tested.sort_unstable();
+        tested.dedup();
+        let planners = test_planners(&data.demos, p, &s.setting, &tested)?;
+        let mut outcomes = Vec::with_capacity(p.splits);
+        for split in 0..p.splits {
+            outcomes.push(run_split(&data.demos, p, &s.setting, split, &planners)?);
+            ctx.progress.advance(1);
+        }
+        let err = |e: crate::table::TableError| StageError::from(e.to_string());
+        weights_table(&outcomes).write(&ctx.outs[0], ctx.name).map_err(err)?;
+        paths_table(&outcomes, &data).write(&ctx.outs[1], ctx.name).map_err(err)?;
+        metrics_table(&outcomes, p, data.skipped)
+            .write(&ctx.outs[2], ctx.name)
+            .map_err(err)?;
+        Ok(())
+    }
+}

@@ -1,0 +1,169 @@
+//! RLT*'s view of a trajectory dataset (a directory with frames.parquet and episodes.parquet,
+//! as `ingest --map` writes it from `lfdpipe synth socialnav-*` recordings): one demonstration
+//! per successful episode, its path the frames' (x, y, θ) states, its scene — people, goal,
+//! room and obstacles — rebuilt from the `observation.*` columns of its first frame (see
+//! `synth::socialnav` for the columns).
+
+use crate::algo::plan::{Disc, ObstacleMap, Pose, Rect};
+use crate::algo::rlt::{Demo, Person, Scene};
+use crate::synth::socialnav::{self as sn, yaw_of};
+use crate::table::{read_episodes, Frames, Label};
+use arrow::array::{Array, ArrayRef, AsArray, StructArray};
+use arrow::datatypes::{DataType, Float64Type};
+use std::path::Path;
+
+/// The demonstrations of a dataset, with the episode each came from.
+pub struct Dataset {
+    pub demos: Vec<Demo>,
+    pub episode_index: Vec<i64>,
+    /// Episodes left out because their label is not `success` (no path was found).
+    pub skipped: usize,
+}
+
+/// One f64 at `row` of a (nested) struct column, following `path` through its fields.
+fn number(array: &dyn Array, path: &[&str], row: usize) -> Result<f64, String> {
+    let mut a: &dyn Array = array;
+    for name in path {
+        let s: &StructArray = a.as_struct_opt().ok_or_else(|| format!("`{name}` is not inside a struct"))?;
+        a = s.column_by_name(name).ok_or_else(|| format!("no field `{name}`"))?.as_ref();
+    }
+    let f = a
+        .as_primitive_opt::<Float64Type>()
+        .ok_or_else(|| format!("`{}` is {}, not float64", path.join("."), a.data_type()))?;
+    if f.is_null(row) {
+        return Err(format!("`{}` is null", path.join(".")));
+    }
+    Ok(f.value(row))
+}
+
+/// A pose struct (`position`, `orientation`) at `row`: (x, y, yaw).
+fn pose_at(array: &dyn Array, row: usize) -> Result<(f64, f64, f64), String> {
+    let n = |p: &[&str]| number(array, p, row);
+    let yaw = yaw_of(n(&["orientation", "z"])?, n(&["orientation", "w"])?);
+    Ok((n(&["position", "x"])?, n(&["position", "y"])?, yaw))
+}
+
+/// The elements of a list column at `row`.
+fn list_at(col: &ArrayRef, row: usize) -> Result<ArrayRef, String> {
+    match col.data_type() {
+        DataType::List(_) => Ok(col.as_list::<i32>().value(row)),
+        DataType::LargeList(_) => Ok(col.as_list::<i64>().value(row)),
+        DataType::FixedSizeList(_, _) => Ok(col.as_fixed_size_list().value(row)),
+        other => Err(format!("is {other}, not a list")),
+    }
+}
+
+fn column<'a>(frames: &'a Frames, name: &str) -> Result<&'a ArrayRef, String> {
+    frames.column(name).ok_or_else(|| {
+        format!("no column `{name}`: RLT* needs the scene in the frames (ingest `lfdpipe synth socialnav-*` recordings with their map.toml)")
+    })
+}
+
+/// The scene of the frame at `row`; its start is `start`.
+fn scene_at(frames: &Frames, row: usize, start: Pose) -> Result<Scene, String> {
+    let people_col = column(frames, sn::PEOPLE_COLUMN)?;
+    let people_list = list_at(people_col, row).map_err(|e| format!("{}: {e}", sn::PEOPLE_COLUMN))?;
+    let people = (0..people_list.len())
+        .map(|i| {
+            let (x, y, theta) = pose_at(people_list.as_ref(), i)?;
+            Ok(Person { x, y, theta })
+        })
+        .collect::<Result<Vec<_>, String>>()
+        .map_err(|e| format!("{}: {e}", sn::PEOPLE_COLUMN))?;
+    let (gx, gy, gtheta) =
+        pose_at(column(frames, sn::GOAL_COLUMN)?.as_ref(), row).map_err(|e| format!("{}: {e}", sn::GOAL_COLUMN))?;
+    let bounds = list_at(column(frames, sn::BOUNDS_COLUMN)?, row).map_err(|e| format!("{}: {e}", sn::BOUNDS_COLUMN))?;
+    let b = bounds
+        .as_primitive_opt::<Float64Type>()
+        .filter(|b| b.len() == 4 && b.null_count() == 0)
+        .ok_or_else(|| format!("{}: expected four float64 (x0, y0, x1, y1)", sn::BOUNDS_COLUMN))?;
+    let clearance = column(frames, sn::CLEARANCE_COLUMN)?
+        .as_primitive_opt::<Float64Type>()
+        .filter(|c| c.is_valid(row))
+        .map(|c| c.value(row))
+        .ok_or_else(|| format!("{}: expected a float64", sn::CLEARANCE_COLUMN))?;
+    let discs_list =
+        list_at(column(frames, sn::OBSTACLES_COLUMN)?, row).map_err(|e| format!("{}: {e}", sn::OBSTACLES_COLUMN))?;
+    let discs = (0..discs_list.len())
+        .map(|i| {
+            let n = |f: &str| number(discs_list.as_ref(), &[f], i);
+            Ok(Disc {
+                x: n("x")?,
+                y: n("y")?,
+                r: n("radius")?,
+            })
+        })
+        .collect::<Result<Vec<_>, String>>()
+        .map_err(|e| format!("{}: {e}", sn::OBSTACLES_COLUMN))?;
+    let room = Rect {
+        x0: b.value(0),
+        y0: b.value(1),
+        x1: b.value(2),
+        y1: b.value(3),
+    };
+    Ok(Scene {
+        people,
+        start,
+        goal: Pose::new(gx, gy, gtheta),
+        map: ObstacleMap::new(room, discs, Vec::new(), clearance)?,
+    })
+}
+
+/// Reads the dataset in `dir`.
+pub fn load(dir: &Path) -> Result<Dataset, String> {
+    let frames_path = dir.join("frames.parquet");
+    let episodes_path = dir.join("episodes.parquet");
+    for p in [&frames_path, &episodes_path] {
+        if !p.is_file() {
+            return Err(format!(
+                "{}: not found; the dep must be a trajectory dataset directory (what `lfdpipe ingest --map` writes)",
+                p.display()
+            ));
+        }
+    }
+    let frames = Frames::read(&frames_path).map_err(|e| e.to_string())?;
+    let episodes = read_episodes(&episodes_path).map_err(|e| e.to_string())?;
+    let names: Vec<&str> = frames.state_names.iter().map(String::as_str).collect();
+    if names != ["x", "y", "theta"] {
+        return Err(format!(
+            "{}: the state must be the robot's pose [x, y, theta]; found [{}]",
+            frames_path.display(),
+            names.join(", ")
+        ));
+    }
+    let mut data = Dataset {
+        demos: Vec::new(),
+        episode_index: Vec::new(),
+        skipped: 0,
+    };
+    for ep in &episodes {
+        if ep.label != Label::Success {
+            data.skipped += 1;
+            continue;
+        }
+        let where_ = || format!("{} episode {}", frames_path.display(), ep.episode_index);
+        let (from, to) = (ep.dataset_from_index as usize, ep.dataset_to_index as usize);
+        if from >= to || to > frames.len() || frames.episode_index[from..to].iter().any(|&e| e != ep.episode_index) {
+            return Err(format!(
+                "{}: its frames {from}..{to} are not in frames.parquet; were the two tables written together?",
+                where_()
+            ));
+        }
+        let path: Vec<Pose> = (from..to)
+            .map(|r| {
+                let s = frames.state_of(r);
+                Pose::new(s[0] as f64, s[1] as f64, s[2] as f64)
+            })
+            .collect();
+        if path.len() < 2 {
+            return Err(format!("{}: a demonstrated path needs at least two frames", where_()));
+        }
+        let scene = scene_at(&frames, from, path[0]).map_err(|e| format!("{}: {e}", where_()))?;
+        data.demos.push(Demo { scene, path });
+        data.episode_index.push(ep.episode_index);
+    }
+    if data.demos.is_empty() {
+        return Err(format!("{}: no successful episode to learn from", episodes_path.display()));
+    }
+    Ok(data)
+}
