@@ -283,13 +283,15 @@ pub fn run_split(
         .iter()
         .zip(after)
         .zip(before)
-        .map(|((&demo, (learned, cost_diff)), (initial, initial_cost_diff))| TestPath {
-            demo,
-            learned,
-            initial,
-            cost_diff,
-            initial_cost_diff,
-        })
+        .map(
+            |((&demo, (learned, cost_diff)), (initial, initial_cost_diff))| TestPath {
+                demo,
+                learned,
+                initial,
+                cost_diff,
+                initial_cost_diff,
+            },
+        )
         .collect();
     Ok(SplitOutcome { row, gradients, paths })
 }

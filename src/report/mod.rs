@@ -1,3 +1,4 @@
 //! What people look at: figures of learning curves and results.
 
+pub mod costmap;
 pub mod plot;

@@ -60,7 +60,7 @@ const COLORS: [RGBColor; 6] = [
 
 static FONT: Once = Once::new();
 
-fn register_font() {
+pub(crate) fn register_font() {
     FONT.call_once(|| {
         // The one font the bitmap backend draws with; registering can only fail on a bad
         // font file, and this one is compiled in.

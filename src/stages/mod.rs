@@ -11,6 +11,7 @@ mod mdp;
 mod params;
 mod plot;
 mod rlt;
+mod rlt_costmap;
 mod rlt_data;
 mod rlt_experiment;
 mod stats;
@@ -36,6 +37,7 @@ pub fn registry() -> Registry {
     r.register(Box::new(mdp::MdpStage));
     r.register(Box::new(plot::Plot));
     r.register(Box::new(rlt::Rlt));
+    r.register(Box::new(rlt_costmap::RltCostmap));
     r.register(Box::new(rlt_experiment::RltExperiment));
     r.register(Box::new(stats::Stats));
     r.register(Box::new(synth::Synth));

@@ -1,7 +1,10 @@
 //! `kind = "plot"`: learning curves (or any x/y series) from metrics tables (several deps are
 //! stacked: same columns), as PNG or SVG:
 //! one panel per (y column × value of the `panel` column), one curve per value of `group`,
-//! mean ± one standard deviation over runs.
+//! mean ± one standard deviation over runs. With `by` (a numeric column, e.g. a planning
+//! budget), the rows with the same `by` value make one point — x and y both averaged over
+//! them — and the points of a curve are joined in x order: cost against time over budgets,
+//! a Pareto plot.
 
 use super::params::Params;
 use crate::pipeline::{Stage, StageContext, StageError, StageSpec};
@@ -12,7 +15,7 @@ use std::collections::BTreeMap;
 pub struct Plot;
 
 const KNOWN: &[&str] = &[
-    "x", "y", "panel", "group", "last", "log_x", "exclude", "title", "labels",
+    "x", "y", "panel", "group", "by", "last", "log_x", "exclude", "title", "labels",
 ];
 
 struct Spec {
@@ -20,6 +23,7 @@ struct Spec {
     y: Vec<String>,
     panel: Option<String>,
     group: String,
+    by: Option<String>,
     last: Option<String>,
     log_x: bool,
     exclude: Vec<String>,
@@ -47,6 +51,7 @@ fn spec(params: &toml::Table) -> Result<Spec, String> {
         y,
         panel: p.has("panel").then(|| p.string("panel", None)).transpose()?,
         group: p.string("group", Some("method"))?,
+        by: p.has("by").then(|| p.string("by", None)).transpose()?,
         last: p.has("last").then(|| p.string("last", None)).transpose()?,
         log_x: p.bool("log_x", false)?,
         exclude: p.strings("exclude", &[])?,
@@ -59,6 +64,7 @@ fn spec(params: &toml::Table) -> Result<Spec, String> {
 fn panels(t: &MetricsTable, s: &Spec) -> Result<Vec<Panel>, String> {
     let x = t.number(&s.x)?;
     let group = t.text(&s.group)?;
+    let by = s.by.as_ref().map(|b| t.number(b)).transpose()?;
     let panel_col = s.panel.as_ref().map(|p| t.text(p)).transpose()?;
     let keep: Vec<bool> = match &s.last {
         None => vec![true; t.rows],
@@ -79,14 +85,21 @@ fn panels(t: &MetricsTable, s: &Spec) -> Result<Vec<Panel>, String> {
     for y_name in &s.y {
         let y = t.number(y_name)?;
         for pv in &panel_values {
-            // group → x → run → y
-            let mut series: Vec<(String, BTreeMap<i64, Vec<f64>>)> = Vec::new();
+            // group → point key (x, or the `by` value) → the (x, y) of each run
+            let mut series: Vec<(String, BTreeMap<i64, (Vec<f64>, Vec<f64>)>)> = Vec::new();
             for i in 0..t.rows {
                 let in_panel = panel_col.is_none_or(|c| &c[i] == pv);
                 if !keep[i] || !in_panel || s.exclude.contains(&group[i]) {
                     continue;
                 }
                 let (Some(xv), Some(yv)) = (x[i], y[i]) else { continue };
+                let key = match by {
+                    Some(b) => match b[i] {
+                        Some(v) => v,
+                        None => continue,
+                    },
+                    None => xv,
+                };
                 let g = &group[i];
                 let idx = match series.iter().position(|(n, _)| n == g) {
                     Some(k) => k,
@@ -95,13 +108,22 @@ fn panels(t: &MetricsTable, s: &Spec) -> Result<Vec<Panel>, String> {
                         series.len() - 1
                     }
                 };
-                // x as an ordered key (exact for the integer x of iterations and sizes).
-                series[idx].1.entry((xv * 1e6).round() as i64).or_default().push(yv);
+                // An ordered key (exact for the integer x of iterations and sizes).
+                let point = series[idx].1.entry((key * 1e6).round() as i64).or_default();
+                point.0.push(xv);
+                point.1.push(yv);
             }
             let curves = series
                 .into_iter()
                 .map(|(g, points)| {
-                    let samples = points.into_iter().map(|(k, v)| (k as f64 / 1e6, v)).collect();
+                    let mut samples: Vec<(f64, Vec<f64>)> = points
+                        .into_iter()
+                        .map(|(k, (xs, ys))| match by {
+                            Some(_) => (xs.iter().sum::<f64>() / xs.len() as f64, ys),
+                            None => (k as f64 / 1e6, ys),
+                        })
+                        .collect();
+                    samples.sort_by(|a, b| a.0.total_cmp(&b.0));
                     Curve::from_samples(&g, samples)
                 })
                 .collect();

@@ -192,13 +192,13 @@ impl Stage for Rlt {
     fn run(&self, ctx: &StageContext) -> Result<(), StageError> {
         let s = setup(ctx.params)?;
         let p = &s.protocol;
-        let data = rlt_data::load(&ctx.inputs[0])?;
+        let data = rlt_data::load(&ctx.deps[0])?;
         let n = data.demos.len();
         if p.train >= n {
             return Err(format!(
                 "param `train` = {}: {} has {n} successful demonstrations; train must leave some to test on",
                 p.train,
-                ctx.inputs[0].display()
+                ctx.deps[0].display()
             )
             .into());
         }
@@ -223,7 +223,9 @@ impl Stage for Rlt {
         }
         let err = |e: crate::table::TableError| StageError::from(e.to_string());
         weights_table(&outcomes).write(&ctx.outs[0], ctx.name).map_err(err)?;
-        paths_table(&outcomes, &data).write(&ctx.outs[1], ctx.name).map_err(err)?;
+        paths_table(&outcomes, &data)
+            .write(&ctx.outs[1], ctx.name)
+            .map_err(err)?;
         metrics_table(&outcomes, p, data.skipped)
             .write(&ctx.outs[2], ctx.name)
             .map_err(err)?;

@@ -24,8 +24,13 @@ pub struct Dataset {
 fn number(array: &dyn Array, path: &[&str], row: usize) -> Result<f64, String> {
     let mut a: &dyn Array = array;
     for name in path {
-        let s: &StructArray = a.as_struct_opt().ok_or_else(|| format!("`{name}` is not inside a struct"))?;
-        a = s.column_by_name(name).ok_or_else(|| format!("no field `{name}`"))?.as_ref();
+        let s: &StructArray = a
+            .as_struct_opt()
+            .ok_or_else(|| format!("`{name}` is not inside a struct"))?;
+        a = s
+            .column_by_name(name)
+            .ok_or_else(|| format!("no field `{name}`"))?
+            .as_ref();
     }
     let f = a
         .as_primitive_opt::<Float64Type>()
@@ -163,7 +168,80 @@ pub fn load(dir: &Path) -> Result<Dataset, String> {
         data.episode_index.push(ep.episode_index);
     }
     if data.demos.is_empty() {
-        return Err(format!("{}: no successful episode to learn from", episodes_path.display()));
+        return Err(format!(
+            "{}: no successful episode to learn from",
+            episodes_path.display()
+        ));
     }
     Ok(data)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::algo::plan::Robot;
+    use crate::ingest::run::Input;
+    use crate::ingest::trajectory::{ingest_trajectories, map::TrajectoryMap};
+    use crate::record::Format;
+    use crate::sim::socialnav::Scenario;
+    use crate::synth::socialnav::{demonstration, SocialNavSynth, UNICYCLE};
+    use crate::synth::{stem, write_episode, World};
+
+    /// Synth → ingest → load gives back the simulator's paths (to f32, the frames' state type)
+    /// and its scenes (people, goal, room, clearance and obstacles; headings through yaw
+    /// quaternions), and skips the episodes without a path.
+    #[test]
+    fn synth_then_ingest_gives_back_the_simulators_paths_and_scenes() {
+        for (robot, format) in [(Robot::Holonomic, Format::Mcap), (UNICYCLE, Format::Ros1)] {
+            let world = SocialNavSynth {
+                name: "socialnav-test",
+                summary: "",
+                robot,
+                scenario: Scenario::UnknownWeightsAndFeatures,
+                vertices: 300,
+            };
+            let dir = tempfile::tempdir().unwrap();
+            let rec = dir.path().join("rec");
+            std::fs::create_dir_all(&rec).unwrap();
+            let mut inputs = Vec::new();
+            for k in 0..3 {
+                let w = write_episode(&world.episode(11, k), format, &rec, &stem(world.name, k)).unwrap();
+                inputs.push(Input {
+                    display: w.path.display().to_string(),
+                    path: w.path,
+                });
+            }
+            let map = TrajectoryMap::parse(&world.map_toml(), &rec.join("map.toml")).unwrap();
+            let out = dir.path().join("data");
+            ingest_trajectories(&inputs, &map, &out, 1, false, &|_| {}).unwrap();
+            let data = load(&out).unwrap();
+            let mut expected = Vec::new();
+            for k in 0..3u64 {
+                if let Ok(d) = demonstration(robot, world.scenario, world.vertices, 11, k) {
+                    expected.push((k as i64, d));
+                }
+            }
+            assert!(!expected.is_empty());
+            assert_eq!(data.skipped, 3 - expected.len());
+            assert_eq!(data.episode_index, expected.iter().map(|e| e.0).collect::<Vec<_>>());
+            for (got, (_, want)) in data.demos.iter().zip(&expected) {
+                assert_eq!(got.path.len(), want.path.len());
+                for (a, b) in got.path.iter().zip(&want.path) {
+                    let tol = 1e-6 * (1.0 + b.x.abs().max(b.y.abs()));
+                    assert!((a.x - b.x).abs() < tol && (a.y - b.y).abs() < tol, "{a:?} {b:?}");
+                    assert!((a.theta - b.theta).abs() < 1e-6, "{a:?} {b:?}");
+                }
+                let (g, w) = (&got.scene, &want.scene);
+                assert_eq!(g.map, w.map);
+                assert_eq!(g.people.len(), w.people.len());
+                for (p, q) in g.people.iter().zip(&w.people) {
+                    assert_eq!((p.x, p.y), (q.x, q.y));
+                    assert!((p.theta - q.theta).abs() < 1e-12, "{p:?} {q:?}");
+                }
+                assert_eq!((g.goal.x, g.goal.y), (w.goal.x, w.goal.y));
+                assert!(g.goal.theta.abs() < 1e-12 && w.goal.theta == 0.0);
+                assert_eq!(g.start, got.path[0]);
+            }
+        }
+    }
 }

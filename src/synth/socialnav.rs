@@ -29,8 +29,8 @@ use crate::sim::socialnav::{w_gt, Scenario, World as SocialWorld};
 
 /// A (robot, scenario) of the social-navigation world, as a synth world.
 pub struct SocialNavSynth {
-    name: &'static str,
-    summary: &'static str,
+    pub name: &'static str,
+    pub summary: &'static str,
     pub robot: Robot,
     pub scenario: Scenario,
     /// RRT* vertices of each ground-truth path (the pipeline's `demo_vertices`).
@@ -121,7 +121,7 @@ const MAP_TOML: &str = r#"# How `lfdpipe ingest --map` turns lfdpipe synth socia
 fps = 10
 clock = "log_time"
 align = "asof"
-max_staleness = 0.05
+max_staleness = 0.25
 state_names = ["x", "y", "theta"]
 action_names = ["vx", "vy", "omega"]
 [state]
@@ -142,13 +142,7 @@ label = { topic = "/socialnav/outcome", field = "data" }
 /// The ground-truth demonstration of episode `k`: scene k of `seed` planned by RRT* with
 /// `vertices` vertices under w_gt — the same as `sim::socialnav::World::demonstrations`
 /// gives for k (a test holds the two together).
-pub fn demonstration(
-    robot: Robot,
-    scenario: Scenario,
-    vertices: usize,
-    seed: u64,
-    k: u64,
-) -> Result<Demo, String> {
+pub fn demonstration(robot: Robot, scenario: Scenario, vertices: usize, seed: u64, k: u64) -> Result<Demo, String> {
     let scene = SocialWorld::default().scene(&mut episode_rng(seed, k))?;
     let social = scenario.ground_truth_social();
     let mut cfg = PlannerConfig::new(robot);
@@ -302,7 +296,8 @@ mod tests {
         let d = demonstration(Robot::Holonomic, Scenario::UnknownWeights, 300, 5, 1).unwrap();
         assert_eq!(d, sim[1]);
         let msgs = messages(&d.scene, &d.path, true, episode_start_ns(1));
-        let times = |topic: usize| -> Vec<i64> { msgs.iter().filter(|m| m.topic == topic).map(|m| m.time_ns).collect() };
+        let times =
+            |topic: usize| -> Vec<i64> { msgs.iter().filter(|m| m.topic == topic).map(|m| m.time_ns).collect() };
         let pose = times(POSE);
         assert_eq!(pose.len(), d.path.len());
         for t in [CMD_VEL, PEOPLE, GOAL, OBSTACLES] {
@@ -330,7 +325,13 @@ mod tests {
             }
         }
         let columns = map["columns"].as_table().unwrap();
-        for c in [PEOPLE_COLUMN, GOAL_COLUMN, BOUNDS_COLUMN, CLEARANCE_COLUMN, OBSTACLES_COLUMN] {
+        for c in [
+            PEOPLE_COLUMN,
+            GOAL_COLUMN,
+            BOUNDS_COLUMN,
+            CLEARANCE_COLUMN,
+            OBSTACLES_COLUMN,
+        ] {
             assert!(columns.contains_key(c), "{c}");
         }
     }

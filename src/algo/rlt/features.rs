@@ -168,3 +168,18 @@ pub fn path_features(scene: &Scene, social: Social, path: &[Pose]) -> [f64; K] {
 pub fn dot(w: &[f64; K], f: &[f64; K]) -> f64 {
     w.iter().zip(f).map(|(a, b)| a * b).sum()
 }
+
+/// The cost density wᵀf(x, y) under the feature set `social` at the centres of an `nx × ny`
+/// grid of cells over the scene's room, row-major from the room's low-y edge (a cost map).
+pub fn cost_grid(scene: &Scene, social: Social, w: &[f64; K], nx: usize, ny: usize) -> Vec<f64> {
+    let b = &scene.map.bounds;
+    let features = FeatureMap::new(scene, social);
+    let (dx, dy) = (b.width() / nx.max(1) as f64, b.height() / ny.max(1) as f64);
+    (0..ny)
+        .flat_map(|j| (0..nx).map(move |i| (i, j)))
+        .map(|(i, j)| {
+            let (x, y) = (b.x0 + (i as f64 + 0.5) * dx, b.y0 + (j as f64 + 0.5) * dy);
+            dot(w, &features.point(x, y))
+        })
+        .collect()
+}
