@@ -60,6 +60,9 @@ fn spec(params: &toml::Table) -> Result<Spec, String> {
     })
 }
 
+/// The x and y values of the runs that make one point.
+type Point = (Vec<f64>, Vec<f64>);
+
 /// The panels of the figure, from the table.
 fn panels(t: &MetricsTable, s: &Spec) -> Result<Vec<Panel>, String> {
     let x = t.number(&s.x)?;
@@ -86,7 +89,7 @@ fn panels(t: &MetricsTable, s: &Spec) -> Result<Vec<Panel>, String> {
         let y = t.number(y_name)?;
         for pv in &panel_values {
             // group → point key (x, or the `by` value) → the (x, y) of each run
-            let mut series: Vec<(String, BTreeMap<i64, (Vec<f64>, Vec<f64>)>)> = Vec::new();
+            let mut series: Vec<(String, BTreeMap<i64, Point>)> = Vec::new();
             for i in 0..t.rows {
                 let in_panel = panel_col.is_none_or(|c| &c[i] == pv);
                 if !keep[i] || !in_panel || s.exclude.contains(&group[i]) {
@@ -186,5 +189,35 @@ impl Stage for Plot {
             write_panels(out, &panels, cols)?;
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::table::metrics::Metrics;
+
+    #[test]
+    fn by_makes_a_point_per_value_with_x_and_y_averaged_in_x_order() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("m.parquet");
+        let f = |v: &[f64]| v.iter().map(|x| Some(*x)).collect();
+        Metrics::new()
+            .text("method", vec!["rlt".into(); 4])
+            .float("budget", f(&[2.0, 1.0, 2.0, 1.0]))
+            .float("learn_seconds", f(&[10.0, 1.0, 20.0, 3.0]))
+            .float("cost_diff", f(&[1.0, 4.0, 1.0, 2.0]))
+            .write(&path, "test")
+            .unwrap();
+        let t = MetricsTable::read(&path).unwrap();
+        let params = |extra: &str| -> toml::Table {
+            toml::from_str(&format!("x = \"learn_seconds\"\ny = [\"cost_diff\"]\n{extra}")).unwrap()
+        };
+        let by = panels(&t, &spec(&params("by = \"budget\"")).unwrap()).unwrap();
+        let c = &by[0].curves[0];
+        assert_eq!((c.x.clone(), c.mean.clone()), (vec![2.0, 15.0], vec![3.0, 1.0]));
+        assert_eq!((c.lo[0], c.hi[0]), (2.0, 4.0));
+        let plain = panels(&t, &spec(&params("")).unwrap()).unwrap();
+        assert_eq!(plain[0].curves[0].x, vec![1.0, 3.0, 10.0, 20.0]);
     }
 }
