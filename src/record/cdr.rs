@@ -143,4 +143,16 @@ mod tests {
         let b = encode(&Value::Msg(vec![Value::F64Array(vec![1.0, 2.0])])).unwrap();
         assert_eq!(b.len(), 4 + 16);
     }
+
+    #[test]
+    fn a_sequence_is_a_count_then_its_elements_each_aligned() {
+        // u8, pad to 4, count 1, then the f64 at offset 8 (already aligned).
+        let b = encode(&Value::Msg(vec![Value::U8(1), Value::Seq(vec![Value::F64(2.0)])])).unwrap();
+        let mut want = vec![0, 1, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0];
+        want.extend_from_slice(&2.0f64.to_le_bytes());
+        assert_eq!(b, want);
+        // A count, then u8 elements packed.
+        let b = encode(&Value::Seq(vec![Value::U8(7), Value::U8(8)])).unwrap();
+        assert_eq!(b, vec![0, 1, 0, 0, 2, 0, 0, 0, 7, 8]);
+    }
 }

@@ -79,6 +79,8 @@ mod tests {
         assert_eq!(b, want);
         let b = encode(&Value::StrSeq(vec!["ab".into(), String::new()])).unwrap();
         assert_eq!(b, vec![2, 0, 0, 0, 2, 0, 0, 0, b'a', b'b', 0, 0, 0, 0]);
+        let b = encode(&Value::Seq(vec![Value::U8(7), Value::U8(8)])).unwrap();
+        assert_eq!(b, vec![2, 0, 0, 0, 7, 8]);
     }
 
     #[test]
