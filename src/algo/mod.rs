@@ -8,9 +8,11 @@
 //! - [`plan`]: RRT* (straight-line and POSQ steering, a cacheable sampling phase) and A*.
 //! - [`rlt`]: RLT*, RLT*-NC and MMP: planner cost functions learned from demonstrated paths
 //!   (thesis chapter 4).
+//! - [`gbr`]: gradient-boosted regression trees (forust-ml), the GBR baseline of chapter 5.
 //! - [`social`]: tracked people and the learners' inputs for social behaviour cloning (chapter 5).
 
 pub mod estimate;
+pub mod gbr;
 pub mod irl;
 pub mod mdp;
 pub mod nn;
