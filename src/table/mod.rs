@@ -3,10 +3,12 @@
 
 mod error;
 pub mod frames;
+pub mod gbr_features;
 pub mod inspect;
 pub mod mdp;
 pub mod metrics;
 pub mod parquet_io;
+pub mod predictions;
 pub mod segments;
 pub mod spec;
 pub mod stats;
