@@ -3,4 +3,6 @@
 
 pub mod irlf;
 pub mod rlt;
+pub mod social_gbr;
+pub mod social_split;
 pub mod taco;
