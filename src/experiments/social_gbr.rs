@@ -134,3 +134,108 @@ pub fn run(episodes: &[SocialEpisode], s: &GbrSettings, params_json: String) -> 
         w,
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn person(rho: f32, phi: f32) -> Person {
+        Person {
+            rho,
+            phi,
+            rho_dot: 0.0,
+            phi_dot: 0.0,
+            primary: true,
+        }
+    }
+
+    /// Episodes whose pilot steers towards one person: (v, ω) a smooth function of (ρ, φ).
+    fn episodes(n: usize, steps: usize) -> Vec<SocialEpisode> {
+        (0..n)
+            .map(|e| {
+                let people: Vec<Vec<Person>> = (0..steps)
+                    .map(|j| {
+                        let a = (e * steps + j) as f32 * 0.37;
+                        vec![person(1.0 + 2.0 * a.sin().abs(), a.cos()), person(4.0, -1.0)]
+                    })
+                    .collect();
+                let actions = people
+                    .iter()
+                    .map(|p| [0.5 * (p[0].rho as f64 - 1.2), 0.8 * p[0].phi as f64])
+                    .collect();
+                SocialEpisode {
+                    episode_index: e as i64,
+                    frame_index: (0..steps as i64).collect(),
+                    people,
+                    actions,
+                }
+            })
+            .collect()
+    }
+
+    fn settings() -> GbrSettings {
+        GbrSettings {
+            k: 2,
+            t: 2,
+            params: GbrParams {
+                iterations: 40,
+                max_depth: 3,
+                min_leaf_size: 5,
+                ..GbrParams::default()
+            },
+            test_fraction: 0.2,
+            split_seed: 3,
+            hard_coded: HardCoded::default(),
+        }
+    }
+
+    #[test]
+    fn scores_both_methods_on_the_split_by_episode() {
+        let eps = episodes(10, 30);
+        let out = run(&eps, &settings(), "{}".into()).unwrap();
+        let n = out.features.x.len();
+        assert_eq!(n, 300);
+        assert_eq!(out.predictions.v_pred.len(), n);
+        assert_eq!(out.features.x[0].len(), 2 * 2 * 6);
+        // Whole episodes are held out: 2 of 10.
+        let test_eps: std::collections::BTreeSet<i64> = (0..n)
+            .filter(|&i| out.predictions.split[i] == "test")
+            .map(|i| out.predictions.episode_index[i])
+            .collect();
+        assert_eq!(test_eps.len(), 2);
+        let names: Vec<(&str, &str)> = out.scores.iter().map(|s| (s.method, s.split)).collect();
+        assert_eq!(
+            names,
+            [("gbr", "train"), ("gbr", "test"), ("hard-coded", "train"), ("hard-coded", "test")]
+        );
+        // The hard-coded rows by brute force: the controller on every test frame.
+        let c = HardCoded::default();
+        let (mut sv, mut sw, mut m) = (0.0, 0.0, 0.0);
+        for e in eps.iter().filter(|e| test_eps.contains(&e.episode_index)) {
+            for (p, a) in e.people.iter().zip(&e.actions) {
+                let [v, w] = c.command(p).unwrap();
+                sv += (v as f64 - a[0]).powi(2);
+                sw += (w as f64 - a[1]).powi(2);
+                m += 1.0;
+            }
+        }
+        let hard = &out.scores[3];
+        assert!((hard.mse_v - sv / m).abs() < 1e-12 && (hard.mse_w - sw / m).abs() < 1e-12);
+        assert!((hard.mse - (hard.mse_v + hard.mse_w) / 2.0).abs() < 1e-15);
+        // GBR learns the pilot's rule far better than the constant guess.
+        let var_w = {
+            let ys = &out.features.y_w;
+            let mean = ys.iter().sum::<f64>() / ys.len() as f64;
+            ys.iter().map(|y| (y - mean).powi(2)).sum::<f64>() / ys.len() as f64
+        };
+        assert!(out.scores[0].mse_w < 0.1 * var_w, "{:?} vs {var_w}", out.scores[0]);
+    }
+
+    #[test]
+    fn refuses_inconsistent_episodes() {
+        let mut eps = episodes(4, 10);
+        eps[2].actions.pop();
+        assert!(run(&eps, &settings(), "{}".into()).unwrap_err().contains("episode 2"));
+        assert!(run(&episodes(1, 10), &settings(), "{}".into()).unwrap_err().contains("2 episodes"));
+    }
+}
