@@ -35,6 +35,10 @@ impl CdrWriter {
         self.align(4);
         self.buf.extend_from_slice(&v.to_le_bytes());
     }
+    pub fn put_f32(&mut self, v: f32) {
+        self.align(4);
+        self.buf.extend_from_slice(&v.to_le_bytes());
+    }
     pub fn put_f64(&mut self, v: f64) {
         self.align(8);
         self.buf.extend_from_slice(&v.to_le_bytes());
@@ -55,13 +59,21 @@ impl CdrWriter {
         match v {
             Value::U8(x) => self.put_u8(*x),
             Value::U32(x) => self.put_u32(*x),
+            Value::F32(x) => self.put_f32(*x),
             Value::F64(x) => self.put_f64(*x),
+            Value::Bool(b) => self.put_u8(u8::from(*b)),
             Value::Str(s) => self.put_string(s)?,
             Value::F64Array(xs) => xs.iter().for_each(|x| self.put_f64(*x)),
             Value::StrSeq(xs) => {
                 self.put_len(xs.len())?;
                 for s in xs {
                     self.put_string(s)?;
+                }
+            }
+            Value::MsgSeq(xs) => {
+                self.put_len(xs.len())?;
+                for m in xs {
+                    self.put(m)?;
                 }
             }
             Value::Header { stamp_ns, frame_id, .. } => {
@@ -129,6 +141,22 @@ mod tests {
         let b = encode(&Value::Msg(vec![h, Value::StrSeq(vec!["a".into()])])).unwrap();
         let mut want = vec![0, 1, 0, 0, 1, 0, 0, 0, 2, 0, 0, 0, 4, 0, 0, 0, b'm', b'a', b'p', 0];
         want.extend_from_slice(&[1, 0, 0, 0, 2, 0, 0, 0, b'a', 0]);
+        assert_eq!(b, want);
+    }
+
+    #[test]
+    fn f32_aligns_to_4_bool_is_one_byte_and_a_message_sequence_has_a_count() {
+        let person = |r: f32, p: bool| Value::Msg(vec![Value::F32(r), Value::Bool(p)]);
+        let b = encode(&Value::Msg(vec![
+            Value::U8(9),
+            Value::MsgSeq(vec![person(1.5, true), person(-2.0, false)]),
+        ]))
+        .unwrap();
+        let mut want = vec![0, 1, 0, 0, 9, 0, 0, 0, 2, 0, 0, 0];
+        want.extend_from_slice(&1.5f32.to_le_bytes());
+        want.extend_from_slice(&[1, 0, 0, 0]);
+        want.extend_from_slice(&(-2.0f32).to_le_bytes());
+        want.push(0);
         assert_eq!(b, want);
     }
 

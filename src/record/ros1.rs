@@ -27,13 +27,21 @@ fn put(buf: &mut Vec<u8>, v: &Value) -> Result<(), String> {
     match v {
         Value::U8(x) => buf.push(*x),
         Value::U32(x) => buf.extend_from_slice(&x.to_le_bytes()),
+        Value::F32(x) => buf.extend_from_slice(&x.to_le_bytes()),
         Value::F64(x) => buf.extend_from_slice(&x.to_le_bytes()),
+        Value::Bool(b) => buf.push(u8::from(*b)),
         Value::Str(s) => put_string(buf, s)?,
         Value::F64Array(xs) => xs.iter().for_each(|x| buf.extend_from_slice(&x.to_le_bytes())),
         Value::StrSeq(xs) => {
             put_len(buf, xs.len())?;
             for s in xs {
                 put_string(buf, s)?;
+            }
+        }
+        Value::MsgSeq(xs) => {
+            put_len(buf, xs.len())?;
+            for m in xs {
+                put(buf, m)?;
             }
         }
         Value::Header {
@@ -73,6 +81,18 @@ mod tests {
         assert_eq!(b, want);
         let b = encode(&Value::StrSeq(vec!["ab".into(), String::new()])).unwrap();
         assert_eq!(b, vec![2, 0, 0, 0, 2, 0, 0, 0, b'a', b'b', 0, 0, 0, 0]);
+    }
+
+    #[test]
+    fn message_sequences_are_a_count_then_packed_elements() {
+        let person = |r: f32, p: bool| Value::Msg(vec![Value::F32(r), Value::Bool(p)]);
+        let b = encode(&Value::MsgSeq(vec![person(1.5, true), person(0.25, false)])).unwrap();
+        let mut want = vec![2, 0, 0, 0];
+        want.extend_from_slice(&1.5f32.to_le_bytes());
+        want.push(1);
+        want.extend_from_slice(&0.25f32.to_le_bytes());
+        want.push(0);
+        assert_eq!(b, want);
     }
 
     #[test]

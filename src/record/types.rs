@@ -23,6 +23,13 @@
 //! lfdpipe_msgs/DiscreteAction std_msgs/Header header
 //!                          uint32 index            action index
 //!                          string name             its name
+//! lfdpipe_msgs/Person      float32 rho             range, m (robot frame: x forward, y left)
+//!                          float32 phi             bearing, rad, counter-clockwise from the heading
+//!                          float32 rho_dot         range rate, m/s
+//!                          float32 phi_dot         bearing rate, rad/s
+//!                          bool primary            the pilot's primary interaction target
+//! lfdpipe_msgs/People      std_msgs/Header header
+//!                          lfdpipe_msgs/Person[] people   the tracks of one perception step
 //! ```
 //!
 //! Adding a type: one entry in [`DEFS`], with both field lists; the unit tests check that every
@@ -114,6 +121,16 @@ const DEFS: &[MsgDef] = &[
         name: "lfdpipe_msgs/DiscreteAction",
         ros1: "std_msgs/Header header\nuint32 index\nstring name",
         ros2: "std_msgs/Header header\nuint32 index\nstring name",
+    },
+    MsgDef {
+        name: "lfdpipe_msgs/Person",
+        ros1: "float32 rho\nfloat32 phi\nfloat32 rho_dot\nfloat32 phi_dot\nbool primary",
+        ros2: "float32 rho\nfloat32 phi\nfloat32 rho_dot\nfloat32 phi_dot\nbool primary",
+    },
+    MsgDef {
+        name: "lfdpipe_msgs/People",
+        ros1: "std_msgs/Header header\nlfdpipe_msgs/Person[] people",
+        ros2: "std_msgs/Header header\nlfdpipe_msgs/Person[] people",
     },
 ];
 

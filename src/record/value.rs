@@ -8,7 +8,9 @@
 pub enum Value {
     U8(u8),
     U32(u32),
+    F32(f32),
     F64(f64),
+    Bool(bool),
     Str(String),
     /// `float64[N]`: fixed size, so no length on the wire.
     F64Array(Vec<f64>),
@@ -23,6 +25,8 @@ pub enum Value {
     },
     /// A nested message: its fields in definition order.
     Msg(Vec<Value>),
+    /// `pkg/Type[]`: a length, then the nested messages (each a [`Value::Msg`]).
+    MsgSeq(Vec<Value>),
 }
 
 /// Nanoseconds since the epoch → (seconds, nanoseconds), when the seconds fit `u32` and `i32`

@@ -5,6 +5,7 @@
 pub mod factory;
 pub mod gridworld;
 pub mod navworld;
+pub mod social;
 pub mod socialnav;
 pub mod tabular;
 

@@ -11,6 +11,7 @@ mod mdp;
 mod params;
 mod plot;
 mod rlt_experiment;
+pub mod social_data;
 mod stats;
 mod synth;
 mod tabular;

@@ -6,6 +6,7 @@
 //! line in [`worlds`].
 
 pub mod navworld;
+pub mod social;
 pub mod tabular;
 
 use crate::record::{self, Format, Value};
@@ -56,6 +57,8 @@ pub fn worlds() -> Vec<&'static dyn World> {
         &tabular::GRID_OVERLAPPING,
         &tabular::GRID_COMPLEMENTARY,
         &tabular::FACTORY,
+        &social::SocialGroupSynth,
+        &social::SocialFollowSynth,
     ]
 }
 

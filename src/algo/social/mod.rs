@@ -4,6 +4,10 @@
 //! A [`Person`] is one tracked person in the robot frame, exactly the struct of a frames table's
 //! `observation.people` column (`table::tables::person_type`); a perception step is a
 //! `Vec<Person>` of any length (people come and go, detections are missed or false).
+//!
+//! - [`hardcoded`]: the thesis' hard-coded controller (nearest person at 1.3 m, 0°).
+
+pub mod hardcoded;
 
 /// One tracked person in the robot frame (x forward, y left).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -18,4 +22,27 @@ pub struct Person {
     pub phi_dot: f32,
     /// The person (or group centre) the pilot attends to.
     pub primary: bool,
+}
+
+/// One demonstration as the social learners take it: per frame, the tracked people and the
+/// pilot's command.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Episode {
+    /// `episode_index` in the frames table.
+    pub episode_index: i64,
+    /// Per frame, the people tracked at that step (any number, in the order recorded).
+    pub people: Vec<Vec<Person>>,
+    /// Per frame, the command (v m/s, ω rad/s).
+    pub actions: Vec<[f32; 2]>,
+}
+
+impl Episode {
+    /// Number of frames.
+    pub fn len(&self) -> usize {
+        self.actions.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.actions.is_empty()
+    }
 }
