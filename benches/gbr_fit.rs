@@ -69,10 +69,7 @@ task = "group"
         .status()
         .expect("run lfdpipe");
     assert!(status.success(), "the bench pipeline failed");
-    eprintln!(
-        "synth + ingest + gbr stage: {:.1} s",
-        started.elapsed().as_secs_f64()
-    );
+    eprintln!("synth + ingest + gbr stage: {:.1} s", started.elapsed().as_secs_f64());
     tmp.join("out/gbr/gbr_features.parquet")
 }
 
@@ -131,7 +128,9 @@ fn run_peers(path: &Path, threads: usize, skip_exact: bool) -> Result<Vec<serde_
         .output();
     match probe {
         Ok(o) if o.status.success() => {}
-        Ok(_) => return Err("python3 lacks scikit-learn or lightgbm (pip install -r tests/peers/requirements.txt)".into()),
+        Ok(_) => {
+            return Err("python3 lacks scikit-learn or lightgbm (pip install -r tests/peers/requirements.txt)".into())
+        }
         Err(e) => return Err(format!("python3 does not run: {e}")),
     }
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("benches/peers/gbr_sklearn.py");
@@ -170,7 +169,13 @@ fn main() {
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
     let threads: Vec<usize> = env_or("LFDPIPE_BENCH_THREADS", "cores,1")
         .split(',')
-        .map(|t| if t == "cores" { cores } else { t.parse().expect("LFDPIPE_BENCH_THREADS") })
+        .map(|t| {
+            if t == "cores" {
+                cores
+            } else {
+                t.parse().expect("LFDPIPE_BENCH_THREADS")
+            }
+        })
         .collect();
     let skip_peer = std::env::var("LFDPIPE_BENCH_SKIP_PEER").is_ok_and(|v| v == "1");
     let mut skip_exact = std::env::var("LFDPIPE_BENCH_SKIP_EXACT").is_ok_and(|v| v == "1");
@@ -178,7 +183,10 @@ fn main() {
     println!("|---|---|---|---|---|");
     for &n in &threads {
         let ours = time_ours(&f, &params, n, 3);
-        println!("| {n} | lfdpipe (forust-ml 0.8) | {:.3} | 1 | {:.5} |", ours.seconds, ours.mse);
+        println!(
+            "| {n} | lfdpipe (forust-ml 0.8) | {:.3} | 1 | {:.5} |",
+            ours.seconds, ours.mse
+        );
         if skip_peer {
             continue;
         }

@@ -65,8 +65,14 @@ fn gbr_stage_matches_sklearn_and_lightgbm() {
     assert!(metrics.text("task").unwrap().iter().all(|t| t == "group"));
     let ours = number(&metrics, "mse", "gbr", "test");
     let hard = number(&metrics, "mse", "hard-coded", "test");
-    assert!(number(&metrics, "mse", "gbr", "train") < ours, "train MSE below test MSE");
-    assert!(ours < hard, "GBR ({ours}) learns the expert better than the hard-coded rule ({hard})");
+    assert!(
+        number(&metrics, "mse", "gbr", "train") < ours,
+        "train MSE below test MSE"
+    );
+    assert!(
+        ours < hard,
+        "GBR ({ours}) learns the expert better than the hard-coded rule ({hard})"
+    );
 
     // The saved models, reloaded, give the predictions the stage wrote, on the matrix it wrote.
     let features = GbrFeatures::read(&out.join("gbr_features.parquet")).unwrap();
@@ -77,23 +83,32 @@ fn gbr_stage_matches_sklearn_and_lightgbm() {
     let predictions = lfdpipe::table::read_parquet(&out.join("predictions.parquet")).unwrap();
     assert_eq!(predictions.num_rows(), features.x.len());
     let batch = predictions.concat().unwrap();
-    let v_pred: Vec<f64> = arrow::array::AsArray::as_primitive::<arrow::datatypes::Float64Type>(
-        batch.column_by_name("v_pred").unwrap(),
-    )
-    .values()
-    .to_vec();
+    let v_pred: Vec<f64> =
+        arrow::array::AsArray::as_primitive::<arrow::datatypes::Float64Type>(batch.column_by_name("v_pred").unwrap())
+            .values()
+            .to_vec();
     assert_eq!(model.predict(&x), v_pred);
 
     // Deterministic: a forced rerun writes the same bytes.
-    let before: Vec<Vec<u8>> = ["model_v.json", "model_w.json", "gbr_features.parquet", "metrics.parquet"]
-        .iter()
-        .map(|f| std::fs::read(out.join(f)).unwrap())
-        .collect();
+    let before: Vec<Vec<u8>> = [
+        "model_v.json",
+        "model_w.json",
+        "gbr_features.parquet",
+        "metrics.parquet",
+    ]
+    .iter()
+    .map(|f| std::fs::read(out.join(f)).unwrap())
+    .collect();
     let (code, _, json) = ws.run(&["--force", "--stage", "gbr"]);
     assert_eq!(code, 0, "{json}");
-    for (f, b) in ["model_v.json", "model_w.json", "gbr_features.parquet", "metrics.parquet"]
-        .iter()
-        .zip(before)
+    for (f, b) in [
+        "model_v.json",
+        "model_w.json",
+        "gbr_features.parquet",
+        "metrics.parquet",
+    ]
+    .iter()
+    .zip(before)
     {
         assert_eq!(std::fs::read(out.join(f)).unwrap(), b, "{f} differs on a rerun");
     }
@@ -135,6 +150,9 @@ fn bad_params_are_refused_up_front() {
         let out = ws.cmd(&["run"]);
         let err = String::from_utf8_lossy(&out.stderr);
         assert!(!out.status.success() && err.contains(message), "{param}: {err}");
-        assert!(!ws.path("out/rec").exists(), "{param}: nothing runs when a stage's params are bad");
+        assert!(
+            !ws.path("out/rec").exists(),
+            "{param}: nothing runs when a stage's params are bad"
+        );
     }
 }

@@ -6,20 +6,10 @@
 use crate::algo::gbr::regressor::mse;
 use crate::algo::gbr::{Features, GbrParams, Regressor};
 use crate::algo::social::hardcoded::HardCoded;
-use crate::algo::social::Person;
+use crate::algo::social::vector::episode_vectors;
+use crate::algo::social::Episode;
 use crate::table::gbr_features::GbrFeatures;
 use crate::table::predictions::Predictions;
-
-/// One demonstration of a social task, step by step.
-#[derive(Debug, Clone, PartialEq)]
-pub struct SocialEpisode {
-    pub episode_index: i64,
-    pub frame_index: Vec<i64>,
-    /// The people tracked at each step.
-    pub people: Vec<Vec<Person>>,
-    /// The pilot's command (v, ω) at each step.
-    pub actions: Vec<[f64; 2]>,
-}
 
 /// What the protocol is run with.
 #[derive(Debug, Clone, PartialEq)]
@@ -62,7 +52,7 @@ const SPLITS: [&str; 2] = ["train", "test"];
 
 /// Run the protocol on `episodes`; `params_json` is stored with the features (the stage's
 /// record of every setting).
-pub fn run(episodes: &[SocialEpisode], s: &GbrSettings, params_json: String) -> Result<GbrOutcome, String> {
+pub fn run(episodes: &[Episode], s: &GbrSettings, params_json: String) -> Result<GbrOutcome, String> {
     s.params.validate()?;
     s.hard_coded.validate()?;
     let test = super::social_split::test_episodes(episodes.len(), s.test_fraction, s.split_seed)?;
@@ -74,24 +64,25 @@ pub fn run(episodes: &[SocialEpisode], s: &GbrSettings, params_json: String) -> 
     let mut hard = [Vec::new(), Vec::new()];
     for (e, is_test) in episodes.iter().zip(&test) {
         let n = e.people.len();
-        if e.actions.len() != n || e.frame_index.len() != n {
+        if e.actions.len() != n {
             return Err(format!(
-                "episode {}: {n} perception steps, {} actions, {} frame indices",
+                "episode {}: {n} perception steps but {} actions",
                 e.episode_index,
-                e.actions.len(),
-                e.frame_index.len()
+                e.actions.len()
             ));
         }
         let split = SPLITS[*is_test as usize];
-        for (i, row) in super::social_vector_rows(&e.people, s.k, s.t)?.into_iter().enumerate() {
-            let [v, w] = e.actions[i];
+        for (i, row) in episode_vectors(&e.people, s.k, s.t)?.into_iter().enumerate() {
+            let [v, w] = e.actions[i].map(f64::from);
             features.split.push(split.to_string());
             features.x.push(row);
             features.y_v.push(v);
             features.y_w.push(w);
             predictions.split.push(split.to_string());
             predictions.episode_index.push(e.episode_index);
-            predictions.frame_index.push(e.frame_index[i]);
+            // The reader keeps each episode's frames in order, from its first: the position is
+            // the frame index.
+            predictions.frame_index.push(i as i64);
             predictions.v.push(v);
             predictions.w.push(w);
             let [hv, hw] = s.hard_coded.command(&e.people[i])?;
@@ -99,7 +90,11 @@ pub fn run(episodes: &[SocialEpisode], s: &GbrSettings, params_json: String) -> 
             hard[1].push(hw as f64);
         }
     }
-    let rows_of = |split: &str| -> Vec<usize> { (0..features.split.len()).filter(|&i| features.split[i] == split).collect() };
+    let rows_of = |split: &str| -> Vec<usize> {
+        (0..features.split.len())
+            .filter(|&i| features.split[i] == split)
+            .collect()
+    };
     let train_rows = rows_of("train");
     let pick = |values: &[f64], rows: &[usize]| -> Vec<f64> { rows.iter().map(|&i| values[i]).collect() };
     let x_train = Features::from_rows(&train_rows.iter().map(|&i| &features.x[i][..]).collect::<Vec<_>>())?;
@@ -138,6 +133,7 @@ pub fn run(episodes: &[SocialEpisode], s: &GbrSettings, params_json: String) -> 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::algo::social::Person;
 
     fn person(rho: f32, phi: f32) -> Person {
         Person {
@@ -150,7 +146,7 @@ mod tests {
     }
 
     /// Episodes whose pilot steers towards one person: (v, ω) a smooth function of (ρ, φ).
-    fn episodes(n: usize, steps: usize) -> Vec<SocialEpisode> {
+    fn episodes(n: usize, steps: usize) -> Vec<Episode> {
         (0..n)
             .map(|e| {
                 let people: Vec<Vec<Person>> = (0..steps)
@@ -161,11 +157,10 @@ mod tests {
                     .collect();
                 let actions = people
                     .iter()
-                    .map(|p| [0.5 * (p[0].rho as f64 - 1.2), 0.8 * p[0].phi as f64])
+                    .map(|p| [0.5 * (p[0].rho - 1.2), 0.8 * p[0].phi])
                     .collect();
-                SocialEpisode {
+                Episode {
                     episode_index: e as i64,
-                    frame_index: (0..steps as i64).collect(),
                     people,
                     actions,
                 }
@@ -206,7 +201,12 @@ mod tests {
         let names: Vec<(&str, &str)> = out.scores.iter().map(|s| (s.method, s.split)).collect();
         assert_eq!(
             names,
-            [("gbr", "train"), ("gbr", "test"), ("hard-coded", "train"), ("hard-coded", "test")]
+            [
+                ("gbr", "train"),
+                ("gbr", "test"),
+                ("hard-coded", "train"),
+                ("hard-coded", "test")
+            ]
         );
         // The hard-coded rows by brute force: the controller on every test frame.
         let c = HardCoded::default();
@@ -214,8 +214,8 @@ mod tests {
         for e in eps.iter().filter(|e| test_eps.contains(&e.episode_index)) {
             for (p, a) in e.people.iter().zip(&e.actions) {
                 let [v, w] = c.command(p).unwrap();
-                sv += (v as f64 - a[0]).powi(2);
-                sw += (w as f64 - a[1]).powi(2);
+                sv += (v as f64 - a[0] as f64).powi(2);
+                sw += (w as f64 - a[1] as f64).powi(2);
                 m += 1.0;
             }
         }
@@ -236,6 +236,8 @@ mod tests {
         let mut eps = episodes(4, 10);
         eps[2].actions.pop();
         assert!(run(&eps, &settings(), "{}".into()).unwrap_err().contains("episode 2"));
-        assert!(run(&episodes(1, 10), &settings(), "{}".into()).unwrap_err().contains("2 episodes"));
+        assert!(run(&episodes(1, 10), &settings(), "{}".into())
+            .unwrap_err()
+            .contains("2 episodes"));
     }
 }

@@ -100,14 +100,16 @@ impl Stage for Gbr {
             return Err("needs exactly one out: the model directory".into());
         }
         if spec.deps.len() != 1 {
-            return Err("needs one dep: an ingested social dataset directory (frames with `observation.people`)".into());
+            return Err(
+                "needs one dep: an ingested social dataset directory (frames with `observation.people`)".into(),
+            );
         }
         Ok(())
     }
 
     fn run(&self, ctx: &StageContext) -> Result<(), StageError> {
         let (task, s) = setup(ctx.params)?;
-        let episodes = super::social_data::load_episodes(&ctx.deps[0])?;
+        let episodes = super::social_data::load(&ctx.deps[0])?;
         ctx.progress.message(&format!(
             "GBR on {} episodes ({} × {} features, {} trees per output)",
             episodes.len(),

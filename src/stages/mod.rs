@@ -4,6 +4,7 @@
 mod command;
 mod demos;
 mod feature_expectations;
+mod gbr;
 mod ingest;
 mod irl;
 mod irlf_experiment;
@@ -29,6 +30,7 @@ pub fn registry() -> Registry {
     r.register(Box::new(command::Command));
     r.register(Box::new(demos::Demos));
     r.register(Box::new(feature_expectations::FeatureExpectations));
+    r.register(Box::new(gbr::Gbr));
     r.register(Box::new(ingest::Ingest));
     r.register(Box::new(irl::Irl));
     r.register(Box::new(irlf_experiment::IrlfExperiment));

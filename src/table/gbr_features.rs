@@ -79,7 +79,9 @@ impl GbrFeatures {
                 .map(|a| a.values().to_vec())
                 .ok_or_else(|| invalid(format!("column `{name}` is not float64")))
         };
-        let cols = (0..).take_while(|j| batch.column_by_name(&format!("x{j}")).is_some()).count();
+        let cols = (0..)
+            .take_while(|j| batch.column_by_name(&format!("x{j}")).is_some())
+            .count();
         let mut x = vec![Vec::with_capacity(cols); batch.num_rows()];
         for j in 0..cols {
             let c = column(&format!("x{j}"))?;

@@ -41,12 +41,13 @@ impl Predictions {
                 .collect::<Vec<_>>(),
         ));
         debug_assert_eq!(schema.field(0).data_type(), &DataType::Utf8);
-        let batch = RecordBatch::try_new(schema.clone(), columns.into_iter().map(|(_, a)| a).collect()).map_err(
-            |e| TableError::Invalid {
-                path: path.to_path_buf(),
-                message: e.to_string(),
-            },
-        )?;
+        let batch =
+            RecordBatch::try_new(schema.clone(), columns.into_iter().map(|(_, a)| a).collect()).map_err(|e| {
+                TableError::Invalid {
+                    path: path.to_path_buf(),
+                    message: e.to_string(),
+                }
+            })?;
         let meta = vec![
             ("lfdpipe.table".to_string(), "\"predictions\"".to_string()),
             ("method".to_string(), method.to_string()),

@@ -6,8 +6,10 @@
 //! `Vec<Person>` of any length (people come and go, detections are missed or false).
 //!
 //! - [`hardcoded`]: the thesis' hard-coded controller (nearest person at 1.3 m, 0°).
+//! - [`vector`]: the fixed-length vector of eq 5.1 (K closest people × 6 features, T steps).
 
 pub mod hardcoded;
+pub mod vector;
 
 /// One tracked person in the robot frame (x forward, y left).
 #[derive(Debug, Clone, Copy, PartialEq)]
