@@ -138,15 +138,24 @@ fn gbr_stage_matches_sklearn_and_lightgbm() {
 
 #[test]
 fn bad_params_are_refused_up_front() {
-    for (param, message) in [
-        ("max_depth = 0", "max_depth"),
-        ("subsample = 2.0", "subsample"),
-        ("learning_rate = -1", "learning_rate"),
-        ("k = 0", "`k`"),
-        ("test_fraction = 1.0", "test_fraction"),
-        ("depth = 3", "unknown param `depth`"),
+    for (param, value, message) in [
+        ("max_depth", "0", "max_depth"),
+        ("subsample", "2.0", "subsample"),
+        ("learning_rate", "-1", "learning_rate"),
+        ("k", "0", "`k`"),
+        ("test_fraction", "1.0", "test_fraction"),
+        ("depth", "3", "unknown param `depth`"),
     ] {
-        let ws = common::Workspace::new(&PIPELINE.replace("split_seed = 1", param));
+        // Replace the param's line where the pipeline sets it, else add it.
+        let pipeline: String = PIPELINE
+            .lines()
+            .filter(|l| !l.starts_with(&format!("{param} = ")))
+            .map(|l| match l {
+                "[stages.gbr.params]" => format!("{l}\n{param} = {value}\n"),
+                _ => format!("{l}\n"),
+            })
+            .collect();
+        let ws = common::Workspace::new(&pipeline);
         let out = ws.cmd(&["run"]);
         let err = String::from_utf8_lossy(&out.stderr);
         assert!(!out.status.success() && err.contains(message), "{param}: {err}");

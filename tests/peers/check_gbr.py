@@ -18,7 +18,7 @@ import pyarrow.parquet as pq
 
 def load(path):
     table = pq.read_table(path)
-    params = json.loads(table.schema.metadata[b"gbr.params"])
+    params = json.loads(pq.read_metadata(path).metadata[b"gbr.params"])
     names = [n for n in table.column_names if n.startswith("x")]
     x = np.column_stack([table.column(n).to_numpy() for n in names]).astype(np.float64)
     split = np.array(table.column("split").to_pylist())
