@@ -6,8 +6,13 @@
 //! `Vec<Person>` of any length (people come and go, detections are missed or false).
 //!
 //! - [`hardcoded`]: the thesis' hard-coded controller (nearest person at 1.3 m, 0°).
+//! - [`image`]: DBSoC's ternary image of a perception step.
+//! - [`vector`]: the fixed-length vector of eq 5.1 (K people with validity bits) and its
+//!   stacking over T steps, the baselines' input.
 
 pub mod hardcoded;
+pub mod image;
+pub mod vector;
 
 /// One tracked person in the robot frame (x forward, y left).
 #[derive(Debug, Clone, Copy, PartialEq)]
