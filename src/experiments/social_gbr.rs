@@ -6,7 +6,7 @@
 use crate::algo::gbr::regressor::mse;
 use crate::algo::gbr::{Features, GbrParams, Regressor};
 use crate::algo::social::hardcoded::HardCoded;
-use crate::algo::social::vector::episode_vectors;
+use crate::algo::social::vector::{stacked, FEATURES};
 use crate::algo::social::Episode;
 use crate::table::gbr_features::GbrFeatures;
 use crate::table::predictions::Predictions;
@@ -72,10 +72,11 @@ pub fn run(episodes: &[Episode], s: &GbrSettings, params_json: String) -> Result
             ));
         }
         let split = SPLITS[*is_test as usize];
-        for (i, row) in episode_vectors(&e.people, s.k, s.t)?.into_iter().enumerate() {
+        let width = s.t * FEATURES * s.k;
+        for (i, row) in stacked(&e.people, s.k, s.t)?.chunks(width).enumerate() {
             let [v, w] = e.actions[i].map(f64::from);
             features.split.push(split.to_string());
-            features.x.push(row);
+            features.x.push(row.to_vec());
             features.y_v.push(v);
             features.y_w.push(w);
             predictions.split.push(split.to_string());

@@ -10,6 +10,7 @@
 use super::params::Params;
 use crate::algo::gbr::GbrParams;
 use crate::algo::social::hardcoded::HardCoded;
+use crate::algo::social::vector::{GBR_PEOPLE, GBR_STEPS};
 use crate::experiments::social_gbr::{self, GbrSettings};
 use crate::pipeline::{Stage, StageContext, StageError, StageSpec};
 use crate::table::metrics::Metrics;
@@ -31,15 +32,15 @@ const KNOWN: &[&str] = &[
     "seed",
 ];
 
-/// The thesis' representation (K = 4 people, T = 5 steps) and split (80/20); the boosting
-/// defaults of [`GbrParams::default`].
+/// The thesis' representation (K = 4 people, T = 5 steps; eq 5.1 as `algo::social::vector`
+/// builds it) and split (80/20); the boosting defaults of [`GbrParams::default`].
 fn setup(params: &toml::Table) -> Result<(String, GbrSettings), String> {
     let p = Params::new(params, "gbr", KNOWN)?;
     let d = GbrParams::default();
     let task = p.string("task", None)?;
     let s = GbrSettings {
-        k: p.usize("k", 4)?,
-        t: p.usize("t", 5)?,
+        k: p.usize("k", GBR_PEOPLE)?,
+        t: p.usize("t", GBR_STEPS)?,
         params: GbrParams {
             iterations: p.usize("iterations", d.iterations)?,
             learning_rate: p.f64("learning_rate", d.learning_rate)?,
