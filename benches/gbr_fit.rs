@@ -16,6 +16,30 @@
 //! (tests/peers/requirements.txt); without them the bench says so and times lfdpipe alone.
 //!
 //! Run: `cargo bench --bench gbr_fit`.
+//!
+//! Measured 2026-12-14 04:13–04:17 on the 2-core development VM (load average 5–6 from other
+//! engineers' builds: every wall time inflated, ratios within ±20 %), the dbsoc-social pipeline's
+//! group features (27 000 rows, 21 600 train, × 120), 100 trees, depth 6, lr 0.1, leaves ≥ 20,
+//! OMP_WAIT_POLICY=PASSIVE, best of 3 fits for lfdpipe, one for the peers:
+//!
+//! | threads | fit of v and ω                      | seconds | peer s / lfdpipe s | test MSE |
+//! |---------|-------------------------------------|---------|--------------------|----------|
+//! | 2       | lfdpipe (forust-ml 0.8)             | 6.22    | 1                  | 0.00419  |
+//! | 2       | LightGBM 4.7.0                      | 4.46    | 0.72               | 0.00425  |
+//! | 2       | scikit-learn 1.9.1 HistGradientBoosting | 5.97 | 0.96              | 0.00426  |
+//! | 1       | scikit-learn 1.9.1 GradientBoosting (exact) | 189.7 | 30.5         | 0.00424  |
+//! | 1       | lfdpipe (forust-ml 0.8)             | 4.07    | 1                  | 0.00419  |
+//! | 1       | LightGBM 4.7.0                      | 2.51    | 0.62               | 0.00425  |
+//! | 1       | scikit-learn 1.9.1 HistGradientBoosting | 3.60 | 0.88              | 0.00426  |
+//!
+//! LightGBM is 1.40× faster on 2 threads (the goal, within 1.5×, met) and 1.62× on one (missed).
+//! `perf` on one fit (v, 1 thread): 40 % building histograms, 41 % evaluating splits
+//! (forust's `MissingImputerSplitter::evaluate_split` + `best_feature_split`): forust scores
+//! every bin of every feature at every node with a general per-bin routine (missing-value
+//! direction, monotone constraints, leaf-weight bounds) where LightGBM's split finder is a
+//! tight loop over the histogram; with no missing values here, that work is wasted. forust's
+//! `tiled_histograms` option changed the time by ~10 % at most on a synthetic matrix of this
+//! shape (same MSE), so it is left off.
 
 use lfdpipe::algo::gbr::regressor::mse;
 use lfdpipe::algo::gbr::{Features, GbrParams, Regressor};
