@@ -48,9 +48,9 @@ pub fn episodes(frames: &Frames) -> Result<Vec<Episode>, String> {
             "no `{PEOPLE}` column; ingest the recordings with a map file whose [columns] maps the people topic, e.g. \"{PEOPLE}\" = {{ topic = \"/people\", field = \"people\" }}"
         )
     })?;
-    let mut people = people_per_frame(column.as_ref())?;
+    let people = people_per_frame(column.as_ref())?;
     let mut out: Vec<Episode> = Vec::new();
-    for row in 0..frames.len() {
+    for (row, step) in people.into_iter().enumerate() {
         let e = frames.episode_index[row];
         let a = frames.action_of(row);
         if out.last().map(|l| l.episode_index) != Some(e) {
@@ -64,9 +64,10 @@ pub fn episodes(frames: &Frames) -> Result<Vec<Episode>, String> {
                 ..Episode::default()
             });
         }
-        let ep = out.last_mut().expect("pushed above");
-        ep.people.push(std::mem::take(&mut people[row]));
-        ep.actions.push([a[0], a[1]]);
+        if let Some(ep) = out.last_mut() {
+            ep.people.push(step);
+            ep.actions.push([a[0], a[1]]);
+        }
     }
     Ok(out)
 }
