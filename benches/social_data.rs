@@ -24,8 +24,15 @@ const HEAD: usize = 2000;
 
 fn run(args: &[&str]) -> f64 {
     let t = Instant::now();
-    let out = Command::new(env!("CARGO_BIN_EXE_lfdpipe")).args(args).output().expect("run lfdpipe");
-    assert!(out.status.success(), "lfdpipe {args:?}: {}", String::from_utf8_lossy(&out.stderr));
+    let out = Command::new(env!("CARGO_BIN_EXE_lfdpipe"))
+        .args(args)
+        .output()
+        .expect("run lfdpipe");
+    assert!(
+        out.status.success(),
+        "lfdpipe {args:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     t.elapsed().as_secs_f64()
 }
 
@@ -38,7 +45,16 @@ fn main() {
         let rec = root.join(world).join("recordings");
         let data = root.join(world).join("dataset");
         let _ = std::fs::remove_dir_all(root.join(world));
-        let s = run(&["synth", world, "--episodes", &episodes.to_string(), "--seed", "1", "--out", rec.to_str().unwrap()]);
+        let s = run(&[
+            "synth",
+            world,
+            "--episodes",
+            &episodes.to_string(),
+            "--seed",
+            "1",
+            "--out",
+            rec.to_str().unwrap(),
+        ]);
         let mut args = vec!["ingest".to_string()];
         let mut files: Vec<PathBuf> = std::fs::read_dir(&rec)
             .unwrap()
@@ -48,7 +64,15 @@ fn main() {
             .collect();
         files.sort();
         args.extend(files.iter().map(|p| p.display().to_string()));
-        args.extend(["--map", rec.join("map.toml").to_str().unwrap(), "--out", data.to_str().unwrap()].map(String::from));
+        args.extend(
+            [
+                "--map",
+                rec.join("map.toml").to_str().unwrap(),
+                "--out",
+                data.to_str().unwrap(),
+            ]
+            .map(String::from),
+        );
         let i = run(&args.iter().map(String::as_str).collect::<Vec<_>>());
 
         let t = Instant::now();
@@ -74,7 +98,9 @@ fn main() {
         let t = Instant::now();
         let mut numbers = 0;
         for e in &eps {
-            numbers += vector::stacked(&e.people, vector::GBR_PEOPLE, vector::GBR_STEPS).unwrap().len();
+            numbers += vector::stacked(&e.people, vector::GBR_PEOPLE, vector::GBR_STEPS)
+                .unwrap()
+                .len();
         }
         let vectors = t.elapsed().as_secs_f64();
         println!(
@@ -107,7 +133,12 @@ fn peer(data: &Path, head: &Path, ours: f64) {
         Ok(o) if o.status.success() => {
             let text = String::from_utf8_lossy(&o.stdout);
             print!("  numpy peer: {text}");
-            if let Some(secs) = text.split("render ").nth(1).and_then(|s| s.split(' ').next()).and_then(|s| s.parse::<f64>().ok()) {
+            if let Some(secs) = text
+                .split("render ")
+                .nth(1)
+                .and_then(|s| s.split(' ').next())
+                .and_then(|s| s.parse::<f64>().ok())
+            {
                 println!("  ratio numpy / lfdpipe (render): {:.1}", secs / ours);
             }
         }
