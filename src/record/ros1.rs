@@ -27,7 +27,9 @@ fn put(buf: &mut Vec<u8>, v: &Value) -> Result<(), String> {
     match v {
         Value::U8(x) => buf.push(*x),
         Value::U32(x) => buf.extend_from_slice(&x.to_le_bytes()),
+        Value::F32(x) => buf.extend_from_slice(&x.to_le_bytes()),
         Value::F64(x) => buf.extend_from_slice(&x.to_le_bytes()),
+        Value::Bool(b) => buf.push(u8::from(*b)),
         Value::Str(s) => put_string(buf, s)?,
         Value::F64Array(xs) => xs.iter().for_each(|x| buf.extend_from_slice(&x.to_le_bytes())),
         Value::StrSeq(xs) => {
@@ -81,6 +83,18 @@ mod tests {
         assert_eq!(b, vec![2, 0, 0, 0, 2, 0, 0, 0, b'a', b'b', 0, 0, 0, 0]);
         let b = encode(&Value::Seq(vec![Value::U8(7), Value::U8(8)])).unwrap();
         assert_eq!(b, vec![2, 0, 0, 0, 7, 8]);
+    }
+
+    #[test]
+    fn message_sequences_are_a_count_then_packed_elements() {
+        let person = |r: f32, p: bool| Value::Msg(vec![Value::F32(r), Value::Bool(p)]);
+        let b = encode(&Value::Seq(vec![person(1.5, true), person(0.25, false)])).unwrap();
+        let mut want = vec![2, 0, 0, 0];
+        want.extend_from_slice(&1.5f32.to_le_bytes());
+        want.push(1);
+        want.extend_from_slice(&0.25f32.to_le_bytes());
+        want.push(0);
+        assert_eq!(b, want);
     }
 
     #[test]

@@ -29,6 +29,13 @@
 //!                          float64[4] bounds       the room: x0, y0, x1, y1 (m)
 //!                          float64 clearance       the robot's radius (m)
 //!                          Disc[] discs            the obstacles
+//! lfdpipe_msgs/Person      float32 rho             range, m (robot frame: x forward, y left)
+//!                          float32 phi             bearing, rad, counter-clockwise from the heading
+//!                          float32 rho_dot         range rate, m/s
+//!                          float32 phi_dot         bearing rate, rad/s
+//!                          bool primary            the pilot's primary interaction target
+//! lfdpipe_msgs/People      std_msgs/Header header
+//!                          lfdpipe_msgs/Person[] people   the tracks of one perception step
 //! ```
 //!
 //! Adding a type: one entry in [`DEFS`], with both field lists; the unit tests check that every
@@ -140,6 +147,16 @@ const DEFS: &[MsgDef] = &[
         name: "lfdpipe_msgs/DiscObstacles",
         ros1: "std_msgs/Header header\nfloat64[4] bounds\nfloat64 clearance\nlfdpipe_msgs/Disc[] discs",
         ros2: "std_msgs/Header header\nfloat64[4] bounds\nfloat64 clearance\nlfdpipe_msgs/Disc[] discs",
+    },
+    MsgDef {
+        name: "lfdpipe_msgs/Person",
+        ros1: "float32 rho\nfloat32 phi\nfloat32 rho_dot\nfloat32 phi_dot\nbool primary",
+        ros2: "float32 rho\nfloat32 phi\nfloat32 rho_dot\nfloat32 phi_dot\nbool primary",
+    },
+    MsgDef {
+        name: "lfdpipe_msgs/People",
+        ros1: "std_msgs/Header header\nlfdpipe_msgs/Person[] people",
+        ros2: "std_msgs/Header header\nlfdpipe_msgs/Person[] people",
     },
 ];
 

@@ -8,7 +8,9 @@
 pub enum Value {
     U8(u8),
     U32(u32),
+    F32(f32),
     F64(f64),
+    Bool(bool),
     Str(String),
     /// `float64[N]`: fixed size, so no length on the wire.
     F64Array(Vec<f64>),

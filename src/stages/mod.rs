@@ -4,6 +4,7 @@
 mod command;
 mod demos;
 mod feature_expectations;
+mod gbr;
 mod ingest;
 mod irl;
 mod irlf_experiment;
@@ -14,6 +15,7 @@ mod rlt;
 mod rlt_costmap;
 mod rlt_data;
 mod rlt_experiment;
+pub mod social_data;
 mod stats;
 mod synth;
 mod tabular;
@@ -31,6 +33,7 @@ pub fn registry() -> Registry {
     r.register(Box::new(command::Command));
     r.register(Box::new(demos::Demos));
     r.register(Box::new(feature_expectations::FeatureExpectations));
+    r.register(Box::new(gbr::Gbr));
     r.register(Box::new(ingest::Ingest));
     r.register(Box::new(irl::Irl));
     r.register(Box::new(irlf_experiment::IrlfExperiment));

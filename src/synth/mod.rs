@@ -6,6 +6,7 @@
 //! line in [`worlds`].
 
 pub mod navworld;
+pub mod social;
 pub mod socialnav;
 pub mod tabular;
 
@@ -61,6 +62,8 @@ pub fn worlds() -> Vec<&'static dyn World> {
         &socialnav::HOLONOMIC_UNKNOWN_FEATURES,
         &socialnav::UNICYCLE_UNKNOWN_WEIGHTS,
         &socialnav::UNICYCLE_UNKNOWN_FEATURES,
+        &social::SocialGroupSynth,
+        &social::SocialFollowSynth,
     ]
 }
 
