@@ -11,6 +11,14 @@
 //!
 //! Run: `cargo bench --bench social_data`. `LFDPIPE_BENCH_SKIP_PEER=1`: lfdpipe alone;
 //! `LFDPIPE_BENCH_DIR`: keep the data there (default a temp dir, removed).
+//!
+//! Measured 2026-12-14 04:23 on the 2-core development VM (load average ~6 from other builds),
+//! one run, release:
+//!
+//! | task   | frames | synth  | ingest | load   | render (60 × 60) | GBR vectors | numpy render | numpy / lfdpipe | images equal |
+//! |--------|--------|--------|--------|--------|------------------|-------------|--------------|-----------------|--------------|
+//! | group  | 27 000 | 0.27 s | 0.11 s | 0.01 s | 0.085 s          | 0.004 s     | 4.92 s       | 58×             | 2000 of 2000 |
+//! | follow | 43 500 | 0.85 s | 0.25 s | 0.05 s | 0.216 s          | 0.010 s     | 8.12 s       | 38×             | 2000 of 2000 |
 
 use lfdpipe::algo::social::image::{ImageSpec, Renderer};
 use lfdpipe::algo::social::vector;
