@@ -129,12 +129,14 @@ pub fn read_aligner(dir: &Path, manifest: &Manifest) -> Result<Option<crate::alg
         "bigru" => Encoder::BiGru { hidden: *hidden },
         other => return Err(format!("{}: unknown aligner `{other}`", dir.join(MANIFEST).display())),
     };
-    let mut net = SequenceClassifierConfig {
+    let aligner = SequenceClassifierConfig {
         input: manifest.state_names.len() + manifest.action_names.len(),
         classes: manifest.subtasks.len().max(2),
         encoder,
-    }
-    .init(&crate::algo::nn::cpu())?;
+    };
+    // Initial weights (overwritten below) take their turn on the one random stream.
+    let device = crate::algo::nn::cpu();
+    let mut net = crate::algo::nn::seeded(&device, 0, || aligner.init(&device))?;
     let path = dir.join(ALIGNER);
     let bytes = std::fs::read(&path).map_err(|e| format!("{}: {e}", path.display()))?;
     crate::algo::nn::store::load_safetensors(&mut net, bytes).map_err(|e| format!("{}: {e}", path.display()))?;

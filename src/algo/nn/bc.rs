@@ -326,12 +326,11 @@ mod tests {
     fn log_probs_match_the_closed_forms() {
         // Without dropout: on an autodiff device in training mode it would perturb the STOP net.
         let device = cpu_autodiff();
-        let policy = SubPolicyConfig {
+        let cfg = SubPolicyConfig {
             stop_dropout: 0.0,
             ..config()
-        }
-        .init(&device)
-        .unwrap();
+        };
+        let policy = crate::algo::nn::seeded(&device, 1, || cfg.init(&device).unwrap());
         let states = [0.1f32, 0.2, 0.5, -0.3, 0.9, 0.0];
         let actions = [0.05f32, -0.02, 0.0, 0.1, -0.04, 0.03];
         let x = Tensor::<2>::from_data(TensorData::new(states.to_vec(), [3, 2]), &device);
@@ -366,7 +365,7 @@ mod tests {
         let device = cpu_autodiff();
         let mut cfg = config();
         cfg.action = ActionSpace::Discrete { n: 3 };
-        let policy = cfg.init(&device).unwrap();
+        let policy = crate::algo::nn::seeded(&device, 1, || cfg.init(&device).unwrap());
         let states = [0.1f32, 0.2, 0.5, -0.3];
         let x = Tensor::<2>::from_data(TensorData::new(states.to_vec(), [2, 2]), &device);
         let (probs, _) = policy.predict(&states, 2).unwrap();
@@ -384,7 +383,7 @@ mod tests {
     #[test]
     fn bad_inputs_are_errors() {
         let device = cpu_autodiff();
-        let policy = config().init(&device).unwrap();
+        let policy = crate::algo::nn::seeded(&device, 1, || config().init(&device).unwrap());
         let states = [0.0f32; 4];
         let actions = [0.0f32; 3];
         let rows = Rows::from_labels(

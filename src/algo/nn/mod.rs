@@ -11,9 +11,12 @@
 //! - [`bc`]: behavioural cloning with Adam on weighted (state, action, STOP) rows.
 //! - [`sequence`]: a per-step classifier over sequences (MLP or bidirectional GRU), CTC-BC's
 //!   aligner.
+//! - [`dbsoc`]: DBSoC (thesis §5.3), CNN + LSTM behavioural cloning of a social robot's
+//!   (v, ω), and its LSTM-only and CONV-only ablations.
 //! - [`store`]: trained networks to and from SafeTensors bytes.
 
 pub mod bc;
+pub mod dbsoc;
 pub mod mlp;
 pub mod policy;
 pub mod sequence;

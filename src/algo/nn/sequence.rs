@@ -203,7 +203,7 @@ mod tests {
     fn each_sequence_is_encoded_as_if_it_were_alone() {
         // Padding must not leak into real steps in either direction.
         let device = cpu();
-        let net = bigru().init(&device).unwrap();
+        let net = crate::algo::nn::seeded(&device, 1, || bigru().init(&device).unwrap());
         let a = Sequences {
             values: vec![0.5, -1.0, 2.0],
             dim: 1,

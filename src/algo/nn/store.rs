@@ -44,8 +44,12 @@ pub fn load_safetensors<M: Module>(module: &mut M, bytes: Vec<u8>) -> Result<(),
 /// `n` sub-policies of shape `cfg` with the weights in `bytes`.
 pub fn load_policies(bytes: Vec<u8>, cfg: &SubPolicyConfig, n: usize) -> Result<Vec<SubPolicy>, String> {
     let device = super::cpu();
+    // The initial weights are overwritten, but drawing them takes numbers from the one random
+    // stream, so it takes its turn like any seeded work (see `seeded`).
     let mut set = PolicySet {
-        subtasks: (0..n).map(|_| cfg.init(&device)).collect::<Result<_, _>>()?,
+        subtasks: super::seeded(&device, 0, || {
+            (0..n).map(|_| cfg.init(&device)).collect::<Result<_, _>>()
+        })?,
     };
     load_safetensors(&mut set, bytes)?;
     Ok(set.subtasks)
