@@ -224,7 +224,10 @@ fn main() {
         robot.step(&frames[t * d..(t + 1) * d]).expect("step");
     }
     let fps = n as f64 / started.elapsed().as_secs_f64();
-    println!("lfdpipe streaming predictor: {fps:.0} frames/s on one thread ({:.2} ms per frame)", 1e3 / fps);
+    println!(
+        "lfdpipe streaming predictor: {fps:.0} frames/s on one thread ({:.2} ms per frame)",
+        1e3 / fps
+    );
     if skip_peer {
         return;
     }

@@ -225,7 +225,9 @@ impl Dbsoc {
         let [n, _] = rows.dims();
         let mut x = rows.reshape([n, 1, self.height, self.width]);
         for conv in &self.convs {
-            x = self.pool.forward(relu(conv.forward(x)));
+            // relu(max(·)) = max(relu(·)) (ReLU is monotone), and pooling first leaves the
+            // ReLU a quarter of the values.
+            x = relu(self.pool.forward(conv.forward(x)));
         }
         let [n, c, h, w] = x.dims();
         x.reshape([n, c * h * w])

@@ -1,0 +1,194 @@
+//! Table 5.1's protocol for the networks (thesis §5.4.1): split the episodes 80/20, train
+//! DBSoC or an ablation on the training episodes, predict (v, ω) for every step of every
+//! episode carrying the LSTM state through it, and score both splits by MSE.
+
+use rand::seq::SliceRandom;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+use crate::algo::nn::dbsoc::stream::predict;
+use crate::algo::nn::dbsoc::train::{train, Episodes, TrainConfig};
+use crate::algo::nn::dbsoc::{Dbsoc, DbsocConfig};
+
+/// Which episodes are held out: `round(test_fraction · n)` of the `n` distinct episode indices
+/// (at least 1 and at most n − 1 when n ≥ 2), chosen by shuffling the sorted indices with a
+/// ChaCha8 stream seeded by `seed` and taking the first ones. Returns, per entry of
+/// `episodes`, whether it is a test episode. Splitting whole episodes keeps the test steps'
+/// histories out of training.
+pub fn test_episodes(episodes: &[i64], test_fraction: f64, seed: u64) -> Result<Vec<bool>, String> {
+    if !(test_fraction.is_finite() && (0.0..1.0).contains(&test_fraction)) {
+        return Err(format!("test_fraction must be in [0, 1), got {test_fraction}"));
+    }
+    let mut distinct = episodes.to_vec();
+    distinct.sort_unstable();
+    distinct.dedup();
+    let n = distinct.len();
+    let mut k = (test_fraction * n as f64).round() as usize;
+    if n >= 2 && test_fraction > 0.0 {
+        k = k.clamp(1, n - 1);
+    } else if n < 2 {
+        k = 0;
+    }
+    distinct.shuffle(&mut ChaCha8Rng::seed_from_u64(seed));
+    let held: std::collections::HashSet<i64> = distinct[..k].iter().copied().collect();
+    Ok(episodes.iter().map(|e| held.contains(e)).collect())
+}
+
+/// Episodes as per-step rows (see [`Episodes`]), owned.
+#[derive(Debug, Clone, Default)]
+pub struct Data {
+    pub inputs: Vec<f32>,
+    pub input_len: usize,
+    /// (v, ω) per step.
+    pub targets: Vec<f32>,
+    pub lengths: Vec<usize>,
+}
+
+impl Data {
+    pub fn view(&self) -> Episodes<'_> {
+        Episodes {
+            inputs: &self.inputs,
+            input_len: self.input_len,
+            targets: &self.targets,
+            lengths: &self.lengths,
+        }
+    }
+
+    /// The episodes whose `keep` is true, in order.
+    pub fn select(&self, keep: &[bool]) -> Data {
+        let mut out = Data {
+            input_len: self.input_len,
+            ..Data::default()
+        };
+        let mut row = 0;
+        for (&len, &k) in self.lengths.iter().zip(keep) {
+            if k {
+                let d = self.input_len;
+                out.inputs.extend_from_slice(&self.inputs[row * d..(row + len) * d]);
+                out.targets.extend_from_slice(&self.targets[row * 2..(row + len) * 2]);
+                out.lengths.push(len);
+            }
+            row += len;
+        }
+        out
+    }
+}
+
+/// Mean squared errors: over both outputs, of v, of ω.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Mse {
+    pub mse: f64,
+    pub mse_v: f64,
+    pub mse_w: f64,
+}
+
+/// MSE of `pred` against `targets` (both `n × 2`, (v, ω) rows) over the rows where `rows` is
+/// true; `None` when there are none.
+pub fn mse(pred: &[f32], targets: &[f32], rows: &[bool]) -> Option<Mse> {
+    let (mut v, mut w, mut n) = (0.0f64, 0.0f64, 0usize);
+    for (i, _) in rows.iter().enumerate().filter(|(_, &r)| r) {
+        v += f64::from(pred[2 * i] - targets[2 * i]).powi(2);
+        w += f64::from(pred[2 * i + 1] - targets[2 * i + 1]).powi(2);
+        n += 1;
+    }
+    (n > 0).then(|| Mse {
+        mse: (v + w) / (2 * n) as f64,
+        mse_v: v / n as f64,
+        mse_w: w / n as f64,
+    })
+}
+
+/// What [`run`] returns.
+pub struct Outcome {
+    /// The trained network (moved off the autodiff device).
+    pub model: Dbsoc,
+    pub epoch_loss: Vec<f64>,
+    /// (v, ω) predicted for every step of `data`, `Σ lengths × 2`.
+    pub predictions: Vec<f32>,
+    /// Per step of `data`: whether it belongs to a test episode.
+    pub test_rows: Vec<bool>,
+    pub train: Option<Mse>,
+    pub test: Option<Mse>,
+}
+
+/// Trains `net` on the episodes of `data` that `test` does not mark (one flag per episode),
+/// then predicts every episode (training and test) from its first step.
+pub fn run(
+    data: &Data,
+    test: &[bool],
+    net: &DbsocConfig,
+    config: &TrainConfig,
+    progress: &mut dyn FnMut(usize, f64),
+) -> Result<Outcome, String> {
+    if test.len() != data.lengths.len() {
+        return Err(format!("{} test flags for {} episodes", test.len(), data.lengths.len()));
+    }
+    let train_flags: Vec<bool> = test.iter().map(|t| !t).collect();
+    let training = data.select(&train_flags);
+    if training.lengths.is_empty() {
+        return Err("no training episodes: every episode is held out".into());
+    }
+    let device = crate::algo::nn::cpu_autodiff();
+    let model = crate::algo::nn::seeded(&device, config.seed, || net.init(&device))?;
+    let trained = train(model, &training.view(), config, &device, progress)?;
+    use burn::module::Module;
+    let model = trained.model.valid();
+    let predictions = predict(&model, &data.view())?;
+    let test_rows: Vec<bool> = data
+        .lengths
+        .iter()
+        .zip(test)
+        .flat_map(|(&len, &t)| std::iter::repeat_n(t, len))
+        .collect();
+    let train_rows: Vec<bool> = test_rows.iter().map(|t| !t).collect();
+    Ok(Outcome {
+        train: mse(&predictions, &data.targets, &train_rows),
+        test: mse(&predictions, &data.targets, &test_rows),
+        model,
+        epoch_loss: trained.epoch_loss,
+        predictions,
+        test_rows,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_fifth_of_the_episodes_is_held_out_whole_and_reproducibly() {
+        let episodes: Vec<i64> = (0..10).flat_map(|e| std::iter::repeat_n(e * 3, 4)).collect();
+        let test = test_episodes(&episodes, 0.2, 7).unwrap();
+        assert_eq!(test, test_episodes(&episodes, 0.2, 7).unwrap());
+        let held: std::collections::BTreeSet<i64> = episodes
+            .iter()
+            .zip(&test)
+            .filter(|(_, &t)| t)
+            .map(|(&e, _)| e)
+            .collect();
+        assert_eq!(held.len(), 2);
+        for (e, t) in episodes.iter().zip(&test) {
+            assert_eq!(*t, held.contains(e), "an episode is either all test or all train");
+        }
+        let others: Vec<_> = (0..20).map(|s| test_episodes(&episodes, 0.2, s).unwrap()).collect();
+        assert!(others.iter().any(|o| o != &test), "the seed chooses the episodes");
+        assert_eq!(
+            test_episodes(&[1, 1, 2], 0.01, 1)
+                .unwrap()
+                .iter()
+                .filter(|&&t| t)
+                .count(),
+            1
+        );
+        assert!(test_episodes(&episodes, 1.0, 1).is_err());
+    }
+
+    #[test]
+    fn mse_is_per_output_and_over_the_chosen_rows() {
+        let pred = [1.0f32, 0.0, 0.0, 0.0, 5.0, 5.0];
+        let targets = [0.0f32, 0.0, 0.0, 2.0, 0.0, 0.0];
+        let m = mse(&pred, &targets, &[true, true, false]).unwrap();
+        assert_eq!((m.mse_v, m.mse_w, m.mse), (0.5, 2.0, 1.25));
+        assert!(mse(&pred, &targets, &[false; 3]).is_none());
+    }
+}
