@@ -2,6 +2,7 @@
 //! Adding a kind = one file here and one line in [`registry`].
 
 mod command;
+mod dbsoc;
 mod demos;
 mod feature_expectations;
 mod ingest;
@@ -27,6 +28,7 @@ use crate::pipeline::Registry;
 pub fn registry() -> Registry {
     let mut r = Registry::new();
     r.register(Box::new(command::Command));
+    r.register(Box::new(dbsoc::Dbsoc));
     r.register(Box::new(demos::Demos));
     r.register(Box::new(feature_expectations::FeatureExpectations));
     r.register(Box::new(ingest::Ingest));

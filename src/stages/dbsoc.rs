@@ -1,0 +1,263 @@
+//! `kind = "dbsoc"`: behavioural cloning of the pilot's (v, ω) from the tracked people (thesis
+//! §5.3–5.4) with DBSoC or an ablation (`variant = "dbsoc" | "lstm" | "conv"`).
+//! Dep: one social trajectory dataset (frames with an `observation.people` list column and a
+//! 2-element action, what `synth social-group | social-follow` + `ingest --map` write). The
+//! episodes are split 80/20 by episode (`test_fraction`, `seed`; see
+//! [`crate::experiments::dbsoc::test_episodes`]); the network trains on the training episodes
+//! and predicts every step of every episode, carrying its state from each episode's start.
+//! Writes into the one out directory: `model.safetensors` (the weights; the shape in its
+//! metadata), `predictions.parquet` (split, episode_index, frame_index, v, w, v_pred, w_pred),
+//! `metrics.parquet` (task, method, split, mse, mse_v, mse_w: one row per split) and
+//! `training.parquet` (the training MSE per epoch).
+
+use std::sync::Arc;
+
+use arrow::array::{ArrayRef, Float32Array, Int64Array, RecordBatch, StringArray};
+use arrow::datatypes::{DataType, Field, Schema};
+
+use super::params::Params;
+use super::social_data;
+use crate::algo::nn::dbsoc::train::TrainConfig;
+use crate::algo::nn::dbsoc::{DbsocConfig, Variant};
+use crate::algo::social::image::{ImageSpec, Renderer};
+use crate::algo::social::Episode;
+use crate::experiments::dbsoc::{run, test_episodes, Data, Mse};
+use crate::pipeline::{Stage, StageContext, StageError, StageSpec};
+use crate::table::metrics::Metrics;
+
+pub struct Dbsoc;
+
+const KNOWN: &[&str] = &[
+    "variant",
+    "task",
+    "seed",
+    "test_fraction",
+    "epochs",
+    "batch",
+    "chunk",
+    "learning_rate",
+    "hidden",
+    "filters",
+    "x_min",
+    "x_max",
+    "y_max",
+    "cell",
+    "people",
+];
+
+struct Setup {
+    task: String,
+    seed: u64,
+    test_fraction: f64,
+    net: DbsocConfig,
+    train: TrainConfig,
+    image: Renderer,
+    /// K: the closest people in the eq 5.1 vector (the LSTM variant).
+    people: usize,
+}
+
+/// Defaults: the thesis' network (10 filters, LSTM 200 + 100, T = 20) and Adam's usual
+/// learning rate 1e-3; batch 32 and the image ([`ImageSpec::default`]'s range; 20 cm cells,
+/// 30 × 30) are ours (the thesis gives neither).
+fn setup(params: &toml::Table) -> Result<Setup, String> {
+    let p = Params::new(params, "dbsoc", KNOWN)?;
+    let variant = Variant::parse(&p.string("variant", Some("dbsoc"))?).map_err(|e| format!("param `variant`: {e}"))?;
+    let seed = p.u64("seed", 1)?;
+    let people = p.usize("people", 4)?;
+    if people == 0 {
+        return Err("param `people` (K, the people in the eq 5.1 vector) must be at least 1".into());
+    }
+    let d = ImageSpec::default();
+    let image = Renderer::new(ImageSpec {
+        x_min: p.f64("x_min", f64::from(d.x_min))? as f32,
+        x_max: p.f64("x_max", f64::from(d.x_max))? as f32,
+        y_max: p.f64("y_max", f64::from(d.y_max))? as f32,
+        cell: p.f64("cell", 0.2)? as f32,
+        ..d
+    })
+    .map_err(|e| format!("params `x_min`, `x_max`, `y_max`, `cell`: {e}"))?;
+    let (rows, cols) = image.shape();
+    let net = DbsocConfig {
+        variant,
+        image: [rows, cols],
+        vector: crate::algo::social::vector::FEATURES * people,
+        conv_layers: 3,
+        filters: p.usize("filters", 10)?,
+        hidden: p.usizes("hidden", &[200, 100])?,
+    };
+    net.validate().map_err(|e| format!("params: {e}"))?;
+    let train = TrainConfig {
+        epochs: p.usize("epochs", 30)?,
+        batch_size: p.usize("batch", 32)?,
+        chunk: p.usize("chunk", 20)?,
+        learning_rate: p.f64("learning_rate", 1e-3)?,
+        seed,
+    };
+    train.validate().map_err(|e| format!("params: {e}"))?;
+    let s = Setup {
+        task: p.string("task", None)?,
+        seed,
+        test_fraction: p.f64("test_fraction", 0.2)?,
+        net,
+        train,
+        image,
+        people,
+    };
+    if !(0.0..1.0).contains(&s.test_fraction) {
+        return Err(format!(
+            "param `test_fraction` must be in [0, 1), got {}",
+            s.test_fraction
+        ));
+    }
+    Ok(s)
+}
+
+/// The network's input rows for `episodes`: the ternary image or the eq 5.1 vector per frame.
+fn inputs(episodes: &[Episode], s: &Setup) -> Result<Data, String> {
+    let mut data = Data {
+        input_len: s.net.input_len(),
+        ..Data::default()
+    };
+    for ep in episodes {
+        for (people, action) in ep.people.iter().zip(&ep.actions) {
+            if s.net.variant.uses_image() {
+                data.inputs.extend(s.image.render(people));
+            } else {
+                data.inputs.extend(crate::algo::social::vector::step(people, s.people));
+            }
+            data.targets.extend_from_slice(action);
+        }
+        data.lengths.push(ep.len());
+    }
+    Ok(data)
+}
+
+fn mse_row(m: Option<Mse>) -> [Option<f64>; 3] {
+    m.map_or([None; 3], |m| [Some(m.mse), Some(m.mse_v), Some(m.mse_w)])
+}
+
+impl Stage for Dbsoc {
+    fn kind(&self) -> &'static str {
+        "dbsoc"
+    }
+    fn version(&self) -> u32 {
+        1
+    }
+    fn summary(&self) -> &'static str {
+        "DBSoC (image → CNN → LSTM → (v, ω)) or its LSTM-only / CONV-only ablation on social frames, 80/20 by episode → safetensors model, predictions, train/test MSE"
+    }
+
+    fn check(&self, spec: &StageSpec) -> Result<(), String> {
+        setup(&spec.params)?;
+        if spec.outs.len() != 1 {
+            return Err("needs exactly one out: the model directory".into());
+        }
+        if spec.deps.len() != 1 {
+            return Err("needs one dep: a social trajectory dataset (frames with `observation.people`)".into());
+        }
+        Ok(())
+    }
+
+    fn run(&self, ctx: &StageContext) -> Result<(), StageError> {
+        let s = setup(ctx.params)?;
+        let dep = &ctx.deps[0];
+        let file = social_data::frames_path(dep);
+        let frames = crate::table::Frames::read(&file).map_err(|e| e.to_string())?;
+        let episodes = social_data::episodes(&frames).map_err(|e| format!("{}: {e}", file.display()))?;
+        if episodes.is_empty() {
+            return Err(format!("{}: no frames", file.display()).into());
+        }
+        let data = inputs(&episodes, &s)?;
+        let index: Vec<i64> = episodes.iter().map(|e| e.episode_index).collect();
+        let test = test_episodes(&index, s.test_fraction, s.seed)?;
+        let variant = s.net.variant.name();
+        ctx.progress.message(&format!(
+            "{variant} on {} training episodes ({} steps)",
+            test.iter().filter(|t| !**t).count(),
+            data.targets.len() / 2
+        ));
+        ctx.progress.set_total(s.train.epochs as u64);
+        let started = std::time::Instant::now();
+        let outcome = run(&data, &test, &s.net, &s.train, &mut |epoch, loss| {
+            ctx.progress.message(&format!("epoch {}: MSE {loss:.5}", epoch + 1));
+            ctx.progress.advance(1);
+        })?;
+        let train_seconds = started.elapsed().as_secs_f64();
+        let out = &ctx.outs[0];
+        std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
+
+        let shape = |k: &str, v: String| (format!("lfdpipe.{k}"), v);
+        let meta = vec![
+            shape("method", variant.into()),
+            shape("task", s.task.clone()),
+            shape("image", format!("{:?}", s.image.spec())),
+            shape("people", s.people.to_string()),
+            shape("filters", s.net.filters.to_string()),
+            shape("hidden", format!("{:?}", s.net.hidden)),
+        ];
+        let bytes = crate::algo::nn::store::to_safetensors(&outcome.model, &meta)?;
+        let path = out.join("model.safetensors");
+        crate::fsx::write_atomic(&path, &bytes).map_err(|e| format!("{}: {e}", path.display()))?;
+
+        // Predictions, one row per frame in table order.
+        let n = frames.len();
+        let split: Vec<&str> = outcome
+            .test_rows
+            .iter()
+            .map(|&t| if t { "test" } else { "train" })
+            .collect();
+        let col = |k: usize, of: &[f32]| Float32Array::from((0..n).map(|i| of[2 * i + k]).collect::<Vec<f32>>());
+        let columns: Vec<ArrayRef> = vec![
+            Arc::new(StringArray::from(split)),
+            Arc::new(Int64Array::from(frames.episode_index.clone())),
+            Arc::new(Int64Array::from(frames.frame_index.clone())),
+            Arc::new(col(0, &data.targets)),
+            Arc::new(col(1, &data.targets)),
+            Arc::new(col(0, &outcome.predictions)),
+            Arc::new(col(1, &outcome.predictions)),
+        ];
+        let names = ["split", "episode_index", "frame_index", "v", "w", "v_pred", "w_pred"];
+        let schema = Arc::new(Schema::new(
+            names
+                .iter()
+                .enumerate()
+                .map(|(k, name)| {
+                    let t = match k {
+                        0 => DataType::Utf8,
+                        1 | 2 => DataType::Int64,
+                        _ => DataType::Float32,
+                    };
+                    Field::new(*name, t, false)
+                })
+                .collect::<Vec<_>>(),
+        ));
+        let batch = RecordBatch::try_new(schema.clone(), columns).map_err(|e| e.to_string())?;
+        let table_meta = [
+            ("lfdpipe.table".to_string(), "\"predictions\"".to_string()),
+            ("stage".to_string(), ctx.name.to_string()),
+        ];
+        crate::table::parquet_io::write_parquet(&out.join("predictions.parquet"), schema, &[batch], &table_meta)
+            .map_err(|e| e.to_string())?;
+
+        let [train_mse, test_mse] = [mse_row(outcome.train), mse_row(outcome.test)];
+        let pick = |k: usize| vec![train_mse[k], test_mse[k]];
+        Metrics::new()
+            .text("task", vec![s.task.clone(); 2])
+            .text("method", vec![variant.into(); 2])
+            .text("split", vec!["train".into(), "test".into()])
+            .float("mse", pick(0))
+            .float("mse_v", pick(1))
+            .float("mse_w", pick(2))
+            .meta("train_seconds", format!("{train_seconds:.3}"))
+            .write(&out.join("metrics.parquet"), ctx.name)
+            .map_err(|e| e.to_string())?;
+        let epochs = outcome.epoch_loss.len();
+        Metrics::new()
+            .text("method", vec![variant.into(); epochs])
+            .int("epoch", (0..epochs as i64).collect())
+            .float("mse", outcome.epoch_loss.iter().map(|&v| Some(v)).collect())
+            .write(&out.join("training.parquet"), ctx.name)
+            .map_err(|e| e.to_string())?;
+        Ok(())
+    }
+}
