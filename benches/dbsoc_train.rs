@@ -20,7 +20,28 @@
 //! forward, backward, Adam). `LFDPIPE_BENCH_SKIP_PEER=1`: lfdpipe alone.
 //! Run: `cargo bench --bench dbsoc_train`.
 //!
-//! Measured: see the bottom of this file's doc in the README / the final report of issue 8.
+//! Measured 2026-12-14 on the 2-core development VM shared with four other sessions (load
+//! average in brackets; lfdpipe and torch run one after the other, so the load can differ),
+//! 32×32 images, batch 32, T = 20, one thread each:
+//!
+//! | run                               | lfdpipe seq/s | torch seq/s | ratio | streaming frames/s (lfdpipe / torch) |
+//! |-----------------------------------|---------------|-------------|-------|--------------------------------------|
+//! | 32 episodes × 1 epoch (5.6)       | 75.1          | 120.7       | 0.62  | 2309 / 993                           |
+//! | 32 episodes × 1 epoch (3.3)       | 119.9         | 202.0       | 0.59  | 4635 / 1207                          |
+//! | 64 episodes × 3 epochs (7.9–7.2)  | 71.8          | 138.4       | 0.52  | 3341 / 933                           |
+//!
+//! So PyTorch trains 1.6–1.9× faster: the goal (within 1.5×) is not met. Where lfdpipe's time
+//! goes (`LFDPIPE_BENCH_PROFILE=1`, one gradient step of 32 × 20 at load 3.3): forward 115 ms,
+//! backward 161 ms, Adam 2 ms; the CNN alone (+ the dense head) 92 + 119 ms of it, i.e. ~75 %.
+//! Within the CNN, burn-flex's max-pool is the largest part: on the 640 × 10 × 32 × 32 output of
+//! the first convolution it takes ~67 ms forward (~10 ns per value) against ~25 ms for the
+//! convolution itself, and ~120 ms forward + backward. Pooling as reshape + max_dim (43 ms
+//! forward) or as the max of four strided slices (54 ms) is faster forward but slower through
+//! autodiff (224 / 317 ms), so the network keeps burn's MaxPool2d. burn's `simd` feature
+//! (macerator kernels for element-wise ops) changed nothing measurable here (120 vs 123 seq/s)
+//! and is not enabled. The LSTMs are a fused-gate layer of ours (two products per step instead
+//! of burn Lstm's eight; see src/algo/nn/dbsoc/lstm.rs). The streaming predictor answers a
+//! frame in 0.2–0.4 ms on one thread, 230–460× the robot's 10 Hz.
 
 use lfdpipe::algo::nn::dbsoc::stream::Predictor;
 use lfdpipe::algo::nn::dbsoc::train::{train, Episodes, TrainConfig};
