@@ -140,7 +140,8 @@ mod tests {
     fn the_fused_layer_computes_what_burns_lstm_computes_on_the_same_weights() {
         let device = cpu();
         let layer = seeded(&device, 11, || LstmLayer::new(3, 5, &device));
-        let burn_lstm = as_burn_lstm(&layer, &device);
+        // burn's Lstm draws its (replaced) initial weights: take a turn on the random stream.
+        let burn_lstm = seeded(&device, 12, || as_burn_lstm(&layer, &device));
         let x = input(2, 6, 3, &device);
         let start = State {
             cell: Tensor::from_data(
