@@ -1,38 +1,11 @@
-//! Table 5.1's protocol for the networks (thesis §5.4.1): split the episodes 80/20, train
+//! Table 5.1's protocol for the networks (thesis §5.4.1): split the episodes 80/20 (the split
+//! every method of the table shares, [`super::social_split`]), train
 //! DBSoC or an ablation on the training episodes, predict (v, ω) for every step of every
 //! episode carrying the LSTM state through it, and score both splits by MSE.
-
-use rand::seq::SliceRandom;
-use rand::SeedableRng;
-use rand_chacha::ChaCha8Rng;
 
 use crate::algo::nn::dbsoc::stream::predict;
 use crate::algo::nn::dbsoc::train::{train, Episodes, TrainConfig};
 use crate::algo::nn::dbsoc::{Dbsoc, DbsocConfig};
-
-/// Which episodes are held out: `round(test_fraction · n)` of the `n` distinct episode indices
-/// (at least 1 and at most n − 1 when n ≥ 2), chosen by shuffling the sorted indices with a
-/// ChaCha8 stream seeded by `seed` and taking the first ones. Returns, per entry of
-/// `episodes`, whether it is a test episode. Splitting whole episodes keeps the test steps'
-/// histories out of training.
-pub fn test_episodes(episodes: &[i64], test_fraction: f64, seed: u64) -> Result<Vec<bool>, String> {
-    if !(test_fraction.is_finite() && (0.0..1.0).contains(&test_fraction)) {
-        return Err(format!("test_fraction must be in [0, 1), got {test_fraction}"));
-    }
-    let mut distinct = episodes.to_vec();
-    distinct.sort_unstable();
-    distinct.dedup();
-    let n = distinct.len();
-    let mut k = (test_fraction * n as f64).round() as usize;
-    if n >= 2 && test_fraction > 0.0 {
-        k = k.clamp(1, n - 1);
-    } else if n < 2 {
-        k = 0;
-    }
-    distinct.shuffle(&mut ChaCha8Rng::seed_from_u64(seed));
-    let held: std::collections::HashSet<i64> = distinct[..k].iter().copied().collect();
-    Ok(episodes.iter().map(|e| held.contains(e)).collect())
-}
 
 /// Episodes as per-step rows (see [`Episodes`]), owned.
 #[derive(Debug, Clone, Default)]
@@ -154,34 +127,6 @@ pub fn run(
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn a_fifth_of_the_episodes_is_held_out_whole_and_reproducibly() {
-        let episodes: Vec<i64> = (0..10).flat_map(|e| std::iter::repeat_n(e * 3, 4)).collect();
-        let test = test_episodes(&episodes, 0.2, 7).unwrap();
-        assert_eq!(test, test_episodes(&episodes, 0.2, 7).unwrap());
-        let held: std::collections::BTreeSet<i64> = episodes
-            .iter()
-            .zip(&test)
-            .filter(|(_, &t)| t)
-            .map(|(&e, _)| e)
-            .collect();
-        assert_eq!(held.len(), 2);
-        for (e, t) in episodes.iter().zip(&test) {
-            assert_eq!(*t, held.contains(e), "an episode is either all test or all train");
-        }
-        let others: Vec<_> = (0..20).map(|s| test_episodes(&episodes, 0.2, s).unwrap()).collect();
-        assert!(others.iter().any(|o| o != &test), "the seed chooses the episodes");
-        assert_eq!(
-            test_episodes(&[1, 1, 2], 0.01, 1)
-                .unwrap()
-                .iter()
-                .filter(|&&t| t)
-                .count(),
-            1
-        );
-        assert!(test_episodes(&episodes, 1.0, 1).is_err());
-    }
 
     #[test]
     fn mse_is_per_output_and_over_the_chosen_rows() {

@@ -2,8 +2,8 @@
 //! §5.3–5.4) with DBSoC or an ablation (`variant = "dbsoc" | "lstm" | "conv"`).
 //! Dep: one social trajectory dataset (frames with an `observation.people` list column and a
 //! 2-element action, what `synth social-group | social-follow` + `ingest --map` write). The
-//! episodes are split 80/20 by episode (`test_fraction`, `seed`; see
-//! [`crate::experiments::dbsoc::test_episodes`]); the network trains on the training episodes
+//! episodes are split 80/20 by episode (`test_fraction`, `split_seed`: the gbr stage's split, see
+//! [`crate::experiments::social_split`]); the network trains on the training episodes
 //! and predicts every step of every episode, carrying its state from each episode's start.
 //! Writes into the one out directory: `model.safetensors` (the weights; the shape in its
 //! metadata), `predictions.parquet` (split, episode_index, frame_index, v, w, v_pred, w_pred),
@@ -21,7 +21,8 @@ use crate::algo::nn::dbsoc::train::TrainConfig;
 use crate::algo::nn::dbsoc::{DbsocConfig, Variant};
 use crate::algo::social::image::{ImageSpec, Renderer};
 use crate::algo::social::Episode;
-use crate::experiments::dbsoc::{run, test_episodes, Data, Mse};
+use crate::experiments::dbsoc::{run, Data, Mse};
+use crate::experiments::social_split::test_episodes;
 use crate::pipeline::{Stage, StageContext, StageError, StageSpec};
 use crate::table::metrics::Metrics;
 
@@ -31,6 +32,7 @@ const KNOWN: &[&str] = &[
     "variant",
     "task",
     "seed",
+    "split_seed",
     "test_fraction",
     "epochs",
     "batch",
@@ -47,7 +49,9 @@ const KNOWN: &[&str] = &[
 
 struct Setup {
     task: String,
-    seed: u64,
+    /// Seeds the 80/20 split by episode; the gbr stage's param of the same name and default
+    /// gives the same split, so Table 5.1's rows compare like with like.
+    split_seed: u64,
     test_fraction: f64,
     net: DbsocConfig,
     train: TrainConfig,
@@ -96,7 +100,7 @@ fn setup(params: &toml::Table) -> Result<Setup, String> {
     train.validate().map_err(|e| format!("params: {e}"))?;
     let s = Setup {
         task: p.string("task", None)?,
-        seed,
+        split_seed: p.u64("split_seed", 0)?,
         test_fraction: p.f64("test_fraction", 0.2)?,
         net,
         train,
@@ -169,7 +173,7 @@ impl Stage for Dbsoc {
         }
         let data = inputs(&episodes, &s)?;
         let index: Vec<i64> = episodes.iter().map(|e| e.episode_index).collect();
-        let test = test_episodes(&index, s.test_fraction, s.seed)?;
+        let test = test_episodes(index.len(), s.test_fraction, s.split_seed)?;
         let variant = s.net.variant.name();
         ctx.progress.message(&format!(
             "{variant} on {} training episodes ({} steps)",
