@@ -22,7 +22,35 @@ pub fn to_safetensors<M: Module>(module: &M, metadata: &[(String, String)]) -> R
     module
         .save_into(&mut store)
         .map_err(|e| format!("saving the weights: {e}"))?;
-    store.get_bytes().map_err(|e| format!("saving the weights: {e}"))
+    let bytes = store.get_bytes().map_err(|e| format!("saving the weights: {e}"))?;
+    with_sorted_metadata(&bytes).map_err(|e| format!("saving the weights: {e}"))
+}
+
+/// `bytes` with the header's `__metadata__` entries in key order. The `safetensors` crate
+/// writes them from a `HashMap`, whose order changes from one map to the next (and from one
+/// process to the next), so the same weights gave different bytes, and a cached stage's output
+/// would differ between runs. The tensor entries and the data are kept as they are.
+fn with_sorted_metadata(bytes: &[u8]) -> Result<Vec<u8>, String> {
+    type Object = serde_json::Map<String, serde_json::Value>;
+    let short = || "the SafeTensors header is cut short".to_string();
+    let len_bytes: [u8; 8] = bytes.get(..8).and_then(|b| b.try_into().ok()).ok_or_else(short)?;
+    let len = usize::try_from(u64::from_le_bytes(len_bytes)).map_err(|_| short())?;
+    let header = bytes.get(8..8 + len).ok_or_else(short)?;
+    let mut entries: Object =
+        serde_json::from_slice(header).map_err(|e| format!("the SafeTensors header is not JSON: {e}"))?;
+    if let Some(serde_json::Value::Object(metadata)) = entries.get_mut("__metadata__") {
+        let mut pairs: Vec<(String, serde_json::Value)> = std::mem::take(metadata).into_iter().collect();
+        pairs.sort_by(|a, b| a.0.cmp(&b.0));
+        metadata.extend(pairs);
+    }
+    let mut header = serde_json::to_vec(&entries).map_err(|e| e.to_string())?;
+    // The data starts 8-aligned, as the format asks: pad the header with spaces.
+    header.resize(header.len().div_ceil(8) * 8, b' ');
+    let mut out = Vec::with_capacity(8 + header.len() + bytes.len() - 8 - len);
+    out.extend_from_slice(&(header.len() as u64).to_le_bytes());
+    out.extend_from_slice(&header);
+    out.extend_from_slice(&bytes[8 + len..]);
+    Ok(out)
 }
 
 /// Load SafeTensors bytes into `module`, which must have exactly the saved shapes and names.
@@ -90,5 +118,39 @@ mod tests {
             assert_eq!(a.predict(&states, 3).unwrap(), b.predict(&states, 3).unwrap());
         }
         assert!(load_policies(bytes, &cfg(6), 2).is_err(), "other shapes are refused");
+    }
+
+    #[test]
+    fn the_same_weights_give_the_same_bytes_whatever_the_metadata_map_order() {
+        let device = crate::algo::nn::cpu();
+        let set = PolicySet {
+            subtasks: crate::algo::nn::seeded(&device, 4, || vec![cfg(3).init(&device).unwrap()]),
+        };
+        let meta: Vec<(String, String)> = ["b", "a", "d", "c"]
+            .iter()
+            .map(|k| (k.to_string(), "v".into()))
+            .collect();
+        // Each save builds a fresh hash map of 7 entries (with burn's 3): 21 saves in one
+        // order by chance, without the sorting, is vanishingly unlikely.
+        let first = to_safetensors(&set, &meta).unwrap();
+        for _ in 0..20 {
+            assert_eq!(to_safetensors(&set, &meta).unwrap(), first);
+        }
+        let header_len = u64::from_le_bytes(first[..8].try_into().unwrap()) as usize;
+        assert_eq!((8 + header_len) % 8, 0, "the data starts 8-aligned");
+        let header = std::str::from_utf8(&first[8..8 + header_len]).unwrap();
+        assert!(
+            header.starts_with(r#"{"__metadata__":{"a":"v","b":"v","c":"v","d":"v","format":"safetensors","#),
+            "{header}"
+        );
+        let mut loaded = PolicySet {
+            subtasks: crate::algo::nn::seeded(&device, 5, || vec![cfg(3).init(&device).unwrap()]),
+        };
+        load_safetensors(&mut loaded, first).unwrap();
+        let states = [0.1f32, -0.2, 0.3];
+        assert_eq!(
+            set.subtasks[0].predict(&states, 3).unwrap(),
+            loaded.subtasks[0].predict(&states, 3).unwrap()
+        );
     }
 }

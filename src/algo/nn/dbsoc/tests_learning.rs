@@ -132,14 +132,10 @@ fn same_seed_same_weights(variant: Variant) -> (bool, bool) {
     (a == bytes(9), a != bytes(10))
 }
 
-/// Known failure (burn 0.22.1, flex): a second training in the same process, same seed, can end
-/// with different weights — reliably for the CNN variants, for the LSTM-only one when other
-/// trainings run beside it — while separate processes agree byte for byte (tests/dbsoc_stages.rs
-/// reruns the stage and compares its predictions). So something in flex depends on process
-/// state (a buffer reused without being cleared is the likeliest); not yet found. Run it with
-/// `cargo test --lib same_seed -- --ignored --test-threads 1` to see it.
+/// Two trainings with one seed in one process end with the same bytes. (They once seemed not
+/// to: the weights always agreed, but the SafeTensors header listed its metadata in hash-map
+/// order; see `store::with_sorted_metadata`.)
 #[test]
-#[ignore = "burn-flex trainings are reproducible across processes but not within one; see the doc comment"]
 fn the_same_seed_gives_the_same_weights_and_another_seed_others() {
     for variant in [Variant::Lstm, Variant::Conv, Variant::Dbsoc] {
         assert_eq!(same_seed_same_weights(variant), (true, true), "{variant:?}");
@@ -241,4 +237,21 @@ fn progress_is_reported_once_per_epoch_with_the_epoch_loss() {
     .unwrap();
     let expected: Vec<(usize, f64)> = trained.epoch_loss.iter().copied().enumerate().collect();
     assert_eq!(seen, expected);
+}
+
+/// Trainings in parallel threads (pipeline stages under `--jobs`) end as each would alone:
+/// each draws its numbers while it holds the seeded stream (see `crate::algo::nn::seeded`).
+#[test]
+fn trainings_in_parallel_threads_give_the_weights_they_give_alone() {
+    let data = toy(4, 20, 5);
+    let bytes = |variant, seed| to_safetensors(&fit(variant, &data, 2, seed).valid(), &[]).unwrap();
+    let runs = [(Variant::Lstm, 3), (Variant::Dbsoc, 4), (Variant::Lstm, 5)];
+    let alone: Vec<Vec<u8>> = runs.iter().map(|&(v, s)| bytes(v, s)).collect();
+    let together: Vec<Vec<u8>> = std::thread::scope(|scope| {
+        let handles: Vec<_> = runs.iter().map(|&(v, s)| scope.spawn(move || bytes(v, s))).collect();
+        handles.into_iter().map(|h| h.join().unwrap()).collect()
+    });
+    for (k, (a, b)) in alone.iter().zip(&together).enumerate() {
+        assert!(a == b, "run {k} {:?} differs when run beside the others", runs[k]);
+    }
 }
