@@ -30,6 +30,12 @@ pub use burn::tensor::Device;
 /// `--jobs 2`) would draw each other's numbers and neither would be reproducible from its seed.
 /// Training on the CPU backend uses one core, so what this costs is parallelism between
 /// trainings, not within one.
+///
+/// burn initialises parameters lazily: `init` only records how, and the numbers are drawn
+/// where a parameter is first read. For a model that is trained, that is the first forward
+/// pass inside the training's own `seeded` section (which re-seeds with the same seed); a
+/// freshly initialised model run *outside* one (a forward pass on untrained weights) draws
+/// unguarded, and could shift the stream of a training running beside it.
 pub fn seeded<T>(device: &Device, seed: u64, f: impl FnOnce() -> T) -> T {
     static STREAM: std::sync::Mutex<()> = std::sync::Mutex::new(());
     let _guard = STREAM.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
