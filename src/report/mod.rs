@@ -2,3 +2,4 @@
 
 pub mod costmap;
 pub mod plot;
+pub mod scatter;

@@ -16,6 +16,7 @@ mod rlt;
 mod rlt_costmap;
 mod rlt_data;
 mod rlt_experiment;
+mod scatter;
 pub mod social_data;
 mod stats;
 mod synth;
@@ -44,6 +45,7 @@ pub fn registry() -> Registry {
     r.register(Box::new(rlt::Rlt));
     r.register(Box::new(rlt_costmap::RltCostmap));
     r.register(Box::new(rlt_experiment::RltExperiment));
+    r.register(Box::new(scatter::Scatter));
     r.register(Box::new(stats::Stats));
     r.register(Box::new(synth::Synth));
     r.register(Box::new(taco::Taco));
