@@ -55,4 +55,10 @@ fn thesis_pipeline_runs_then_is_cached() {
         Some(frames.len() as f64),
         "{stats}"
     );
+    // synth social-group → ingest → gbr + dbsoc → scatter: Fig 5.5 as a 2 × 2 grid (GBR and
+    // DBSoC rows, v and ω columns) of 380-pixel panels, size read from the PNG header.
+    let png = std::fs::read(tmp.path().join("pipelines/out/thesis/social-group/fig5_5.png")).unwrap();
+    assert!(png.starts_with(b"\x89PNG"));
+    let be = |b: &[u8]| u32::from_be_bytes([b[0], b[1], b[2], b[3]]);
+    assert_eq!((be(&png[16..20]), be(&png[20..24])), (760, 760));
 }
