@@ -77,12 +77,19 @@ fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, panel: &Scatter
         .map(|&p| Circle::new(p, 1, color.filled()));
     chart.draw_series(points).map_err(err)?;
     chart
-        .draw_series(LineSeries::new([(lo, lo), (hi, hi)], RGBColor(214, 39, 40).stroke_width(1)))
+        .draw_series(LineSeries::new(
+            [(lo, lo), (hi, hi)],
+            RGBColor(214, 39, 40).stroke_width(1),
+        ))
         .map_err(err)?;
     Ok(())
 }
 
-fn draw_all<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, panels: &[ScatterPanel], cols: usize) -> Result<(), String> {
+fn draw_all<DB: DrawingBackend>(
+    root: DrawingArea<DB, Shift>,
+    panels: &[ScatterPanel],
+    cols: usize,
+) -> Result<(), String> {
     root.fill(&WHITE).map_err(|e| e.to_string())?;
     let rows = panels.len().div_ceil(cols.max(1));
     let areas = root.split_evenly((rows.max(1), cols.max(1)));
@@ -102,7 +109,10 @@ pub fn write_scatter(path: &Path, panels: &[ScatterPanel], cols: usize) -> Resul
     let result = match ext {
         "png" => draw_all(BitMapBackend::new(&tmp, size).into_drawing_area(), panels, cols),
         "svg" => draw_all(SVGBackend::new(&tmp, size).into_drawing_area(), panels, cols),
-        other => Err(format!("{}: scatter plots are .png or .svg, not `.{other}`", path.display())),
+        other => Err(format!(
+            "{}: scatter plots are .png or .svg, not `.{other}`",
+            path.display()
+        )),
     };
     match result {
         Ok(()) => std::fs::rename(&tmp, path).map_err(|e| format!("{}: {e}", path.display())),
@@ -143,7 +153,11 @@ mod tests {
         assert!(svg.contains(&format!("width=\"{}\"", 2 * PANEL_PX)), "{}", &svg[..200]);
         assert!(svg.matches("<circle").count() >= 20_000);
         assert!(write_scatter(&dir.path().join("s.gif"), &panels, 2).is_err());
-        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 2, "no temporary file left");
+        assert_eq!(
+            std::fs::read_dir(dir.path()).unwrap().count(),
+            2,
+            "no temporary file left"
+        );
     }
 
     #[test]

@@ -221,8 +221,15 @@ mod tests {
         assert_eq!(p[1].x_label, "demonstrated ω");
         let thin = read_panels(&path, "gbr", &params("max_points = 2")).unwrap();
         assert_eq!(thin[0].points, vec![(0.0, 0.5), (2.0, 2.0)]);
-        assert_eq!(read_panels(&path, "gbr", &params("split = \"all\"")).unwrap()[0].points.len(), 5);
-        assert!(read_panels(&path, "gbr", &params("split = \"val\"")).unwrap_err().contains("param `split`"));
+        assert_eq!(
+            read_panels(&path, "gbr", &params("split = \"all\"")).unwrap()[0]
+                .points
+                .len(),
+            5
+        );
+        assert!(read_panels(&path, "gbr", &params("split = \"val\""))
+            .unwrap_err()
+            .contains("param `split`"));
         let e = read_panels(&path, "gbr", &params("outputs = [\"x\"]")).unwrap_err();
         assert!(e.contains("no column `x`"), "{e}");
         // The method's label defaults to the metrics table beside the predictions.
