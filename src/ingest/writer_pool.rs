@@ -17,16 +17,13 @@ use std::fs::File;
 use std::path::PathBuf;
 use std::sync::{Condvar, Mutex, MutexGuard};
 
-/// Builds a table writer's properties from its first batch's schema.
-pub(super) type Properties = Box<dyn FnOnce(&arrow::datatypes::Schema) -> Result<WriterProperties, String> + Send>;
-
 /// Work for a table: a batch (the first one opens the file), or the end of the table.
 pub(super) enum Job {
     Batch {
         table: usize,
         path: PathBuf,
         /// Builds the writer's properties from the batch's schema; used with the first batch.
-        properties: Properties,
+        properties: Box<dyn FnOnce(&arrow::datatypes::Schema) -> Result<WriterProperties, String> + Send>,
         batch: RecordBatch,
     },
     /// Close the table's file (writes its last row group and footer).
