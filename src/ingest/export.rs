@@ -5,16 +5,18 @@
 use super::decode::{ChannelDecoder, DefinitionSource};
 use super::recording::{self, Format};
 use super::source::{Channel, Encoding, Event, ReadReport};
-use super::writer_pool::{Job, WriterPool};
 use super::IngestError;
+use arrow::array::RecordBatch;
 use arrow::datatypes::DataType;
+use parquet::arrow::ArrowWriter;
 use parquet::basic::{Compression, ZstdLevel};
 use parquet::file::metadata::KeyValue;
 use parquet::file::properties::{EnabledStatistics, WriterProperties, WriterPropertiesBuilder};
 use parquet::schema::types::ColumnPath;
 use std::collections::HashMap;
-use std::fs;
+use std::fs::{self, File};
 use std::path::{Path, PathBuf};
+use std::sync::mpsc::{sync_channel, Receiver, SyncSender};
 
 /// Rows buffered per topic before they are written out: bounds memory per topic.
 const BATCH_ROWS: usize = 16 * 1024;
@@ -25,9 +27,6 @@ const BATCH_BYTES: usize = 8 << 20;
 const ROW_GROUP_BYTES: usize = 16 << 20;
 /// zstd level 1: most of level 3's ratio on sensor data at about twice the speed.
 const ZSTD_LEVEL: i32 = 1;
-/// Threads encoding Parquet per recording, beside the decoder: encoding costs more than
-/// decoding (see [`super::writer_pool`]), and topics are written independently.
-const WRITER_THREADS: usize = 2;
 
 #[derive(Debug, Clone, Default)]
 pub struct IngestOptions {
@@ -146,28 +145,42 @@ fn blob_settings(props: WriterPropertiesBuilder, col: ColumnPath) -> WriterPrope
         .set_column_compression(col, Compression::LZ4_RAW)
 }
 
+/// Work for the writer thread: a batch for a topic's table (the first one opens the file).
+struct Job {
+    table: usize,
+    path: PathBuf,
+    metadata: Vec<KeyValue>,
+    batch: RecordBatch,
+}
+
 impl TopicTable {
-    /// Hand the rows decoded so far to the writers.
-    fn flush(&mut self, table: usize, writers: &WriterPool) -> Result<(), IngestError> {
+    /// Hand the rows decoded so far to the writer thread.
+    fn flush(&mut self, table: usize, writer: &SyncSender<Job>) -> Result<(), IngestError> {
         if self.decoder.rows() == 0 && self.opened {
             return Ok(());
         }
         let batch = self.decoder.take_batch().map_err(IngestError::Other)?;
-        let metadata = vec![
-            KeyValue::new("lfdpipe.table".into(), "\"messages\"".to_string()),
-            KeyValue::new("topic".into(), self.summary.topic.clone()),
-            KeyValue::new("type".into(), self.summary.type_name.clone()),
-            KeyValue::new("encoding".into(), self.summary.encoding.clone()),
-            KeyValue::new("definition".into(), self.summary.definition.to_string()),
-        ];
+        let metadata = if self.opened {
+            vec![]
+        } else {
+            vec![
+                KeyValue::new("lfdpipe.table".into(), "\"messages\"".to_string()),
+                KeyValue::new("topic".into(), self.summary.topic.clone()),
+                KeyValue::new("type".into(), self.summary.type_name.clone()),
+                KeyValue::new("encoding".into(), self.summary.encoding.clone()),
+                KeyValue::new("definition".into(), self.summary.definition.to_string()),
+            ]
+        };
         self.opened = true;
         self.pending_bytes = 0;
-        writers.send(Job::Batch {
-            table,
-            path: self.tmp_path.clone(),
-            properties: Box::new(move |schema| writer_properties(schema, metadata)),
-            batch,
-        })
+        writer
+            .send(Job {
+                table,
+                path: self.tmp_path.clone(),
+                metadata,
+                batch,
+            })
+            .map_err(|_| IngestError::Other("the Parquet writer stopped".into()))
     }
 }
 
@@ -189,6 +202,33 @@ fn writer_properties(schema: &arrow::datatypes::Schema, metadata: Vec<KeyValue>)
         props = blob_settings(props, col);
     }
     Ok(props.build())
+}
+
+/// The writer thread: Parquet encoding and compression run here, beside the decoding.
+fn write_tables(jobs: Receiver<Job>) -> Result<(), IngestError> {
+    let mut writers: HashMap<usize, (PathBuf, ArrowWriter<File>)> = HashMap::new();
+    let pq = |path: &Path, e: parquet::errors::ParquetError| {
+        IngestError::Other(format!("{}: cannot write Parquet: {e}", path.display()))
+    };
+    for job in jobs {
+        if let std::collections::hash_map::Entry::Vacant(slot) = writers.entry(job.table) {
+            let props = writer_properties(&job.batch.schema(), job.metadata).map_err(IngestError::Other)?;
+            let file = File::create(&job.path).map_err(|e| IngestError::Io {
+                path: job.path.clone(),
+                source: e,
+            })?;
+            let w = ArrowWriter::try_new(file, job.batch.schema(), Some(props)).map_err(|e| pq(&job.path, e))?;
+            slot.insert((job.path.clone(), w));
+        }
+        let (path, w) = writers.get_mut(&job.table).expect("inserted above");
+        if job.batch.num_rows() > 0 {
+            w.write(&job.batch).map_err(|e| pq(path, e))?;
+        }
+    }
+    for (_, (path, w)) in writers {
+        w.close().map_err(|e| pq(&path, e))?;
+    }
+    Ok(())
 }
 
 /// Ingest one recording into `out` (tables under `out/<name>/`). `name` must be unique among
@@ -273,30 +313,23 @@ struct RecordingJob<'a> {
 }
 
 fn read_tables(job: &RecordingJob) -> Result<Tables, IngestError> {
-    // Decoding runs here; Parquet encoding on the writer pool's threads, fed through a short
-    // queue so that memory stays bounded when the writers fall behind.
-    let pool = WriterPool::new(2 * WRITER_THREADS);
+    // Decoding runs here; Parquet encoding on a writer thread, fed through a short queue so
+    // that memory stays bounded when the writer falls behind.
+    let (jobs, queue) = sync_channel::<Job>(2);
     std::thread::scope(|scope| {
-        let workers: Vec<_> = (0..WRITER_THREADS).map(|_| scope.spawn(|| pool.work())).collect();
-        let decoded = decode_tables(job, &pool);
-        pool.close();
-        let mut written = Ok(());
-        for w in workers {
-            let result = w
-                .join()
-                .map_err(|_| IngestError::Other("a Parquet writer crashed".into()))
-                .and_then(|r| r);
-            if written.is_ok() {
-                written = result;
-            }
-        }
+        let writer = scope.spawn(move || write_tables(queue));
+        let decoded = decode_tables(job, &jobs);
+        drop(jobs);
+        let written = writer
+            .join()
+            .map_err(|_| IngestError::Other("the Parquet writer crashed".into()))?;
         // A writer error explains a decode-side "writer stopped", so it comes first.
         written?;
         decoded
     })
 }
 
-fn decode_tables(job: &RecordingJob, jobs: &WriterPool) -> Result<Tables, IngestError> {
+fn decode_tables(job: &RecordingJob, jobs: &SyncSender<Job>) -> Result<Tables, IngestError> {
     let RecordingJob {
         input,
         format,
@@ -382,7 +415,6 @@ fn decode_tables(job: &RecordingJob, jobs: &WriterPool) -> Result<Tables, Ingest
     let mut summaries = Vec::new();
     for (i, mut t) in tables.into_iter().enumerate() {
         t.flush(i, jobs)?;
-        jobs.send(Job::Finish { table: i })?;
         summaries.push(t.summary);
     }
     Ok((report, summaries, skipped))

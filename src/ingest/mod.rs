@@ -10,6 +10,5 @@ pub mod recording;
 pub mod run;
 pub mod source;
 pub mod trajectory;
-mod writer_pool;
 
 pub use error::IngestError;
