@@ -266,11 +266,11 @@ mod tests {
         let device = cpu();
         for variant in [Variant::Dbsoc, Variant::Lstm, Variant::Conv] {
             let cfg = DbsocConfig::thesis(variant, [32, 24]);
-            let net = crate::algo::nn::seeded(&device, 1, || cfg.init(&device).unwrap());
             let d = cfg.input_len();
             assert_eq!(d, if variant == Variant::Lstm { 24 } else { 32 * 24 });
             let x = Tensor::<3>::from_data(TensorData::new(vec![0.5f32; 3 * 5 * d], [3, 5, d]), &device);
-            let (y, state) = net.forward(x, None);
+            // The forward pass is where burn draws the initial weights: inside the lock.
+            let (y, state) = crate::algo::nn::seeded(&device, 1, || cfg.init(&device).unwrap().forward(x, None));
             assert_eq!(y.dims(), [3, 5, 2]);
             let sizes: Vec<[usize; 2]> = state.iter().map(|s| s.hidden.dims()).collect();
             if variant == Variant::Conv {

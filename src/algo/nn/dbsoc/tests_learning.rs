@@ -136,6 +136,12 @@ fn same_seed_same_weights(variant: Variant) -> (bool, bool) {
 /// to: the weights always agreed, but the SafeTensors header listed its metadata in hash-map
 /// order; see `store::with_sorted_metadata`.)
 #[test]
+// Run alone (.ci/run does: `cargo test --lib -- --ignored --test-threads=1`): burn draws a
+// parameter's initial value lazily, when it is first read, and a test elsewhere in this binary
+// that runs a fresh model outside `seeded()` draws from the shared stream without the lock, which
+// shifts a training running beside it. Production code reads parameters only inside seeded
+// trainings or after loading weights; the test harness's other threads do not.
+#[ignore = "needs no other test beside it: run with --ignored --test-threads=1 (.ci/run does)"]
 fn the_same_seed_gives_the_same_weights_and_another_seed_others() {
     for variant in [Variant::Lstm, Variant::Conv, Variant::Dbsoc] {
         assert_eq!(same_seed_same_weights(variant), (true, true), "{variant:?}");
@@ -242,6 +248,12 @@ fn progress_is_reported_once_per_epoch_with_the_epoch_loss() {
 /// Trainings in parallel threads (pipeline stages under `--jobs`) end as each would alone:
 /// each draws its numbers while it holds the seeded stream (see `crate::algo::nn::seeded`).
 #[test]
+// Run alone (.ci/run does: `cargo test --lib -- --ignored --test-threads=1`): burn draws a
+// parameter's initial value lazily, when it is first read, and a test elsewhere in this binary
+// that runs a fresh model outside `seeded()` draws from the shared stream without the lock, which
+// shifts a training running beside it. Production code reads parameters only inside seeded
+// trainings or after loading weights; the test harness's other threads do not.
+#[ignore = "needs no other test beside it: run with --ignored --test-threads=1 (.ci/run does)"]
 fn trainings_in_parallel_threads_give_the_weights_they_give_alone() {
     let data = toy(4, 20, 5);
     let bytes = |variant, seed| to_safetensors(&fit(variant, &data, 2, seed).valid(), &[]).unwrap();
