@@ -7,6 +7,7 @@
 //! a Pareto plot.
 
 use super::params::Params;
+use crate::pipeline::spec::Located;
 use crate::pipeline::{Stage, StageContext, StageError, StageSpec};
 use crate::report::plot::{write_panels, Curve, Panel};
 use crate::table::metrics::MetricsTable;
@@ -165,14 +166,7 @@ impl Stage for Plot {
         if spec_.deps.is_empty() {
             return Err("needs deps: the metrics table(s), which are stacked (same columns)".into());
         }
-        if spec_.outs.is_empty()
-            || !spec_
-                .outs
-                .iter()
-                .all(|o| o.value.ends_with(".png") || o.value.ends_with(".svg"))
-        {
-            return Err("needs outs ending in .png or .svg (the same figure in each)".into());
-        }
+        super::plot::check_figure_outs(&spec_.outs)?;
         Ok(())
     }
 
@@ -190,6 +184,18 @@ impl Stage for Plot {
         }
         Ok(())
     }
+}
+
+/// A figure stage's outs: at least one, each a .png or .svg (the same figure in each format).
+pub(super) fn check_figure_outs(outs: &[Located<String>]) -> Result<(), String> {
+    if outs.is_empty()
+        || !outs
+            .iter()
+            .all(|o| o.value.ends_with(".png") || o.value.ends_with(".svg"))
+    {
+        return Err("needs outs ending in .png or .svg (the same figure in each)".into());
+    }
+    Ok(())
 }
 
 #[cfg(test)]

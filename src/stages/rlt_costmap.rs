@@ -61,14 +61,7 @@ impl Stage for RltCostmap {
                 "needs three deps: the dataset directory, the rlt weights table and the rlt paths table".into(),
             );
         }
-        if s.outs.is_empty()
-            || !s
-                .outs
-                .iter()
-                .all(|o| o.value.ends_with(".png") || o.value.ends_with(".svg"))
-        {
-            return Err("needs outs ending in .png or .svg (the same figure in each)".into());
-        }
+        super::plot::check_figure_outs(&s.outs)?;
         Ok(())
     }
 

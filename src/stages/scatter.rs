@@ -164,14 +164,7 @@ impl Stage for Scatter {
                 spec_.deps.len()
             ));
         }
-        if spec_.outs.is_empty()
-            || !spec_
-                .outs
-                .iter()
-                .all(|o| o.value.ends_with(".png") || o.value.ends_with(".svg"))
-        {
-            return Err("needs outs ending in .png or .svg (the same figure in each)".into());
-        }
+        super::plot::check_figure_outs(&spec_.outs)?;
         Ok(())
     }
 
