@@ -77,12 +77,7 @@ fn setup(params: &toml::Table) -> Result<Setup, String> {
         train: p.usize("train", d.train)?,
         splits: p.usize("splits", 1)?,
         settings: vec![Setting { method, budget }],
-        iterations: p.usize("iterations", d.iterations)?,
-        lambda: p.f64("lambda", d.lambda)?,
-        delta: p.f64("delta", d.delta)?,
-        margin_scale: p.f64("margin_scale", d.margin_scale)?,
-        margin_radius: p.f64("margin_radius", d.margin_radius)?,
-        seed: p.u64("seed", d.seed)?,
+        ..super::rlt_experiment::learner_params(&p, d)?
     };
     let q = &protocol;
     if q.train == 0 || q.splits == 0 || q.iterations == 0 || !(q.lambda > 0.0 && q.delta > 0.0) {

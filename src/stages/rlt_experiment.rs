@@ -33,6 +33,20 @@ const KNOWN: &[&str] = &[
     "seed",
 ];
 
+/// The learner's params shared by `rlt` and `rlt-experiment` (iterations, λ, δ, the margin's
+/// scale and radius, seed), each defaulting to `base`'s value.
+pub(super) fn learner_params(p: &Params, base: Protocol) -> Result<Protocol, String> {
+    Ok(Protocol {
+        iterations: p.usize("iterations", base.iterations)?,
+        lambda: p.f64("lambda", base.lambda)?,
+        delta: p.f64("delta", base.delta)?,
+        margin_scale: p.f64("margin_scale", base.margin_scale)?,
+        margin_radius: p.f64("margin_radius", base.margin_radius)?,
+        seed: p.u64("seed", base.seed)?,
+        ..base
+    })
+}
+
 struct Setup {
     scenarios: Vec<Scenario>,
     demos: usize,
@@ -100,13 +114,7 @@ fn setup(params: &toml::Table) -> Result<Setup, String> {
     let protocol = Protocol {
         train: p.usize("train", d.train)?,
         splits: p.usize("splits", d.splits)?,
-        iterations: p.usize("iterations", d.iterations)?,
-        lambda: p.f64("lambda", d.lambda)?,
-        delta: p.f64("delta", d.delta)?,
-        margin_scale: p.f64("margin_scale", d.margin_scale)?,
-        margin_radius: p.f64("margin_radius", d.margin_radius)?,
-        seed: p.u64("seed", d.seed)?,
-        ..d
+        ..learner_params(&p, d)?
     };
     let demos = p.usize("demos", 20)?;
     if protocol.train == 0 || protocol.train >= demos || protocol.splits == 0 || protocol.iterations == 0 {

@@ -90,7 +90,9 @@ pub fn step_time_ns(t0: i64, j: usize) -> i64 {
     t0 + j as i64 * (1_000_000_000 / FPS)
 }
 
-fn header(seq: usize, t: i64) -> Value {
+/// A std_msgs/Header in the `map` frame: step `seq` at `t` (ns). Shared by the worlds that
+/// record in the map frame (socialnav, social).
+pub(super) fn header(seq: usize, t: i64) -> Value {
     Value::Header {
         seq: seq as u32,
         stamp_ns: t,

@@ -14,7 +14,7 @@
 //! bit for bit. The default sizes of the thesis: `--episodes 90` (group, 27 000 samples) and
 //! `--episodes 100` (follow, 43 500 samples).
 
-use super::navworld::{episode_start_ns, step_time_ns, FRAME_ID};
+use super::navworld::{episode_start_ns, header, step_time_ns};
 use super::{Episode, Stamped, TopicDecl, World};
 use crate::record::Value;
 use crate::sim::episode_rng;
@@ -72,12 +72,7 @@ pub fn messages(demo: &Demo, t0: i64) -> Vec<Stamped> {
     let mut out = Vec::with_capacity(4 * demo.steps.len());
     for (j, s) in demo.steps.iter().enumerate() {
         let t = step_time_ns(t0, j);
-        let header = Value::Header {
-            // Episodes are a few hundred steps.
-            seq: j as u32,
-            stamp_ns: t,
-            frame_id: FRAME_ID.into(),
-        };
+        let header = header(j, t);
         let people = s
             .people
             .iter()

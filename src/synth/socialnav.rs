@@ -17,7 +17,7 @@
 //! reaches it only through the recordings. One world per (robot, scenario), as the IRLF
 //! gridworld has one per scenario.
 
-use super::navworld::{episode_start_ns, step_time_ns, FPS, FRAME_ID};
+use super::navworld::{episode_start_ns, header, step_time_ns, FPS};
 use super::{Episode, Stamped, TopicDecl, World};
 use crate::algo::plan::{Pose, Robot};
 use crate::algo::rlt::learn::tree_seed;
@@ -161,14 +161,6 @@ pub fn demonstration(robot: Robot, scenario: Scenario, vertices: usize, seed: u6
         scene,
         path: planned.path,
     })
-}
-
-fn header(seq: usize, t: i64) -> Value {
-    Value::Header {
-        seq: seq as u32,
-        stamp_ns: t,
-        frame_id: FRAME_ID.into(),
-    }
 }
 
 fn f64s(xs: &[f64]) -> Value {
