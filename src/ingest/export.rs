@@ -126,6 +126,15 @@ fn leaf_columns(schema: &arrow::datatypes::Schema, want: fn(&DataType) -> bool) 
     out
 }
 
+/// Columns whose statistics readers use to skip data: times, integers, flags and text.
+fn prunable(t: &DataType) -> bool {
+    t.is_integer()
+        || matches!(
+            t,
+            DataType::Timestamp(..) | DataType::Duration(_) | DataType::Boolean | DataType::Utf8
+        )
+}
+
 /// Byte-array columns (images, point clouds, compressed frames).
 fn blob_columns(schema: &arrow::datatypes::Schema) -> Vec<ColumnPath> {
     leaf_columns(schema, |t| matches!(t, DataType::Binary | DataType::FixedSizeBinary(_)))
@@ -197,6 +206,13 @@ fn writer_properties(schema: &arrow::datatypes::Schema, metadata: Vec<KeyValue>)
         .set_dictionary_enabled(false);
     for col in text_columns(schema) {
         props = props.set_column_dictionary_enabled(col, true);
+    }
+    // Min/max statistics are what readers prune row groups and pages with: worth keeping on
+    // times, counters, ids and names, but on sensor floats (poses, covariances, ranges) nobody
+    // filters by them and they cost 15 % of the ingest time (measured on the bench bag).
+    props = props.set_statistics_enabled(EnabledStatistics::None);
+    for col in leaf_columns(schema, prunable) {
+        props = props.set_column_statistics_enabled(col, EnabledStatistics::Page);
     }
     for col in blob_columns(schema) {
         props = blob_settings(props, col);

@@ -80,15 +80,17 @@ fn bulk<T, const N: usize>(v: &mut Vec<T>, c: &mut Cursor, count: usize, conv: f
     }
     c.align(N)?;
     let bytes = c.take(count.checked_mul(N).ok_or("array too large")?)?;
-    let little = c.little();
-    v.reserve(count);
-    for chunk in bytes.chunks_exact(N) {
-        let mut a = [0u8; N];
-        a.copy_from_slice(chunk);
-        if !little {
+    let array = |chunk: &[u8]| -> [u8; N] { chunk.try_into().expect("chunks_exact yields N bytes") };
+    // `extend` over an exact-size iterator, with the byte order decided once: this compiles to
+    // a straight copy for little-endian data (the common case), where a `push` loop did not.
+    if c.little() {
+        v.extend(bytes.chunks_exact(N).map(|chunk| conv(array(chunk))));
+    } else {
+        v.extend(bytes.chunks_exact(N).map(|chunk| {
+            let mut a = array(chunk);
             a.reverse();
-        }
-        v.push(conv(a));
+            conv(a)
+        }));
     }
     Ok(())
 }
