@@ -182,6 +182,8 @@ fn profile(cfg: &DbsocConfig, data: &Episodes, batch: usize, chunk: usize) {
 }
 
 fn main() {
+    // As the dbsoc stage does before training.
+    lfdpipe::memory::keep_freed_memory();
     let side = env("LFDPIPE_BENCH_IMAGE", 32);
     let episodes = env("LFDPIPE_BENCH_EPISODES", 64);
     let steps = env("LFDPIPE_BENCH_STEPS", 400);

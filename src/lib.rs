@@ -10,6 +10,7 @@ pub mod cli;
 pub mod experiments;
 pub mod fsx;
 pub mod ingest;
+pub mod memory;
 pub mod pipeline;
 pub mod record;
 pub mod report;

@@ -163,6 +163,7 @@ impl Stage for Dbsoc {
     }
 
     fn run(&self, ctx: &StageContext) -> Result<(), StageError> {
+        crate::memory::keep_freed_memory();
         let s = setup(ctx.params)?;
         let dep = &ctx.deps[0];
         let file = social_data::frames_path(dep);

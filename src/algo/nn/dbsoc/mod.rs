@@ -17,6 +17,7 @@
 //! - [`stream`]: whole-episode prediction and a one-frame-at-a-time predictor for the robot.
 
 pub mod lstm;
+pub mod pool;
 pub mod stream;
 #[cfg(test)]
 mod tests_learning;
@@ -24,7 +25,6 @@ pub mod train;
 
 use burn::module::Module;
 use burn::nn::conv::{Conv2d, Conv2dConfig};
-use burn::nn::pool::{MaxPool2d, MaxPool2dConfig};
 use burn::nn::{Linear, LinearConfig, PaddingConfig2d};
 use burn::tensor::activation::relu;
 use burn::tensor::{Device, Tensor};
@@ -173,7 +173,6 @@ impl DbsocConfig {
         }
         Ok(Dbsoc {
             convs,
-            pool: MaxPool2dConfig::new([2, 2]).with_strides([2, 2]).init(),
             lstms,
             head: LinearConfig::new(last, 2).init(device),
             height: self.image[0],
@@ -187,7 +186,6 @@ impl DbsocConfig {
 #[derive(Module, Debug)]
 pub struct Dbsoc {
     convs: Vec<Conv2d>,
-    pool: MaxPool2d,
     lstms: Vec<LstmLayer>,
     head: Linear,
     #[module(skip)]
@@ -227,7 +225,7 @@ impl Dbsoc {
         for conv in &self.convs {
             // relu(max(·)) = max(relu(·)) (ReLU is monotone), and pooling first leaves the
             // ReLU a quarter of the values.
-            x = relu(self.pool.forward(conv.forward(x)));
+            x = relu(pool::max_pool_2x2(conv.forward(x)));
         }
         let [n, c, h, w] = x.dims();
         x.reshape([n, c * h * w])
