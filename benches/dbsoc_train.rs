@@ -30,18 +30,32 @@
 //! | 32 episodes × 1 epoch (3.3)       | 119.9         | 202.0       | 0.59  | 4635 / 1207                          |
 //! | 64 episodes × 3 epochs (7.9–7.2)  | 71.8          | 138.4       | 0.52  | 3341 / 933                           |
 //!
-//! So PyTorch trains 1.6–1.9× faster: the goal (within 1.5×) is not met. Where lfdpipe's time
-//! goes (`LFDPIPE_BENCH_PROFILE=1`, one gradient step of 32 × 20 at load 3.3): forward 115 ms,
-//! backward 161 ms, Adam 2 ms; the CNN alone (+ the dense head) 92 + 119 ms of it, i.e. ~75 %.
-//! Within the CNN, burn-flex's max-pool is the largest part: on the 640 × 10 × 32 × 32 output of
-//! the first convolution it takes ~67 ms forward (~10 ns per value) against ~25 ms for the
-//! convolution itself, and ~120 ms forward + backward. Pooling as reshape + max_dim (43 ms
-//! forward) or as the max of four strided slices (54 ms) is faster forward but slower through
-//! autodiff (224 / 317 ms), so the network keeps burn's MaxPool2d. burn's `simd` feature
-//! (macerator kernels for element-wise ops) changed nothing measurable here (120 vs 123 seq/s)
-//! and is not enabled. The LSTMs are a fused-gate layer of ours (two products per step instead
-//! of burn Lstm's eight; see src/algo/nn/dbsoc/lstm.rs). The streaming predictor answers a
-//! frame in 0.2–0.4 ms on one thread, 230–460× the robot's 10 Hz.
+//! So PyTorch trained 1.6–1.9× faster then: the goal (within 1.5×) was not met. Where
+//! lfdpipe's time went (`LFDPIPE_BENCH_PROFILE=1`, one gradient step of 32 × 20 at load 3.3):
+//! forward 115 ms, backward 161 ms, Adam 2 ms; the CNN alone (+ the dense head) 92 + 119 ms of
+//! it. Two changes since (src/algo/nn/dbsoc/pool.rs, src/memory.rs):
+//! - 2×2 max-pooling as a backend extension of our own, one direct pass each way (burn-flex
+//!   pools through its general 3-D kernel): CNN forward 93 → 72 ms. Pooling as reshape +
+//!   max_dim or as the max of four strided slices had been faster forward but slower through
+//!   autodiff (224 / 317 ms).
+//! - glibc's thresholds raised so that freed tensors stay in the process: each step's fresh
+//!   tensors had been page-faulted in and zeroed by the kernel again (116 → 137 sequences/s).
+//!
+//! Re-measured 2026-12-14, same VM, each run with another lfdpipe training (one thread) on the
+//! other core:
+//!
+//! | run                               | lfdpipe seq/s | torch seq/s | ratio | streaming frames/s (lfdpipe / torch) |
+//! |-----------------------------------|---------------|-------------|-------|--------------------------------------|
+//! | 32 episodes × 1 epoch (2.1)       | 133.1         | 175.5       | 0.76  | 5800 / 1476                          |
+//! | 64 episodes × 3 epochs (1.4)      | 140.4         | 208.4       | 0.67  | 6167 / 1482                          |
+//!
+//! The goal (≥ 0.67) is met, narrowly at the default size. A step is now forward 77 ms,
+//! backward 149 ms, Adam 2 ms, and burn-flex's convolutions are most of it (their backward ~44 %
+//! of the time, forward ~24 %; the pooling ~6 %). burn's `simd` feature (macerator kernels for
+//! element-wise ops) changed nothing measurable (120 vs 123 seq/s) and is not enabled. The LSTMs
+//! are a fused-gate layer of ours (two products per step instead of burn Lstm's eight; see
+//! src/algo/nn/dbsoc/lstm.rs). The streaming predictor answers a frame in 0.16–0.4 ms on one
+//! thread, 250–600× the robot's 10 Hz.
 
 use lfdpipe::algo::nn::dbsoc::stream::Predictor;
 use lfdpipe::algo::nn::dbsoc::train::{train, Episodes, TrainConfig};
