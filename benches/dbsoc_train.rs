@@ -241,7 +241,7 @@ fn main() {
     let device = cpu_autodiff();
     let model = seeded(&device, 1, || cfg.init(&device).expect("init"));
     let started = Instant::now();
-    let trained = train(model, &data, &train_cfg, &device, &mut |e, l| {
+    let trained = train(model, &data, &train_cfg, &device, &mut |e, l, _| {
         eprintln!("lfdpipe epoch {e}: MSE {l:.5}");
     })
     .expect("train");

@@ -117,6 +117,14 @@ fn social_frames_to_models_predictions_and_mse() {
         }
         let training = MetricsTable::read(&ws.path(&format!("{dir}/training.parquet"))).unwrap();
         assert_eq!(training.rows, 1);
+        // The held-out curve's last point is the final network on the test episodes: the
+        // metrics' test row.
+        let curve_test = training.number("test_mse").unwrap()[0].unwrap();
+        let final_test = m.number("mse").unwrap()[1].unwrap();
+        assert!(
+            (curve_test - final_test).abs() < 1e-6 * (1.0 + final_test),
+            "{variant}: {curve_test} vs {final_test}"
+        );
         let bytes = std::fs::read(ws.path(&format!("{dir}/model.safetensors"))).unwrap();
         let header_len = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
         let header = std::str::from_utf8(&bytes[8..8 + header_len]).unwrap();

@@ -76,6 +76,9 @@ pub struct Outcome {
     /// The trained network (moved off the autodiff device).
     pub model: Dbsoc,
     pub epoch_loss: Vec<f64>,
+    /// The test episodes' MSE after each epoch (`None` without test episodes): the learning
+    /// curve on held-out data, where over-fitting shows. Reported only, never used to choose.
+    pub epoch_test_mse: Vec<Option<f64>>,
     /// (v, ω) predicted for every step of `data`, `Σ lengths × 2`.
     pub predictions: Vec<f32>,
     /// Per step of `data`: whether it belongs to a test episode.
@@ -91,7 +94,7 @@ pub fn run(
     test: &[bool],
     net: &DbsocConfig,
     config: &TrainConfig,
-    progress: &mut dyn FnMut(usize, f64),
+    progress: &mut dyn FnMut(usize, f64, Option<f64>),
 ) -> Result<Outcome, String> {
     if test.len() != data.lengths.len() {
         return Err(format!("{} test flags for {} episodes", test.len(), data.lengths.len()));
@@ -103,8 +106,29 @@ pub fn run(
     }
     let device = crate::algo::nn::cpu_autodiff();
     let model = crate::algo::nn::seeded(&device, config.seed, || net.init(&device))?;
-    let trained = train(model, &training.view(), config, &device, progress)?;
     use burn::module::Module;
+    let held_out = data.select(test);
+    let every_row = vec![true; held_out.targets.len() / 2];
+    let mut epoch_test_mse = Vec::with_capacity(config.epochs);
+    let mut failed = None;
+    let trained = train(model, &training.view(), config, &device, &mut |epoch, loss, model| {
+        let test_mse = if held_out.lengths.is_empty() {
+            None
+        } else {
+            match predict(&model.valid(), &held_out.view()) {
+                Ok(pred) => mse(&pred, &held_out.targets, &every_row).map(|m| m.mse),
+                Err(e) => {
+                    failed.get_or_insert(e);
+                    None
+                }
+            }
+        };
+        epoch_test_mse.push(test_mse);
+        progress(epoch, loss, test_mse);
+    })?;
+    if let Some(e) = failed {
+        return Err(format!("scoring the test episodes during training: {e}"));
+    }
     let model = trained.model.valid();
     let predictions = predict(&model, &data.view())?;
     let test_rows: Vec<bool> = data
@@ -119,6 +143,7 @@ pub fn run(
         test: mse(&predictions, &data.targets, &test_rows),
         model,
         epoch_loss: trained.epoch_loss,
+        epoch_test_mse,
         predictions,
         test_rows,
     })

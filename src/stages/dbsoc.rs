@@ -8,7 +8,8 @@
 //! Writes into the one out directory: `model.safetensors` (the weights; the shape in its
 //! metadata), `predictions.parquet` (split, episode_index, frame_index, v, w, v_pred, w_pred),
 //! `metrics.parquet` (task, method, split, mse, mse_v, mse_w: one row per split) and
-//! `training.parquet` (the training MSE per epoch).
+//! `training.parquet` (per epoch: the training MSE, and the test episodes' MSE — reported, never used
+//! to choose anything).
 
 use std::sync::Arc;
 
@@ -183,8 +184,10 @@ impl Stage for Dbsoc {
         ));
         ctx.progress.set_total(s.train.epochs as u64);
         let started = std::time::Instant::now();
-        let outcome = run(&data, &test, &s.net, &s.train, &mut |epoch, loss| {
-            ctx.progress.message(&format!("epoch {}: MSE {loss:.5}", epoch + 1));
+        let outcome = run(&data, &test, &s.net, &s.train, &mut |epoch, loss, test_mse| {
+            let held_out = test_mse.map(|m| format!(", test {m:.5}")).unwrap_or_default();
+            ctx.progress
+                .message(&format!("epoch {}: MSE {loss:.5}{held_out}", epoch + 1));
             ctx.progress.advance(1);
         })?;
         let train_seconds = started.elapsed().as_secs_f64();
@@ -261,6 +264,7 @@ impl Stage for Dbsoc {
             .text("method", vec![variant.into(); epochs])
             .int("epoch", (0..epochs as i64).collect())
             .float("mse", outcome.epoch_loss.iter().map(|&v| Some(v)).collect())
+            .float("test_mse", outcome.epoch_test_mse.clone())
             .write(&out.join("training.parquet"), ctx.name)
             .map_err(|e| e.to_string())?;
         Ok(())

@@ -93,7 +93,7 @@ fn fit(variant: Variant, data: &Toy, epochs: usize, seed: u64) -> Dbsoc {
         &data.episodes(variant),
         &quick(epochs, seed),
         &device,
-        &mut |_, _| {},
+        &mut |_, _, _| {},
     )
     .unwrap()
     .model
@@ -211,17 +211,17 @@ fn training_refuses_bad_data_and_settings() {
         chunk: 0,
         ..quick(1, 1)
     };
-    let err = train(model.clone(), &episodes, &bad, &device, &mut |_, _| {}).unwrap_err();
+    let err = train(model.clone(), &episodes, &bad, &device, &mut |_, _, _| {}).unwrap_err();
     assert!(err.contains("chunk"), "{err}");
     episodes.input_len = 4;
-    let err = train(model.clone(), &episodes, &quick(1, 1), &device, &mut |_, _| {}).unwrap_err();
+    let err = train(model.clone(), &episodes, &quick(1, 1), &device, &mut |_, _, _| {}).unwrap_err();
     assert!(err.contains("input values"), "{err}");
     let err = train(
         model,
         &data.episodes(Variant::Dbsoc),
         &quick(1, 1),
         &cpu(),
-        &mut |_, _| {},
+        &mut |_, _, _| {},
     )
     .unwrap_err();
     assert!(err.contains("autodiff"), "{err}");
@@ -238,7 +238,7 @@ fn progress_is_reported_once_per_epoch_with_the_epoch_loss() {
         &data.episodes(Variant::Conv),
         &quick(3, 1),
         &device,
-        &mut |e, l| seen.push((e, l)),
+        &mut |e, l, _| seen.push((e, l)),
     )
     .unwrap();
     let expected: Vec<(usize, f64)> = trained.epoch_loss.iter().copied().enumerate().collect();

@@ -192,14 +192,14 @@ pub struct Trained {
     pub epoch_loss: Vec<f64>,
 }
 
-/// Trains `model` (on `device`, an autodiff device) on `data`; `progress(epoch, loss)` is called
-/// after each epoch (0-based).
+/// Trains `model` (on `device`, an autodiff device) on `data`; `progress(epoch, loss, model)` is
+/// called after each epoch (0-based) with the network as it then is, e.g. to score held-out data.
 pub fn train(
     model: Dbsoc,
     data: &Episodes,
     config: &TrainConfig,
     device: &Device,
-    progress: &mut dyn FnMut(usize, f64),
+    progress: &mut dyn FnMut(usize, f64, &Dbsoc),
 ) -> Result<Trained, String> {
     config.validate()?;
     data.check(&model, true)?;
@@ -216,7 +216,7 @@ fn train_seeded(
     data: &Episodes,
     config: &TrainConfig,
     device: &Device,
-    progress: &mut dyn FnMut(usize, f64),
+    progress: &mut dyn FnMut(usize, f64, &Dbsoc),
 ) -> Result<Trained, String> {
     let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
     let mut optimizer = AdamConfig::new().init();
@@ -243,7 +243,7 @@ fn train_seeded(
             state = end.into_iter().map(State::detach).collect();
         }
         let mean = sum / data.steps() as f64;
-        progress(epoch, mean);
+        progress(epoch, mean, &model);
         epoch_loss.push(mean);
     }
     Ok(Trained { model, epoch_loss })
