@@ -218,6 +218,7 @@ fn main() {
         batch_size: batch,
         chunk,
         learning_rate: 1e-3,
+        weight_decay: 0.0,
         seed: 1,
     };
     let skip_peer = std::env::var("LFDPIPE_BENCH_SKIP_PEER").is_ok_and(|v| v == "1");

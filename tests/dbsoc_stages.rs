@@ -148,6 +148,7 @@ fn bad_params_are_refused_before_anything_runs() {
     let cases = [
         ("variant = \"cnn\"\ntask = \"group\"", "variant"),
         ("task = \"group\"\nepochs = 0", "epochs"),
+        ("task = \"group\"\nweight_decay = -0.1", "weight_decay"),
         ("task = \"group\"\ncell = 0.7", "cell"),
         ("task = \"group\"\nhidden = [200, 0]", "hidden"),
         ("task = \"group\"\ntest_fraction = 1.5", "test_fraction"),

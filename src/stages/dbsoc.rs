@@ -39,6 +39,7 @@ const KNOWN: &[&str] = &[
     "batch",
     "chunk",
     "learning_rate",
+    "weight_decay",
     "hidden",
     "filters",
     "x_min",
@@ -62,7 +63,7 @@ struct Setup {
 }
 
 /// Defaults: the thesis' network (10 filters, LSTM 200 + 100, T = 20) and Adam's usual
-/// learning rate 1e-3; batch 32 and the image ([`ImageSpec::default`]'s range; 20 cm cells,
+/// learning rate 1e-3 without weight decay (`weight_decay` > 0 trains with AdamW); batch 32 and the image ([`ImageSpec::default`]'s range; 20 cm cells,
 /// 30 × 30) are ours (the thesis gives neither).
 fn setup(params: &toml::Table) -> Result<Setup, String> {
     let p = Params::new(params, "dbsoc", KNOWN)?;
@@ -96,6 +97,7 @@ fn setup(params: &toml::Table) -> Result<Setup, String> {
         batch_size: p.usize("batch", 32)?,
         chunk: p.usize("chunk", 20)?,
         learning_rate: p.f64("learning_rate", 1e-3)?,
+        weight_decay: p.f64("weight_decay", 0.0)?,
         seed,
     };
     train.validate().map_err(|e| format!("params: {e}"))?;
@@ -146,7 +148,8 @@ impl Stage for Dbsoc {
         "dbsoc"
     }
     fn version(&self) -> u32 {
-        1
+        // 2: training.parquet gained test_mse.
+        2
     }
     fn summary(&self) -> &'static str {
         "DBSoC (image → CNN → LSTM → (v, ω)) or its LSTM-only / CONV-only ablation on social frames, 80/20 by episode → safetensors model, predictions, train/test MSE"

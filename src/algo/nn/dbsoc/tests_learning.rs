@@ -81,6 +81,7 @@ fn quick(epochs: usize, seed: u64) -> TrainConfig {
         // state carried from the chunk before.
         chunk: 5,
         learning_rate: 0.01,
+        weight_decay: 0.0,
         seed,
     }
 }
@@ -266,4 +267,34 @@ fn trainings_in_parallel_threads_give_the_weights_they_give_alone() {
     for (k, (a, b)) in alone.iter().zip(&together).enumerate() {
         assert!(a == b, "run {k} {:?} differs when run beside the others", runs[k]);
     }
+}
+
+/// `weight_decay` > 0 (AdamW) pulls the weights towards zero: after the same training, the
+/// dense head's weights are smaller than without it.
+#[test]
+fn weight_decay_shrinks_the_weights() {
+    let data = toy(2, 10, 1);
+    let head_norm = |weight_decay: f64| {
+        let device = cpu_autodiff();
+        let model = seeded(&device, 1, || small(Variant::Conv).init(&device).unwrap());
+        let config = TrainConfig {
+            weight_decay,
+            ..quick(20, 1)
+        };
+        let trained = train(
+            model,
+            &data.episodes(Variant::Conv),
+            &config,
+            &device,
+            &mut |_, _, _| {},
+        )
+        .unwrap();
+        let w = trained.model.head.weight.val();
+        f64::from(crate::algo::nn::policy::to_vec((w.clone() * w).sum())[0])
+    };
+    let (plain, decayed) = (head_norm(0.0), head_norm(5.0));
+    assert!(
+        decayed < 0.8 * plain,
+        "‖w‖² {decayed} with decay against {plain} without"
+    );
 }

@@ -10,7 +10,7 @@
 //! robot, and each image passes through the CNN once per epoch: all `batch_size × T` steps of a
 //! gradient step go through it as one batch before being reshaped to `[batch, T, features]`.
 
-use burn::optim::{AdamConfig, GradientsParams};
+use burn::optim::{AdamConfig, AdamWConfig, GradientsParams, ModuleOptimizer};
 use burn::tensor::{Device, Tensor, TensorData};
 use rand::seq::SliceRandom;
 use rand::SeedableRng;
@@ -91,6 +91,8 @@ pub struct TrainConfig {
     /// Steps per chunk, the BPTT horizon (20 in the thesis).
     pub chunk: usize,
     pub learning_rate: f64,
+    /// Decoupled weight decay (AdamW) per unit of learning rate; 0 trains with plain Adam.
+    pub weight_decay: f64,
     /// Seeds the episode order and the device's random stream (see [`crate::algo::nn::seeded`]).
     pub seed: u64,
 }
@@ -108,6 +110,9 @@ impl TrainConfig {
         }
         if !(self.learning_rate.is_finite() && self.learning_rate > 0.0) {
             return Err(format!("learning_rate must be positive, got {}", self.learning_rate));
+        }
+        if !(self.weight_decay.is_finite() && self.weight_decay >= 0.0) {
+            return Err(format!("weight_decay must be 0 or positive, got {}", self.weight_decay));
         }
         Ok(())
     }
@@ -207,7 +212,12 @@ pub fn train(
         return Err("training needs an autodiff device (cpu_autodiff)".into());
     }
     crate::algo::nn::seeded(device, config.seed, || {
-        train_seeded(model, data, config, device, progress)
+        let optimizer = if config.weight_decay > 0.0 {
+            AdamWConfig::new().with_weight_decay(config.weight_decay as f32).init()
+        } else {
+            AdamConfig::new().init()
+        };
+        train_seeded(model, data, config, device, progress, optimizer)
     })
 }
 
@@ -217,9 +227,9 @@ fn train_seeded(
     config: &TrainConfig,
     device: &Device,
     progress: &mut dyn FnMut(usize, f64, &Dbsoc),
+    mut optimizer: ModuleOptimizer,
 ) -> Result<Trained, String> {
     let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
-    let mut optimizer = AdamConfig::new().init();
     let mut model = model;
     let starts = data.starts();
     let mut order: Vec<usize> = (0..data.lengths.len()).collect();
