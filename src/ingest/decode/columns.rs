@@ -73,22 +73,32 @@ fn le<const N: usize>(c: &mut Cursor) -> Result<[u8; N]> {
 }
 
 /// Append `count` primitives in one go: the common case of float and int arrays.
-fn bulk<T, const N: usize>(v: &mut Vec<T>, c: &mut Cursor, count: usize, conv: fn([u8; N]) -> T) -> Result<()> {
+fn bulk<T: bytemuck::Pod, const N: usize>(
+    v: &mut Vec<T>,
+    c: &mut Cursor,
+    count: usize,
+    conv: fn([u8; N]) -> T,
+) -> Result<()> {
     if count == 0 {
         // An empty sequence is its length alone: no alignment for elements that are not there.
         return Ok(());
     }
     c.align(N)?;
     let bytes = c.take(count.checked_mul(N).ok_or("array too large")?)?;
-    let array = |chunk: &[u8]| -> [u8; N] { chunk.try_into().expect("chunks_exact yields N bytes") };
-    // `extend` over an exact-size iterator, with the byte order decided once: this compiles to
-    // a straight copy for little-endian data (the common case), where a `push` loop did not.
-    if c.little() {
-        v.extend(bytes.chunks_exact(N).map(|chunk| conv(array(chunk))));
+    if c.little() == cfg!(target_endian = "little") && std::mem::size_of::<T>() == N {
+        // The wire's byte order is the machine's: the values are the bytes, copied as one block
+        // (an element-wise loop was a tenth of ingest's time).
+        let start = v.len();
+        v.resize(start + count, T::zeroed());
+        bytemuck::cast_slice_mut::<T, u8>(&mut v[start..]).copy_from_slice(bytes);
     } else {
+        let array = |chunk: &[u8]| -> [u8; N] { chunk.try_into().expect("chunks_exact yields N bytes") };
+        let little = c.little();
         v.extend(bytes.chunks_exact(N).map(|chunk| {
             let mut a = array(chunk);
-            a.reverse();
+            if !little {
+                a.reverse();
+            }
             conv(a)
         }));
     }
