@@ -207,14 +207,14 @@ fn writer_properties(schema: &arrow::datatypes::Schema, metadata: Vec<KeyValue>)
     for col in text_columns(schema) {
         props = props.set_column_dictionary_enabled(col, true);
     }
-    // Min/max statistics are what readers prune row groups and pages with: worth keeping on
-    // times, counters, ids and names, but on sensor floats (poses, covariances, ranges) nobody
-    // filters by them and they cost 15 % of the ingest time (measured on the bench bag).
-    props = props.set_statistics_enabled(EnabledStatistics::None);
     // Values go to the column encoders 64 Ki at a time instead of 1 Ki: fewer per-batch
     // gathers and page checks (~5 % of ingest's time on the bench bag); a page may then
     // overshoot its 1 MiB target by one such batch.
     props = props.set_write_batch_size(64 * 1024);
+    // Min/max statistics are what readers prune row groups and pages with: worth keeping on
+    // times, counters, ids and names, but on sensor floats (poses, covariances, ranges) nobody
+    // filters by them and they cost 15 % of the ingest time (measured on the bench bag).
+    props = props.set_statistics_enabled(EnabledStatistics::None);
     for col in leaf_columns(schema, prunable) {
         props = props.set_column_statistics_enabled(col, EnabledStatistics::Page);
     }

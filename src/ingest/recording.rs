@@ -86,17 +86,18 @@ pub fn files_of(path: &Path, format: Format) -> Result<Vec<PathBuf>, IngestError
 const HASH_WINDOW: u64 = 64 << 20;
 
 /// BLAKE3 of a file, through memory maps of one window at a time: no copy into a buffer
-/// (reading cost a tenth of ingest's CPU time), and, since each window is unmapped before the
-/// next, resident memory stays at one window whatever the file's size. A file that shrinks
-/// while it is hashed ends the hash early and is then caught by the reader, which sees the cut.
+/// (the read copy cost ~4 % of ingest's CPU time), and, since each window is unmapped before
+/// the next, resident memory stays at one window whatever the file's size. As with any file
+/// map, a file truncated by another process while it is hashed would fault (SIGBUS); recorders
+/// append to their files, they do not cut them.
 fn hash_file(file: &File) -> std::io::Result<blake3::Hash> {
     let len = file.metadata()?.len();
     let mut h = blake3::Hasher::new();
     let mut offset = 0;
     while offset < len {
         let window = HASH_WINDOW.min(len - offset);
-        // SAFETY: the map is read only and dropped before this function returns; a concurrent
-        // writer truncating the file is the one hazard of any file map (see above).
+        // SAFETY: the map is read only and dropped before the next window is mapped; the one
+        // hazard, another process truncating the file meanwhile, is described above.
         let map = unsafe {
             memmap2::MmapOptions::new()
                 .offset(offset)
