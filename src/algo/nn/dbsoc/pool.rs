@@ -67,7 +67,8 @@ fn forward(x: &FlexTensor, keep: bool) -> (FlexTensor, Option<Winners>) {
     let values: &[f32] = x.storage();
     let mut out = Vec::with_capacity(n * c * ho * wo);
     let mut which = Vec::with_capacity(if keep { n * c * ho * wo } else { 0 });
-    for plane in values.chunks_exact(h * w) {
+    // `max(1)`: a plane smaller than one block pools to nothing (and chunks must not be empty).
+    for plane in values.chunks_exact((h * w).max(1)) {
         for i in 0..ho {
             let top = &plane[2 * i * w..2 * i * w + 2 * wo];
             let bottom = &plane[(2 * i + 1) * w..(2 * i + 1) * w + 2 * wo];
@@ -103,6 +104,10 @@ fn backward(grad: &FlexTensor, winners: &Winners) -> FlexTensor {
     let grad = grad.to_contiguous();
     let g: &[f32] = grad.storage();
     let mut dx = vec![0f32; n * c * h * w];
+    if ho * wo == 0 {
+        // Nothing was pooled, so nothing flows back.
+        return FlexTensor::from_data(TensorData::new(dx, [n, c, h, w]));
+    }
     for (plane, (gp, wp)) in dx
         .chunks_exact_mut(h * w)
         .zip(g.chunks_exact(ho * wo).zip(winners.which.chunks_exact(ho * wo)))
@@ -169,7 +174,7 @@ mod tests {
                 direct(&Tensor::<4>::zeros([1, 1, 2, 2], &device)),
                 "the CPU takes the direct kernel"
             );
-            for [h, w] in [[8, 6], [7, 5], [2, 2], [32, 24]] {
+            for [h, w] in [[8, 6], [7, 5], [2, 2], [32, 24], [1, 4], [3, 1]] {
                 let x = Tensor::<4>::random([3, 2, h, w], Distribution::Normal(0.0, 1.0), &device);
                 let ours = max_pool_2x2(x.clone());
                 assert_eq!(ours.dims(), [3, 2, h / 2, w / 2]);
