@@ -87,7 +87,9 @@ const HASH_WINDOW: u64 = 64 << 20;
 
 /// BLAKE3 of a file, through memory maps of one window at a time: no copy into a buffer
 /// (the read copy cost ~4 % of ingest's CPU time), and, since each window is unmapped before
-/// the next, resident memory stays at one window whatever the file's size. As with any file
+/// the next, resident memory stays at one window whatever the file's size (blake3's own
+/// `update_mmap`, which the pipeline's content hashes use, maps the whole file, and its pages
+/// would count towards ingest's memory up to the recording's size). As with any file
 /// map, a file truncated by another process while it is hashed would fault (SIGBUS); recorders
 /// append to their files, they do not cut them.
 fn hash_file(file: &File) -> std::io::Result<blake3::Hash> {
