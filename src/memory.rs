@@ -6,9 +6,11 @@
 /// the tensors a training step frees are unmapped and the next step's page-fault back in and are
 /// zeroed by the kernel again: measured 15 % of a DBSoC training step (116 → 137 sequences/s in
 /// `benches/dbsoc_train.rs`, both thresholds needed; either alone gained nothing). Raising both
-/// thresholds to 256 MiB keeps those blocks, and peak memory stays what a step needs. Called by
-/// the dbsoc stage (once set, for the rest of the process); `lfdpipe ingest` keeps the
-/// defaults, so its memory stays flat. Idempotent; a no-op off glibc.
+/// thresholds to 256 MiB keeps those blocks, and peak memory stays what a step needs. Ingest
+/// has the same pattern (each batch's columns are freed by the writer thread and the next
+/// batch's allocated afresh): page faults were a fifth of its decoding thread. Called by the
+/// dbsoc stage and by ingest (once set, for the rest of the process). Idempotent; a no-op off
+/// glibc.
 pub fn keep_freed_memory() {
     #[cfg(all(target_os = "linux", target_env = "gnu"))]
     {

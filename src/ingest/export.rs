@@ -5,14 +5,15 @@
 use super::decode::{ChannelDecoder, DefinitionSource};
 use super::recording::{self, Format};
 use super::source::{Channel, Encoding, Event, ReadReport};
+use super::table_writer::TableWriter;
 use super::IngestError;
 use arrow::array::RecordBatch;
 use arrow::datatypes::DataType;
-use parquet::arrow::ArrowWriter;
 use parquet::basic::{Compression, ZstdLevel};
 use parquet::file::metadata::KeyValue;
 use parquet::file::properties::{EnabledStatistics, WriterProperties, WriterPropertiesBuilder};
 use parquet::schema::types::ColumnPath;
+use rustc_hash::FxHashMap;
 use std::collections::HashMap;
 use std::fs::{self, File};
 use std::path::{Path, PathBuf};
@@ -22,9 +23,8 @@ use std::sync::mpsc::{sync_channel, Receiver, SyncSender};
 const BATCH_ROWS: usize = 16 * 1024;
 /// …or bytes of message data, whichever comes first (images, point clouds).
 const BATCH_BYTES: usize = 8 << 20;
-/// Row group size of the topic tables. Memory is bounded by topics × (BATCH_BYTES +
-/// ROW_GROUP_BYTES) plus the writer queue, whatever the recording's size.
-const ROW_GROUP_BYTES: usize = 16 << 20;
+// Each batch is written as one row group (table_writer), so memory is bounded by topics ×
+// BATCH_BYTES plus the writer queue, whatever the recording's size.
 /// zstd level 1: most of level 3's ratio on sensor data at about twice the speed.
 const ZSTD_LEVEL: i32 = 1;
 
@@ -194,12 +194,9 @@ impl TopicTable {
 }
 
 fn writer_properties(schema: &arrow::datatypes::Schema, metadata: Vec<KeyValue>) -> Result<WriterProperties, String> {
-    // Row groups are closed at ROW_GROUP_BYTES so that the writer, which holds a row group in
-    // memory until it is complete, never holds much more than that per topic.
     let level = ZstdLevel::try_new(ZSTD_LEVEL).map_err(|e| e.to_string())?;
     let mut props = WriterProperties::builder()
         .set_compression(Compression::ZSTD(level))
-        .set_max_row_group_bytes(Some(ROW_GROUP_BYTES))
         .set_key_value_metadata(Some(metadata))
         // Sensor numbers seldom repeat: a dictionary costs more than it saves, so it is kept
         // for text only (measured: the dictionary attempt was the largest cost).
@@ -226,7 +223,7 @@ fn writer_properties(schema: &arrow::datatypes::Schema, metadata: Vec<KeyValue>)
 
 /// The writer thread: Parquet encoding and compression run here, beside the decoding.
 fn write_tables(jobs: Receiver<Job>) -> Result<(), IngestError> {
-    let mut writers: HashMap<usize, (PathBuf, ArrowWriter<File>)> = HashMap::new();
+    let mut writers: HashMap<usize, (PathBuf, TableWriter)> = HashMap::new();
     let pq = |path: &Path, e: parquet::errors::ParquetError| {
         IngestError::Other(format!("{}: cannot write Parquet: {e}", path.display()))
     };
@@ -237,7 +234,7 @@ fn write_tables(jobs: Receiver<Job>) -> Result<(), IngestError> {
                 path: job.path.clone(),
                 source: e,
             })?;
-            let w = ArrowWriter::try_new(file, job.batch.schema(), Some(props)).map_err(|e| pq(&job.path, e))?;
+            let w = TableWriter::try_new(file, job.batch.schema(), props, ZSTD_LEVEL).map_err(|e| pq(&job.path, e))?;
             slot.insert((job.path.clone(), w));
         }
         let (path, w) = writers.get_mut(&job.table).expect("inserted above");
@@ -361,7 +358,7 @@ fn decode_tables(job: &RecordingJob, jobs: &SyncSender<Job>) -> Result<Tables, I
     } = *job;
     let mut tables: Vec<TopicTable> = Vec::new();
     // Channel id → table index (None: filtered out or undecodable and skipped).
-    let mut by_channel: HashMap<u32, Option<usize>> = HashMap::new();
+    let mut by_channel: FxHashMap<u32, Option<usize>> = FxHashMap::default();
     let mut by_key: HashMap<(String, String), usize> = HashMap::new();
     let mut stems: HashMap<String, usize> = HashMap::new();
     let mut skipped = Vec::new();

@@ -4,11 +4,13 @@
 pub mod decode;
 mod error;
 pub mod export;
+mod float_chunks;
 pub mod inspect;
 pub mod msg;
 pub mod recording;
 pub mod run;
 pub mod source;
+mod table_writer;
 pub mod trajectory;
 
 pub use error::IngestError;

@@ -91,7 +91,8 @@ const HASH_WINDOW: u64 = 64 << 20;
 /// `update_mmap`, which the pipeline's content hashes use, maps the whole file, and its pages
 /// would count towards ingest's memory up to the recording's size). As with any file
 /// map, a file truncated by another process while it is hashed would fault (SIGBUS); recorders
-/// append to their files, they do not cut them.
+/// append to their files, they do not cut them. Windows are populated when mapped (one call
+/// instead of a page fault per 64 KiB: those were a sixth of the hash's time).
 fn hash_file(file: &File) -> std::io::Result<blake3::Hash> {
     let len = file.metadata()?.len();
     let mut h = blake3::Hasher::new();
@@ -104,10 +105,9 @@ fn hash_file(file: &File) -> std::io::Result<blake3::Hash> {
             memmap2::MmapOptions::new()
                 .offset(offset)
                 .len(window as usize)
+                .populate()
                 .map(file)?
         };
-        #[cfg(unix)]
-        let _ = map.advise(memmap2::Advice::Sequential);
         h.update(&map);
         offset += window;
     }

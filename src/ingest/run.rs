@@ -118,6 +118,7 @@ pub fn ingest_all(
     jobs: usize,
     progress: &(dyn Fn(u64, u64) + Sync),
 ) -> Result<Vec<RecordingSummary>, IngestError> {
+    crate::memory::keep_freed_memory();
     std::fs::create_dir_all(out).map_err(|e| IngestError::Io {
         path: out.to_path_buf(),
         source: e,

@@ -324,7 +324,7 @@ impl Col {
     /// Move the values out into an Arrow array, leaving the builder empty.
     pub fn finish(&mut self) -> ArrayRef {
         fn prim<T: ArrowPrimitiveType>(v: &mut Vec<T::Native>) -> ArrayRef {
-            Arc::new(PrimitiveArray::<T>::new(ScalarBuffer::from(std::mem::take(v)), None))
+            Arc::new(PrimitiveArray::<T>::new(ScalarBuffer::from(take_reserving(v)), None))
         }
         use arrow::datatypes::*;
         match self {
@@ -343,11 +343,11 @@ impl Col {
                 wire: Prim::Time1 | Prim::Time2,
                 ns,
             } => Arc::new(TimestampNanosecondArray::new(
-                ScalarBuffer::from(std::mem::take(ns)),
+                ScalarBuffer::from(take_reserving(ns)),
                 None,
             )),
             Col::Time { ns, .. } => Arc::new(DurationNanosecondArray::new(
-                ScalarBuffer::from(std::mem::take(ns)),
+                ScalarBuffer::from(take_reserving(ns)),
                 None,
             )),
             Col::Str { offsets, data } => {
@@ -364,7 +364,7 @@ impl Col {
             Col::FixedBytes { n, data, rows } => Arc::new(
                 FixedSizeBinaryArray::try_new_with_len(
                     *n as i32,
-                    Buffer::from_vec(std::mem::take(data)),
+                    Buffer::from_vec(take_reserving(data)),
                     None,
                     std::mem::take(rows),
                 )
@@ -383,7 +383,7 @@ impl Col {
             Col::Empty { len } => Arc::new(arrow::array::NullArray::new(std::mem::take(len))),
             Col::List { offsets, child } => {
                 let field = Arc::new(Field::new("item", child.data_type(), false));
-                let o = OffsetBuffer::new(ScalarBuffer::from(std::mem::replace(offsets, vec![0])));
+                let o = OffsetBuffer::new(ScalarBuffer::from(take_offsets(offsets)));
                 Arc::new(ListArray::new(field, o, child.finish(), None))
             }
             Col::Fixed { n, child, rows } => {
@@ -398,9 +398,23 @@ impl Col {
     }
 }
 
+/// Move a column's values out, leaving room for as many in the next batch: batches of a topic
+/// are alike, and growing from empty cost reallocation copies and page faults (~5 % of ingest).
+pub(super) fn take_reserving<T>(v: &mut Vec<T>) -> Vec<T> {
+    let room = v.len();
+    std::mem::replace(v, Vec::with_capacity(room))
+}
+
+/// As `take_reserving`, for offsets, which start again at 0.
+fn take_offsets(offsets: &mut Vec<i32>) -> Vec<i32> {
+    let mut next = Vec::with_capacity(offsets.len());
+    next.push(0);
+    std::mem::replace(offsets, next)
+}
+
 fn take_bytes(offsets: &mut Vec<i32>, data: &mut Vec<u8>) -> (OffsetBuffer<i32>, Buffer) {
-    let o = OffsetBuffer::new(ScalarBuffer::from(std::mem::replace(offsets, vec![0])));
-    (o, Buffer::from_vec(std::mem::take(data)))
+    let o = OffsetBuffer::new(ScalarBuffer::from(take_offsets(offsets)));
+    (o, Buffer::from_vec(take_reserving(data)))
 }
 
 fn struct_fields(names: &[String], children: &[Col]) -> Fields {

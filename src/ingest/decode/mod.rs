@@ -210,7 +210,7 @@ impl Decoder {
     pub fn take_batch(&mut self) -> Result<RecordBatch, String> {
         let ts = |v: &mut Vec<i64>| -> ArrayRef {
             Arc::new(TimestampNanosecondArray::new(
-                ScalarBuffer::from(std::mem::take(v)),
+                ScalarBuffer::from(columns::take_reserving(v)),
                 None,
             ))
         };

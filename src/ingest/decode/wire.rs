@@ -51,6 +51,7 @@ impl<'a> Cursor<'a> {
         self.pos
     }
 
+    #[inline]
     pub fn remaining(&self) -> usize {
         self.buf.len() - self.pos
     }
@@ -71,6 +72,7 @@ impl<'a> Cursor<'a> {
         }
     }
 
+    #[inline]
     pub fn align(&mut self, n: usize) -> Result<()> {
         if let Wire::Cdr { .. } = self.wire {
             let rel = self.pos - self.origin;
@@ -83,6 +85,8 @@ impl<'a> Cursor<'a> {
         Ok(())
     }
 
+    #[cold]
+    #[inline(never)]
     fn short(&self, want: usize) -> String {
         format!(
             "needs {want} more byte(s) at offset {} but the message has {}",
@@ -92,6 +96,7 @@ impl<'a> Cursor<'a> {
     }
 
     /// `n` raw bytes.
+    #[inline]
     pub fn take(&mut self, n: usize) -> Result<&'a [u8]> {
         if n > self.remaining() {
             return Err(self.short(n));
@@ -102,6 +107,7 @@ impl<'a> Cursor<'a> {
     }
 
     /// `N` bytes of a primitive, aligned, in little-endian order.
+    #[inline]
     pub fn prim<const N: usize>(&mut self) -> Result<[u8; N]> {
         self.align(N)?;
         let s = self.take(N)?;
@@ -113,22 +119,27 @@ impl<'a> Cursor<'a> {
         Ok(a)
     }
 
+    #[inline]
     pub fn little(&self) -> bool {
         !matches!(self.wire, Wire::Cdr { little: false })
     }
 
+    #[inline]
     pub fn is_cdr(&self) -> bool {
         matches!(self.wire, Wire::Cdr { .. })
     }
 
+    #[inline]
     pub fn u8(&mut self) -> Result<u8> {
         Ok(self.take(1)?[0])
     }
 
+    #[inline]
     pub fn u32(&mut self) -> Result<u32> {
         Ok(u32::from_le_bytes(self.prim::<4>()?))
     }
 
+    #[inline]
     pub fn i32(&mut self) -> Result<i32> {
         Ok(i32::from_le_bytes(self.prim::<4>()?))
     }

@@ -17,7 +17,8 @@
 use super::{Channel, Encoding, Event, Message, ReadOptions, ReadReport, Sink};
 use crate::fsx::AtomicFile;
 use crate::ingest::IngestError;
-use std::collections::{BTreeMap, HashMap, HashSet};
+use rustc_hash::{FxHashMap, FxHashSet};
+use std::collections::{BTreeMap, HashSet};
 use std::fs::File;
 use std::io::{self, BufReader, BufWriter, Read, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
@@ -114,17 +115,23 @@ impl<'a> Fields<'a> {
 
     /// The value of `name`; the last one wins when a name repeats, as in ROS and rosbags.
     fn get(self, name: &str) -> Option<&'a [u8]> {
-        self.iter()
-            .filter(|(n, _)| *n == name.as_bytes())
-            .last()
-            .map(|(_, v)| v)
+        self.lookup([name])[0]
+    }
+
+    /// The values of several names in one pass over the header (a message record's `op`,
+    /// `conn` and `time`: four passes were a twentieth of ingest's decoding thread).
+    fn lookup<const K: usize>(self, names: [&str; K]) -> [Option<&'a [u8]>; K] {
+        let mut found = [None; K];
+        for (n, v) in self.iter() {
+            if let Some(k) = names.iter().position(|want| want.as_bytes() == n) {
+                found[k] = Some(v);
+            }
+        }
+        found
     }
 
     fn fixed<const N: usize>(self, name: &str) -> Result<[u8; N], String> {
-        let value = self.get(name).ok_or_else(|| format!("no `{name}` field"))?;
-        value
-            .try_into()
-            .map_err(|_| format!("field `{name}` has {} byte(s), expected {N}", value.len()))
+        fixed_value(name, self.get(name))
     }
 
     fn op(self) -> Result<u8, String> {
@@ -139,18 +146,27 @@ impl<'a> Fields<'a> {
         self.fixed(name).map(u64::from_le_bytes)
     }
 
-    /// A ROS `time` (u32 seconds, u32 nanoseconds) as nanoseconds since the epoch. Cannot
-    /// overflow: at most 2³² s · 10⁹ + 2³² ns, about half of `i64::MAX`.
-    fn time(self, name: &str) -> Result<i64, String> {
-        let [s0, s1, s2, s3, n0, n1, n2, n3] = self.fixed::<8>(name)?;
-        let sec = u32::from_le_bytes([s0, s1, s2, s3]);
-        let nsec = u32::from_le_bytes([n0, n1, n2, n3]);
-        Ok(i64::from(sec) * 1_000_000_000 + i64::from(nsec))
-    }
-
     fn text(self, name: &str) -> Result<String, String> {
         self.get(name).map(lossy).ok_or_else(|| format!("no `{name}` field"))
     }
+}
+
+fn fixed_value<const N: usize>(name: &str, value: Option<&[u8]>) -> Result<[u8; N], String> {
+    let value = value.ok_or_else(|| format!("no `{name}` field"))?;
+    value
+        .try_into()
+        .map_err(|_| format!("field `{name}` has {} byte(s), expected {N}", value.len()))
+}
+
+/// A message record's connection and time, from its header values. The time (u32 seconds,
+/// u32 nanoseconds) becomes nanoseconds since the epoch; it cannot overflow: at most
+/// 2³² s · 10⁹ + 2³² ns, about half of `i64::MAX`.
+fn conn_and_time(conn: Option<&[u8]>, time: Option<&[u8]>) -> Result<(u32, i64), String> {
+    let conn = u32::from_le_bytes(fixed_value("conn", conn)?);
+    let [s0, s1, s2, s3, n0, n1, n2, n3] = fixed_value::<8>("time", time)?;
+    let sec = u32::from_le_bytes([s0, s1, s2, s3]);
+    let nsec = u32::from_le_bytes([n0, n1, n2, n3]);
+    Ok((conn, i64::from(sec) * 1_000_000_000 + i64::from(nsec)))
 }
 
 /// Splits one `header_len header data_len data` record off the front of a decompressed chunk:
@@ -227,8 +243,8 @@ pub fn read(path: &Path, opts: ReadOptions, sink: &mut Sink<'_>) -> Result<ReadR
             len,
         },
         report: ReadReport::default(),
-        emitted: HashSet::new(),
-        from_index: HashMap::new(),
+        emitted: FxHashSet::default(),
+        from_index: FxHashMap::default(),
         orphans: BTreeMap::new(),
         counting_lost: false,
         stopped: false,
@@ -279,10 +295,44 @@ impl Input {
         Ok(())
     }
 
+    /// The file's bytes `at..at + len` mapped into memory, for data read once in place; `None`
+    /// where the map fails (the caller reads instead). Like any map of a file, one that
+    /// another process truncates meanwhile faults rather than reading short: the same
+    /// exposure as the recording's hash.
+    fn map(&self, at: u64, len: u32) -> Option<MappedBytes> {
+        const PAGE: u64 = 4096;
+        let start = at - at % PAGE;
+        let skip = (at - start) as usize;
+        // SAFETY: the map is read-only and dropped before the reader returns; see above for
+        // what a concurrent truncation does.
+        let map = unsafe {
+            memmap2::MmapOptions::new()
+                .offset(start)
+                .len(skip + len as usize)
+                .populate()
+                .map(self.r.get_ref())
+        }
+        .ok()?;
+        Some(MappedBytes { map, skip })
+    }
+
     fn seek_to(&mut self, pos: u64) -> io::Result<()> {
         self.r.seek(SeekFrom::Start(pos))?;
         self.pos = pos;
         Ok(())
+    }
+}
+
+/// A mapped region of the file, starting `skip` bytes into the map (maps start on pages).
+struct MappedBytes {
+    map: memmap2::Mmap,
+    skip: usize,
+}
+
+impl std::ops::Deref for MappedBytes {
+    type Target = [u8];
+    fn deref(&self) -> &[u8] {
+        &self.map[self.skip..]
     }
 }
 
@@ -321,11 +371,11 @@ struct BagReader<'a, 's> {
     input: Input,
     report: ReadReport,
     /// Connection ids already sent to the sink.
-    emitted: HashSet<u32>,
+    emitted: FxHashSet<u32>,
     /// Connections read ahead from the index section: ROS declares a connection only in the
     /// first chunk that uses it, so if that chunk is damaged, later messages still find their
     /// connection here.
-    from_index: HashMap<u32, Channel>,
+    from_index: FxHashMap<u32, Channel>,
     /// Messages whose connection nobody declared (recover only): id → (first offset, count).
     orphans: BTreeMap<u32, (u64, u64)>,
     /// Set after a damaged chunk is skipped: the index data records that follow it say how many
@@ -622,7 +672,8 @@ impl BagReader<'_, '_> {
     fn top_level_message(&mut self, head: &Head, fields: Fields<'_>) -> Result<(), IngestError> {
         let mut data = Vec::new();
         self.input.read_into(head.data_len, &mut data).map_err(|e| self.io(e))?;
-        self.message(fields, &data, head.offset, None)
+        let parsed = conn_and_time(fields.get("conn"), fields.get("time"));
+        self.message(parsed, &data, head.offset, None)
     }
 
     fn top_level_connection(&mut self, head: &Head, fields: Fields<'_>) -> Result<(), IngestError> {
@@ -668,6 +719,14 @@ impl BagReader<'_, '_> {
                 offset: head.offset,
                 what: String::new(),
             }));
+        }
+        if complete && method == b"none" {
+            if let Some(map) = self.input.map(head.data_at, head.data_len) {
+                // Uncompressed, whole: the records are read where the page cache holds them
+                // (the read copy was an eighth of ingest's time on uncompressed bags).
+                self.input.skip_to(head.data_end()).map_err(|e| self.io(e))?;
+                return self.whole_chunk(head.offset, method, size, Ok(()), &map);
+            }
         }
         let mut buf = std::mem::take(&mut self.chunk);
         let decoded = self.decompress(method, head, size, &mut buf)?;
@@ -768,9 +827,15 @@ impl BagReader<'_, '_> {
                     return self.skip(Damage::Corrupt { offset: chunk_at, what });
                 }
             };
-            match Fields::parse(header).and_then(|f| Ok((f, f.op()?))) {
-                Ok((fields, op::MSG_DATA)) => self.message(fields, data, chunk_at, Some(at))?,
-                Ok((fields, op::CONNECTION)) => self.connection(fields, data, chunk_at, Some(at))?,
+            let parsed = Fields::parse(header).and_then(|f| {
+                let [op, conn, time] = f.lookup(["op", "conn", "time"]);
+                Ok((f, fixed_value::<1>("op", op)?[0], conn, time))
+            });
+            match parsed {
+                Ok((_, op::MSG_DATA, conn, time)) => {
+                    self.message(conn_and_time(conn, time), data, chunk_at, Some(at))?
+                }
+                Ok((fields, op::CONNECTION, ..)) => self.connection(fields, data, chunk_at, Some(at))?,
                 Ok(_) => {}
                 Err(what) => {
                     let what = format!("record at byte {at} of the decompressed chunk: {what}");
@@ -808,14 +873,14 @@ impl BagReader<'_, '_> {
         Ok(())
     }
 
+    /// A message record, given its header's connection and time (or why they are unusable).
     fn message(
         &mut self,
-        fields: Fields<'_>,
+        parsed: Result<(u32, i64), String>,
         data: &[u8],
         offset: u64,
         in_chunk: Option<usize>,
     ) -> Result<(), IngestError> {
-        let parsed = fields.u32("conn").and_then(|conn| Ok((conn, fields.time("time")?)));
         let (conn, time) = match parsed {
             Ok(x) => x,
             Err(what) => {
