@@ -37,6 +37,8 @@ import sys
 import tempfile
 from pathlib import Path
 
+import duckdb
+import polars as pl
 import pyarrow as pa
 import pyarrow.parquet as pq
 
@@ -342,6 +344,24 @@ def check_output(recording: str, out_dir: Path, rep: Report, theirs=None) -> boo
     return len(rep.failures) == n_fail
 
 
+def _check_other_readers(tag: str, path: Path, table: pa.Table, rep: Report):
+    """Polars and DuckDB read the table too (lfdpipe writes its float columns' pages itself):
+    polars to the same values as pyarrow, DuckDB every row of every column."""
+    try:
+        ours = pl.read_parquet(path)
+        same = ours.equals(pl.from_arrow(table))
+        why = [] if same else [f"polars {ours.head(2)}", f"pyarrow {pl.from_arrow(table).head(2)}"]
+    except Exception as e:  # noqa: BLE001 - any failure to read is the finding
+        same, why = False, [f"polars: {type(e).__name__}: {e}"]
+    rep.check(same, f"{tag}: polars reads the same values as pyarrow", why)
+    try:
+        rows = duckdb.sql(f"SELECT * FROM read_parquet('{path}')").fetchall()
+        ok, why = len(rows) == table.num_rows, [f"DuckDB read {len(rows)} rows, pyarrow {table.num_rows}"]
+    except Exception as e:  # noqa: BLE001
+        ok, why = False, [f"DuckDB: {type(e).__name__}: {e}"]
+    rep.check(ok, f"{tag}: DuckDB reads every row", why)
+
+
 def _check_topic(row: dict, info, want: list[dict], out_dir: Path, rep: Report):
     topic = row["topic"]
     tag = f"{topic}"
@@ -361,6 +381,7 @@ def _check_topic(row: dict, info, want: list[dict], out_dir: Path, rep: Report):
     if not rep.check(table_path.is_file(), f"{tag}: table {row['path']} exists"):
         return
     table = pq.read_table(table_path)
+    _check_other_readers(tag, table_path, table, rep)
     schema = table.schema
     kind_fields = info.kind[2]
     want_cols = ["log_time", "publish_time"] + [n for n, _ in kind_fields]
@@ -577,6 +598,9 @@ def self_test(recordings: list[str]) -> int:
 def default_recordings() -> list[str]:
     found = []
     for p in sorted(FIXTURES.iterdir()) if FIXTURES.is_dir() else []:
+        # json.mcap and protobuf.mcap are ROS-free; tests/peers/check_json_protobuf.py has them.
+        if p.stem in ("json", "protobuf"):
+            continue
         if p.suffix in (".bag", ".mcap") or (p.is_dir() and (p / "metadata.yaml").exists()):
             found.append(os.path.relpath(p))
     return found
