@@ -40,6 +40,15 @@
 //! and is not reachable with one random access per entry per step: it would need tiling T by
 //! target blocks that fit L2 (re-laid-out copy of T, ~+0.5 GiB) or f32 probabilities (changes
 //! the model by ≤ 6e-8 relative per entry; saves ~25 % of the stream only).
+//!
+//! Re-measured 2026-12-14 after tiling the transitions (`algo::mdp` `blocks.rs`: each pass takes
+//! one L2-sized block of target states at a time, so V and the visitations are no longer read
+//! and written at random over 6.7 MB), same VM, idle: lfdpipe 2.40 s median of 3 (2.40–2.63;
+//! soft VI 1.38–1.62, forward D+F 0.93–0.99), peak RSS 1.63 GiB (+0.54 GiB for the tiled copy);
+//! numpy/scipy 15.4 s (14.9–17.3), 2.35 GiB: 6.4×; results agree to 1.6e-9 relative. Of the soft
+//! VI, ~0.55 s is the softmax (one libm `exp` per (s, a); a branch-free polynomial exp was
+//! slower than glibc's FMA one without vector target features) and ~0.8 s the tiled gather.
+//! Still short of < 2 s and ≥ 10×.
 //! Environment: LFDPIPE_BENCH_STATES (default 837808), LFDPIPE_BENCH_REPEATS (default 3),
 //! LFDPIPE_BENCH_DIR (where the MDP is written for the peer; default a temp dir),
 //! LFDPIPE_BENCH_SKIP_PEER=1 to time lfdpipe alone.

@@ -4,6 +4,7 @@
 //! Several start distributions share one pass (IRLF needs D and F every iteration): the
 //! transition table and the policy, which dominate memory traffic, are then read once.
 
+use super::blocks::{Entries, RowToState, Tiles};
 use super::soft::{check_discount, check_policy, SoftPolicy, STATE_BLOCK};
 use super::Mdp;
 use rayon::prelude::*;
@@ -78,6 +79,7 @@ fn forward(mdp: &Mdp, policy: &SoftPolicy, initials: &[&[f64]], discount: f64, p
     let chunks = rayon::current_num_threads().clamp(1, 8);
     let span = n.div_ceil(chunks);
     let mut bufs: Vec<Vec<f64>> = (0..chunks).map(|_| vec![0f64; n * m]).collect();
+    let mut d_next: Vec<f64> = Vec::new();
     let mut weight = 1.0;
     for t in 0..h {
         let pi = policy.step(t);
@@ -103,6 +105,17 @@ fn forward(mdp: &Mdp, policy: &SoftPolicy, initials: &[&[f64]], discount: f64, p
         }
         if t + 1 == h {
             break;
+        }
+        // Pushed tile by tile once most states are reached; before that (the first steps
+        // from a few start states) the row-ordered scatter, which skips unreached states, does
+        // far less work.
+        let reached = d.iter().filter(|&&x| x != 0.0).count();
+        if let Some(tiles) = mdp.tiles.as_ref().filter(|_| reached * 8 >= d.len()) {
+            d_next.resize(n * m, 0.0);
+            push_tiled(mdp, tiles, pi, &d, &mut d_next, m);
+            std::mem::swap(&mut d, &mut d_next);
+            weight *= discount;
+            continue;
         }
         bufs.par_iter_mut().enumerate().for_each(|(c, buf)| {
             let states = c * span..((c + 1) * span).min(n);
@@ -147,6 +160,67 @@ fn scatter<const M: usize>(mdp: &Mdp, pi: &[f32], d: &[f64], buf: &mut [f64], st
                         *o += p * x;
                     }
                 }
+            }
+        }
+    }
+}
+
+/// out[s'·M + j] = Σ_{s, a} d[s·M + j]·π(a|s)·T(s,a,s'), one target block per task taking its
+/// tiles chunk by chunk: each task writes only its block (no per-thread buffers to sum; the
+/// result does not depend on the thread count) and reads the row side in increasing order.
+fn push_tiled(mdp: &Mdp, tiles: &Tiles, pi: &[f32], d: &[f64], out: &mut [f64], m: usize) {
+    let to_state = RowToState::new(mdp.n_actions());
+    let block = tiles.block_states();
+    out.par_chunks_mut(block * m).enumerate().for_each(|(b, out)| {
+        out.fill(0.0);
+        for c in 0..tiles.n_chunks() {
+            let pushed = Pushed {
+                entries: tiles.tile(c, b),
+                first: b * block,
+                pi,
+                d,
+                to_state,
+            };
+            match m {
+                1 => pushed.add_into::<1>(out),
+                2 => pushed.add_into::<2>(out),
+                _ => pushed.add_into_any(out, m),
+            }
+        }
+    });
+}
+
+/// One tile's entries and what their sources carry.
+struct Pushed<'a> {
+    entries: Entries<'a>,
+    /// The block's first target state.
+    first: usize,
+    pi: &'a [f32],
+    d: &'a [f64],
+    to_state: RowToState,
+}
+
+impl Pushed<'_> {
+    fn add_into<const M: usize>(&self, out: &mut [f64]) {
+        let e = &self.entries;
+        for ((&r, &nx), &p) in e.row.iter().zip(e.next).zip(e.prob) {
+            let s = self.to_state.state(r);
+            let pr = self.pi[r as usize] as f64;
+            let at = (nx as usize - self.first) * M;
+            for j in 0..M {
+                out[at + j] += p * (self.d[s * M + j] * pr);
+            }
+        }
+    }
+
+    fn add_into_any(&self, out: &mut [f64], m: usize) {
+        let e = &self.entries;
+        for ((&r, &nx), &p) in e.row.iter().zip(e.next).zip(e.prob) {
+            let s = self.to_state.state(r);
+            let pr = self.pi[r as usize] as f64;
+            let at = (nx as usize - self.first) * m;
+            for j in 0..m {
+                out[at + j] += p * (self.d[s * m + j] * pr);
             }
         }
     }

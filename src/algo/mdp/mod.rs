@@ -1,5 +1,6 @@
 //! Finite MDPs and the maximum causal entropy machinery on them (thesis §2, §3.1).
 
+mod blocks;
 mod demos;
 mod forward;
 mod model;

@@ -4,6 +4,8 @@
 //! largest MDP has 837,808 states) so the transition table of a large MDP is 12 bytes per entry;
 //! probabilities stay `f64` because the backups sum many of them and the rows must sum to 1.
 
+use super::blocks::Tiles;
+
 /// One entry of the transition function T(s, a, next) = p.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Transition {
@@ -71,6 +73,8 @@ pub struct Mdp {
     pub(crate) next: Vec<u32>,
     pub(crate) prob: Vec<f64>,
     pub(crate) features: FeatureRows,
+    /// The same entries cut into tiles, for large MDPs (see `blocks`).
+    pub(crate) tiles: Option<Tiles>,
 }
 
 /// How far a row's probabilities may sum from 1.
@@ -106,6 +110,7 @@ impl Mdp {
         }
         let (ptr, next, prob) = build_rows(n_states, n_actions, n_rows, transitions)?;
         let features = build_features(n_states, n_rows, features)?;
+        let tiles = Tiles::build(n_states, n_actions, &ptr, &next, &prob);
         Ok(Mdp {
             n_states,
             n_actions,
@@ -113,7 +118,17 @@ impl Mdp {
             next,
             prob,
             features,
+            tiles,
         })
+    }
+
+    /// This MDP with its tiles rebuilt at (chunk, block) states each (`None`: without), so
+    /// tests can run the tiled passes on small MDPs and compare them with the plain ones.
+    #[cfg(test)]
+    pub(crate) fn with_tiles(mut self, sizes: Option<(usize, usize)>) -> Mdp {
+        let (n, na) = (self.n_states, self.n_actions);
+        self.tiles = sizes.and_then(|s| Tiles::with_sizes(n, na, s, &self.ptr, &self.next, &self.prob));
+        self
     }
 
     pub fn n_states(&self) -> usize {

@@ -1,5 +1,6 @@
 //! Finite-horizon soft value iteration (thesis eq 3.12) and the time-indexed policy it yields.
 
+use super::blocks::Tiles;
 use super::Mdp;
 use rayon::prelude::*;
 
@@ -107,11 +108,28 @@ pub fn soft_value_iteration(mdp: &Mdp, reward: &[f64], horizon: usize, discount:
     let mut probs = vec![0f32; len];
     let mut v_next = vec![0f64; n];
     let mut v_cur = vec![0f64; n];
+    // The expected values of every (s, a), for the tiled backup (large MDPs only).
+    let mut ev_all = if mdp.tiles.is_some() {
+        vec![0f64; n * na]
+    } else {
+        Vec::new()
+    };
     for t in (0..horizon).rev() {
         // At the last step V_{t+1} = 0 and with γ = 0 the future never counts: skipping the
         // backup there also avoids 0·(−∞).
         let future = t + 1 < horizon && discount != 0.0;
         let step = &mut probs[t * n * na..(t + 1) * n * na];
+        if let (true, Some(tiles)) = (future, &mdp.tiles) {
+            let backup = Backup {
+                mdp,
+                reward,
+                discount,
+                v_next: &v_next,
+            };
+            backup.tiled(tiles, step, &mut v_cur, &mut ev_all);
+            std::mem::swap(&mut v_cur, &mut v_next);
+            continue;
+        }
         step.par_chunks_mut(STATE_BLOCK * na)
             .zip(v_cur.par_chunks_mut(STATE_BLOCK))
             .enumerate()
@@ -149,6 +167,49 @@ pub fn soft_value_iteration(mdp: &Mdp, reward: &[f64], horizon: usize, discount:
         probs,
         values0: v_next,
     })
+}
+
+/// One backup Q_t = r + γ·T·V_{t+1}, V_t = softmax, over the tiles.
+struct Backup<'a> {
+    mdp: &'a Mdp,
+    reward: &'a [f64],
+    discount: f64,
+    v_next: &'a [f64],
+}
+
+impl Backup<'_> {
+    /// One task per chunk of states: its rows' expected values are summed tile by tile (one
+    /// block of V at a time, so that block and the chunk's sums stay in L2) into its part of
+    /// `ev_all`, then turned into Q, V and π.
+    fn tiled(&self, tiles: &Tiles, pi: &mut [f32], v_cur: &mut [f64], ev_all: &mut [f64]) {
+        let na = self.mdp.n_actions();
+        let span = tiles.chunk_states();
+        pi.par_chunks_mut(span * na)
+            .zip(v_cur.par_chunks_mut(span))
+            .zip(ev_all.par_chunks_mut(span * na))
+            .enumerate()
+            .for_each(|(c, ((pi, v), ev))| {
+                let r0 = c * span * na;
+                ev.fill(0.0);
+                for b in 0..tiles.n_blocks() {
+                    let e = tiles.tile(c, b);
+                    for ((&r, &nx), &p) in e.row.iter().zip(e.next).zip(e.prob) {
+                        ev[r as usize - r0] += p * self.v_next[nx as usize];
+                    }
+                }
+                let mut q = vec![0f64; na];
+                for (i, v_i) in v.iter_mut().enumerate() {
+                    let rows = i * na..(i + 1) * na;
+                    for (a, q_a) in q.iter_mut().enumerate() {
+                        *q_a = self.reward[r0 + rows.start + a];
+                        if *q_a != f64::NEG_INFINITY {
+                            *q_a += self.discount * ev[rows.start + a];
+                        }
+                    }
+                    *v_i = soft_max(&mut q, &mut pi[rows]);
+                }
+            });
+    }
 }
 
 /// States whose expected values are computed in one flat pass: ~40 entries each on the

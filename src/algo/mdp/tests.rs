@@ -327,3 +327,43 @@ fn soft_value_iteration_matches_a_row_by_row_backup() {
     }
     assert_eq!(policy.soft_values(), &v[..]);
 }
+
+/// The tiled passes (what large MDPs use) against the row-ordered ones, on an MDP cut into
+/// chunks of 45 source states (the last of 5) × blocks of 37 target states (the last of 19):
+/// soft value iteration to the bit, the forward pass to rounding (its sums are grouped
+/// differently), from a dense start (tiled from the first step) and from a single state
+/// (row-ordered first, tiled once most states are reached).
+#[test]
+fn tiled_passes_match_the_row_ordered_ones() {
+    let (n, na, h) = (500, 4, 6);
+    let plain = random_mdp(21, n, na, 5, 12, true).with_tiles(None);
+    let blocked = plain.clone().with_tiles(Some((45, 37)));
+    let shape = blocked.tiles.as_ref().map(|t| (t.n_chunks(), t.n_blocks()));
+    assert_eq!(shape, Some((12, 14)));
+    let mut reward = plain.reward(&random_vec(22, 5, 1.0)).expect("reward");
+    reward[9] = f64::NEG_INFINITY;
+    for discount in [1.0, 0.9] {
+        let p0 = soft_value_iteration(&plain, &reward, h, discount).expect("plan");
+        let p1 = soft_value_iteration(&blocked, &reward, h, discount).expect("plan");
+        assert_eq!(p0.soft_values(), p1.soft_values(), "V_0, γ = {discount}");
+        for t in 0..h {
+            assert_eq!(p0.step(t), p1.step(t), "π_{t}, γ = {discount}");
+        }
+        let mut one = vec![0.0; n];
+        one[17] = 1.0;
+        let dense = random_distribution(23, n);
+        for initial in [&dense, &one] {
+            let v0 = visitation(&plain, &p0, initial, discount).expect("visits");
+            let v1 = visitation(&blocked, &p1, initial, discount).expect("visits");
+            assert_all_close(&v1, &v0, 1e-12, "visitation");
+            // Two distributions (the IRLF case, a specialised loop) and three (the general one).
+            for many in [&[&dense[..], &one[..]][..], &[&one[..], &dense[..], initial][..]] {
+                let m0 = model_feature_expectations_many(&plain, &p0, many, discount).expect("μ");
+                let m1 = model_feature_expectations_many(&blocked, &p1, many, discount).expect("μ");
+                for (a, b) in m1.iter().zip(&m0) {
+                    assert_all_close(a, b, 1e-12, "μ");
+                }
+            }
+        }
+    }
+}
