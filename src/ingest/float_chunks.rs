@@ -97,25 +97,25 @@ fn collect<'a>(array: &'a dyn Array, layers: &mut Vec<Layer<'a>>, rows: usize, o
         return false;
     }
     let any = array.as_any();
+    let mut leaf = |values| {
+        out.push(FloatLeaf {
+            layers: layers.clone(),
+            values,
+            rows,
+        });
+        true
+    };
     match array.data_type() {
-        DataType::Float32 => {
-            let v = any.downcast_ref::<Float32Array>().expect("data type is Float32");
-            out.push(FloatLeaf {
-                layers: layers.clone(),
-                values: Values::F32(v.values()),
-                rows,
-            });
-            true
-        }
-        DataType::Float64 => {
-            let v = any.downcast_ref::<Float64Array>().expect("data type is Float64");
-            out.push(FloatLeaf {
-                layers: layers.clone(),
-                values: Values::F64(v.values()),
-                rows,
-            });
-            true
-        }
+        DataType::Float32 => leaf(Values::F32(
+            any.downcast_ref::<Float32Array>()
+                .expect("data type is Float32")
+                .values(),
+        )),
+        DataType::Float64 => leaf(Values::F64(
+            any.downcast_ref::<Float64Array>()
+                .expect("data type is Float64")
+                .values(),
+        )),
         DataType::Struct(fields) if !fields.is_empty() && fields.iter().all(|f| !f.is_nullable()) => {
             let s = any.downcast_ref::<StructArray>().expect("data type is Struct");
             s.columns().iter().all(|c| collect(c.as_ref(), layers, rows, out))

@@ -182,9 +182,9 @@ fn push_tiled(mdp: &Mdp, tiles: &Tiles, pi: &[f32], d: &[f64], out: &mut [f64], 
                 to_state,
             };
             match m {
-                1 => pushed.add_into::<1>(out),
-                2 => pushed.add_into::<2>(out),
-                _ => pushed.add_into_any(out, m),
+                1 => pushed.add_into(out, 1),
+                2 => pushed.add_into(out, 2),
+                _ => pushed.add_into(out, m),
             }
         }
     });
@@ -201,19 +201,10 @@ struct Pushed<'a> {
 }
 
 impl Pushed<'_> {
-    fn add_into<const M: usize>(&self, out: &mut [f64]) {
-        let e = &self.entries;
-        for ((&r, &nx), &p) in e.row.iter().zip(e.next).zip(e.prob) {
-            let s = self.to_state.state(r);
-            let pr = self.pi[r as usize] as f64;
-            let at = (nx as usize - self.first) * M;
-            for j in 0..M {
-                out[at + j] += p * (self.d[s * M + j] * pr);
-            }
-        }
-    }
-
-    fn add_into_any(&self, out: &mut [f64], m: usize) {
+    /// Always inlined, so the calls with m = 1 and m = 2 compile to loops specialised for them
+    /// (the IRLF case, D and F together, is m = 2).
+    #[inline(always)]
+    fn add_into(&self, out: &mut [f64], m: usize) {
         let e = &self.entries;
         for ((&r, &nx), &p) in e.row.iter().zip(e.next).zip(e.prob) {
             let s = self.to_state.state(r);
