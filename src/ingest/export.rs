@@ -234,7 +234,7 @@ fn write_tables(jobs: Receiver<Job>) -> Result<(), IngestError> {
                 path: job.path.clone(),
                 source: e,
             })?;
-            let w = TableWriter::try_new(file, job.batch.schema(), props, ZSTD_LEVEL).map_err(|e| pq(&job.path, e))?;
+            let w = TableWriter::try_new(file, job.batch.schema(), props).map_err(|e| pq(&job.path, e))?;
             slot.insert((job.path.clone(), w));
         }
         let (path, w) = writers.get_mut(&job.table).expect("inserted above");

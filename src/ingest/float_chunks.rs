@@ -105,32 +105,31 @@ fn collect<'a>(array: &'a dyn Array, layers: &mut Vec<Layer<'a>>, rows: usize, o
         });
         true
     };
+    // Each arm downcasts to the array its data type names; a mismatch (never produced by
+    // arrow-rs) sends the column to the general writer rather than panicking.
     match array.data_type() {
-        DataType::Float32 => leaf(Values::F32(
-            any.downcast_ref::<Float32Array>()
-                .expect("data type is Float32")
-                .values(),
-        )),
-        DataType::Float64 => leaf(Values::F64(
-            any.downcast_ref::<Float64Array>()
-                .expect("data type is Float64")
-                .values(),
-        )),
-        DataType::Struct(fields) if !fields.is_empty() && fields.iter().all(|f| !f.is_nullable()) => {
-            let s = any.downcast_ref::<StructArray>().expect("data type is Struct");
-            s.columns().iter().all(|c| collect(c.as_ref(), layers, rows, out))
-        }
+        DataType::Float32 => any
+            .downcast_ref::<Float32Array>()
+            .is_some_and(|v| leaf(Values::F32(v.values()))),
+        DataType::Float64 => any
+            .downcast_ref::<Float64Array>()
+            .is_some_and(|v| leaf(Values::F64(v.values()))),
+        DataType::Struct(fields) if !fields.is_empty() && fields.iter().all(|f| !f.is_nullable()) => any
+            .downcast_ref::<StructArray>()
+            .is_some_and(|s| s.columns().iter().all(|c| collect(c.as_ref(), layers, rows, out))),
         DataType::List(item) if !item.is_nullable() => {
-            let l = any.downcast_ref::<ListArray>().expect("data type is List");
+            let Some(l) = any.downcast_ref::<ListArray>() else {
+                return false;
+            };
             layers.push(Layer::List(l.offsets().as_ref()));
             let ok = collect(l.values().as_ref(), layers, rows, out);
             layers.pop();
             ok
         }
         DataType::FixedSizeList(item, n) if !item.is_nullable() && *n > 0 => {
-            let l = any
-                .downcast_ref::<FixedSizeListArray>()
-                .expect("data type is FixedSizeList");
+            let Some(l) = any.downcast_ref::<FixedSizeListArray>() else {
+                return false;
+            };
             layers.push(Layer::Fixed(*n as usize));
             let ok = collect(l.values().as_ref(), layers, rows, out);
             layers.pop();
@@ -243,10 +242,9 @@ pub struct FloatChunkEncoder {
 }
 
 impl FloatChunkEncoder {
-    pub fn new(zstd_level: i32) -> Result<Self, String> {
-        let level = ZstdLevel::try_new(zstd_level).map_err(|e| e.to_string())?;
+    pub fn new(level: ZstdLevel) -> Result<Self, String> {
         let mut cctx = zstd_safe::CCtx::try_create().ok_or("zstd could not allocate a compression context")?;
-        cctx.set_parameter(zstd_safe::CParameter::CompressionLevel(zstd_level))
+        cctx.set_parameter(zstd_safe::CParameter::CompressionLevel(level.compression_level()))
             .map_err(|code| format!("zstd: {}", zstd_safe::get_error_name(code)))?;
         Ok(FloatChunkEncoder {
             cctx,
@@ -255,6 +253,10 @@ impl FloatChunkEncoder {
             def: LevelRuns::default(),
             compressed: Vec::new(),
         })
+    }
+
+    pub fn level(&self) -> ZstdLevel {
+        self.level
     }
 
     /// Encode one leaf as a column chunk: its bytes (offsets from 0) and the metadata that

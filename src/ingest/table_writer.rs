@@ -8,8 +8,9 @@ use arrow::array::RecordBatch;
 use arrow::datatypes::SchemaRef;
 use parquet::arrow::arrow_writer::{compute_leaves, ArrowRowGroupWriterFactory};
 use parquet::arrow::{add_encoded_arrow_schema_to_metadata, ArrowSchemaConverter};
+use parquet::basic::Compression;
 use parquet::errors::ParquetError;
-use parquet::file::properties::WriterProperties;
+use parquet::file::properties::{WriterProperties, WriterPropertiesPtr};
 use parquet::file::writer::SerializedFileWriter;
 use parquet::schema::types::ColumnDescPtr;
 use std::fs::File;
@@ -22,8 +23,11 @@ pub struct TableWriter {
     schema: SchemaRef,
     /// The Parquet leaf columns of each top-level field, in schema order.
     field_leaves: Vec<Range<usize>>,
+    /// Kept apart from `file` (which the row group borrows) for the leaves' compression.
     leaf_descriptors: Vec<ColumnDescPtr>,
-    floats: FloatChunkEncoder,
+    props: WriterPropertiesPtr,
+    /// Made at the first float column, at its zstd level (remade if a column asks another).
+    floats: Option<FloatChunkEncoder>,
     row_groups: usize,
 }
 
@@ -32,18 +36,14 @@ fn other(e: String) -> ParquetError {
 }
 
 impl TableWriter {
-    pub fn try_new(
-        file: File,
-        schema: SchemaRef,
-        props: WriterProperties,
-        zstd_level: i32,
-    ) -> Result<Self, ParquetError> {
+    pub fn try_new(file: File, schema: SchemaRef, props: WriterProperties) -> Result<Self, ParquetError> {
         let parquet_schema = ArrowSchemaConverter::new().convert(&schema)?;
         let mut props = props;
         // The Arrow schema travels in the footer, as ArrowWriter does, so readers get back
         // timestamps, durations and fixed-size lists rather than their Parquet encodings.
         add_encoded_arrow_schema_to_metadata(&schema, &mut props);
-        let file = SerializedFileWriter::new(file, parquet_schema.root_schema_ptr(), Arc::new(props))?;
+        let props = Arc::new(props);
+        let file = SerializedFileWriter::new(file, parquet_schema.root_schema_ptr(), props.clone())?;
         let columns = ArrowRowGroupWriterFactory::try_new(&file, schema.clone())?;
         let descr = file.schema_descr();
         // Leaves are numbered depth first, so each field's leaves are one contiguous run.
@@ -66,7 +66,8 @@ impl TableWriter {
             columns,
             schema,
             field_leaves,
-            floats: FloatChunkEncoder::new(zstd_level).map_err(other)?,
+            props,
+            floats: None,
             row_groups: 0,
         })
     }
@@ -79,17 +80,29 @@ impl TableWriter {
             let leaves = self.field_leaves[f].clone();
             let writers: Vec<_> = general.by_ref().take(leaves.len()).collect();
             let descr = |i: usize| self.leaf_descriptors[i].clone();
-            let floats = fast_leaves(column).filter(|found| {
-                found.len() == leaves.len()
-                    && found
-                        .iter()
+            // The direct path writes zstd only: a column given another codec takes the general one.
+            let zstd = |i: usize| match self.props.compression(descr(i).path()) {
+                Compression::ZSTD(level) => Some(level),
+                _ => None,
+            };
+            // Every leaf direct (with its zstd level), or the whole column general.
+            let floats: Option<Vec<_>> = fast_leaves(column)
+                .filter(|found| found.len() == leaves.len())
+                .and_then(|found| {
+                    found
+                        .into_iter()
                         .zip(leaves.clone())
-                        .all(|(l, i)| matches_descriptor(l, &descr(i)))
-            });
+                        .map(|(l, i)| zstd(i).filter(|_| matches_descriptor(&l, &descr(i))).map(|z| (l, z)))
+                        .collect()
+                });
             match floats {
                 Some(found) => {
-                    for (leaf, i) in found.iter().zip(leaves) {
-                        let (bytes, close) = self.floats.encode(leaf, descr(i)).map_err(other)?;
+                    for ((leaf, level), i) in found.into_iter().zip(leaves) {
+                        let encoder = match &mut self.floats {
+                            Some(e) if e.level() == level => e,
+                            slot => slot.insert(FloatChunkEncoder::new(level).map_err(other)?),
+                        };
+                        let (bytes, close) = encoder.encode(&leaf, descr(i)).map_err(other)?;
                         group.append_column(&bytes, close)?;
                     }
                 }
@@ -231,12 +244,13 @@ mod tests {
     }
 
     fn write(path: &std::path::Path, batches: &[RecordBatch]) {
-        let props = WriterProperties::builder()
-            .set_compression(parquet::basic::Compression::ZSTD(
-                parquet::basic::ZstdLevel::try_new(1).unwrap(),
-            ))
-            .build();
-        let mut w = TableWriter::try_new(File::create(path).unwrap(), batches[0].schema(), props, 1).unwrap();
+        let zstd = parquet::basic::Compression::ZSTD(parquet::basic::ZstdLevel::try_new(1).unwrap());
+        write_with(path, batches, zstd);
+    }
+
+    fn write_with(path: &std::path::Path, batches: &[RecordBatch], compression: parquet::basic::Compression) {
+        let props = WriterProperties::builder().set_compression(compression).build();
+        let mut w = TableWriter::try_new(File::create(path).unwrap(), batches[0].schema(), props).unwrap();
         for b in batches {
             w.write(b).unwrap();
         }
@@ -304,5 +318,25 @@ mod tests {
         let got = read(&path, Some(selection));
         let want = arrow::compute::concat_batches(&b.schema(), &[b.slice(4100, 300), b.slice(5400, 600)]).unwrap();
         assert_eq!(got, want);
+    }
+
+    #[test]
+    fn float_columns_asked_for_another_codec_take_the_general_writer() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("t.parquet");
+        let b = batch(200, 4.0);
+        write_with(&path, std::slice::from_ref(&b), parquet::basic::Compression::SNAPPY);
+        assert_eq!(read(&path, None), b);
+        let file = SerializedFileReader::new(File::open(&path).unwrap()).unwrap();
+        let group = file.metadata().row_group(0);
+        let ranges = (0..group.num_columns())
+            .map(|i| group.column(i))
+            .find(|c| c.column_path().string() == "ranges.list.item")
+            .unwrap();
+        assert_eq!(ranges.compression(), parquet::basic::Compression::SNAPPY);
+        assert!(
+            ranges.statistics().is_some(),
+            "written by parquet-rs, with its statistics"
+        );
     }
 }

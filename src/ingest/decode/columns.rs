@@ -92,10 +92,10 @@ fn bulk<T: bytemuck::Pod, const N: usize>(
         v.resize(start + count, T::zeroed());
         bytemuck::cast_slice_mut::<T, u8>(&mut v[start..]).copy_from_slice(bytes);
     } else {
-        let array = |chunk: &[u8]| -> [u8; N] { chunk.try_into().expect("chunks_exact yields N bytes") };
         let little = c.little();
         v.extend(bytes.chunks_exact(N).map(|chunk| {
-            let mut a = array(chunk);
+            let mut a = [0u8; N];
+            a.copy_from_slice(chunk); // chunks_exact: always N bytes
             if !little {
                 a.reverse();
             }

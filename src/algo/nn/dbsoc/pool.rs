@@ -59,7 +59,7 @@ fn dims4(shape: &[usize]) -> [usize; 4] {
 }
 
 /// The pooled values, and the winners when `keep` (training).
-fn forward(x: &FlexTensor, keep: bool) -> (FlexTensor, Option<Winners>) {
+fn forward(x: &FlexTensor, keep: bool) -> (FlexTensor, Winners) {
     let input = dims4(&x.shape().dims::<4>());
     let [n, c, h, w] = input;
     let (ho, wo) = (h / 2, w / 2);
@@ -90,10 +90,11 @@ fn forward(x: &FlexTensor, keep: bool) -> (FlexTensor, Option<Winners>) {
         }
     }
     let pooled = FlexTensor::from_data(TensorData::new(out, [n, c, ho, wo]));
-    let winners = keep.then(|| Winners {
+    // Without `keep`, `which` is empty: only a tracked (autodiff) call needs the winners.
+    let winners = Winners {
         input,
         which: Arc::new(which),
-    });
+    };
     (pooled, winners)
 }
 
@@ -146,7 +147,7 @@ impl<C: CheckpointStrategy> MaxPool2x2Backend for Autodiff<Flex, C> {
         match MaxPool2x2Grad.prepare::<C>([node]).compute_bound().stateful() {
             OpsKind::Tracked(prep) => {
                 let (pooled, winners) = forward(&primitive, true);
-                prep.finish(winners.expect("kept when tracked"), pooled)
+                prep.finish(winners, pooled)
             }
             OpsKind::UnTracked(prep) => prep.finish(forward(&primitive, false).0),
         }
