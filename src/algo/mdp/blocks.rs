@@ -3,29 +3,38 @@
 //! Soft value iteration reads V(s') and the forward pass adds into d(s') for every transition
 //! entry, in the order of the rows, i.e. at random states. On the thesis-sized MDP V is 6.7 MB,
 //! three times a core's L2, so each entry was an L2 miss (~5 ns; the passes were 80 % of an
-//! IRLF iteration at 4.1 s). Here the entries are cut into tiles: a chunk of `CHUNK_STATES`
-//! source states (their rows) × a block of `BLOCK_STATES` target states, each tile's entries
+//! IRLF iteration at 4.1 s). Here the entries are cut into tiles: a chunk of rows (at most
+//! `CHUNK_ROWS`, whole states) × a block of `BLOCK_STATES` target states, each tile's entries
 //! in row order. A backup takes one chunk at a time and its tiles block by block: one block of
-//! V (0.3 MB) stays in L2 while the tile's entries stream past and the chunk's expected values
-//! are summed in increasing row order. A forward step takes one target block at a time and
-//! its tiles chunk by chunk: the block of d (0.6 MB for two distributions) stays in L2 and the
-//! row side (d, π) is read in increasing order. Measured on that MDP, two threads: the
-//! soft-VI gather ~115 → ~55 ms a step, the forward step ~120 → ~60 ms, the iteration
-//! 4.1 → 2.2–2.4 s (benches/irlf_iteration.rs). Chunks of 12 K to 213 K states measured the
-//! same within the machine's noise; blocks of 82 K states were slower in the forward pass.
+//! V stays in L2 while the tile's entries stream past and the chunk's expected values (512 KB)
+//! are summed in increasing row order. A forward step takes a few target blocks per task and
+//! their tiles chunk by chunk: those blocks of d (0.6 MB for two distributions) stay in L2 and
+//! the row side (d, π) is read in increasing order.
+//!
+//! Rows and targets are stored as `u16` offsets from the tile's corner, 12 bytes an entry
+//! with the `f64` probability. Measured on that MDP, two threads (benches/irlf_iteration.rs):
+//! tiling took the iteration from 4.1 to 2.2–2.4 s. The offsets (4 bytes an entry less
+//! than `u32` rows and targets) cost nothing in time and save 0.1 GB: the passes are bound
+//! by the latency of the two L2 accesses an entry makes, not by the stream. Blocks of 20 K
+//! states were ~7 % faster in soft VI than 40 K and 4 K ones the same; 64 K were slower in both
+//! passes. Chunks of 16 K rows were 30 % slower than 64 K (V is then fetched into L2 four
+//! times as often).
 //!
 //! Within a row the entries are still visited in increasing target order (rows are sorted by
 //! successor and a chunk's tiles are taken in block order), so a row's sum is the same, to
-//! the bit, as over the row-ordered table. Costs 16 bytes an entry on top of the table (0.54 GB
+//! the bit, as over the row-ordered table. Costs 12 bytes an entry on top of the table (0.41 GB
 //! on the thesis-sized MDP); only built for MDPs with at least `MIN_BLOCKS` blocks.
 
-/// Target states per block: 320 KB of f64 V, 640 KB of two interleaved visitations.
-pub(crate) const BLOCK_STATES: usize = 40_960;
-/// Source states per chunk: with 9 actions 221 K rows; 34 chunks on the thesis-sized MDP,
-/// enough for the two threads to share evenly.
-pub(crate) const CHUNK_STATES: usize = 24_576;
-/// Fewer blocks than this and V fits in L2 as it is: keep the row-ordered passes.
-pub(crate) const MIN_BLOCKS: usize = 4;
+/// Target states per block: 160 KB of f64 V. At most 65,536, so a target is stored as a `u16`
+/// offset into its block.
+pub(crate) const BLOCK_STATES: usize = 20_480;
+/// Rows (state-action pairs) per chunk: a row is stored as a `u16` offset into its chunk, and
+/// the chunk's expected values (512 KB) stay in L2 beside a block of V. With 9 actions 7,281
+/// states, 116 chunks on the thesis-sized MDP.
+pub(crate) const CHUNK_ROWS: usize = 1 << 16;
+/// Fewer blocks than this (up to 143,360 states, 1.1 MB of V) and V fits in L2 as it is: keep
+/// the row-ordered passes.
+pub(crate) const MIN_BLOCKS: usize = 8;
 
 #[derive(Debug, Clone)]
 pub(crate) struct Tiles {
@@ -35,29 +44,33 @@ pub(crate) struct Tiles {
     n_blocks: usize,
     /// Tile (c, b)'s entries are `starts[c·n_blocks + b]..starts[c·n_blocks + b + 1]`.
     starts: Vec<usize>,
-    /// Per entry: the (s, a) row, the target state and the probability.
-    row: Vec<u32>,
-    next: Vec<u32>,
+    /// Per entry: its (s, a) row as an offset from the chunk's first row, its target as an
+    /// offset from the block's first state, and the probability. 12 bytes an entry, 4 less
+    /// than the row-ordered table's, which is what the passes stream.
+    row: Vec<u16>,
+    next: Vec<u16>,
     prob: Vec<f64>,
 }
 
-/// One tile's entries: parallel slices.
+/// One tile's entries: parallel slices, rows and targets relative to the tile's corner.
 pub(crate) struct Entries<'a> {
-    pub row: &'a [u32],
-    pub next: &'a [u32],
+    pub row: &'a [u16],
+    pub next: &'a [u16],
     pub prob: &'a [f64],
 }
 
 impl Tiles {
     /// Regroup the row-ordered table (`ptr`, `next`, `prob` as in [`super::Mdp`]); `None` when
-    /// the MDP has fewer than `MIN_BLOCKS` blocks of target states.
+    /// the MDP has fewer than `MIN_BLOCKS` blocks of target states or a state has more actions
+    /// than a chunk has rows.
     pub(crate) fn build(n_states: usize, n_actions: usize, ptr: &[usize], next: &[u32], prob: &[f64]) -> Option<Tiles> {
-        Self::with_sizes(n_states, n_actions, (CHUNK_STATES, BLOCK_STATES), ptr, next, prob)
+        let chunk = CHUNK_ROWS / n_actions;
+        Self::with_sizes(n_states, n_actions, (chunk, BLOCK_STATES), ptr, next, prob)
             .filter(|t| t.n_blocks >= MIN_BLOCKS)
     }
 
     /// As [`Self::build`] with given (chunk, block) sizes in states and no minimum (tests use
-    /// small ones).
+    /// small ones); `None` where a chunk's rows or a block's states do not fit a `u16` offset.
     pub(crate) fn with_sizes(
         n_states: usize,
         n_actions: usize,
@@ -66,6 +79,10 @@ impl Tiles {
         next: &[u32],
         prob: &[f64],
     ) -> Option<Tiles> {
+        let fits = |n: usize| (1..=1 << 16).contains(&n);
+        if !fits(chunk * n_actions) || !fits(block) {
+            return None;
+        }
         let (n_chunks, n_blocks) = (n_states.div_ceil(chunk), n_states.div_ceil(block));
         if n_chunks == 0 || n_blocks == 0 {
             return None;
@@ -84,12 +101,13 @@ impl Tiles {
         }
         let mut fill = starts.clone();
         let e = next.len();
-        let (mut rows, mut nexts, mut probs) = (vec![0u32; e], vec![0u32; e], vec![0f64; e]);
+        let (mut rows, mut nexts, mut probs) = (vec![0u16; e], vec![0u16; e], vec![0f64; e]);
         for (r, w) in ptr.windows(2).enumerate() {
             for j in w[0]..w[1] {
                 let at = &mut fill[tile(r, next[j])];
-                rows[*at] = r as u32;
-                nexts[*at] = next[j];
+                // Both offsets are below 2¹⁶: checked above.
+                rows[*at] = (r % chunk_rows) as u16;
+                nexts[*at] = (next[j] as usize % block) as u16;
                 probs[*at] = prob[j];
                 *at += 1;
             }
@@ -201,17 +219,23 @@ mod tests {
         let t = Tiles::with_sizes(3, 2, (2, 2), &ptr, &next, &prob).unwrap();
         assert_eq!((t.n_chunks(), t.n_blocks()), (2, 2));
         let t00 = t.tile(0, 0);
+        // Rows relative to the chunk's first row (0 or 4), targets to the block's (0 or 2).
         assert_eq!(t00.row, &[0, 1, 2, 3]);
         assert_eq!(t00.next, &[0, 1, 1, 0]);
         assert_eq!(t00.prob, &[0.5, 1.0, 0.25, 1.0]);
         let t01 = t.tile(0, 1);
-        assert_eq!((t01.row, t01.next), (&[0, 2][..], &[2, 2][..]));
+        assert_eq!((t01.row, t01.next), (&[0, 2][..], &[0, 0][..]));
         let t10 = t.tile(1, 0);
         assert_eq!(
             (t10.row, t10.next, t10.prob),
-            (&[4, 4][..], &[0, 1][..], &[0.5, 0.5][..])
+            (&[0, 0][..], &[0, 1][..], &[0.5, 0.5][..])
         );
         let t11 = t.tile(1, 1);
-        assert_eq!((t11.row, t11.next), (&[5][..], &[2][..]));
+        assert_eq!((t11.row, t11.next), (&[1][..], &[0][..]));
+        // Offsets must fit a u16: no chunk of 2¹⁶ + 1 rows or block of 2¹⁶ + 1 states, and no
+        // tiles by default for a state with more actions than a chunk has rows.
+        assert!(Tiles::with_sizes(3, 2, ((1 << 15) + 1, 2), &ptr, &next, &prob).is_none());
+        assert!(Tiles::with_sizes(3, 2, (2, (1 << 16) + 1), &ptr, &next, &prob).is_none());
+        assert!(Tiles::with_sizes(3, 2, (1 << 15, 1 << 16), &ptr, &next, &prob).is_some());
     }
 }

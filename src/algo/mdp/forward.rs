@@ -165,36 +165,51 @@ fn scatter<const M: usize>(mdp: &Mdp, pi: &[f32], d: &[f64], buf: &mut [f64], st
     }
 }
 
-/// out[s'·M + j] = Σ_{s, a} d[s·M + j]·π(a|s)·T(s,a,s'), one target block per task taking its
-/// tiles chunk by chunk: each task writes only its block (no per-thread buffers to sum; the
-/// result does not depend on the thread count) and reads the row side in increasing order.
+/// out[s'·M + j] = Σ_{s, a} d[s·M + j]·π(a|s)·T(s,a,s'), a few target blocks per task taking
+/// their tiles chunk by chunk: each task writes only its blocks (no per-thread buffers to sum;
+/// the result does not depend on the thread count) and reads the row side in increasing order.
 fn push_tiled(mdp: &Mdp, tiles: &Tiles, pi: &[f32], d: &[f64], out: &mut [f64], m: usize) {
     let to_state = RowToState::new(mdp.n_actions());
-    let block = tiles.block_states();
-    out.par_chunks_mut(block * m).enumerate().for_each(|(b, out)| {
+    let (chunk, block) = (tiles.chunk_states(), tiles.block_states());
+    let chunk_rows = chunk * mdp.n_actions();
+    debug_assert_eq!(pi.chunks(chunk_rows).len(), tiles.n_chunks());
+    // Several blocks per task, so the row side is read fewer times.
+    let group = (PUSH_STATES / block).max(1);
+    out.par_chunks_mut(group * block * m).enumerate().for_each(|(g, out)| {
         out.fill(0.0);
-        for c in 0..tiles.n_chunks() {
-            let pushed = Pushed {
-                entries: tiles.tile(c, b),
-                first: b * block,
-                pi,
-                d,
-                to_state,
-            };
-            match m {
-                1 => pushed.add_into(out, 1),
-                2 => pushed.add_into(out, 2),
-                _ => pushed.add_into(out, m),
+        for (c, (pi, d)) in pi.chunks(chunk_rows).zip(d.chunks(chunk * m)).enumerate() {
+            for (i, out) in out.chunks_mut(block * m).enumerate() {
+                let pushed = Pushed {
+                    entries: tiles.tile(c, g * group + i),
+                    pi,
+                    d,
+                    to_state,
+                };
+                match m {
+                    1 => pushed.add_into(out, 1),
+                    2 => pushed.add_into(out, 2),
+                    _ => pushed.add_into(out, m),
+                }
             }
         }
     });
 }
 
-/// One tile's entries and what their sources carry.
+/// Target states one forward task pushes into: 640 KB of two interleaved visitations, in L2.
+/// Each task reads the whole row side (π and d, 43 MB a step on the thesis-sized MDP), so
+/// fewer, larger groups would read less, but 80 K states (1.3 MB) measured 25 % slower; 20 K
+/// and 40 K the same. This re-reading, not the entries, bounds the forward step: it gains
+/// 1.5× from a second thread where soft VI gains 2×.
+#[cfg(not(test))]
+const PUSH_STATES: usize = 40_960;
+/// In tests, two blocks of the small test tiles, so that several groups are pushed.
+#[cfg(test)]
+const PUSH_STATES: usize = 80;
+
+/// One tile's entries and what their sources carry: the policy and distributions of the
+/// tile's chunk of states.
 struct Pushed<'a> {
     entries: Entries<'a>,
-    /// The block's first target state.
-    first: usize,
     pi: &'a [f32],
     d: &'a [f64],
     to_state: RowToState,
@@ -207,9 +222,9 @@ impl Pushed<'_> {
     fn add_into(&self, out: &mut [f64], m: usize) {
         let e = &self.entries;
         for ((&r, &nx), &p) in e.row.iter().zip(e.next).zip(e.prob) {
-            let s = self.to_state.state(r);
+            let s = self.to_state.state(r as u32);
             let pr = self.pi[r as usize] as f64;
-            let at = (nx as usize - self.first) * m;
+            let at = nx as usize * m;
             for j in 0..m {
                 out[at + j] += p * (self.d[s * m + j] * pr);
             }

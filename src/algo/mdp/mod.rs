@@ -5,6 +5,7 @@ mod demos;
 mod forward;
 mod model;
 mod soft;
+mod softmax;
 #[cfg(test)]
 mod tests;
 

@@ -1,6 +1,7 @@
 //! Finite-horizon soft value iteration (thesis eq 3.12) and the time-indexed policy it yields.
 
 use super::blocks::Tiles;
+use super::softmax::soft_max_states;
 use super::Mdp;
 use rayon::prelude::*;
 
@@ -134,27 +135,20 @@ pub fn soft_value_iteration(mdp: &Mdp, reward: &[f64], horizon: usize, discount:
             .zip(v_cur.par_chunks_mut(STATE_BLOCK))
             .enumerate()
             .for_each(|(b, (pi, v))| {
-                let mut q = vec![0f64; na];
                 let mut ev = vec![0f64; GROUP * na];
                 let mut row_of: Vec<u32> = Vec::new();
                 let first = b * STATE_BLOCK;
                 for g in (0..v.len()).step_by(GROUP) {
                     let states = g..(g + GROUP).min(v.len());
                     let rows = (first + states.start) * na..(first + states.end) * na;
+                    let q = &mut ev[..rows.len()];
                     if future {
-                        expected_values(mdp, &v_next, rows.clone(), &mut row_of, &mut ev);
+                        expected_values(mdp, &v_next, rows.clone(), &mut row_of, q);
+                        add_rewards(q, &reward[rows], discount);
+                    } else {
+                        q.copy_from_slice(&reward[rows]);
                     }
-                    for i in states {
-                        let s = first + i;
-                        for (a, q_a) in q.iter_mut().enumerate() {
-                            let r = s * na + a;
-                            *q_a = reward[r];
-                            if future && *q_a != f64::NEG_INFINITY {
-                                *q_a += discount * ev[r - rows.start];
-                            }
-                        }
-                        v[i] = soft_max(&mut q, &mut pi[i * na..(i + 1) * na]);
-                    }
+                    soft_max_states(q, na, &mut pi[g * na..states.end * na], &mut v[states]);
                 }
             });
         std::mem::swap(&mut v_cur, &mut v_next);
@@ -191,23 +185,16 @@ impl Backup<'_> {
             .for_each(|(c, ((pi, v), ev))| {
                 let r0 = c * span * na;
                 ev.fill(0.0);
-                for b in 0..tiles.n_blocks() {
+                let block = tiles.block_states();
+                debug_assert_eq!(self.v_next.chunks(block).len(), tiles.n_blocks());
+                for (b, v_block) in self.v_next.chunks(block).enumerate() {
                     let e = tiles.tile(c, b);
                     for ((&r, &nx), &p) in e.row.iter().zip(e.next).zip(e.prob) {
-                        ev[r as usize - r0] += p * self.v_next[nx as usize];
+                        ev[r as usize] += p * v_block[nx as usize];
                     }
                 }
-                let mut q = vec![0f64; na];
-                for (i, v_i) in v.iter_mut().enumerate() {
-                    let rows = i * na..(i + 1) * na;
-                    for (a, q_a) in q.iter_mut().enumerate() {
-                        *q_a = self.reward[r0 + rows.start + a];
-                        if *q_a != f64::NEG_INFINITY {
-                            *q_a += self.discount * ev[rows.start + a];
-                        }
-                    }
-                    *v_i = soft_max(&mut q, &mut pi[rows]);
-                }
+                add_rewards(ev, &self.reward[r0..r0 + ev.len()], self.discount);
+                soft_max_states(ev, na, pi, v);
             });
     }
 }
@@ -249,24 +236,12 @@ fn expected_values(mdp: &Mdp, v: &[f64], rows: std::ops::Range<usize>, row_of: &
     }
 }
 
-/// log Σ exp q (with the maximum subtracted, so no overflow) and the softmax written into `pi`;
-/// `q` is overwritten with exp(q − max) so each entry costs one `exp`.
-fn soft_max(q: &mut [f64], pi: &mut [f32]) -> f64 {
-    let m = q.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-    if m == f64::NEG_INFINITY {
-        pi.fill(1.0 / q.len() as f32);
-        return m;
+/// q = r + γ·q in place: the expected values of the rows become their Q values; a −∞ reward
+/// stays −∞ (never −∞ + γ·x, and never 0·(−∞)).
+fn add_rewards(q: &mut [f64], reward: &[f64], discount: f64) {
+    for (q, &r) in q.iter_mut().zip(reward) {
+        *q = if r == f64::NEG_INFINITY { r } else { r + discount * *q };
     }
-    let mut sum = 0.0;
-    for x in q.iter_mut() {
-        *x = (*x - m).exp(); // exp(−∞) = 0: a forbidden action.
-        sum += *x;
-    }
-    let inv = 1.0 / sum;
-    for (p, &e) in pi.iter_mut().zip(q.iter()) {
-        *p = (e * inv) as f32;
-    }
-    m + sum.ln()
 }
 
 pub(crate) fn check_discount(discount: f64) -> Result<(), String> {

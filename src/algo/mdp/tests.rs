@@ -312,7 +312,9 @@ fn soft_value_iteration_matches_a_row_by_row_backup() {
                 })
                 .collect();
             let m = q.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-            let e: Vec<f64> = q.iter().map(|x| (x - m).exp()).collect();
+            // With the backup's own exp (within 2.5e-16 of libm's; tested in `softmax`).
+            let mut e: Vec<f64> = q.iter().map(|x| x - m).collect();
+            super::softmax::exp_in_place(&mut e);
             let sum: f64 = e.iter().sum();
             v_t[s] = m + sum.ln();
             for (a, e_a) in e.iter().enumerate() {

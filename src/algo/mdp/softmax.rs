@@ -1,0 +1,200 @@
+//! The soft maximum of many states at once: V(s) = log Σ_a exp Q(s,a), π(a|s) = exp(Q(s,a) − V(s)).
+//!
+//! One `exp` per state-action pair per step is a third of a soft value iteration on the
+//! thesis-sized MDP (113 M calls an IRLF iteration). glibc's `exp` takes ~5 ns a call on this
+//! VM and cannot be vectorised by the compiler, and one state's nine actions are too few for
+//! vectors anyway. Here the maxima are subtracted state by state, then one flat loop takes the
+//! `exp` of the whole batch with a branch-free polynomial the compiler vectorises (4 lanes with
+//! AVX2, 8 with AVX-512, chosen at run time), then the sums, logs and divisions are per state.
+//!
+//! The polynomial is evaluated with separate multiplications and additions (Rust never fuses
+//! them), so every code path returns the same bits on every x86-64 machine.
+
+/// exp(x) for x ≤ 709 (−∞ gives 0), within 2.3e-16 relative of the correctly rounded value for
+/// x ≥ −708; results below e^−708 ≈ 3e−308 (subnormal) are flushed to 0.
+///
+/// x = k·ln 2 + r with |r| ≤ ln 2 / 2, exp(x) = 2^k · exp(r), exp(r) by its Taylor series to
+/// degree 13 (truncation error < 1.2e-17 on that interval).
+#[inline(always)]
+fn exp_lane(x: f64) -> f64 {
+    const LOG2_E: f64 = std::f64::consts::LOG2_E;
+    // ln 2 split so that k·LN2_HI is exact for |k| < 2¹¹ (Cody and Waite's reduction).
+    const LN2_HI: f64 = 6.931_471_803_691_238_164_9e-1;
+    const LN2_LO: f64 = 1.908_214_929_270_587_700_02e-10;
+    // Adding 1.5·2⁵² rounds to an integer held in the low mantissa bits.
+    const ROUND: f64 = 6_755_399_441_055_744.0;
+    const LOWEST: f64 = -708.0;
+    let xc = x.clamp(LOWEST, 709.0);
+    let kr = xc * LOG2_E + ROUND;
+    let k = kr - ROUND;
+    let k_bits = kr.to_bits().wrapping_sub(ROUND.to_bits()) as i64;
+    let r = (xc - k * LN2_HI) - k * LN2_LO;
+    let mut p = 1.0 / 6_227_020_800.0;
+    for c in [
+        1.0 / 479_001_600.0,
+        1.0 / 39_916_800.0,
+        1.0 / 3_628_800.0,
+        1.0 / 362_880.0,
+        1.0 / 40_320.0,
+        1.0 / 5_040.0,
+        1.0 / 720.0,
+        1.0 / 120.0,
+        1.0 / 24.0,
+        1.0 / 6.0,
+        0.5,
+        1.0,
+        1.0,
+    ] {
+        p = p * r + c;
+    }
+    // 2^k built from its exponent bits; k ∈ [−1022, 1023] after the clamp.
+    let scale = f64::from_bits(((k_bits + 1023) as u64) << 52);
+    if x < LOWEST {
+        0.0
+    } else {
+        p * scale
+    }
+}
+
+fn exp_portable(xs: &mut [f64]) {
+    for x in xs {
+        *x = exp_lane(*x);
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn exp_avx2(xs: &mut [f64]) {
+    for x in xs {
+        *x = exp_lane(*x);
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512dq,avx512vl")]
+fn exp_avx512(xs: &mut [f64]) {
+    for x in xs {
+        *x = exp_lane(*x);
+    }
+}
+
+/// xs[i] = exp(xs[i]) (see [`exp_lane`] for the domain and accuracy), with the widest vectors
+/// this CPU has.
+pub(crate) fn exp_in_place(xs: &mut [f64]) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx512f")
+            && std::arch::is_x86_feature_detected!("avx512dq")
+            && std::arch::is_x86_feature_detected!("avx512vl")
+        {
+            // SAFETY: the CPU has the features the function is compiled for (checked above).
+            unsafe { exp_avx512(xs) };
+            return;
+        }
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: as above, for AVX2.
+            unsafe { exp_avx2(xs) };
+            return;
+        }
+    }
+    exp_portable(xs)
+}
+
+/// For each state i (entries `q[i·na..(i+1)·na]`, its Q values; −∞ forbids an action):
+/// `v[i]` = log Σ_a exp q, `pi[i·na + a]` = exp(q_a − v[i]). `q` is overwritten (with
+/// exp(q − max)). A state whose actions are all −∞ gets V = −∞ and the uniform policy.
+pub(crate) fn soft_max_states(q: &mut [f64], na: usize, pi: &mut [f32], v: &mut [f64]) {
+    debug_assert!(q.len() == v.len() * na && pi.len() == q.len());
+    for (qs, m) in q.chunks_exact_mut(na).zip(v.iter_mut()) {
+        *m = qs.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        if *m != f64::NEG_INFINITY {
+            for x in qs.iter_mut() {
+                *x -= *m; // ≤ 0; −∞ stays −∞ and its exp is 0: a forbidden action.
+            }
+        }
+    }
+    exp_in_place(q);
+    for ((e, p), v) in q.chunks_exact(na).zip(pi.chunks_exact_mut(na)).zip(v.iter_mut()) {
+        if *v == f64::NEG_INFINITY {
+            // Every action is infinitely bad; uniform keeps the forward pass a distribution.
+            p.fill(1.0 / na as f32);
+            continue;
+        }
+        let sum: f64 = e.iter().sum();
+        let inv = 1.0 / sum;
+        for (p, &e) in p.iter_mut().zip(e) {
+            *p = (e * inv) as f32;
+        }
+        *v += sum.ln();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn relative(a: f64, b: f64) -> f64 {
+        if b == 0.0 {
+            a.abs()
+        } else {
+            ((a - b) / b).abs()
+        }
+    }
+
+    #[test]
+    fn exp_matches_libm_on_its_domain() {
+        let mut xs: Vec<f64> = (0..200_001).map(|i| -708.0 + 717.0 * i as f64 / 200_000.0).collect();
+        xs.extend([0.0, -0.0, 1e-300, -1e-300, 0.5 * std::f64::consts::LN_2, -708.0, 709.0]);
+        let mut got = xs.clone();
+        exp_in_place(&mut got);
+        let mut portable = xs.clone();
+        exp_portable(&mut portable);
+        for (i, &x) in xs.iter().enumerate() {
+            let want = x.exp();
+            assert!(relative(got[i], want) < 2.5e-16, "exp({x}) = {} vs libm {want}", got[i]);
+            // The vector paths and the portable one agree to the bit.
+            assert_eq!(got[i].to_bits(), portable[i].to_bits(), "exp({x})");
+        }
+        let mut edge = vec![f64::NEG_INFINITY, -709.0, -1e6, 0.0];
+        exp_in_place(&mut edge);
+        assert_eq!(edge, vec![0.0, 0.0, 0.0, 1.0]);
+    }
+
+    #[test]
+    fn soft_max_matches_the_definition() {
+        let na = 3;
+        let q0 = vec![
+            0.0,
+            1.0,
+            -2.0, // an ordinary state
+            f64::NEG_INFINITY,
+            5.0,
+            5.0, // one forbidden action
+            f64::NEG_INFINITY,
+            f64::NEG_INFINITY,
+            f64::NEG_INFINITY, // all forbidden
+            800.0,
+            -800.0,
+            799.0, // large magnitudes: no overflow
+        ];
+        let mut q = q0.clone();
+        let (mut pi, mut v) = (vec![0f32; q.len()], vec![0f64; 4]);
+        soft_max_states(&mut q, na, &mut pi, &mut v);
+        for s in 0..4 {
+            let qs = &q0[s * na..(s + 1) * na];
+            let m = qs.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            if m == f64::NEG_INFINITY {
+                assert_eq!(v[s], f64::NEG_INFINITY);
+                assert!(pi[s * na..(s + 1) * na].iter().all(|&p| p == 1.0 / 3.0));
+                continue;
+            }
+            let want = m + qs.iter().map(|x| (x - m).exp()).sum::<f64>().ln();
+            assert!(relative(v[s], want) < 1e-15, "V({s}) = {} vs {want}", v[s]);
+            for a in 0..na {
+                let p = (qs[a] - want).exp();
+                assert!((pi[s * na + a] as f64 - p).abs() <= 1e-7 * p.max(1e-30), "π({a}|{s})");
+            }
+        }
+        assert_eq!(pi[3], 0.0);
+    }
+}
