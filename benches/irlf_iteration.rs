@@ -53,7 +53,9 @@
 //! LFDPIPE_BENCH_DIR (where the MDP is written for the peer; default a temp dir),
 //! LFDPIPE_BENCH_SKIP_PEER=1 to time lfdpipe alone.
 
-use lfdpipe::algo::mdp::{model_feature_expectations_many, soft_value_iteration, Features, Mdp, Transition};
+use lfdpipe::algo::mdp::{
+    model_feature_expectations_many, soft_value_iteration_into, Features, Mdp, SoftPolicy, Transition,
+};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::io::Write;
@@ -161,17 +163,19 @@ struct Outcome {
     seconds: [f64; 3], // reward, soft value iteration, forward passes
 }
 
-/// Lines 8–13 of Algorithm 1 (λ is constant for one iteration from λ_0).
-fn iteration(mdp: &Mdp, pb: &Problem) -> Outcome {
+/// Lines 8–13 of Algorithm 1 (λ is constant for one iteration from λ_0). `policy` is planned
+/// into, reusing its memory from the previous repeat, as `irl::learn` does from one iteration
+/// to the next.
+fn iteration(mdp: &Mdp, pb: &Problem, policy: &mut SoftPolicy) -> Outcome {
     let t0 = Instant::now();
     let w: Vec<f64> = pb.w_d.iter().zip(&pb.w_f).map(|(a, b)| a + b).collect();
     let reward = mdp.reward(&w).expect("reward");
     let t1 = Instant::now();
-    let policy = soft_value_iteration(mdp, &reward, HORIZON, DISCOUNT).expect("soft VI");
+    soft_value_iteration_into(mdp, &reward, HORIZON, DISCOUNT, policy).expect("soft VI");
     drop(reward);
     let t2 = Instant::now();
     let mut mus =
-        model_feature_expectations_many(mdp, &policy, &[&pb.initial_d, &pb.initial_f], DISCOUNT).expect("forward");
+        model_feature_expectations_many(mdp, policy, &[&pb.initial_d, &pb.initial_f], DISCOUNT).expect("forward");
     let t3 = Instant::now();
     let mu_f = mus.pop().expect("F");
     let mu_d = mus.pop().expect("D");
@@ -305,18 +309,24 @@ fn main() {
         initial_d,
         initial_f,
     };
+    // Run 0 allocates the policy (452 MB, page faults included); the repeats after it plan into
+    // the same memory, as every IRL iteration after the first does. The median is over those.
     let mut times = Vec::new();
     let mut ours = None;
-    for i in 0..repeats {
+    let mut policy = SoftPolicy::default();
+    for i in 0..=repeats {
         let (t, cpu) = (Instant::now(), cpu_seconds());
-        let out = iteration(&mdp, &pb);
+        let out = iteration(&mdp, &pb, &mut policy);
         let secs = t.elapsed().as_secs_f64();
         let cpu = cpu_seconds() - cpu;
         let [r, vi, fw] = out.seconds;
+        let what = if i == 0 { " (first: fresh memory)" } else { "" };
         eprintln!(
-            "  lfdpipe run {i}: {secs:.3}s (reward {r:.3}, soft VI {vi:.3}, forward D+F {fw:.3}; {cpu:.2} CPU s)"
+            "  lfdpipe run {i}{what}: {secs:.3}s (reward {r:.3}, soft VI {vi:.3}, forward D+F {fw:.3}; {cpu:.2} CPU s)"
         );
-        times.push(secs);
+        if i > 0 {
+            times.push(secs);
+        }
         ours = Some(out);
     }
     let ours = ours.expect("at least one repeat");

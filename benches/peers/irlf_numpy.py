@@ -2,7 +2,7 @@
 
 The peer of benches/irlf_iteration.rs: loads the MDP that bench wrote (raw little-endian arrays
 and meta.json in the directory given as the only argument; loading is not timed), runs the same
-iteration `repeats` times and prints one JSON line: median seconds, peak RSS, and the results
+iteration `repeats` + 1 times (the first a warm-up) and prints one JSON line: median seconds, peak RSS, and the results
 (mu_d, mu_f, w_d, w_f) for the bench to compare.
 
 T is a CSR matrix of shape (S*A, S); the features a CSR matrix (S, K) of state features.
@@ -77,11 +77,15 @@ def main():
     args = [load(d, n, "f8") for n in ("mu_tilde_d.f64", "mu_tilde_f.f64", "w_d.f64", "w_f.f64")]
     times = []
     out = None
-    for i in range(m["repeats"]):
+    # Run 0 is a warm-up, left out of the median as the bench leaves out its own first run.
+    for i in range(m["repeats"] + 1):
         t0 = time.perf_counter()
         out = iteration(T, TT, Phi, PhiT, m, init, *args)
-        times.append(time.perf_counter() - t0)
-        print(f"  numpy run {i}: {times[-1]:.3f}s", file=sys.stderr)
+        secs = time.perf_counter() - t0
+        if i > 0:
+            times.append(secs)
+        first = " (first, warm-up)" if i == 0 else ""
+        print(f"  numpy run {i}{first}: {secs:.3f}s", file=sys.stderr)
     mu_d, mu_f, w_d, w_f = out
     print(
         json.dumps(

@@ -13,7 +13,7 @@
 //!
 //! IRL is the same without F (w^F = 0).
 
-use super::mdp::{model_feature_expectations_many, soft_value_iteration, Mdp, SoftPolicy};
+use super::mdp::{model_feature_expectations_many, soft_value_iteration_into, Mdp, SoftPolicy};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -203,15 +203,18 @@ pub(crate) fn learn_with_line_13_sign(
     let mut w_f = vec![0.0; k];
     let mut lambda = cfg.lambda;
     let mut history = Vec::with_capacity(cfg.iterations);
-    let mut last: Option<SoftPolicy> = None;
+    // One policy, planned into again every iteration: its memory (452 MB at thesis scale) is
+    // reused instead of freed and faulted in afresh.
+    let mut policy = SoftPolicy::default();
+    let mut ran = false;
     for i in 0..cfg.iterations {
-        drop(last.take()); // free the previous policy before planning the next (452 MB at thesis scale)
         let w: Vec<f64> = w_d.iter().zip(&w_f).map(|(a, b)| a + b).collect();
         let reward = mdp
             .reward(&w)
             .map_err(|e| format!("iteration {i}: the weights diverged ({e}); lower learning_rate"))?;
-        let policy = soft_value_iteration(mdp, &reward, cfg.horizon, cfg.discount)
+        soft_value_iteration_into(mdp, &reward, cfg.horizon, cfg.discount, &mut policy)
             .map_err(|e| format!("iteration {i}: {e} (the weights may have diverged; lower learning_rate)"))?;
+        ran = true;
         drop(reward);
         let initials: Vec<&[f64]> = std::iter::once(&d.initial[..])
             .chain(f.map(|f| &f.initial[..]))
@@ -248,13 +251,14 @@ pub(crate) fn learn_with_line_13_sign(
             }
         }
         history.push(it);
-        last = Some(policy);
         if done {
             break;
         }
     }
     // The last iteration applied no update, so w_d, w_f are the weights of its policy.
-    let policy = last.ok_or("no iteration ran")?;
+    if !ran {
+        return Err("no iteration ran".into());
+    }
     let weights = w_d.iter().zip(&w_f).map(|(a, b)| a + b).collect();
     Ok(Learned {
         weights,

@@ -12,4 +12,4 @@ mod tests;
 pub use demos::{empirical_feature_expectations, initial_distribution, sample_trajectory};
 pub use forward::{model_feature_expectations, model_feature_expectations_many, visitation};
 pub use model::{Features, Mdp, Transition};
-pub use soft::{soft_value_iteration, SoftPolicy};
+pub use soft::{soft_value_iteration, soft_value_iteration_into, SoftPolicy};

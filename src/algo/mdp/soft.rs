@@ -15,7 +15,7 @@ pub(crate) const STATE_BLOCK: usize = 2048;
 /// entries, 452 MB in `f32` against 905 MB in `f64`. They are computed in `f64` and rounded
 /// once, so each is within a relative 6e-8 of the exact value; all sums over them (visitations,
 /// feature expectations) are accumulated in `f64`.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Default)]
 pub struct SoftPolicy {
     horizon: usize,
     n_states: usize,
@@ -80,6 +80,24 @@ impl SoftPolicy {
 /// the uniform policy (any choice is infinitely bad there; uniform keeps the forward pass a
 /// proper distribution). NaN and +∞ rewards are errors.
 pub fn soft_value_iteration(mdp: &Mdp, reward: &[f64], horizon: usize, discount: f64) -> Result<SoftPolicy, String> {
+    let mut policy = SoftPolicy::default();
+    soft_value_iteration_into(mdp, reward, horizon, discount, &mut policy)?;
+    Ok(policy)
+}
+
+/// [`soft_value_iteration`] into an existing policy, whose memory is reused when it has the
+/// same size (an IRL loop plans once per iteration; at the thesis' size the policy is 452 MB,
+/// and fresh pages cost ~0.2 s an iteration in page faults). On error `policy` is left empty.
+pub fn soft_value_iteration_into(
+    mdp: &Mdp,
+    reward: &[f64],
+    horizon: usize,
+    discount: f64,
+    policy: &mut SoftPolicy,
+) -> Result<(), String> {
+    let mut probs = std::mem::take(&mut policy.probs);
+    let mut v_next = std::mem::take(&mut policy.values0);
+    *policy = SoftPolicy::default();
     let (n, na) = (mdp.n_states(), mdp.n_actions());
     if reward.len() != n * na {
         return Err(format!(
@@ -106,15 +124,12 @@ pub fn soft_value_iteration(mdp: &Mdp, reward: &[f64], horizon: usize, discount:
         .checked_mul(na)
         .and_then(|l| l.checked_mul(horizon))
         .ok_or("horizon × n_states × n_actions overflows")?;
-    let mut probs = vec![0f32; len];
-    let mut v_next = vec![0f64; n];
+    // Every entry is written below (each step fills all its states), so reused memory needs
+    // no clearing; V_h = 0.
+    probs.resize(len, 0.0);
+    v_next.clear();
+    v_next.resize(n, 0.0);
     let mut v_cur = vec![0f64; n];
-    // The expected values of every (s, a), for the tiled backup (large MDPs only).
-    let mut ev_all = if mdp.tiles.is_some() {
-        vec![0f64; n * na]
-    } else {
-        Vec::new()
-    };
     for t in (0..horizon).rev() {
         // At the last step V_{t+1} = 0 and with γ = 0 the future never counts: skipping the
         // backup there also avoids 0·(−∞).
@@ -127,7 +142,7 @@ pub fn soft_value_iteration(mdp: &Mdp, reward: &[f64], horizon: usize, discount:
                 discount,
                 v_next: &v_next,
             };
-            backup.tiled(tiles, step, &mut v_cur, &mut ev_all);
+            backup.tiled(tiles, step, &mut v_cur);
             std::mem::swap(&mut v_cur, &mut v_next);
             continue;
         }
@@ -154,13 +169,14 @@ pub fn soft_value_iteration(mdp: &Mdp, reward: &[f64], horizon: usize, discount:
         std::mem::swap(&mut v_cur, &mut v_next);
     }
     // After the final swap V_0 is in v_next.
-    Ok(SoftPolicy {
+    *policy = SoftPolicy {
         horizon,
         n_states: n,
         n_actions: na,
         probs,
         values0: v_next,
-    })
+    };
+    Ok(())
 }
 
 /// One backup Q_t = r + γ·T·V_{t+1}, V_t = softmax, over the tiles.
@@ -173,18 +189,18 @@ struct Backup<'a> {
 
 impl Backup<'_> {
     /// One task per chunk of states: its rows' expected values are summed tile by tile (one
-    /// block of V at a time, so that block and the chunk's sums stay in L2) into its part of
-    /// `ev_all`, then turned into Q, V and π.
-    fn tiled(&self, tiles: &Tiles, pi: &mut [f32], v_cur: &mut [f64], ev_all: &mut [f64]) {
+    /// block of V at a time, so that block and the chunk's sums stay in L2) into a scratch
+    /// buffer, then turned into Q, V and π in place.
+    fn tiled(&self, tiles: &Tiles, pi: &mut [f32], v_cur: &mut [f64]) {
         let na = self.mdp.n_actions();
         let span = tiles.chunk_states();
         pi.par_chunks_mut(span * na)
             .zip(v_cur.par_chunks_mut(span))
-            .zip(ev_all.par_chunks_mut(span * na))
             .enumerate()
-            .for_each(|(c, ((pi, v), ev))| {
+            .for_each_init(Vec::new, |ev, (c, (pi, v))| {
                 let r0 = c * span * na;
-                ev.fill(0.0);
+                ev.clear();
+                ev.resize(pi.len(), 0.0);
                 let block = tiles.block_states();
                 debug_assert_eq!(self.v_next.chunks(block).len(), tiles.n_blocks());
                 for (b, v_block) in self.v_next.chunks(block).enumerate() {
@@ -193,7 +209,7 @@ impl Backup<'_> {
                         ev[r as usize] += p * v_block[nx as usize];
                     }
                 }
-                add_rewards(ev, &self.reward[r0..r0 + ev.len()], self.discount);
+                add_rewards(ev, &self.reward[r0..r0 + pi.len()], self.discount);
                 soft_max_states(ev, na, pi, v);
             });
     }

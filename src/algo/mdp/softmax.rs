@@ -18,9 +18,10 @@
 #[inline(always)]
 fn exp_lane(x: f64) -> f64 {
     const LOG2_E: f64 = std::f64::consts::LOG2_E;
-    // ln 2 split so that k·LN2_HI is exact for |k| < 2¹¹ (Cody and Waite's reduction).
-    const LN2_HI: f64 = 6.931_471_803_691_238_164_9e-1;
-    const LN2_LO: f64 = 1.908_214_929_270_587_700_02e-10;
+    // ln 2 split (Cody and Waite's reduction): LN2_HI has its low 21 mantissa bits zero, so
+    // k·LN2_HI is exact for every k here; LN2_HI + LN2_LO is ln 2 to ~2⁻⁸⁵.
+    const LN2_HI: f64 = f64::from_bits(0x3fe6_2e42_fee0_0000);
+    const LN2_LO: f64 = f64::from_bits(0x3dea_39ef_3579_3c76);
     // Adding 1.5·2⁵² rounds to an integer held in the low mantissa bits.
     const ROUND: f64 = 6_755_399_441_055_744.0;
     const LOWEST: f64 = -708.0;
