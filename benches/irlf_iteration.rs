@@ -289,6 +289,7 @@ fn floats(v: &serde_json::Value, key: &str) -> Vec<f64> {
 fn main() {
     let n_states = env_usize("LFDPIPE_BENCH_STATES", 837_808);
     let repeats = env_usize("LFDPIPE_BENCH_REPEATS", 3).max(1);
+    lfdpipe::memory::keep_freed_memory(); // as the irl stage does
     eprintln!(
         "IRLF iteration: {n_states} states × {N_ACTIONS} actions, {N_FEATURES} features, h = {HORIZON}, {} threads",
         rayon::current_num_threads()
@@ -346,9 +347,15 @@ fn main() {
     write_problem(&dir, &mdp, &pb, repeats);
     drop(mdp); // the peer gets the machine's memory to itself
     let peer = Path::new(env!("CARGO_MANIFEST_DIR")).join("benches/peers/irlf_numpy.py");
+    // The peer gets the allocator settings lfdpipe's IRL stage sets for itself (freed blocks
+    // up to 256 MiB kept for reuse; `memory::keep_freed_memory`), so neither pays page faults
+    // the other is spared.
+    let threshold = (256u32 << 20).to_string();
     let out = Command::new("python3")
         .arg(&peer)
         .arg(&dir)
+        .env("MALLOC_MMAP_THRESHOLD_", &threshold)
+        .env("MALLOC_TRIM_THRESHOLD_", &threshold)
         .output()
         .expect("run python3");
     eprint!("{}", String::from_utf8_lossy(&out.stderr));

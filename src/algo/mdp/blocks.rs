@@ -38,6 +38,8 @@ pub(crate) const MIN_BLOCKS: usize = 8;
 
 #[derive(Debug, Clone)]
 pub(crate) struct Tiles {
+    /// A row offset's state offset, for the forward pass.
+    to_state: RowToState,
     chunk: usize,
     block: usize,
     n_chunks: usize,
@@ -113,6 +115,7 @@ impl Tiles {
             }
         }
         Some(Tiles {
+            to_state: RowToState::new(n_actions),
             chunk,
             block,
             n_chunks,
@@ -122,6 +125,10 @@ impl Tiles {
             next: nexts,
             prob: probs,
         })
+    }
+
+    pub(crate) fn row_to_state(&self) -> RowToState {
+        self.to_state
     }
 
     pub(crate) fn n_blocks(&self) -> usize {
@@ -152,30 +159,29 @@ impl Tiles {
     }
 }
 
-/// Exact division of a row index by the action count, as one multiplication: ⌊r·m / 2⁶⁴⌋ with
-/// m = ⌈2⁶⁴ / d⌉ equals ⌊r / d⌋ for every r, d < 2³² (the error r·(m − 2⁶⁴/d)/2⁶⁴ < 2⁻³² never
-/// reaches the distance 1/d from ⌊r/d⌋ + 1). The forward pass needs the state of every entry's
-/// row, and a hardware division there cost more than the entry's other work.
+/// Exact division of a tile's row offset by the action count, as one multiplication:
+/// ⌊r·m / 2³²⌋ with m = ⌈2³² / d⌉ equals ⌊r / d⌋ whenever r·d < 2³², which holds for the
+/// offsets of a chunk (r < 2¹⁶, whole states, so d ≤ 2¹⁶): with e = m·d − 2³² < d, the error
+/// r·e / (d·2³²) stays below 1/d, the distance from r/d to the next integer above ⌊r/d⌋. The
+/// forward pass needs the state of every entry's row, and a hardware division there cost more
+/// than the entry's other work.
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct RowToState {
-    magic: u128,
+    magic: u64,
 }
 
 impl RowToState {
-    pub(crate) fn new(n_actions: usize) -> Self {
-        assert!(
-            (1..(1usize << 32)).contains(&n_actions),
-            "action counts are checked by Mdp::new"
-        );
-        let d = n_actions as u128;
+    /// For `n_actions` in 1..=2¹⁶ (the tiles exist only then; see [`Tiles::with_sizes`]).
+    fn new(n_actions: usize) -> Self {
         RowToState {
-            magic: (1u128 << 64).div_ceil(d),
+            magic: (1u64 << 32).div_ceil(n_actions as u64),
         }
     }
 
+    /// The state offset of row offset `row` within its chunk.
     #[inline]
-    pub(crate) fn state(self, row: u32) -> usize {
-        ((row as u128 * self.magic) >> 64) as usize
+    pub(crate) fn state(self, row: u16) -> usize {
+        ((row as u64 * self.magic) >> 32) as usize
     }
 }
 
@@ -185,27 +191,11 @@ mod tests {
 
     #[test]
     fn the_row_division_is_exact() {
-        for d in [
-            1usize,
-            2,
-            3,
-            5,
-            7,
-            9,
-            10,
-            25,
-            1000,
-            65_537,
-            (1 << 31) + 11,
-            u32::MAX as usize,
-        ] {
+        let divisors = (1..=300).chain([1000, 4093, 9999, 32_768, 65_521, 65_535, 65_536]);
+        for d in divisors {
             let div = RowToState::new(d);
-            let probe = (0..2000u64)
-                .chain((0..2000).map(|k| u32::MAX as u64 - k))
-                .chain((1..5000u64).map(|k| (k * d as u64).min(u32::MAX as u64)))
-                .chain((1..5000u64).map(|k| (k * d as u64 - 1).min(u32::MAX as u64)));
-            for r in probe {
-                assert_eq!(div.state(r as u32), r as usize / d, "row {r}, {d} actions");
+            for r in 0..=u16::MAX {
+                assert_eq!(div.state(r), r as usize / d, "row {r}, {d} actions");
             }
         }
     }

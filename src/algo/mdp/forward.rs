@@ -81,6 +81,7 @@ fn forward(mdp: &Mdp, policy: &SoftPolicy, initials: &[&[f64]], discount: f64, p
     let mut bufs: Vec<Vec<f64>> = (0..chunks).map(|_| vec![0f64; n * m]).collect();
     let mut d_next: Vec<f64> = Vec::new();
     let mut weight = 1.0;
+    let mut tiled = false;
     for t in 0..h {
         let pi = policy.step(t);
         // Accumulate γ^t d_t (or γ^t D_t) — parallel over states, each writes its own entries.
@@ -108,9 +109,9 @@ fn forward(mdp: &Mdp, policy: &SoftPolicy, initials: &[&[f64]], discount: f64, p
         }
         // Pushed tile by tile once most states are reached; before that (the first steps
         // from a few start states) the row-ordered scatter, which skips unreached states, does
-        // far less work.
-        let reached = d.iter().filter(|&&x| x != 0.0).count();
-        if let Some(tiles) = mdp.tiles.as_ref().filter(|_| reached * 8 >= d.len()) {
+        // far less work. Once tiled, tiled to the end (no more counting).
+        tiled = tiled || (mdp.tiles.is_some() && d.iter().filter(|&&x| x != 0.0).count() * 8 >= d.len());
+        if let Some(tiles) = mdp.tiles.as_ref().filter(|_| tiled) {
             d_next.resize(n * m, 0.0);
             push_tiled(mdp, tiles, pi, &d, &mut d_next, m);
             std::mem::swap(&mut d, &mut d_next);
@@ -169,7 +170,7 @@ fn scatter<const M: usize>(mdp: &Mdp, pi: &[f32], d: &[f64], buf: &mut [f64], st
 /// their tiles chunk by chunk: each task writes only its blocks (no per-thread buffers to sum;
 /// the result does not depend on the thread count) and reads the row side in increasing order.
 fn push_tiled(mdp: &Mdp, tiles: &Tiles, pi: &[f32], d: &[f64], out: &mut [f64], m: usize) {
-    let to_state = RowToState::new(mdp.n_actions());
+    let to_state = tiles.row_to_state();
     let (chunk, block) = (tiles.chunk_states(), tiles.block_states());
     let chunk_rows = chunk * mdp.n_actions();
     debug_assert_eq!(pi.chunks(chunk_rows).len(), tiles.n_chunks());
@@ -186,9 +187,9 @@ fn push_tiled(mdp: &Mdp, tiles: &Tiles, pi: &[f32], d: &[f64], out: &mut [f64], 
                     to_state,
                 };
                 match m {
-                    1 => pushed.add_into(out, 1),
-                    2 => pushed.add_into(out, 2),
-                    _ => pushed.add_into(out, m),
+                    1 => pushed.add_into::<1>(out),
+                    2 => pushed.add_into::<2>(out),
+                    _ => pushed.add_into_any(out, m),
                 }
             }
         }
@@ -216,14 +217,26 @@ struct Pushed<'a> {
 }
 
 impl Pushed<'_> {
-    /// Always inlined, so the calls with m = 1 and m = 2 compile to loops specialised for them
-    /// (the IRLF case, D and F together, is m = 2).
-    #[inline(always)]
-    fn add_into(&self, out: &mut [f64], m: usize) {
+    /// For M distributions, M known at compile time (the IRLF case, D and F together, is 2):
+    /// the interleaved values are taken as arrays, one bounds check per entry and side.
+    fn add_into<const M: usize>(&self, out: &mut [f64]) {
+        let (out, _) = out.as_chunks_mut::<M>();
+        let (d, _) = self.d.as_chunks::<M>();
         let e = &self.entries;
         for ((&r, &nx), &p) in e.row.iter().zip(e.next).zip(e.prob) {
-            let s = self.to_state.state(r as u32);
-            let pr = self.pi[r as usize] as f64;
+            let (ds, pr) = (&d[self.to_state.state(r)], self.pi[r as usize] as f64);
+            let o = &mut out[nx as usize];
+            for j in 0..M {
+                o[j] += p * (ds[j] * pr);
+            }
+        }
+    }
+
+    /// The same for any number of distributions.
+    fn add_into_any(&self, out: &mut [f64], m: usize) {
+        let e = &self.entries;
+        for ((&r, &nx), &p) in e.row.iter().zip(e.next).zip(e.prob) {
+            let (s, pr) = (self.to_state.state(r), self.pi[r as usize] as f64);
             let at = nx as usize * m;
             for j in 0..m {
                 out[at + j] += p * (self.d[s * m + j] * pr);
