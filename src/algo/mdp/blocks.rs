@@ -6,32 +6,35 @@
 //! IRLF iteration at 4.1 s). Here the entries are cut into tiles: a chunk of rows (at most
 //! `CHUNK_ROWS`, whole states) × a block of `BLOCK_STATES` target states, each tile's entries
 //! in row order. A backup takes one chunk at a time and its tiles block by block: one block of
-//! V stays in L2 while the tile's entries stream past and the chunk's expected values (512 KB)
+//! V stays in L2 while the tile's entries stream past and the chunk's expected values (1 MB)
 //! are summed in increasing row order. A forward step takes a few target blocks per task and
 //! their tiles chunk by chunk: those blocks of d (0.6 MB for two distributions) stay in L2 and
 //! the row side (d, π) is read in increasing order.
 //!
-//! Rows and targets are stored as `u16` offsets from the tile's corner, 12 bytes an entry
-//! with the `f64` probability. Measured on that MDP, two threads (benches/irlf_iteration.rs):
-//! tiling took the iteration from 4.1 to 2.2–2.4 s. The offsets (4 bytes an entry less
-//! than `u32` rows and targets) cost nothing in time and save 0.1 GB: the passes are bound
-//! by the latency of the two L2 accesses an entry makes, not by the stream. Blocks of 20 K
-//! states were ~7 % faster in soft VI than 40 K and 4 K ones the same; 64 K were slower in both
-//! passes. Chunks of 16 K rows were 30 % slower than 64 K (V is then fetched into L2 four
-//! times as often).
+//! Rows and targets are stored as offsets from the tile's corner (`u32` rows, `u16` targets),
+//! 14 bytes an entry with the `f64` probability. Measured on that MDP, two threads
+//! (benches/irlf_iteration.rs): tiling took the iteration from 4.1 to 2.2–2.4 s. The passes
+//! are bound by the work and the L2 accesses of each entry more than by the stream: `f32`
+//! probabilities (8 bytes an entry) measured no faster. Sizes, measured: blocks of 20 K
+//! states ~7 % faster in soft VI than 40 K, 4 K and 32 K the same, 64 K slower in both passes;
+//! chunks of 128 K rows ~10 % faster than 64 K (the forward pass: fewer, longer tiles), 16 K
+//! rows 30 % slower (V is fetched into L2 once per chunk), 256 K slower (the chunk's 2 MB of
+//! expected values no longer stay in L2).
 //!
 //! Within a row the entries are still visited in increasing target order (rows are sorted by
 //! successor and a chunk's tiles are taken in block order), so a row's sum is the same, to
-//! the bit, as over the row-ordered table. Costs 12 bytes an entry on top of the table (0.41 GB
+//! the bit, as over the row-ordered table. Costs 14 bytes an entry on top of the table (0.48 GB
 //! on the thesis-sized MDP); only built for MDPs with at least `MIN_BLOCKS` blocks.
 
 /// Target states per block: 160 KB of f64 V. At most 65,536, so a target is stored as a `u16`
 /// offset into its block.
 pub(crate) const BLOCK_STATES: usize = 20_480;
-/// Rows (state-action pairs) per chunk: a row is stored as a `u16` offset into its chunk, and
-/// the chunk's expected values (512 KB) stay in L2 beside a block of V. With 9 actions 7,281
-/// states, 116 chunks on the thesis-sized MDP.
-pub(crate) const CHUNK_ROWS: usize = 1 << 16;
+/// Rows (state-action pairs) per chunk, whole states: the chunk's expected values (1 MB) stay
+/// in L2 beside a block of V. With 9 actions 14,563 states, 58 chunks on the thesis-sized MDP.
+pub(crate) const CHUNK_ROWS: usize = 1 << 17;
+/// The most actions a state may have for the tiles: a row offset r < 2¹⁷ times the action
+/// count d must stay below 2³² for [`RowToState`]'s exact division.
+const MAX_ACTIONS: usize = 1 << 15;
 /// Fewer blocks than this (up to 143,360 states, 1.1 MB of V) and V fits in L2 as it is: keep
 /// the row-ordered passes.
 pub(crate) const MIN_BLOCKS: usize = 8;
@@ -47,24 +50,23 @@ pub(crate) struct Tiles {
     /// Tile (c, b)'s entries are `starts[c·n_blocks + b]..starts[c·n_blocks + b + 1]`.
     starts: Vec<usize>,
     /// Per entry: its (s, a) row as an offset from the chunk's first row, its target as an
-    /// offset from the block's first state, and the probability. 12 bytes an entry, 4 less
-    /// than the row-ordered table's, which is what the passes stream.
-    row: Vec<u16>,
+    /// offset from the block's first state, and the probability.
+    row: Vec<u32>,
     next: Vec<u16>,
     prob: Vec<f64>,
 }
 
 /// One tile's entries: parallel slices, rows and targets relative to the tile's corner.
 pub(crate) struct Entries<'a> {
-    pub row: &'a [u16],
+    pub row: &'a [u32],
     pub next: &'a [u16],
     pub prob: &'a [f64],
 }
 
 impl Tiles {
     /// Regroup the row-ordered table (`ptr`, `next`, `prob` as in [`super::Mdp`]); `None` when
-    /// the MDP has fewer than `MIN_BLOCKS` blocks of target states or a state has more actions
-    /// than a chunk has rows.
+    /// the MDP has fewer than `MIN_BLOCKS` blocks of target states or more than `MAX_ACTIONS`
+    /// actions.
     pub(crate) fn build(n_states: usize, n_actions: usize, ptr: &[usize], next: &[u32], prob: &[f64]) -> Option<Tiles> {
         let chunk = CHUNK_ROWS / n_actions;
         Self::with_sizes(n_states, n_actions, (chunk, BLOCK_STATES), ptr, next, prob)
@@ -72,7 +74,8 @@ impl Tiles {
     }
 
     /// As [`Self::build`] with given (chunk, block) sizes in states and no minimum (tests use
-    /// small ones); `None` where a chunk's rows or a block's states do not fit a `u16` offset.
+    /// small ones); `None` where a chunk has more than `CHUNK_ROWS` rows, a block more than 2¹⁶
+    /// states (its offsets are `u16`), or a state more than `MAX_ACTIONS` actions.
     pub(crate) fn with_sizes(
         n_states: usize,
         n_actions: usize,
@@ -81,8 +84,8 @@ impl Tiles {
         next: &[u32],
         prob: &[f64],
     ) -> Option<Tiles> {
-        let fits = |n: usize| (1..=1 << 16).contains(&n);
-        if !fits(chunk * n_actions) || !fits(block) {
+        let rows_fit = (1..=CHUNK_ROWS).contains(&(chunk * n_actions)) && n_actions <= MAX_ACTIONS;
+        if !rows_fit || !(1..=1 << 16).contains(&block) {
             return None;
         }
         let (n_chunks, n_blocks) = (n_states.div_ceil(chunk), n_states.div_ceil(block));
@@ -103,12 +106,12 @@ impl Tiles {
         }
         let mut fill = starts.clone();
         let e = next.len();
-        let (mut rows, mut nexts, mut probs) = (vec![0u16; e], vec![0u16; e], vec![0f64; e]);
+        let (mut rows, mut nexts, mut probs) = (vec![0u32; e], vec![0u16; e], vec![0f64; e]);
         for (r, w) in ptr.windows(2).enumerate() {
             for j in w[0]..w[1] {
                 let at = &mut fill[tile(r, next[j])];
-                // Both offsets are below 2¹⁶: checked above.
-                rows[*at] = (r % chunk_rows) as u16;
+                // Offsets below CHUNK_ROWS and 2¹⁶: checked above.
+                rows[*at] = (r % chunk_rows) as u32;
                 nexts[*at] = (next[j] as usize % block) as u16;
                 probs[*at] = prob[j];
                 *at += 1;
@@ -161,8 +164,8 @@ impl Tiles {
 
 /// Exact division of a tile's row offset by the action count, as one multiplication:
 /// ⌊r·m / 2³²⌋ with m = ⌈2³² / d⌉ equals ⌊r / d⌋ whenever r·d < 2³², which holds for the
-/// offsets of a chunk (r < 2¹⁶, whole states, so d ≤ 2¹⁶): with e = m·d − 2³² < d, the error
-/// r·e / (d·2³²) stays below 1/d, the distance from r/d to the next integer above ⌊r/d⌋. The
+/// offsets of a chunk (r < 2¹⁷, d ≤ 2¹⁵): with e = m·d − 2³² < d, the error r·e / (d·2³²)
+/// stays below 1/d, the distance from r/d to the next integer above ⌊r/d⌋. The
 /// forward pass needs the state of every entry's row, and a hardware division there cost more
 /// than the entry's other work.
 #[derive(Debug, Clone, Copy)]
@@ -171,7 +174,7 @@ pub(crate) struct RowToState {
 }
 
 impl RowToState {
-    /// For `n_actions` in 1..=2¹⁶ (the tiles exist only then; see [`Tiles::with_sizes`]).
+    /// For `n_actions` in 1..=`MAX_ACTIONS` (the tiles exist only then).
     fn new(n_actions: usize) -> Self {
         RowToState {
             magic: (1u64 << 32).div_ceil(n_actions as u64),
@@ -180,7 +183,7 @@ impl RowToState {
 
     /// The state offset of row offset `row` within its chunk.
     #[inline]
-    pub(crate) fn state(self, row: u16) -> usize {
+    pub(crate) fn state(self, row: u32) -> usize {
         ((row as u64 * self.magic) >> 32) as usize
     }
 }
@@ -191,10 +194,10 @@ mod tests {
 
     #[test]
     fn the_row_division_is_exact() {
-        let divisors = (1..=300).chain([1000, 4093, 9999, 32_768, 65_521, 65_535, 65_536]);
+        let divisors = (1..=100).chain([127, 1000, 4093, 9999, 32_749, 32_767, MAX_ACTIONS]);
         for d in divisors {
             let div = RowToState::new(d);
-            for r in 0..=u16::MAX {
+            for r in 0..CHUNK_ROWS as u32 {
                 assert_eq!(div.state(r), r as usize / d, "row {r}, {d} actions");
             }
         }
@@ -222,10 +225,10 @@ mod tests {
         );
         let t11 = t.tile(1, 1);
         assert_eq!((t11.row, t11.next), (&[1][..], &[0][..]));
-        // Offsets must fit a u16: no chunk of 2¹⁶ + 1 rows or block of 2¹⁶ + 1 states, and no
-        // tiles by default for a state with more actions than a chunk has rows.
-        assert!(Tiles::with_sizes(3, 2, ((1 << 15) + 1, 2), &ptr, &next, &prob).is_none());
+        // The offsets' limits: chunks of CHUNK_ROWS rows, blocks of 2¹⁶ states (u16 offsets).
+        let half = CHUNK_ROWS / 2;
+        assert!(Tiles::with_sizes(3, 2, (half + 1, 2), &ptr, &next, &prob).is_none());
         assert!(Tiles::with_sizes(3, 2, (2, (1 << 16) + 1), &ptr, &next, &prob).is_none());
-        assert!(Tiles::with_sizes(3, 2, (1 << 15, 1 << 16), &ptr, &next, &prob).is_some());
+        assert!(Tiles::with_sizes(3, 2, (half, 1 << 16), &ptr, &next, &prob).is_some());
     }
 }
