@@ -207,6 +207,25 @@ const PUSH_STATES: usize = 40_960;
 #[cfg(test)]
 const PUSH_STATES: usize = 80;
 
+/// How many entries ahead the push asks for the policy and target lines it will touch. The
+/// policy's lines are the push's stall (each tile reads a chunk's π sparsely, every ninth
+/// row or so, which the hardware prefetcher does not follow); asking for them and for the
+/// target's visitations 64 entries ahead took the forward pass ~0.78 → ~0.67 s on the
+/// thesis-sized MDP. Asking for d's lines as well, or for V's in soft VI, was slower.
+const PREFETCH_AHEAD: usize = 64;
+
+/// Ask for the cache line of `xs[i]` ahead of its use; nothing where `i` is out of range.
+#[inline(always)]
+fn prefetch<T>(xs: &[T], i: usize) {
+    #[cfg(target_arch = "x86_64")]
+    if i < xs.len() {
+        // SAFETY: a prefetch is a hint that never faults, and the address is in `xs`.
+        unsafe { std::arch::x86_64::_mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(xs.as_ptr().add(i).cast()) };
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = (xs, i);
+}
+
 /// One tile's entries and what their sources carry: the policy and distributions of the
 /// tile's chunk of states.
 struct Pushed<'a> {
@@ -223,7 +242,11 @@ impl Pushed<'_> {
         let (out, _) = out.as_chunks_mut::<M>();
         let (d, _) = self.d.as_chunks::<M>();
         let e = &self.entries;
-        for ((&r, &nx), &p) in e.row.iter().zip(e.next).zip(e.prob) {
+        for (i, ((&r, &nx), &p)) in e.row.iter().zip(e.next).zip(e.prob).enumerate() {
+            if let (Some(&ahead), Some(&to)) = (e.row.get(i + PREFETCH_AHEAD), e.next.get(i + PREFETCH_AHEAD)) {
+                prefetch(self.pi, ahead as usize);
+                prefetch(out, to as usize);
+            }
             let (ds, pr) = (&d[self.to_state.state(r)], self.pi[r as usize] as f64);
             let o = &mut out[nx as usize];
             for j in 0..M {
