@@ -185,7 +185,7 @@ struct Outcome {
 fn iteration(mdp: &Mdp, pb: &Problem, policy: &mut SoftPolicy) -> Outcome {
     let t0 = Instant::now();
     let w: Vec<f64> = pb.w_d.iter().zip(&pb.w_f).map(|(a, b)| a + b).collect();
-    let reward = mdp.reward(&w).expect("reward");
+    let reward = mdp.compact_reward(&w).expect("reward");
     let t1 = Instant::now();
     soft_value_iteration_into(mdp, &reward, HORIZON, DISCOUNT, policy).expect("soft VI");
     drop(reward);

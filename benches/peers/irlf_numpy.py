@@ -28,13 +28,13 @@ def load(d, name, dtype):
 def iteration(T, TT, Phi, PhiT, m, init, mu_tilde_d, mu_tilde_f, w_d, w_f):
     S, A, h, gamma = m["n_states"], m["n_actions"], m["horizon"], m["discount"]
     # Line 8: reward (state features, the same for every action).
-    r = Phi @ (w_d + w_f)
-    R = np.repeat(r[:, None], A, axis=1)
+    # Kept per state and broadcast over the actions (as lfdpipe's compact reward is).
+    r = (Phi @ (w_d + w_f))[:, None]
     # Line 9: soft value iteration, V_h = 0.
     pi = np.empty((h, S, A))
     V = np.zeros(S)
     for t in range(h - 1, -1, -1):
-        Q = R if t == h - 1 else R + gamma * (T @ V).reshape(S, A)
+        Q = np.broadcast_to(r, (S, A)) if t == h - 1 else r + gamma * (T @ V).reshape(S, A)
         mx = Q.max(axis=1)
         E = np.exp(Q - mx[:, None])
         Z = E.sum(axis=1)

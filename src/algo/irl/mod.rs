@@ -210,7 +210,7 @@ pub(crate) fn learn_with_line_13_sign(
     for i in 0..cfg.iterations {
         let w: Vec<f64> = w_d.iter().zip(&w_f).map(|(a, b)| a + b).collect();
         let reward = mdp
-            .reward(&w)
+            .compact_reward(&w)
             .map_err(|e| format!("iteration {i}: the weights diverged ({e}); lower learning_rate"))?;
         soft_value_iteration_into(mdp, &reward, cfg.horizon, cfg.discount, &mut policy)
             .map_err(|e| format!("iteration {i}: {e} (the weights may have diverged; lower learning_rate)"))?;

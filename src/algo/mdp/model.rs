@@ -196,6 +196,21 @@ impl Mdp {
         }
     }
 
+    /// The reward in its smallest form for [`super::soft_value_iteration`]: one entry per state
+    /// where the features are state features (every action of a state has the same reward), as
+    /// [`Self::reward`] otherwise. At the thesis' size 6.7 MB instead of 60 MB, read once per
+    /// backup.
+    pub fn compact_reward(&self, w: &[f64]) -> Result<Vec<f64>, String> {
+        if self.features.per_state {
+            self.check_weights(w, "w")?;
+            Ok((0..self.n_states)
+                .map(|s| self.features.row(s).map(|(i, v)| w[i] * v).sum())
+                .collect())
+        } else {
+            self.reward(w)
+        }
+    }
+
     pub(crate) fn check_weights(&self, w: &[f64], name: &str) -> Result<(), String> {
         if w.len() != self.features.k {
             return Err(format!(

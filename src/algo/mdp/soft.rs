@@ -75,8 +75,10 @@ impl SoftPolicy {
 /// Q_t(s,a) = r(s,a) + γ Σ_s' T(s,a,s') V_{t+1}(s'), V_t(s) = log Σ_a exp Q_t(s,a),
 /// π_t(a|s) = exp(Q_t(s,a) − V_t(s)). `discount` = 1.0 is the thesis' undiscounted horizon.
 ///
-/// `reward` is indexed s·n_actions + a (see [`Mdp::reward`]); −∞ entries forbid an action: it
-/// gets probability 0 and no NaN arises. A state whose actions are all −∞ has V_t = −∞ and gets
+/// `reward` is indexed s·n_actions + a (see [`Mdp::reward`]), or has one entry per state,
+/// shared by all its actions (see [`Mdp::compact_reward`]; 1/n_actions of the memory and of
+/// the traffic per backup). −∞ entries forbid an action: it gets probability 0 and no NaN
+/// arises. A state whose actions are all −∞ has V_t = −∞ and gets
 /// the uniform policy (any choice is infinitely bad there; uniform keeps the forward pass a
 /// proper distribution). NaN and +∞ rewards are errors.
 pub fn soft_value_iteration(mdp: &Mdp, reward: &[f64], horizon: usize, discount: f64) -> Result<SoftPolicy, String> {
@@ -99,9 +101,11 @@ pub fn soft_value_iteration_into(
     let mut v_next = std::mem::take(&mut policy.values0);
     *policy = SoftPolicy::default();
     let (n, na) = (mdp.n_states(), mdp.n_actions());
-    if reward.len() != n * na {
+    let per_state = reward.len() == n && na > 1;
+    if !per_state && reward.len() != n * na {
         return Err(format!(
-            "reward: {} entries given, expected n_states·n_actions = {}·{} = {}",
+            "reward: {} entries given, expected n_states·n_actions = {}·{} = {} (or n_states, one \
+             per state for all its actions)",
             reward.len(),
             n,
             na,
@@ -109,13 +113,21 @@ pub fn soft_value_iteration_into(
         ));
     }
     if let Some(i) = reward.iter().position(|r| r.is_nan() || *r == f64::INFINITY) {
+        let at = if per_state {
+            format!("state {i}")
+        } else {
+            format!("state {}, action {}", i / na, i % na)
+        };
         return Err(format!(
-            "reward[{i}] (state {}, action {}) is {}; rewards must be finite or −∞",
-            i / na,
-            i % na,
+            "reward[{i}] ({at}) is {}; rewards must be finite or −∞",
             reward[i]
         ));
     }
+    let reward = Rewards {
+        values: reward,
+        per_state,
+        na,
+    };
     if horizon == 0 {
         return Err("horizon must be at least 1".into());
     }
@@ -159,9 +171,9 @@ pub fn soft_value_iteration_into(
                     let q = &mut ev[..rows.len()];
                     if future {
                         expected_values(mdp, &v_next, rows.clone(), &mut row_of, q);
-                        add_rewards(q, &reward[rows], discount);
+                        reward.into_q(q, rows.start, Some(discount));
                     } else {
-                        q.copy_from_slice(&reward[rows]);
+                        reward.into_q(q, rows.start, None);
                     }
                     soft_max_states(q, na, &mut pi[g * na..states.end * na], &mut v[states]);
                 }
@@ -182,7 +194,7 @@ pub fn soft_value_iteration_into(
 /// One backup Q_t = r + γ·T·V_{t+1}, V_t = softmax, over the tiles.
 struct Backup<'a> {
     mdp: &'a Mdp,
-    reward: &'a [f64],
+    reward: Rewards<'a>,
     discount: f64,
     v_next: &'a [f64],
 }
@@ -209,7 +221,7 @@ impl Backup<'_> {
                         ev[r as usize] += p * v_block[nx as usize];
                     }
                 }
-                add_rewards(ev, &self.reward[r0..r0 + pi.len()], self.discount);
+                self.reward.into_q(ev, r0, Some(self.discount));
                 soft_max_states(ev, na, pi, v);
             });
     }
@@ -252,11 +264,35 @@ fn expected_values(mdp: &Mdp, v: &[f64], rows: std::ops::Range<usize>, row_of: &
     }
 }
 
-/// q = r + γ·q in place: the expected values of the rows become their Q values; a −∞ reward
-/// stays −∞ (never −∞ + γ·x, and never 0·(−∞)).
-fn add_rewards(q: &mut [f64], reward: &[f64], discount: f64) {
-    for (q, &r) in q.iter_mut().zip(reward) {
-        *q = if r == f64::NEG_INFINITY { r } else { r + discount * *q };
+/// The rewards of a soft VI, per (s, a) row or per state.
+#[derive(Clone, Copy)]
+struct Rewards<'a> {
+    values: &'a [f64],
+    per_state: bool,
+    na: usize,
+}
+
+impl Rewards<'_> {
+    /// For the rows from `first_row` on (whole states), q = r + γ·q in place, the expected
+    /// values becoming Q values, or q = r where there is no future (`None`). A −∞ reward stays
+    /// −∞ (never −∞ + γ·x, and never 0·(−∞)).
+    fn into_q(self, q: &mut [f64], first_row: usize, discount: Option<f64>) {
+        let q_value = |r: f64, ev: f64| match discount {
+            Some(g) if r != f64::NEG_INFINITY => r + g * ev,
+            _ => r,
+        };
+        if self.per_state {
+            let states = q.chunks_exact_mut(self.na).zip(&self.values[first_row / self.na..]);
+            for (qs, &r) in states {
+                for x in qs {
+                    *x = q_value(r, *x);
+                }
+            }
+        } else {
+            for (x, &r) in q.iter_mut().zip(&self.values[first_row..]) {
+                *x = q_value(r, *x);
+            }
+        }
     }
 }
 

@@ -369,3 +369,34 @@ fn tiled_passes_match_the_row_ordered_ones() {
         }
     }
 }
+
+/// A reward given per state (state features, `Mdp::compact_reward`) plans exactly as the same
+/// reward repeated for every action, row-ordered and tiled, −∞ states included; a reward of any
+/// other length is refused with both expected lengths named.
+#[test]
+fn a_per_state_reward_plans_as_the_same_reward_per_pair() {
+    let (n, na, h) = (300, 3, 5);
+    let plain = random_mdp(31, n, na, 4, 9, true).with_tiles(None);
+    let w = random_vec(32, 4, 1.0);
+    let mut per_state = plain.compact_reward(&w).expect("reward");
+    assert_eq!(per_state.len(), n);
+    per_state[5] = f64::NEG_INFINITY;
+    let per_pair: Vec<f64> = per_state.iter().flat_map(|&r| std::iter::repeat_n(r, na)).collect();
+    let expanded = plain.reward(&w).expect("reward");
+    assert_eq!(&expanded[..15], &per_pair[..15]);
+    for mdp in [plain.clone(), plain.clone().with_tiles(Some((20, 30)))] {
+        for discount in [1.0, 0.5, 0.0] {
+            let a = soft_value_iteration(&mdp, &per_state, h, discount).expect("plan");
+            let b = soft_value_iteration(&mdp, &per_pair, h, discount).expect("plan");
+            assert_eq!(a.soft_values(), b.soft_values(), "γ = {discount}");
+            for t in 0..h {
+                assert_eq!(a.step(t), b.step(t), "π_{t}, γ = {discount}");
+            }
+        }
+    }
+    let err = soft_value_iteration(&plain, &per_pair[..n + 1], h, 1.0).unwrap_err();
+    assert!(err.contains("900") && err.contains("n_states"), "{err}");
+    per_state[7] = f64::NAN;
+    let err = soft_value_iteration(&plain, &per_state, h, 1.0).unwrap_err();
+    assert!(err.contains("reward[7] (state 7)"), "{err}");
+}
