@@ -41,7 +41,8 @@ pub fn model_feature_expectations_many(
     // of S·A per distribution.
     let per_pair = !mdp.features.per_state;
     let visits = forward(mdp, policy, initials, discount, per_pair);
-    Ok(visits.iter().map(|v| mdp.features.weighted_sum(v)).collect())
+    // One distribution per thread (D and F for IRLF).
+    Ok(visits.par_iter().map(|v| mdp.features.weighted_sum(v)).collect())
 }
 
 fn check(mdp: &Mdp, policy: &SoftPolicy, initials: &[&[f64]], discount: f64) -> Result<(), String> {

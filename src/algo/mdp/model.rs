@@ -5,6 +5,7 @@
 //! probabilities stay `f64` because the backups sum many of them and the rows must sum to 1.
 
 use super::blocks::Tiles;
+use rayon::prelude::*;
 
 /// One entry of the transition function T(s, a, next) = p.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -204,6 +205,7 @@ impl Mdp {
         if self.features.per_state {
             self.check_weights(w, "w")?;
             Ok((0..self.n_states)
+                .into_par_iter()
                 .map(|s| self.features.row(s).map(|(i, v)| w[i] * v).sum())
                 .collect())
         } else {
