@@ -54,17 +54,20 @@
 //! softmax (`algo::mdp` `softmax.rs`: one flat loop over a chunk's Q values, AVX-512 here),
 //! (2) tiles with row and target offsets (14 bytes an entry instead of 16) in chunks of 128 K
 //! rows, (3) planning into the previous iteration's policy and keeping freed memory, as
-//! `irl::learn` and the irl stage now do (page faults had cost ~0.4 CPU s an iteration), and
-//! (4) a cheaper row division in the forward push. Repeats after a first, cold one (both tools;
-//! the peer runs with the same malloc thresholds); two runs, median of 3 each: lfdpipe 1.63 s
-//! and 1.74 s (range 1.57–1.82; soft VI 0.80–0.99, forward D+F 0.74–0.84), peak RSS 1.57 GiB;
-//! numpy/scipy 14.0 s both times (13.9–14.2), 2.43 GiB: 8.6× and 8.1×. The first, cold
-//! iteration took 1.9 s. Results agree to 1.6e-9 relative, as before. The < 2 s and < 4 GiB
-//! goals are met; ≥ 10× is not. Where the rest goes: the soft-VI gather ~2.6 ns an entry per
-//! core (1.7 ns in isolation with every array cache-resident), the forward push ~3.6 ns (a
-//! random read-modify-write of the target's two visitations); `f32` probabilities, sorting
-//! tiles by target, AVX-512 gathers with conflict detection (slower than scalar: 2.3 vs 1.7 ns)
-//! and removing every bounds check were each measured and gained nothing.
+//! `irl::learn` and the irl stage now do (page faults had cost ~0.4 CPU s an iteration),
+//! (4) prefetching the policy and target lines in the forward push, and (5) a reward per state
+//! (`Mdp::compact_reward`; the peer broadcasts its own per-state reward likewise). Repeats
+//! after a first, cold one (both tools; the peer runs with the same malloc thresholds); five
+//! runs, median of 3 each: lfdpipe 1.42, 1.47, 1.42, 1.53, 1.50 s (soft VI ~0.73, forward
+//! D+F ~0.68), peak RSS 1.52 GiB; numpy/scipy 14.1, 14.0, 14.0, 14.5, 12.8 s, 2.36–2.43 GiB:
+//! 9.9×, 9.5×, 9.8×, 9.5×, 8.6×. The first, cold iteration took 1.9–3.0 s. Results agree to
+//! 1.6e-9 relative, as before. The < 2 s and < 4 GiB goals are met; ≥ 10× is not, by ~5 %.
+//! Where the rest goes: the soft-VI gather ~2.4 ns an entry per core (1.7 ns in isolation with
+//! every array cache-resident), the forward push ~3 ns (a random read-modify-write of the
+//! target's two visitations), the softmax ~0.15 s. `f32` probabilities, sorting tiles by
+//! target, AVX-512 gathers with conflict detection (slower than scalar: 2.3 vs 1.7 ns),
+//! removing every bounds check, prefetching V in soft VI or d in the push, and transparent huge
+//! pages were each measured and gained nothing.
 //! Environment: LFDPIPE_BENCH_STATES (default 837808), LFDPIPE_BENCH_REPEATS (default 3),
 //! LFDPIPE_BENCH_DIR (where the MDP is written for the peer; default a temp dir),
 //! LFDPIPE_BENCH_SKIP_PEER=1 to time lfdpipe alone.
