@@ -200,8 +200,7 @@ fn push_tiled(mdp: &Mdp, tiles: &Tiles, pi: &[f32], d: &[f64], out: &mut [f64], 
 /// Target states one forward task pushes into: 640 KB of two interleaved visitations, in L2.
 /// Each task reads the whole row side (π and d, 43 MB a step on the thesis-sized MDP), so
 /// fewer, larger groups would read less, but 80 K states (1.3 MB) measured 25 % slower; 20 K
-/// and 40 K the same. This re-reading, not the entries, bounds the forward step: it gains
-/// 1.5× from a second thread where soft VI gains 2×.
+/// and 40 K the same. Those policy reads are what the push waits on (see `PREFETCH_AHEAD`).
 #[cfg(not(test))]
 const PUSH_STATES: usize = 40_960;
 /// In tests, two blocks of the small test tiles, so that several groups are pushed.
@@ -256,7 +255,7 @@ impl Pushed<'_> {
         }
     }
 
-    /// The same for any number of distributions.
+    /// The same for any number of distributions (not a hot path: no prefetching).
     fn add_into_any(&self, out: &mut [f64], m: usize) {
         let e = &self.entries;
         for ((&r, &nx), &p) in e.row.iter().zip(e.next).zip(e.prob) {

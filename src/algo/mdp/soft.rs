@@ -15,6 +15,9 @@ pub(crate) const STATE_BLOCK: usize = 2048;
 /// entries, 452 MB in `f32` against 905 MB in `f64`. They are computed in `f64` and rounded
 /// once, so each is within a relative 6e-8 of the exact value; all sums over them (visitations,
 /// feature expectations) are accumulated in `f64`.
+///
+/// `SoftPolicy::default()` is empty (horizon 0, no states): something to plan into with
+/// [`soft_value_iteration_into`].
 #[derive(Debug, Clone, Default)]
 pub struct SoftPolicy {
     horizon: usize,
