@@ -183,18 +183,23 @@ impl Mdp {
     /// r(s, a) = wᵀφ(s, a), indexed s·n_actions + a. Non-finite weights are an error (a −∞
     /// reward is meant to be built by the caller, not to come out of a diverged weight).
     pub fn reward(&self, w: &[f64]) -> Result<Vec<f64>, String> {
-        self.check_weights(w, "w")?;
-        let per_row = |r: usize| -> f64 { self.features.row(r).map(|(i, v)| w[i] * v).sum() };
         if self.features.per_state {
-            let mut out = Vec::with_capacity(self.n_states * self.n_actions);
-            for s in 0..self.n_states {
-                let v = per_row(s);
-                out.extend(std::iter::repeat_n(v, self.n_actions));
-            }
-            Ok(out)
+            let per_state = self.compact_reward(w)?;
+            Ok(per_state
+                .iter()
+                .flat_map(|&r| std::iter::repeat_n(r, self.n_actions))
+                .collect())
         } else {
-            Ok((0..self.n_states * self.n_actions).map(per_row).collect())
+            self.check_weights(w, "w")?;
+            Ok((0..self.n_states * self.n_actions)
+                .map(|r| self.feature_dot(r, w))
+                .collect())
         }
+    }
+
+    /// φ(row)·w for one feature row (a state's or a pair's, as the features are stored).
+    fn feature_dot(&self, row: usize, w: &[f64]) -> f64 {
+        self.features.row(row).map(|(i, v)| w[i] * v).sum()
     }
 
     /// The reward in its smallest form for [`super::soft_value_iteration`]: one entry per state
@@ -206,7 +211,7 @@ impl Mdp {
             self.check_weights(w, "w")?;
             Ok((0..self.n_states)
                 .into_par_iter()
-                .map(|s| self.features.row(s).map(|(i, v)| w[i] * v).sum())
+                .map(|s| self.feature_dot(s, w))
                 .collect())
         } else {
             self.reward(w)

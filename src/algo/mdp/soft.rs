@@ -174,10 +174,8 @@ pub fn soft_value_iteration_into(
                     let q = &mut ev[..rows.len()];
                     if future {
                         expected_values(mdp, &v_next, rows.clone(), &mut row_of, q);
-                        reward.into_q(q, rows.start, Some(discount));
-                    } else {
-                        reward.into_q(q, rows.start, None);
                     }
+                    reward.into_q(q, rows.start, future.then_some(discount));
                     soft_max_states(q, na, &mut pi[g * na..states.end * na], &mut v[states]);
                 }
             });
