@@ -6,38 +6,43 @@
 //! IRLF iteration at 4.1 s). Here the entries are cut into tiles: a chunk of rows (at most
 //! `CHUNK_ROWS`, whole states) × a block of `BLOCK_STATES` target states, each tile's entries
 //! in row order. A backup takes one chunk at a time and its tiles block by block: one block of
-//! V stays in L2 while the tile's entries stream past and the chunk's expected values (1 MB)
-//! are summed in increasing row order. A forward step takes a few target blocks per task and
-//! their tiles chunk by chunk: those blocks of d (0.6 MB for two distributions) stay in L2 and
-//! the row side (d, π) is read in increasing order.
+//! V stays in L2 while the tile's entries stream past and the chunk's expected values (512 KB)
+//! are summed in increasing row order. A forward step takes one target block per task and its
+//! tiles chunk by chunk: that block of d (512 KB for two distributions) stays in L2 and the
+//! row side (d, π) is read in increasing order.
 //!
-//! Rows and targets are stored as offsets from the tile's corner (`u32` rows, `u16` targets),
-//! 14 bytes an entry with the `f64` probability. Measured on that MDP, two threads
-//! (benches/irlf_iteration.rs): tiling took the iteration from 4.1 to 2.2–2.4 s. The passes
-//! are bound by the work and the L2 accesses of each entry more than by the stream: `f32`
-//! probabilities (8 bytes an entry) measured no faster. Sizes, measured: blocks of 20 K
-//! states ~7 % faster in soft VI than 40 K, 4 K and 32 K the same, 64 K slower in both passes;
-//! chunks of 128 K rows ~10 % faster than 64 K (the forward pass: fewer, longer tiles), 16 K
-//! rows 30 % slower (V is fetched into L2 once per chunk), 256 K slower (the chunk's 2 MB of
-//! expected values no longer stay in L2).
+//! Rows and targets are stored as `u16` offsets from the tile's corner, 12 bytes an entry with
+//! the `f64` probability. Measured on that MDP, two threads (benches/irlf_iteration.rs):
+//! tiling took the iteration from 4.1 to 2.2–2.4 s. The passes are bound by the L2 accesses of
+//! each entry (its row's sum, its target's value) more than by the stream; what keeps them in
+//! L2 decides the sizes. Measured on a second VM of the same kind (Ice Lake, 1.25 MB L2 a
+//! core), with a C model of both loops and then in the bench: chunks of 64 K rows and blocks
+//! of 32 K states took a backup from 47 to 38 ms and a forward step from 64 to 57 ms against
+//! the earlier 128 K rows × 20 K states (u32 rows, 14 bytes an entry), the iteration from 1.76
+//! to 1.58 s. Chunks of 128 K or 256 K rows leave too little of L2 beside their expected values
+//! (48 and 57 ms a backup); 32 K rows or fewer fetch V into L2 too often (41 ms, 16 K: 52 ms);
+//! blocks of 16 K, 24 K or 64 K states were the same or slower (37–43 ms). `f32`
+//! probabilities (8 bytes an entry) would save ~15 % more of a backup but change the model
+//! by up to 6e-8 per entry; they are not used.
 //!
 //! Within a row the entries are still visited in increasing target order (rows are sorted by
 //! successor and a chunk's tiles are taken in block order), so a row's sum is the same, to
-//! the bit, as over the row-ordered table. Costs 14 bytes an entry on top of the table (0.48 GB
+//! the bit, as over the row-ordered table. Costs 12 bytes an entry on top of the table (0.41 GB
 //! on the thesis-sized MDP); only built for MDPs with at least `MIN_BLOCKS` blocks.
 
-/// Target states per block: 160 KB of f64 V. At most 65,536, so a target is stored as a `u16`
+/// Target states per block: 256 KB of f64 V. At most 65,536, so a target is stored as a `u16`
 /// offset into its block.
-pub(crate) const BLOCK_STATES: usize = 20_480;
-/// Rows (state-action pairs) per chunk, whole states: the chunk's expected values (1 MB) stay
-/// in L2 beside a block of V. With 9 actions 14,563 states, 58 chunks on the thesis-sized MDP.
-pub(crate) const CHUNK_ROWS: usize = 1 << 17;
-/// The most actions a state may have for the tiles: a row offset r < 2¹⁷ times the action
+pub(crate) const BLOCK_STATES: usize = 32_768;
+/// Rows (state-action pairs) per chunk, whole states: the chunk's expected values (512 KB) stay
+/// in L2 beside a block of V. At most 2¹⁶, so a row is stored as a `u16` offset into its chunk.
+/// With 9 actions 7,281 states, 116 chunks on the thesis-sized MDP.
+pub(crate) const CHUNK_ROWS: usize = 1 << 16;
+/// The most actions a state may have for the tiles: a row offset r < 2¹⁶ times the action
 /// count d must stay below 2³² for [`RowToState`]'s exact division.
-const MAX_ACTIONS: usize = 1 << 15;
-/// Fewer blocks than this (up to 143,360 states, 1.1 MB of V) and V fits in L2 as it is: keep
+const MAX_ACTIONS: usize = 1 << 16;
+/// Fewer blocks than this (up to 131,072 states, 1 MB of V) and V fits in L2 as it is: keep
 /// the row-ordered passes.
-pub(crate) const MIN_BLOCKS: usize = 8;
+pub(crate) const MIN_BLOCKS: usize = 5;
 
 #[derive(Debug, Clone)]
 pub(crate) struct Tiles {
@@ -51,14 +56,14 @@ pub(crate) struct Tiles {
     starts: Vec<usize>,
     /// Per entry: its (s, a) row as an offset from the chunk's first row, its target as an
     /// offset from the block's first state, and the probability.
-    row: Vec<u32>,
+    row: Vec<u16>,
     next: Vec<u16>,
     prob: Vec<f64>,
 }
 
 /// One tile's entries: parallel slices, rows and targets relative to the tile's corner.
 pub(crate) struct Entries<'a> {
-    pub row: &'a [u32],
+    pub row: &'a [u16],
     pub next: &'a [u16],
     pub prob: &'a [f64],
 }
@@ -106,12 +111,12 @@ impl Tiles {
         }
         let mut fill = starts.clone();
         let e = next.len();
-        let (mut rows, mut nexts, mut probs) = (vec![0u32; e], vec![0u16; e], vec![0f64; e]);
+        let (mut rows, mut nexts, mut probs) = (vec![0u16; e], vec![0u16; e], vec![0f64; e]);
         for (r, w) in ptr.windows(2).enumerate() {
             for j in w[0]..w[1] {
                 let at = &mut fill[tile(r, next[j])];
-                // Offsets below CHUNK_ROWS and 2¹⁶: checked above.
-                rows[*at] = (r % chunk_rows) as u32;
+                // Offsets below CHUNK_ROWS = 2¹⁶ and 2¹⁶: checked above.
+                rows[*at] = (r % chunk_rows) as u16;
                 nexts[*at] = (next[j] as usize % block) as u16;
                 probs[*at] = prob[j];
                 *at += 1;
@@ -164,7 +169,7 @@ impl Tiles {
 
 /// Exact division of a tile's row offset by the action count, as one multiplication:
 /// ⌊r·m / 2³²⌋ with m = ⌈2³² / d⌉ equals ⌊r / d⌋ whenever r·d < 2³², which holds for the
-/// offsets of a chunk (r < 2¹⁷, d ≤ 2¹⁵): with e = m·d − 2³² < d, the error r·e / (d·2³²)
+/// offsets of a chunk (r < 2¹⁶, d ≤ 2¹⁶): with e = m·d − 2³² < d, the error r·e / (d·2³²)
 /// stays below 1/d, the distance from r/d to the next integer above ⌊r/d⌋. The
 /// forward pass needs the state of every entry's row, and a hardware division there cost more
 /// than the entry's other work.
@@ -183,7 +188,7 @@ impl RowToState {
 
     /// The state offset of row offset `row` within its chunk.
     #[inline]
-    pub(crate) fn state(self, row: u32) -> usize {
+    pub(crate) fn state(self, row: u16) -> usize {
         ((row as u64 * self.magic) >> 32) as usize
     }
 }
@@ -194,10 +199,10 @@ mod tests {
 
     #[test]
     fn the_row_division_is_exact() {
-        let divisors = (1..=100).chain([127, 1000, 4093, 9999, 32_749, 32_767, MAX_ACTIONS]);
+        let divisors = (1..=100).chain([127, 1000, 4093, 9999, 32_749, 32_767, 65_521, MAX_ACTIONS]);
         for d in divisors {
             let div = RowToState::new(d);
-            for r in 0..CHUNK_ROWS as u32 {
+            for r in 0..=u16::MAX {
                 assert_eq!(div.state(r), r as usize / d, "row {r}, {d} actions");
             }
         }

@@ -1,7 +1,7 @@
 //! Finite-horizon soft value iteration (thesis eq 3.12) and the time-indexed policy it yields.
 
 use super::blocks::Tiles;
-use super::softmax::soft_max_states;
+use super::softmax::{soft_max_shared_shift, soft_max_states, MAX_SHARED_SPREAD};
 use super::Mdp;
 use rayon::prelude::*;
 
@@ -149,12 +149,20 @@ pub fn soft_value_iteration_into(
         // At the last step V_{t+1} = 0 and with γ = 0 the future never counts: skipping the
         // backup there also avoids 0·(−∞).
         let future = t + 1 < horizon && discount != 0.0;
+        let finish = Finish {
+            reward,
+            discount: future.then_some(discount),
+            shared_hi: if future && reward.per_state {
+                shared_shift(&v_next, discount)
+            } else {
+                None
+            },
+        };
         let step = &mut probs[t * n * na..(t + 1) * n * na];
         if let (true, Some(tiles)) = (future, &mdp.tiles) {
             let backup = Backup {
                 mdp,
-                reward,
-                discount,
+                finish,
                 v_next: &v_next,
             };
             backup.tiled(tiles, step, &mut v_cur);
@@ -175,8 +183,7 @@ pub fn soft_value_iteration_into(
                     if future {
                         expected_values(mdp, &v_next, rows.clone(), &mut row_of, q);
                     }
-                    reward.into_q(q, rows.start, future.then_some(discount));
-                    soft_max_states(q, na, &mut pi[g * na..states.end * na], &mut v[states]);
+                    finish.soft_max(q, rows.start, &mut pi[g * na..states.end * na], &mut v[states]);
                 }
             });
         std::mem::swap(&mut v_cur, &mut v_next);
@@ -195,8 +202,7 @@ pub fn soft_value_iteration_into(
 /// One backup Q_t = r + γ·T·V_{t+1}, V_t = softmax, over the tiles.
 struct Backup<'a> {
     mdp: &'a Mdp,
-    reward: Rewards<'a>,
-    discount: f64,
+    finish: Finish<'a>,
     v_next: &'a [f64],
 }
 
@@ -222,8 +228,7 @@ impl Backup<'_> {
                         ev[r as usize] += p * v_block[nx as usize];
                     }
                 }
-                self.reward.into_q(ev, r0, Some(self.discount));
-                soft_max_states(ev, na, pi, v);
+                self.finish.soft_max(ev, r0, pi, v);
             });
     }
 }
@@ -295,6 +300,52 @@ impl Rewards<'_> {
             }
         }
     }
+}
+
+/// How one step turns expected values into Q, V and π.
+#[derive(Clone, Copy)]
+struct Finish<'a> {
+    reward: Rewards<'a>,
+    /// γ where the step has a future (`None` at the last step, or with γ = 0).
+    discount: Option<f64>,
+    /// The largest finite V_{t+1}, where the rewards are per state and the finite V_{t+1} lie
+    /// close enough together for [`soft_max_shared_shift`].
+    shared_hi: Option<f64>,
+}
+
+impl Finish<'_> {
+    /// For the rows from `first_row` on (whole states), whose expected values are in `q`
+    /// (overwritten): V and π of their states.
+    fn soft_max(self, q: &mut [f64], first_row: usize, pi: &mut [f32], v: &mut [f64]) {
+        let na = self.reward.na;
+        match (self.shared_hi, self.discount) {
+            (Some(hi), Some(g)) => soft_max_shared_shift(q, na, (g, hi), &self.reward.values[first_row / na..], pi, v),
+            _ => {
+                self.reward.into_q(q, first_row, self.discount);
+                soft_max_states(q, na, pi, v);
+            }
+        }
+    }
+}
+
+/// The largest finite value of `v` where γ·(largest − smallest) over the finite values is at
+/// most [`MAX_SHARED_SPREAD`] (0 where none is finite: every expected value is then −∞).
+fn shared_shift(v: &[f64], discount: f64) -> Option<f64> {
+    let (lo, hi) = v
+        .par_iter()
+        .filter(|x| x.is_finite())
+        .fold(
+            || (f64::INFINITY, f64::NEG_INFINITY),
+            |(lo, hi), &x| (lo.min(x), hi.max(x)),
+        )
+        .reduce(
+            || (f64::INFINITY, f64::NEG_INFINITY),
+            |a, b| (a.0.min(b.0), a.1.max(b.1)),
+        );
+    if lo > hi {
+        return Some(0.0);
+    }
+    (discount * (hi - lo) <= MAX_SHARED_SPREAD).then_some(hi)
 }
 
 pub(crate) fn check_discount(discount: f64) -> Result<(), String> {

@@ -130,6 +130,92 @@ pub(crate) fn soft_max_states(q: &mut [f64], na: usize, pi: &mut [f32], v: &mut 
     }
 }
 
+/// How far apart (after the discount) the finite values of V_{t+1} may be for
+/// [`soft_max_shared_shift`]: its exponents then stay in [−700, 0], where `exp` is normal
+/// (above e^−708) and exact to the last bit or so.
+pub(crate) const MAX_SHARED_SPREAD: f64 = 700.0;
+
+/// The soft maximum of states with one reward per state, Q(s,a) = r(s) + γ·ev(s,a), where each
+/// `ev` (the expected next value) is −∞ or lies in [hi − spread, hi] with γ·spread ≤
+/// [`MAX_SHARED_SPREAD`] (the caller checks this on V_{t+1}, of which each ev is an average).
+///
+/// Shifting every exponent by the same r(s) + γ·hi instead of each state's maximum gives the
+/// same softmax (the shift cancels) and the same V up to rounding, but needs neither a maximum
+/// per state nor the Q values: exp(γ·(ev − hi)) is one flat, vectorised loop over the batch.
+/// That halves the soft maximum's time on the thesis-sized MDP, where the per-state passes
+/// (nine values each, too few for vectors) cost more than the `exp`s.
+///
+/// `ev` is overwritten with the exponentials; `v[i]` = r(s) + γ·hi + ln Σ_a exp(γ·(ev − hi)),
+/// `pi` as in [`soft_max_states`]. A state whose reward is −∞, or whose actions all have
+/// ev = −∞, gets V = −∞ and the uniform policy.
+pub(crate) fn soft_max_shared_shift(
+    ev: &mut [f64],
+    na: usize,
+    (discount, hi): (f64, f64),
+    reward: &[f64],
+    pi: &mut [f32],
+    v: &mut [f64],
+) {
+    debug_assert!(ev.len() == v.len() * na && pi.len() == ev.len() && reward.len() >= v.len());
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx512f")
+            && std::arch::is_x86_feature_detected!("avx512dq")
+            && std::arch::is_x86_feature_detected!("avx512vl")
+        {
+            // SAFETY: the CPU has the features the function is compiled for (checked above).
+            unsafe { shared_shift_avx512(ev, discount, hi) };
+        } else if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: as above, for AVX2.
+            unsafe { shared_shift_avx2(ev, discount, hi) };
+        } else {
+            shared_shift_exp(ev, discount, hi);
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    shared_shift_exp(ev, discount, hi);
+    let base = discount * hi;
+    let states = ev
+        .chunks_exact(na)
+        .zip(pi.chunks_exact_mut(na))
+        .zip(v.iter_mut())
+        .zip(reward);
+    for (((e, p), v), &r) in states {
+        let sum: f64 = e.iter().sum();
+        if sum == 0.0 || r == f64::NEG_INFINITY {
+            // Every action is infinitely bad; uniform keeps the forward pass a distribution.
+            p.fill(1.0 / na as f32);
+            *v = f64::NEG_INFINITY;
+            continue;
+        }
+        let inv = 1.0 / sum;
+        for (p, &e) in p.iter_mut().zip(e) {
+            *p = (e * inv) as f32;
+        }
+        *v = r + base + sum.ln();
+    }
+}
+
+/// ev = exp(γ·(ev − hi)); −∞ gives 0.
+#[inline(always)]
+fn shared_shift_exp(ev: &mut [f64], discount: f64, hi: f64) {
+    for x in ev {
+        *x = exp_lane((*x - hi) * discount);
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn shared_shift_avx2(ev: &mut [f64], discount: f64, hi: f64) {
+    shared_shift_exp(ev, discount, hi)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512dq,avx512vl")]
+fn shared_shift_avx512(ev: &mut [f64], discount: f64, hi: f64) {
+    shared_shift_exp(ev, discount, hi)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -159,6 +245,58 @@ mod tests {
         let mut edge = vec![f64::NEG_INFINITY, -709.0, -1e6, 0.0];
         exp_in_place(&mut edge);
         assert_eq!(edge, vec![0.0, 0.0, 0.0, 1.0]);
+    }
+
+    /// One shift for every state gives the softmax of Q = r + γ·ev to rounding: V within 1e-14
+    /// of the per-state maximum's, π within a unit in f32's last place; −∞ rewards and
+    /// expected values as there.
+    #[test]
+    fn a_shared_shift_gives_the_same_soft_maximum() {
+        let (n, na, discount) = (400, 5, 0.9);
+        let mut seed = 0x2545_f491_4f6c_dd1du64;
+        let mut uniform = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        // Expected values in [hi − 700/γ, hi], as averages of a V_{t+1} of that spread would be.
+        let hi = 35.0;
+        let mut ev: Vec<f64> = (0..n * na).map(|_| hi - 700.0 / discount * uniform().powi(6)).collect();
+        let mut reward: Vec<f64> = (0..n).map(|_| 30.0 * (uniform() - 0.5)).collect();
+        reward[7] = f64::NEG_INFINITY;
+        ev[3 * na + 1] = f64::NEG_INFINITY; // one forbidden action
+        ev[11 * na..12 * na].fill(f64::NEG_INFINITY); // every action of state 11
+        let mut q: Vec<f64> = ev
+            .iter()
+            .enumerate()
+            .map(|(i, &e)| {
+                let r = reward[i / na];
+                if r == f64::NEG_INFINITY {
+                    r
+                } else {
+                    r + discount * e
+                }
+            })
+            .collect();
+        let (mut pi_ref, mut v_ref) = (vec![0f32; n * na], vec![0f64; n]);
+        soft_max_states(&mut q, na, &mut pi_ref, &mut v_ref);
+        let (mut pi, mut v) = (vec![0f32; n * na], vec![0f64; n]);
+        soft_max_shared_shift(&mut ev, na, (discount, hi), &reward, &mut pi, &mut v);
+        for s in 0..n {
+            let (x, y) = (v[s], v_ref[s]);
+            assert!(
+                x == y || (x - y).abs() <= 1e-14 * y.abs().max(1.0),
+                "V({s}): {x} vs {y}"
+            );
+            for a in 0..na {
+                let (x, y) = (pi[s * na + a], pi_ref[s * na + a]);
+                assert!((x - y).abs() <= 1.2e-7 * y.abs(), "π({a}|{s}): {x} vs {y}");
+            }
+        }
+        assert_eq!((v[7], v[11]), (f64::NEG_INFINITY, f64::NEG_INFINITY));
+        assert_eq!(&pi[7 * na..8 * na], &[0.2; 5]);
+        assert_eq!(pi[3 * na + 1], 0.0);
     }
 
     #[test]

@@ -370,9 +370,11 @@ fn tiled_passes_match_the_row_ordered_ones() {
     }
 }
 
-/// A reward given per state (state features, `Mdp::compact_reward`) plans exactly as the same
-/// reward repeated for every action, row-ordered and tiled, −∞ states included; a reward of any
-/// other length is refused with both expected lengths named.
+/// A reward given per state (state features, `Mdp::compact_reward`) plans as the same reward
+/// repeated for every action, row-ordered and tiled, −∞ states included: to rounding where the
+/// soft maximum takes one shift for all states (`softmax::soft_max_shared_shift`), to the bit
+/// where V_{t+1} is spread too widely for that and it falls back to each state's maximum. A
+/// reward of any other length is refused with both expected lengths named.
 #[test]
 fn a_per_state_reward_plans_as_the_same_reward_per_pair() {
     let (n, na, h) = (300, 3, 5);
@@ -381,16 +383,36 @@ fn a_per_state_reward_plans_as_the_same_reward_per_pair() {
     let mut per_state = plain.compact_reward(&w).expect("reward");
     assert_eq!(per_state.len(), n);
     per_state[5] = f64::NEG_INFINITY;
-    let per_pair: Vec<f64> = per_state.iter().flat_map(|&r| std::iter::repeat_n(r, na)).collect();
+    let expand = |r: &[f64]| -> Vec<f64> { r.iter().flat_map(|&x| std::iter::repeat_n(x, na)).collect() };
+    let per_pair = expand(&per_state);
     let expanded = plain.reward(&w).expect("reward");
     assert_eq!(&expanded[..15], &per_pair[..15]);
+    // The same rewards with a few states 2,000 above the rest: V_{t+1} then spans more than
+    // the shared shift allows.
+    let mut wide = per_state.clone();
+    for s in [3, 150, 299] {
+        wide[s] += 2000.0;
+    }
     for mdp in [plain.clone(), plain.clone().with_tiles(Some((20, 30)))] {
         for discount in [1.0, 0.5, 0.0] {
             let a = soft_value_iteration(&mdp, &per_state, h, discount).expect("plan");
             let b = soft_value_iteration(&mdp, &per_pair, h, discount).expect("plan");
-            assert_eq!(a.soft_values(), b.soft_values(), "γ = {discount}");
+            for (s, (x, y)) in a.soft_values().iter().zip(b.soft_values()).enumerate() {
+                let same = x == y || close(*x, *y, 1e-13);
+                assert!(same, "V_0({s}), γ = {discount}: {x} vs {y}");
+            }
             for t in 0..h {
-                assert_eq!(a.step(t), b.step(t), "π_{t}, γ = {discount}");
+                for (i, (x, y)) in a.step(t).iter().zip(b.step(t)).enumerate() {
+                    // π in f32: the two roundings may differ by one unit in the last place.
+                    let same = (x - y).abs() <= 2.5e-7 * y.abs() + 1e-30;
+                    assert!(same, "π_{t}[{i}], γ = {discount}: {x} vs {y}");
+                }
+            }
+            let a = soft_value_iteration(&mdp, &wide, h, discount).expect("plan");
+            let b = soft_value_iteration(&mdp, &expand(&wide), h, discount).expect("plan");
+            assert_eq!(a.soft_values(), b.soft_values(), "wide, γ = {discount}");
+            for t in 0..h {
+                assert_eq!(a.step(t), b.step(t), "wide: π_{t}, γ = {discount}");
             }
         }
     }
