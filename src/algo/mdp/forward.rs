@@ -200,10 +200,9 @@ fn push_tiled(mdp: &Mdp, tiles: &Tiles, pi: &[f32], d: &[f64], out: &mut [f64], 
 /// Target states one forward task pushes into: one block, 512 KB of two interleaved
 /// visitations, in L2. Each task reads the whole row side (π and d, 43 MB a step on the
 /// thesis-sized MDP), so fewer, larger groups would read less, but they no longer stay in L2:
-/// with 32 K-state blocks, two per task (1 MB) measured ~20 % slower in a C model of the loop;
-/// with the earlier 20 K
-/// ones, 80 K states 25 % slower. Those policy reads are what the push waits on (see
-/// `PREFETCH_AHEAD`).
+/// with 32 K-state blocks, two per task (1 MB) measured ~20 % slower in a C model of the
+/// loop; with the earlier 20 K ones, 80 K states 25 % slower. Those policy reads are what the
+/// push waits on (see `PREFETCH_AHEAD`).
 #[cfg(not(test))]
 const PUSH_STATES: usize = 32_768;
 /// In tests, two blocks of the small test tiles, so that several groups are pushed.

@@ -7,14 +7,17 @@
 //! `exp` of the whole batch with a branch-free polynomial the compiler vectorises (4 lanes with
 //! AVX2, 8 with AVX-512, chosen at run time), then the sums, logs and divisions are per state.
 //!
-//! The polynomial is evaluated with separate multiplications and additions (Rust never fuses
-//! them), so every code path returns the same bits on every x86-64 machine.
+//! The polynomial is evaluated with fused multiply-adds, which are rounded once by definition,
+//! so every code path returns the same bits on every machine.
 
 /// exp(x) for x ≤ 709 (−∞ gives 0), within 2.3e-16 relative of the correctly rounded value for
 /// x ≥ −708; results below e^−708 ≈ 3e−308 (subnormal) are flushed to 0.
 ///
 /// x = k·ln 2 + r with |r| ≤ ln 2 / 2, exp(x) = 2^k · exp(r), exp(r) by its Taylor series to
-/// degree 13 (truncation error < 1.2e-17 on that interval).
+/// degree 13 (truncation error < 1.2e-17 on that interval), in Horner's form with fused
+/// multiply-adds: half the operations of separate ones (the `exp`s are operation-bound), and
+/// the same bits on every machine, since a fused multiply-add is rounded once by definition
+/// (in hardware on every x86-64 CPU with AVX2, in software on older ones).
 #[inline(always)]
 fn exp_lane(x: f64) -> f64 {
     const LOG2_E: f64 = std::f64::consts::LOG2_E;
@@ -30,7 +33,7 @@ fn exp_lane(x: f64) -> f64 {
     let k = kr - ROUND;
     let k_bits = kr.to_bits().wrapping_sub(ROUND.to_bits()) as i64;
     let r = (xc - k * LN2_HI) - k * LN2_LO;
-    let mut p = 1.0 / 6_227_020_800.0;
+    let mut p: f64 = 1.0 / 6_227_020_800.0;
     for c in [
         1.0 / 479_001_600.0,
         1.0 / 39_916_800.0,
@@ -46,7 +49,7 @@ fn exp_lane(x: f64) -> f64 {
         1.0,
         1.0,
     ] {
-        p = p * r + c;
+        p = p.mul_add(r, c);
     }
     // 2^k built from its exponent bits; k ∈ [−1022, 1023] after the clamp.
     let scale = f64::from_bits(((k_bits + 1023) as u64) << 52);
@@ -64,7 +67,7 @@ fn exp_portable(xs: &mut [f64]) {
 }
 
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
+#[target_feature(enable = "avx2,fma")]
 fn exp_avx2(xs: &mut [f64]) {
     for x in xs {
         *x = exp_lane(*x);
@@ -72,7 +75,7 @@ fn exp_avx2(xs: &mut [f64]) {
 }
 
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f,avx512dq,avx512vl")]
+#[target_feature(enable = "avx512f,avx512dq,avx512vl,fma")]
 fn exp_avx512(xs: &mut [f64]) {
     for x in xs {
         *x = exp_lane(*x);
@@ -87,12 +90,13 @@ pub(crate) fn exp_in_place(xs: &mut [f64]) {
         if std::arch::is_x86_feature_detected!("avx512f")
             && std::arch::is_x86_feature_detected!("avx512dq")
             && std::arch::is_x86_feature_detected!("avx512vl")
+            && std::arch::is_x86_feature_detected!("fma")
         {
             // SAFETY: the CPU has the features the function is compiled for (checked above).
             unsafe { exp_avx512(xs) };
             return;
         }
-        if std::arch::is_x86_feature_detected!("avx2") {
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
             // SAFETY: as above, for AVX2.
             unsafe { exp_avx2(xs) };
             return;
@@ -162,10 +166,11 @@ pub(crate) fn soft_max_shared_shift(
         if std::arch::is_x86_feature_detected!("avx512f")
             && std::arch::is_x86_feature_detected!("avx512dq")
             && std::arch::is_x86_feature_detected!("avx512vl")
+            && std::arch::is_x86_feature_detected!("fma")
         {
             // SAFETY: the CPU has the features the function is compiled for (checked above).
             unsafe { shared_shift_avx512(ev, discount, hi) };
-        } else if std::arch::is_x86_feature_detected!("avx2") {
+        } else if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
             // SAFETY: as above, for AVX2.
             unsafe { shared_shift_avx2(ev, discount, hi) };
         } else {
@@ -205,13 +210,13 @@ fn shared_shift_exp(ev: &mut [f64], discount: f64, hi: f64) {
 }
 
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
+#[target_feature(enable = "avx2,fma")]
 fn shared_shift_avx2(ev: &mut [f64], discount: f64, hi: f64) {
     shared_shift_exp(ev, discount, hi)
 }
 
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f,avx512dq,avx512vl")]
+#[target_feature(enable = "avx512f,avx512dq,avx512vl,fma")]
 fn shared_shift_avx512(ev: &mut [f64], discount: f64, hi: f64) {
     shared_shift_exp(ev, discount, hi)
 }
