@@ -68,6 +68,27 @@
 //! target, AVX-512 gathers with conflict detection (slower than scalar: 2.3 vs 1.7 ns),
 //! removing every bounds check, prefetching V in soft VI or d in the push, and transparent huge
 //! pages were each measured and gained nothing.
+//!
+//! Re-measured 2026-12-14 on a fresh VM of the same kind (2 cores, Ice Lake, 1.25 MB L2 a
+//! core), where the code above ran 1.76 s against numpy's 11.1 s (6.3×: this machine runs
+//! the L2-bound tiled passes slower and numpy's memory-bound ones faster than the last). After
+//! (1) tiles of 64 K rows × 32 K states with `u16` row offsets (12 bytes an entry; a C model
+//! of both loops showed these sizes 20 % and 10 % faster here than 128 K × 20 K), (2) a soft
+//! maximum that shifts every state by the same amount where the reward is per state and
+//! V_{t+1} spans at most 700/γ (no per-state maximum and no Q pass; `softmax.rs`), and (3) the
+//! `exp` polynomial in fused multiply-adds: three runs, median of 3 each, lfdpipe 1.52, 1.58,
+//! 1.58 s (soft VI ~0.75–0.81, forward D+F ~0.76–0.78), peak RSS 1.45 GiB; numpy/scipy 11.7,
+//! 11.6, 11.5 s, 2.4 GiB: 7.7×, 7.3×, 7.3×. Results agree to 1.6e-9 relative, as before. On
+//! this VM the ≥ 10× goal would need ~1.15 s. Where it goes (perf): the forward push ~0.75 s
+//! (~3.4 ns an entry per core; with the row side kept cache-resident it is still ~2.9 ns), the
+//! soft-VI gather ~0.5 s (~2.2 ns), the soft maximum ~0.2 s. Tried and dropped here: two
+//! blocks per push task (slower: out no longer fits in L2), a push split into a contribution
+//! pass and a scatter pass (15 % slower), prefetching 128 entries ahead (slower than 64) or
+//! not at all (forward +10 %), Estrin's scheme for the `exp` (no faster than Horner's with
+//! FMA), per-action-count compiled soft maxima (slower: the compiler vectorised them across
+//! states with gathers). `f32` probabilities in the tiles would save ~0.1 s but change the
+//! model by up to 6e-8 per entry, and are not used.
+//!
 //! Environment: LFDPIPE_BENCH_STATES (default 837808), LFDPIPE_BENCH_REPEATS (default 3),
 //! LFDPIPE_BENCH_DIR (where the MDP is written for the peer; default a temp dir),
 //! LFDPIPE_BENCH_SKIP_PEER=1 to time lfdpipe alone.

@@ -6,6 +6,8 @@
 //! vectors anyway. Here the maxima are subtracted state by state, then one flat loop takes the
 //! `exp` of the whole batch with a branch-free polynomial the compiler vectorises (4 lanes with
 //! AVX2, 8 with AVX-512, chosen at run time), then the sums, logs and divisions are per state.
+//! With one reward per state (state features, the IRLF case) and V_{t+1} spread narrowly
+//! enough, [`soft_max_shared_shift`] skips the per-state maxima and Q values altogether.
 //!
 //! The polynomial is evaluated with fused multiply-adds, which are rounded once by definition,
 //! so every code path returns the same bits on every machine.
