@@ -17,7 +17,7 @@
 ///
 /// x = k·ln 2 + r with |r| ≤ ln 2 / 2, exp(x) = 2^k · exp(r), exp(r) by its Taylor series to
 /// degree 13 (truncation error < 1.2e-17 on that interval), in Horner's form with fused
-/// multiply-adds: half the operations of separate ones (the `exp`s are operation-bound), and
+/// multiply-adds: half the polynomial's operations (the `exp`s are operation-bound), and
 /// the same bits on every machine, since a fused multiply-add is rounded once by definition
 /// (in hardware on every x86-64 CPU with AVX2, in software on older ones).
 #[inline(always)]
@@ -62,31 +62,29 @@ fn exp_lane(x: f64) -> f64 {
     }
 }
 
-fn exp_portable(xs: &mut [f64]) {
+/// The loop every variant compiles (inlined, so that each gets its own vector width).
+#[inline(always)]
+fn exp_portable(xs: &mut [f64], shift: f64, scale: f64) {
     for x in xs {
-        *x = exp_lane(*x);
+        *x = exp_lane((*x - shift) * scale);
     }
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-fn exp_avx2(xs: &mut [f64]) {
-    for x in xs {
-        *x = exp_lane(*x);
-    }
+fn exp_avx2(xs: &mut [f64], shift: f64, scale: f64) {
+    exp_portable(xs, shift, scale)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx512dq,avx512vl,fma")]
-fn exp_avx512(xs: &mut [f64]) {
-    for x in xs {
-        *x = exp_lane(*x);
-    }
+fn exp_avx512(xs: &mut [f64], shift: f64, scale: f64) {
+    exp_portable(xs, shift, scale)
 }
 
-/// xs[i] = exp(xs[i]) (see [`exp_lane`] for the domain and accuracy), with the widest vectors
-/// this CPU has.
-pub(crate) fn exp_in_place(xs: &mut [f64]) {
+/// xs[i] = exp((xs[i] − shift)·scale) (see [`exp_lane`] for the domain and accuracy), with the
+/// widest vectors this CPU has. With shift 0 and scale 1 the argument is xs[i] exactly.
+fn exp_shifted_in_place(xs: &mut [f64], shift: f64, scale: f64) {
     #[cfg(target_arch = "x86_64")]
     {
         if std::arch::is_x86_feature_detected!("avx512f")
@@ -95,16 +93,21 @@ pub(crate) fn exp_in_place(xs: &mut [f64]) {
             && std::arch::is_x86_feature_detected!("fma")
         {
             // SAFETY: the CPU has the features the function is compiled for (checked above).
-            unsafe { exp_avx512(xs) };
+            unsafe { exp_avx512(xs, shift, scale) };
             return;
         }
         if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
             // SAFETY: as above, for AVX2.
-            unsafe { exp_avx2(xs) };
+            unsafe { exp_avx2(xs, shift, scale) };
             return;
         }
     }
-    exp_portable(xs)
+    exp_portable(xs, shift, scale)
+}
+
+/// xs[i] = exp(xs[i]), with the widest vectors this CPU has.
+pub(crate) fn exp_in_place(xs: &mut [f64]) {
+    exp_shifted_in_place(xs, 0.0, 1.0)
 }
 
 /// For each state i (entries `q[i·na..(i+1)·na]`, its Q values; −∞ forbids an action):
@@ -148,8 +151,9 @@ pub(crate) const MAX_SHARED_SPREAD: f64 = 700.0;
 /// Shifting every exponent by the same r(s) + γ·hi instead of each state's maximum gives the
 /// same softmax (the shift cancels) and the same V up to rounding, but needs neither a maximum
 /// per state nor the Q values: exp(γ·(ev − hi)) is one flat, vectorised loop over the batch.
-/// That halves the soft maximum's time on the thesis-sized MDP, where the per-state passes
-/// (nine values each, too few for vectors) cost more than the `exp`s.
+/// That takes a third off the soft maximum's time on the thesis-sized MDP (29 → 19 ms a step on
+/// one core), where the per-state passes (nine values each, too few for vectors) had cost more
+/// than the `exp`s.
 ///
 /// `ev` is overwritten with the exponentials; `v[i]` = r(s) + γ·hi + ln Σ_a exp(γ·(ev − hi)),
 /// `pi` as in [`soft_max_states`]. A state whose reward is −∞, or whose actions all have
@@ -163,24 +167,8 @@ pub(crate) fn soft_max_shared_shift(
     v: &mut [f64],
 ) {
     debug_assert!(ev.len() == v.len() * na && pi.len() == ev.len() && reward.len() >= v.len());
-    #[cfg(target_arch = "x86_64")]
-    {
-        if std::arch::is_x86_feature_detected!("avx512f")
-            && std::arch::is_x86_feature_detected!("avx512dq")
-            && std::arch::is_x86_feature_detected!("avx512vl")
-            && std::arch::is_x86_feature_detected!("fma")
-        {
-            // SAFETY: the CPU has the features the function is compiled for (checked above).
-            unsafe { shared_shift_avx512(ev, discount, hi) };
-        } else if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
-            // SAFETY: as above, for AVX2.
-            unsafe { shared_shift_avx2(ev, discount, hi) };
-        } else {
-            shared_shift_exp(ev, discount, hi);
-        }
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    shared_shift_exp(ev, discount, hi);
+    // −∞ gives −∞·γ = −∞ (γ > 0 wherever there is a future), whose exp is 0.
+    exp_shifted_in_place(ev, hi, discount);
     let base = discount * hi;
     let states = ev
         .chunks_exact(na)
@@ -203,26 +191,6 @@ pub(crate) fn soft_max_shared_shift(
     }
 }
 
-/// ev = exp(γ·(ev − hi)); −∞ gives 0.
-#[inline(always)]
-fn shared_shift_exp(ev: &mut [f64], discount: f64, hi: f64) {
-    for x in ev {
-        *x = exp_lane((*x - hi) * discount);
-    }
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-fn shared_shift_avx2(ev: &mut [f64], discount: f64, hi: f64) {
-    shared_shift_exp(ev, discount, hi)
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f,avx512dq,avx512vl,fma")]
-fn shared_shift_avx512(ev: &mut [f64], discount: f64, hi: f64) {
-    shared_shift_exp(ev, discount, hi)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -242,7 +210,7 @@ mod tests {
         let mut got = xs.clone();
         exp_in_place(&mut got);
         let mut portable = xs.clone();
-        exp_portable(&mut portable);
+        exp_portable(&mut portable, 0.0, 1.0);
         for (i, &x) in xs.iter().enumerate() {
             let want = x.exp();
             assert!(relative(got[i], want) < 2.5e-16, "exp({x}) = {} vs libm {want}", got[i]);
