@@ -194,6 +194,7 @@ pub(crate) fn soft_max_shared_shift(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::algo::testing::random_vec;
 
     fn relative(a: f64, b: f64) -> f64 {
         if b == 0.0 {
@@ -228,17 +229,11 @@ mod tests {
     #[test]
     fn a_shared_shift_gives_the_same_soft_maximum() {
         let (n, na, discount) = (400, 5, 0.9);
-        let mut seed = 0x2545_f491_4f6c_dd1du64;
-        let mut uniform = move || {
-            seed ^= seed << 13;
-            seed ^= seed >> 7;
-            seed ^= seed << 17;
-            (seed >> 11) as f64 / (1u64 << 53) as f64
-        };
         // Expected values in [hi − 700/γ, hi], as averages of a V_{t+1} of that spread would be.
         let hi = 35.0;
-        let mut ev: Vec<f64> = (0..n * na).map(|_| hi - 700.0 / discount * uniform().powi(6)).collect();
-        let mut reward: Vec<f64> = (0..n).map(|_| 30.0 * (uniform() - 0.5)).collect();
+        let spread = |u: f64| hi - 700.0 / discount * ((u + 1.0) / 2.0).powi(6);
+        let mut ev: Vec<f64> = random_vec(41, n * na, 1.0).into_iter().map(spread).collect();
+        let mut reward = random_vec(42, n, 15.0);
         reward[7] = f64::NEG_INFINITY;
         ev[3 * na + 1] = f64::NEG_INFINITY; // one forbidden action
         ev[11 * na..12 * na].fill(f64::NEG_INFINITY); // every action of state 11
