@@ -206,7 +206,6 @@ pub(crate) fn learn_with_line_13_sign(
     // One policy, planned into again every iteration: its memory (452 MB at thesis scale) is
     // reused instead of freed and faulted in afresh.
     let mut policy = SoftPolicy::default();
-    let mut ran = false;
     for i in 0..cfg.iterations {
         let w: Vec<f64> = w_d.iter().zip(&w_f).map(|(a, b)| a + b).collect();
         let reward = mdp
@@ -214,7 +213,6 @@ pub(crate) fn learn_with_line_13_sign(
             .map_err(|e| format!("iteration {i}: the weights diverged ({e}); lower learning_rate"))?;
         soft_value_iteration_into(mdp, &reward, cfg.horizon, cfg.discount, &mut policy)
             .map_err(|e| format!("iteration {i}: {e} (the weights may have diverged; lower learning_rate)"))?;
-        ran = true;
         drop(reward);
         let initials: Vec<&[f64]> = std::iter::once(&d.initial[..])
             .chain(f.map(|f| &f.initial[..]))
@@ -256,7 +254,8 @@ pub(crate) fn learn_with_line_13_sign(
         }
     }
     // The last iteration applied no update, so w_d, w_f are the weights of its policy.
-    if !ran {
+    // Every iteration that plans records itself.
+    if history.is_empty() {
         return Err("no iteration ran".into());
     }
     let weights = w_d.iter().zip(&w_f).map(|(a, b)| a + b).collect();

@@ -152,11 +152,9 @@ pub fn soft_value_iteration_into(
         let finish = Finish {
             reward,
             discount: future.then_some(discount),
-            shared_hi: if future && reward.per_state {
-                shared_shift(&v_next, discount)
-            } else {
-                None
-            },
+            shared_hi: (future && reward.per_state)
+                .then(|| shared_shift(&v_next, discount))
+                .flatten(),
         };
         let step = &mut probs[t * n * na..(t + 1) * n * na];
         if let (true, Some(tiles)) = (future, &mdp.tiles) {

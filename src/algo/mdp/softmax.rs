@@ -125,18 +125,25 @@ pub(crate) fn soft_max_states(q: &mut [f64], na: usize, pi: &mut [f32], v: &mut 
     }
     exp_in_place(q);
     for ((e, p), v) in q.chunks_exact(na).zip(pi.chunks_exact_mut(na)).zip(v.iter_mut()) {
-        if *v == f64::NEG_INFINITY {
-            // Every action is infinitely bad; uniform keeps the forward pass a distribution.
-            p.fill(1.0 / na as f32);
-            continue;
-        }
-        let sum: f64 = e.iter().sum();
-        let inv = 1.0 / sum;
-        for (p, &e) in p.iter_mut().zip(e) {
-            *p = (e * inv) as f32;
-        }
-        *v += sum.ln();
+        *v = normalise(e, p, *v);
     }
+}
+
+/// π = e / Σ e and V = offset + ln Σ e for one state, its e = exp(Q − offset) already taken.
+/// Where the offset is −∞ or every e is 0, every action is infinitely bad: V = −∞ and the
+/// uniform policy (which keeps the forward pass a distribution).
+#[inline]
+fn normalise(e: &[f64], p: &mut [f32], offset: f64) -> f64 {
+    let sum: f64 = e.iter().sum();
+    if sum == 0.0 || offset == f64::NEG_INFINITY {
+        p.fill(1.0 / p.len() as f32);
+        return f64::NEG_INFINITY;
+    }
+    let inv = 1.0 / sum;
+    for (p, &e) in p.iter_mut().zip(e) {
+        *p = (e * inv) as f32;
+    }
+    offset + sum.ln()
 }
 
 /// How far apart (after the discount) the finite values of V_{t+1} may be for
@@ -176,18 +183,7 @@ pub(crate) fn soft_max_shared_shift(
         .zip(v.iter_mut())
         .zip(reward);
     for (((e, p), v), &r) in states {
-        let sum: f64 = e.iter().sum();
-        if sum == 0.0 || r == f64::NEG_INFINITY {
-            // Every action is infinitely bad; uniform keeps the forward pass a distribution.
-            p.fill(1.0 / na as f32);
-            *v = f64::NEG_INFINITY;
-            continue;
-        }
-        let inv = 1.0 / sum;
-        for (p, &e) in p.iter_mut().zip(e) {
-            *p = (e * inv) as f32;
-        }
-        *v = r + base + sum.ln();
+        *v = normalise(e, p, r + base);
     }
 }
 
