@@ -50,7 +50,16 @@ fn a_tiny_experiment_writes_every_row_and_a_figure() {
         }
     }
     let claims: serde_json::Value = serde_json::from_str(&ws.read("out/claims.json")).unwrap();
-    assert_eq!(claims["checks"].as_array().unwrap().len(), 4, "{claims}");
+    let checks = claims["checks"].as_array().unwrap();
+    assert_eq!(checks.len(), 4, "{claims}");
+    for c in checks {
+        assert_eq!(c["runs"], 2, "{c}");
+        assert!(
+            ["holds", "within noise", "fails"].contains(&c["verdict"].as_str().unwrap()),
+            "{c}"
+        );
+    }
+    assert!(claims["all_beyond_noise"].is_boolean());
     assert!(std::fs::read(ws.path("out/fig.png")).unwrap().starts_with(b"\x89PNG"));
     assert!(ws.read("out/fig.svg").contains("<svg"));
 }

@@ -249,59 +249,191 @@ pub fn run(
     Ok(rows)
 }
 
-/// Mean final-iteration values per (scenario, method), for the claims.
-pub fn final_means(rows: &[Row]) -> Vec<(String, String, usize, f64, f64)> {
+/// Final-iteration (run, V_D,test, V_F,test) per (scenario, method, train_states_d), in the
+/// order the keys first appear.
+type FinalRuns = Vec<((String, String, usize), Vec<(usize, f64, f64)>)>;
+
+fn final_runs(rows: &[Row]) -> FinalRuns {
     let last = rows.iter().map(|r| r.iteration).max().unwrap_or(0);
-    let mut keys: Vec<(String, String, usize)> = Vec::new();
+    let mut out: FinalRuns = Vec::new();
     for r in rows.iter().filter(|r| r.iteration == last) {
-        let k = (r.scenario.clone(), r.method.clone(), r.train_states_d);
-        if !keys.contains(&k) {
-            keys.push(k);
+        let key = (r.scenario.clone(), r.method.clone(), r.train_states_d);
+        let value = (r.run, r.v_d_test, r.v_f_test);
+        match out.iter_mut().find(|(k, _)| *k == key) {
+            Some((_, runs)) => runs.push(value),
+            None => out.push((key, vec![value])),
         }
     }
-    keys.into_iter()
-        .map(|(s, m, n)| {
-            let sel: Vec<&Row> = rows
-                .iter()
-                .filter(|r| r.iteration == last && r.scenario == s && r.method == m && r.train_states_d == n)
-                .collect();
-            let k = sel.len() as f64;
-            let v_d = sel.iter().map(|r| r.v_d_test).sum::<f64>() / k;
-            let v_f = sel.iter().map(|r| r.v_f_test).sum::<f64>() / k;
-            (s, m, n, v_d, v_f)
-        })
-        .collect()
+    out
 }
 
-/// The thesis' claims, checked on the final iteration's means: IRLF (both variants) reaches a
-/// higher V_D,test than IRL in every scenario, and a lower V_F,test in the complementary one
-/// (and on Factory).
-pub fn claims(rows: &[Row], world: &str) -> serde_json::Value {
-    let means = final_means(rows);
-    let get = |s: &str, m: &str, n: usize| {
-        means
+/// How far a claimed improvement stands out of the runs' noise: the mean of the per-run
+/// differences (every method of a run sees the same training states and demonstrations, so the
+/// runs pair up), its standard error, and their ratio t. With one run there is no spread to
+/// judge by: the standard error is 0.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PairedDifference {
+    pub runs: usize,
+    pub mean: f64,
+    pub standard_error: f64,
+}
+
+impl PairedDifference {
+    /// Over the runs present in both; `None` when they share none.
+    pub fn of(improved: &[(usize, f64)], baseline: &[(usize, f64)]) -> Option<Self> {
+        let diffs: Vec<f64> = improved
             .iter()
-            .find(|x| x.0 == s && x.1 == m && x.2 == n)
-            .map(|x| (x.3, x.4))
-    };
+            .filter_map(|&(run, x)| baseline.iter().find(|b| b.0 == run).map(|b| x - b.1))
+            .collect();
+        let n = diffs.len();
+        if n == 0 {
+            return None;
+        }
+        let mean = diffs.iter().sum::<f64>() / n as f64;
+        let standard_error = if n < 2 {
+            0.0
+        } else {
+            let var = diffs.iter().map(|d| (d - mean).powi(2)).sum::<f64>() / (n - 1) as f64;
+            (var / n as f64).sqrt()
+        };
+        Some(PairedDifference {
+            runs: n,
+            mean,
+            standard_error,
+        })
+    }
+
+    /// "holds" when the mean improvement exceeds two standard errors, "fails" when it is below
+    /// minus two, "within noise" between (where more runs would tell).
+    pub fn verdict(&self) -> &'static str {
+        let margin = 2.0 * self.standard_error;
+        if self.mean > margin {
+            "holds"
+        } else if self.mean < -margin {
+            "fails"
+        } else {
+            "within noise"
+        }
+    }
+}
+
+/// The thesis' claims, checked on the final iteration: IRLF (both variants) reaches a higher
+/// V_D,test than IRL in every scenario, and a lower V_F,test in the complementary one (and on
+/// Factory). Each check gives both means and `holds` (the thesis' reading: the means differ the
+/// claimed way), and the paired difference over runs with its `verdict`, which says whether that
+/// difference stands out of the runs' spread. `all_hold` reads the means, `all_beyond_noise` the
+/// verdicts.
+pub fn claims(rows: &[Row], world: &str) -> serde_json::Value {
+    let finals = final_runs(rows);
+    let get = |s: &str, m: &str, n: usize| finals.iter().find(|(k, _)| k.0 == s && k.1 == m && k.2 == n);
+    let mean = |v: &[(usize, f64)]| v.iter().map(|x| x.1).sum::<f64>() / v.len() as f64;
     let mut checks = Vec::new();
-    for (s, m, n, _, _) in means.iter().filter(|x| x.1 == "irl") {
+    for ((s, _, n), irl_runs) in finals.iter().filter(|(k, _)| k.1 == "irl") {
         for variant in ["irlf", "irlf-annealed"] {
-            let (Some((irl_d, irl_f)), Some((v_d, v_f))) = (get(s, m, *n), get(s, variant, *n)) else {
+            let Some((_, runs)) = get(s, variant, *n) else {
                 continue;
             };
-            checks.push(serde_json::json!({
-                "claim": format!("{variant} V_D,test > irl V_D,test"),
-                "scenario": s, "train_states_d": n, "irl": irl_d, variant: v_d, "holds": v_d > irl_d,
-            }));
-            if s == "complementary" || world == "factory" {
+            let mut claim = |value: &str, sign: f64| {
+                // Signed so that the claimed direction is positive: V_D up, V_F down.
+                let pick = |v: &[(usize, f64, f64)]| -> Vec<(usize, f64)> {
+                    v.iter()
+                        .map(|&(r, d, f)| (r, sign * if value == "V_D" { d } else { f }))
+                        .collect()
+                };
+                let (ours, theirs) = (pick(runs), pick(irl_runs));
+                let Some(diff) = PairedDifference::of(&ours, &theirs) else {
+                    return;
+                };
+                let (m_ours, m_irl) = (sign * mean(&ours), sign * mean(&theirs));
+                let relation = if sign > 0.0 { ">" } else { "<" };
                 checks.push(serde_json::json!({
-                    "claim": format!("{variant} V_F,test < irl V_F,test"),
-                    "scenario": s, "train_states_d": n, "irl": irl_f, variant: v_f, "holds": v_f < irl_f,
+                    "claim": format!("{variant} {value},test {relation} irl {value},test"),
+                    "scenario": s, "train_states_d": n, "irl": m_irl, variant: m_ours,
+                    "holds": sign * m_ours > sign * m_irl,
+                    "runs": diff.runs, "mean_improvement": diff.mean, "standard_error": diff.standard_error,
+                    "verdict": diff.verdict(),
                 }));
+            };
+            claim("V_D", 1.0);
+            if s == "complementary" || world == "factory" {
+                claim("V_F", -1.0);
             }
         }
     }
     let all = checks.iter().all(|c| c["holds"] == true);
-    serde_json::json!({ "world": world, "all_hold": all, "checks": checks })
+    let beyond_noise = checks.iter().all(|c| c["verdict"] == "holds");
+    serde_json::json!({ "world": world, "all_hold": all, "all_beyond_noise": beyond_noise, "checks": checks })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_paired_difference_pairs_runs_and_weighs_the_spread() {
+        // Differences 2, 3, 0 over runs 0..3 (run 3 has no partner): mean 5/3, sample
+        // variance 7/3, standard error √(7/9) ≈ 0.882, so 5/3 < 2·se: within noise.
+        let ours = [(0, 3.0), (2, 4.0), (1, 5.0)];
+        let base = [(0, 1.0), (1, 2.0), (2, 4.0), (3, 9.0)];
+        let d = PairedDifference::of(&ours, &base).unwrap();
+        assert_eq!(d.runs, 3);
+        assert!((d.mean - 5.0 / 3.0).abs() < 1e-12);
+        assert!((d.standard_error - (7.0f64 / 9.0).sqrt()).abs() < 1e-12);
+        assert_eq!(d.verdict(), "within noise");
+        // The same mean with no spread holds; its mirror fails; one run is judged by its sign.
+        let tight = PairedDifference::of(&[(0, 2.0), (1, 3.0)], &[(0, 1.0), (1, 2.0)]).unwrap();
+        assert_eq!((tight.standard_error, tight.verdict()), (0.0, "holds"));
+        let worse = PairedDifference::of(&[(0, 1.0), (1, 2.0)], &[(0, 2.0), (1, 3.1)]).unwrap();
+        assert_eq!(worse.verdict(), "fails");
+        assert_eq!(
+            PairedDifference::of(&[(4, -1.0)], &[(4, 0.0)]).unwrap().verdict(),
+            "fails"
+        );
+        assert!(PairedDifference::of(&[(0, 1.0)], &[(1, 1.0)]).is_none());
+    }
+
+    fn row(scenario: &str, method: &str, run: usize, iteration: usize, v_d: f64, v_f: f64) -> Row {
+        Row {
+            scenario: scenario.into(),
+            method: method.into(),
+            run,
+            iteration,
+            train_states_d: 5,
+            v_d_test: v_d,
+            v_f_test: v_f,
+            grad_norm: 0.0,
+            lambda: None,
+        }
+    }
+
+    #[test]
+    fn claims_read_the_final_iteration_and_say_which_stand_out_of_the_noise() {
+        let mut rows = Vec::new();
+        for run in 0..3 {
+            let r = run as f64;
+            // An earlier iteration where IRL is ahead: ignored, only the last one counts.
+            rows.push(row("complementary", "irl", run, 0, 0.0, -50.0));
+            rows.push(row("complementary", "irl", run, 1, -10.0 - r, -5.0 - r));
+            rows.push(row("complementary", "irlf", run, 0, -99.0, 0.0));
+            // V_D up by 2 in every run (beyond noise); V_F down by 2.2, 0.2 and −1.8 (a mean
+            // of 0.2 the claimed way, a standard error of 2/√3: within noise).
+            rows.push(row("complementary", "irlf", run, 1, -8.0 - r, -7.2 + r));
+        }
+        let c = claims(&rows, "irlf-gridworld");
+        let checks = c["checks"].as_array().unwrap();
+        assert_eq!(checks.len(), 2, "{c}");
+        assert_eq!(checks[0]["claim"], "irlf V_D,test > irl V_D,test");
+        assert_eq!(checks[0]["verdict"], "holds");
+        assert!((checks[0]["mean_improvement"].as_f64().unwrap() - 2.0).abs() < 1e-12);
+        assert!((checks[0]["irl"].as_f64().unwrap() + 11.0).abs() < 1e-12);
+        assert_eq!(checks[1]["claim"], "irlf V_F,test < irl V_F,test");
+        assert_eq!(
+            (checks[1]["holds"].as_bool(), checks[1]["verdict"].as_str()),
+            (Some(true), Some("within noise"))
+        );
+        assert_eq!(
+            (c["all_hold"].as_bool(), c["all_beyond_noise"].as_bool()),
+            (Some(true), Some(false))
+        );
+    }
 }
