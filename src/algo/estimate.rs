@@ -3,7 +3,7 @@
 //! and features can be one-hot codes of the state bins.
 
 /// Bins per vector element; element i has `edges[i].len() + 1` bins, bin b holding values in
-/// [edges[b−1], edges[b]). The index of a vector is `b_0 + n_0·(b_1 + n_1·(b_2 + …))`, first
+/// \[edges\[b−1\], edges\[b\]). The index of a vector is `b_0 + n_0·(b_1 + n_1·(b_2 + …))`, first
 /// element fastest (the IRLF gridworld's convention).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Discretizer {

@@ -38,7 +38,7 @@
 //!                          lfdpipe_msgs/Person[] people   the tracks of one perception step
 //! ```
 //!
-//! Adding a type: one entry in [`DEFS`], with both field lists; the unit tests check that every
+//! Adding a type: one entry in `DEFS`, with both field lists; the unit tests check that every
 //! type resolves and (for the standard ones) that its ROS 1 md5sum is the official one.
 
 use md5::{Digest, Md5};

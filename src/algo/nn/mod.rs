@@ -2,7 +2,7 @@
 //!
 //! burn 0.22 tensors carry no backend type parameter: the backend is a property of the
 //! [`Device`] a tensor lives on. [`cpu`] is the pure-Rust `flex` backend and [`cpu_autodiff`]
-//! the same backend with gradients, which training uses; with the `cuda` feature, [`cuda`]
+//! the same backend with gradients, which training uses; with the `cuda` feature, `cuda()`
 //! gives an NVIDIA GPU. Tensors are f32.
 //!
 //! - [`mlp`]: a multilayer perceptron with configurable hidden sizes and ReLU/tanh.

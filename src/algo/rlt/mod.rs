@@ -6,7 +6,7 @@
 //!   scene given as data, and feature sums F(ρ).
 //! - [`margin`]: the loss L_i of loss-augmented planning.
 //! - [`planner`]: the planners per scene (cached RRT*, fresh RRT*, grid A*).
-//! - [`learn`]: RLT*, RLT*-NC and MMP (Alg 4, eq 4.11).
+//! - [`mod@learn`]: RLT*, RLT*-NC and MMP (Alg 4, eq 4.11).
 
 pub mod features;
 pub mod learn;

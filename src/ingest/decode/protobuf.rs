@@ -2,7 +2,7 @@
 //! decoded with prost-reflect from the descriptor the recording carries and laid out as columns
 //! typed from that descriptor: messages → structs, `repeated` → lists, maps → maps, enums → their
 //! names, `bytes` → base64 text (as in protobuf's JSON mapping), google.protobuf.Timestamp →
-//! timestamp[ns], wrapper types → their value.
+//! `timestamp[ns]`, wrapper types → their value.
 
 use super::json::JsonDecoder;
 use arrow::array::RecordBatch;
