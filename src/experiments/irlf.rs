@@ -269,8 +269,8 @@ fn final_runs(rows: &[Row]) -> FinalRuns {
 
 /// How far a claimed improvement stands out of the runs' noise: the mean of the per-run
 /// differences (every method of a run sees the same training states and demonstrations, so the
-/// runs pair up), its standard error, and their ratio t. With one run there is no spread to
-/// judge by: the standard error is 0.
+/// runs pair up) and its standard error. With one run there is no spread to judge by: the
+/// standard error is 0.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PairedDifference {
     pub runs: usize,
@@ -344,12 +344,13 @@ pub fn claims(rows: &[Row], world: &str) -> serde_json::Value {
                 let Some(diff) = PairedDifference::of(&ours, &theirs) else {
                     return;
                 };
-                let (m_ours, m_irl) = (sign * mean(&ours), sign * mean(&theirs));
+                // The means, signed like the values; `sign ·` gives them back as they were.
+                let (m_ours, m_irl) = (mean(&ours), mean(&theirs));
                 let relation = if sign > 0.0 { ">" } else { "<" };
                 checks.push(serde_json::json!({
                     "claim": format!("{variant} {value},test {relation} irl {value},test"),
-                    "scenario": s, "train_states_d": n, "irl": m_irl, variant: m_ours,
-                    "holds": sign * m_ours > sign * m_irl,
+                    "scenario": s, "train_states_d": n, "irl": sign * m_irl, variant: sign * m_ours,
+                    "holds": m_ours > m_irl,
                     "runs": diff.runs, "mean_improvement": diff.mean, "standard_error": diff.standard_error,
                     "verdict": diff.verdict(),
                 }));
