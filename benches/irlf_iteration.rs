@@ -89,6 +89,24 @@
 //! states with gathers). `f32` probabilities in the tiles would save ~0.1 s but change the
 //! model by up to 6e-8 per entry, and are not used.
 //!
+//! Where the floor is, measured the next day on the same VM with a C model of both passes
+//! (same tiles, 2 threads): reading the 407 MB of tile entries alone takes 18.3 ms a pass
+//! (22 GB/s; 11.9 GB/s on one core), so the 28 tiled passes of an iteration cannot take less
+//! than ~0.51 s at 12 bytes an entry. A backup takes 36–40 ms: the stream is half of it, and
+//! neither V read from L1 (35 ms) nor the row sums kept in registers (33 ms) takes much more
+//! off. A forward step takes 57 ms and scales with the cores (117 ms on one): with its row side
+//! (π, d) L2-resident it is still 53 ms, with a cache-resident stream 54 ms, without the π reads
+//! 43, without the d reads 48, without the scatter 45 — no single access dominates; each entry
+//! simply costs ~3.3 ns of one core. Tried there and dropped: tiles sorted within by target
+//! sub-block (67–80 ms), blocks of 24 K–48 K states (55–69 ms), non-temporal prefetches for
+//! the stream (66–74 ms; the backup 42–58 ms), one 128-bit update of the two visitations
+//! (56 ms, and it would change the bits), contributions batched before the scatter (68–79 ms),
+//! a pull (transposed tiles, targets in order, the row side gathered at random: 82–128 ms); in
+//! the bench, a flat loop over each reached state's entries for the sparse first steps (no
+//! gain: their cost is the random updates, not branches). Re-measured with the peer: lfdpipe
+//! 1.64 s (soft VI 0.83, forward 0.81), numpy/scipy 12.0 s: 7.3× (this VM was a little slower
+//! than the day before for both).
+//!
 //! Environment: LFDPIPE_BENCH_STATES (default 837808), LFDPIPE_BENCH_REPEATS (default 3),
 //! LFDPIPE_BENCH_DIR (where the MDP is written for the peer; default a temp dir),
 //! LFDPIPE_BENCH_SKIP_PEER=1 to time lfdpipe alone.
