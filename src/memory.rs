@@ -8,10 +8,10 @@
 /// `benches/dbsoc_train.rs`, both thresholds needed; either alone gained nothing). Raising both
 /// thresholds to 256 MiB keeps those blocks, and peak memory stays what a step needs. Ingest
 /// has the same pattern (each batch's columns are freed by the writer thread and the next
-/// batch's allocated afresh): page faults were a fifth of its decoding thread, and IRL (each
-/// iteration's rewards and visitations, 60 + 13 MB at the thesis' size) too. Called by the
-/// dbsoc, irl and ingest paths (once set, for the rest of the process). Idempotent; a no-op off
-/// glibc.
+/// batch's allocated afresh): page faults were a fifth of its decoding thread, and IRL too
+/// (each iteration's rewards, 6.7 MB per state or 60 MB per pair, and visitations, 13 MB, at
+/// the thesis' size). Called by the dbsoc, irl and ingest paths (once set, for the rest of the
+/// process). Idempotent; a no-op off glibc.
 pub fn keep_freed_memory() {
     #[cfg(all(target_os = "linux", target_env = "gnu"))]
     {

@@ -139,8 +139,9 @@ impl Stage for Irl {
         let mut curve: Vec<CurvePoint> = Vec::new();
         let mut failed = None;
         ctx.progress.set_total(cfg.iterations as u64);
-        // Each iteration frees and reallocates its rewards and visitations (60 MB and 13 MB each
-        // at the thesis' size): keep them in the process instead of faulting them in again.
+        // Each iteration frees and reallocates its rewards and visitations (6.7 MB per state or
+        // 60 MB per pair, and 13 MB, at the thesis' size): keep them in the process instead of
+        // faulting them in again.
         crate::memory::keep_freed_memory();
         let learned = learn(&mdp, &d, f.as_ref(), &cfg, |it, policy| {
             let values = truth.as_ref().map(|(sc, test)| {

@@ -13,9 +13,10 @@
 //!
 //! Rows and targets are stored as `u16` offsets from the tile's corner, 12 bytes an entry with
 //! the `f64` probability. Measured on that MDP, two threads (benches/irlf_iteration.rs):
-//! tiling took the iteration from 4.1 to 2.2–2.4 s. The passes are bound by the L2 accesses of
-//! each entry (its row's sum, its target's value) more than by the stream; what keeps them in
-//! L2 decides the sizes. Measured on a second VM of the same kind (Ice Lake, 1.25 MB L2 a
+//! tiling took the iteration from 4.1 to 2.2–2.4 s. Reading the entries is about half a backup
+//! (18 ms of 36–40 a pass at 22 GB/s, measured in a C model); the rest, and most of a forward
+//! step, is the L2 accesses of each entry (its row's sum, its target's value or visitations), so
+//! what keeps those in L2 decides the sizes. Measured on a second VM of the same kind (Ice Lake, 1.25 MB L2 a
 //! core), with a C model of both loops and then in the bench: chunks of 64 K rows and blocks
 //! of 32 K states took a backup from 47 to 38 ms and a forward step from 64 to 57 ms against
 //! the earlier 128 K rows × 20 K states (u32 rows, 14 bytes an entry), the iteration from 1.76
