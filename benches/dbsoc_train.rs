@@ -57,10 +57,10 @@
 //! src/algo/nn/dbsoc/lstm.rs). The streaming predictor answers a frame in 0.16–0.4 ms on one
 //! thread, 250–600× the robot's 10 Hz.
 
-use lfdpipe::algo::nn::dbsoc::stream::Predictor;
-use lfdpipe::algo::nn::dbsoc::train::{train, Episodes, TrainConfig};
-use lfdpipe::algo::nn::dbsoc::{DbsocConfig, Variant};
-use lfdpipe::algo::nn::{cpu_autodiff, seeded};
+use lfdpipe_algo::nn::dbsoc::stream::Predictor;
+use lfdpipe_algo::nn::dbsoc::train::{train, Episodes, TrainConfig};
+use lfdpipe_algo::nn::dbsoc::{DbsocConfig, Variant};
+use lfdpipe_algo::nn::{cpu_autodiff, seeded};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::Command;

@@ -41,9 +41,9 @@
 //! `tiled_histograms` option changed the time by ~10 % at most on a synthetic matrix of this
 //! shape (same MSE), so it is left off.
 
-use lfdpipe::algo::gbr::regressor::mse;
-use lfdpipe::algo::gbr::{Features, GbrParams, Regressor};
-use lfdpipe::table::gbr_features::GbrFeatures;
+use lfdpipe_algo::gbr::regressor::mse;
+use lfdpipe_algo::gbr::{Features, GbrParams, Regressor};
+use lfdpipe_table::gbr_features::GbrFeatures;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::Instant;

@@ -111,7 +111,7 @@
 //! LFDPIPE_BENCH_DIR (where the MDP is written for the peer; default a temp dir),
 //! LFDPIPE_BENCH_SKIP_PEER=1 to time lfdpipe alone.
 
-use lfdpipe::algo::mdp::{
+use lfdpipe_algo::mdp::{
     model_feature_expectations_many, soft_value_iteration_into, Features, Mdp, SoftPolicy, Transition,
 };
 use rand::{Rng, SeedableRng};

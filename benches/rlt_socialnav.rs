@@ -44,10 +44,10 @@
 //! 489.6 s. At the same budget the fresh trees fit better (each iteration sees new samples); at
 //! the same time, RLT* with a larger cache is better: it is the faster learner for any target.
 
-use lfdpipe::algo::plan::Robot;
-use lfdpipe::algo::rlt::Method;
 use lfdpipe::experiments::rlt::{run, Protocol, Row, Setting};
-use lfdpipe::sim::socialnav::{Scenario, World};
+use lfdpipe_algo::plan::Robot;
+use lfdpipe_algo::rlt::Method;
+use lfdpipe_sim::socialnav::{Scenario, World};
 use std::time::Instant;
 
 fn env(name: &str, default: usize) -> usize {

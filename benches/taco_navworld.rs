@@ -58,10 +58,10 @@
 
 use arrow::array::{ArrayRef, Float32Array, UInt32Array};
 use arrow::record_batch::RecordBatch;
-use lfdpipe::algo::nn::mlp::Nonlinearity;
-use lfdpipe::algo::nn::policy::{ActionSpace, SubPolicyConfig};
-use lfdpipe::algo::taco::train::{align_demos, train, Decode, Demo, TacoConfig};
 use lfdpipe::experiments::taco::{navworld_demos, pooled_alignment_accuracy, positions};
+use lfdpipe_algo::nn::mlp::Nonlinearity;
+use lfdpipe_algo::nn::policy::{ActionSpace, SubPolicyConfig};
+use lfdpipe_algo::taco::train::{align_demos, train, Decode, Demo, TacoConfig};
 use parquet::arrow::ArrowWriter;
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -221,7 +221,7 @@ fn main() {
         std::fs::write(dir.join("settings.json"), settings.to_string()).expect("settings.json");
     }
     let (started, cpu_started) = (Instant::now(), cpu_seconds());
-    let taco = train(&train_set, &cfg, &lfdpipe::algo::nn::cpu_autodiff()).expect("train");
+    let taco = train(&train_set, &cfg, &lfdpipe_algo::nn::cpu_autodiff()).expect("train");
     let secs = started.elapsed().as_secs_f64();
     let cpu = cpu_seconds() - cpu_started;
     let mut filtered = 0.0;

@@ -4,9 +4,9 @@
 //! per split whose MSE is the predictions' own, a SafeTensors file naming the layers; and that
 //! bad params are refused before anything runs.
 
-mod common;
+use crate::common;
 
-use lfdpipe::table::metrics::MetricsTable;
+use lfdpipe_table::metrics::MetricsTable;
 
 const PIPELINE: &str = r#"
 [stages.rec]
@@ -33,7 +33,7 @@ fn stage(name: &str, variant: &str) -> String {
     )
 }
 
-fn column_f32(table: &lfdpipe::table::ParquetTable, name: &str) -> Vec<f32> {
+fn column_f32(table: &lfdpipe_table::ParquetTable, name: &str) -> Vec<f32> {
     use arrow::array::AsArray;
     let batch = table.concat().unwrap();
     batch
@@ -56,10 +56,10 @@ fn social_frames_to_models_predictions_and_mse() {
     let (code, st, v) = ws.run(&[]);
     assert_eq!(code, 0, "{v}");
     assert!(st.values().all(|s| s == "ran"), "{st:?}");
-    let frames = lfdpipe::table::Frames::read(&ws.path("out/data/frames.parquet")).unwrap();
+    let frames = lfdpipe_table::Frames::read(&ws.path("out/data/frames.parquet")).unwrap();
     for variant in ["dbsoc", "lstm", "conv"] {
         let dir = format!("out/{variant}");
-        let pred = lfdpipe::table::read_parquet(&ws.path(&format!("{dir}/predictions.parquet"))).unwrap();
+        let pred = lfdpipe_table::read_parquet(&ws.path(&format!("{dir}/predictions.parquet"))).unwrap();
         assert_eq!(pred.num_rows(), frames.len(), "{variant}: a prediction per frame");
         let batch = pred.concat().unwrap();
         use arrow::array::AsArray;
@@ -172,9 +172,9 @@ fn bad_params_are_refused_before_anything_runs() {
 /// unnoticed) and two episodes (the state starts afresh at each).
 #[test]
 fn numpy_redoes_the_saved_networks_predictions() {
-    use lfdpipe::algo::nn::dbsoc::stream::predict;
-    use lfdpipe::algo::nn::dbsoc::train::Episodes;
-    use lfdpipe::algo::nn::dbsoc::{DbsocConfig, Variant};
+    use lfdpipe_algo::nn::dbsoc::stream::predict;
+    use lfdpipe_algo::nn::dbsoc::train::Episodes;
+    use lfdpipe_algo::nn::dbsoc::{DbsocConfig, Variant};
     if !common::peers_available("numpy, safetensors") {
         return;
     }
@@ -189,8 +189,8 @@ fn numpy_redoes_the_saved_networks_predictions() {
             filters: 3,
             hidden: vec![6, 5],
         };
-        let device = lfdpipe::algo::nn::cpu();
-        let model = lfdpipe::algo::nn::seeded(&device, 4, || cfg.init(&device).unwrap());
+        let device = lfdpipe_algo::nn::cpu();
+        let model = lfdpipe_algo::nn::seeded(&device, 4, || cfg.init(&device).unwrap());
         let d = cfg.input_len();
         let steps: usize = lengths.iter().sum();
         let inputs: Vec<f32> = (0..steps * d).map(|k| ((k * 7919 % 13) % 3) as f32).collect();
@@ -218,7 +218,7 @@ fn numpy_redoes_the_saved_networks_predictions() {
         .unwrap();
         std::fs::write(
             dir.join("model.safetensors"),
-            lfdpipe::algo::nn::store::to_safetensors(&model, &[]).unwrap(),
+            lfdpipe_algo::nn::store::to_safetensors(&model, &[]).unwrap(),
         )
         .unwrap();
         let out = std::process::Command::new("python3")

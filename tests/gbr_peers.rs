@@ -5,11 +5,11 @@
 //! (tests/peers/check_gbr.py). Also: the metrics and predictions have their rows, the saved
 //! models reproduce the predictions, a rerun is byte-identical, and bad params are refused.
 
-mod common;
+use crate::common;
 
-use lfdpipe::algo::gbr::{Features, Regressor};
-use lfdpipe::table::gbr_features::GbrFeatures;
-use lfdpipe::table::metrics::MetricsTable;
+use lfdpipe_algo::gbr::{Features, Regressor};
+use lfdpipe_table::gbr_features::GbrFeatures;
+use lfdpipe_table::metrics::MetricsTable;
 use std::path::Path;
 use std::process::Command;
 
@@ -80,7 +80,7 @@ fn gbr_stage_matches_sklearn_and_lightgbm() {
     assert!(features.split.iter().any(|s| s == "test") && features.split.iter().any(|s| s == "train"));
     let x = Features::from_rows(&features.x).unwrap();
     let model = Regressor::from_json(&ws.read("out/gbr/model_v.json")).unwrap();
-    let predictions = lfdpipe::table::read_parquet(&out.join("predictions.parquet")).unwrap();
+    let predictions = lfdpipe_table::read_parquet(&out.join("predictions.parquet")).unwrap();
     assert_eq!(predictions.num_rows(), features.x.len());
     let batch = predictions.concat().unwrap();
     let v_pred: Vec<f64> =

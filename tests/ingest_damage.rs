@@ -2,10 +2,10 @@
 //! messages that do not match their definition give errors naming the file, topic and offset,
 //! and `--recover` keeps every complete message.
 
-mod common;
-use lfdpipe::ingest::recording::{self, Format};
-use lfdpipe::ingest::source::{Event, ReadOptions};
-use lfdpipe::ingest::IngestError;
+use crate::common;
+use lfdpipe_formats::recording::{self, Format};
+use lfdpipe_formats::source::{Event, ReadOptions};
+use lfdpipe_formats::ReadError;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -16,9 +16,9 @@ fn fixture(name: &str) -> PathBuf {
 }
 
 /// Messages read from `path` (recover or not), or the error.
-fn count(path: &Path, format: Format, recover: bool) -> Result<u64, IngestError> {
+fn count(path: &Path, format: Format, recover: bool) -> Result<u64, ReadError> {
     let mut n = 0u64;
-    let mut sink = |ev: Event<'_>| -> Result<(), IngestError> {
+    let mut sink = |ev: Event<'_>| -> Result<(), ReadError> {
         if let Event::Message(_) = ev {
             n += 1;
         }
@@ -41,8 +41,8 @@ fn prefixes_never_panic(name: &str, format: Format, total: u64, step: usize) {
                 n, total,
                 "{name}: a prefix of {k} bytes read without error must be whole"
             ),
-            Err(IngestError::Truncated { complete, .. }) => assert!(complete <= total),
-            Err(IngestError::NotARecording { .. }) => assert!(k < 16, "{name}: {k} bytes"),
+            Err(ReadError::Truncated { complete, .. }) => assert!(complete <= total),
+            Err(ReadError::NotARecording { .. }) => assert!(k < 16, "{name}: {k} bytes"),
             Err(e) => panic!("{name}: prefix {k}: unexpected error {e}"),
         }
         if let Ok(n) = count(&cut, format, true) {
@@ -82,8 +82,8 @@ fn a_corrupt_mcap_chunk_is_named_and_skipped_under_recover() {
     let f = dir.path().join("damaged.mcap");
     std::fs::write(&f, &bytes).unwrap();
     match count(&f, Format::Mcap, false) {
-        Err(IngestError::Corrupt { offset, .. }) => assert!(offset > 0),
-        Err(IngestError::Truncated { .. }) => {} // the damage hit a record length
+        Err(ReadError::Corrupt { offset, .. }) => assert!(offset > 0),
+        Err(ReadError::Truncated { .. }) => {} // the damage hit a record length
         other => panic!("expected a corrupt-data error, got {other:?}"),
     }
     let kept = count(&f, Format::Mcap, true).unwrap();
@@ -202,7 +202,7 @@ fn a_message_that_does_not_match_its_definition_is_named_and_counted_under_recov
     assert_eq!(ok["count"], 10);
     // The inventory carries the count of skipped messages too.
     let inv =
-        lfdpipe::table::read_validated(&out.join("inventory.parquet"), &lfdpipe::table::tables::inventory()).unwrap();
+        lfdpipe_table::read_validated(&out.join("inventory.parquet"), &lfdpipe_table::tables::inventory()).unwrap();
     assert_eq!(inv.num_rows(), 2);
 }
 

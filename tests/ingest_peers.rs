@@ -2,7 +2,7 @@
 //! fixtures/recordings/README.md) is ingested, and the independent tools' own decoding is
 //! compared with our Parquet output field by field (tests/peers/check_ingest.py).
 
-mod common;
+use crate::common;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 

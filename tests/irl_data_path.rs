@@ -3,8 +3,8 @@
 //! numpy recomputes the expectations, initial distributions and rewards from the Parquet
 //! tables alone (tests/peers/check_irl_tables.py).
 
-mod common;
-use lfdpipe::sim::gridworld;
+use crate::common;
+use lfdpipe_sim::gridworld;
 use std::process::Command;
 
 fn pipeline() -> String {
@@ -73,9 +73,9 @@ fn demonstrations_to_rewards_agree_with_numpy() {
     assert_eq!(code, 0, "{v}");
     assert!(st.values().all(|s| s == "ran"), "{st:?}");
     // The estimated MDP: every observed step of the deterministic world is recovered exactly.
-    let (info, rows) = lfdpipe::table::mdp::read_transitions(&ws.path("out/data-mdp/transitions.parquet")).unwrap();
+    let (info, rows) = lfdpipe_table::mdp::read_transitions(&ws.path("out/data-mdp/transitions.parquet")).unwrap();
     assert_eq!((info.n_states, info.n_actions, info.n_features), (3125, 5, 25));
-    let frames = lfdpipe::table::Frames::read(&ws.path("out/demos/frames.parquet")).unwrap();
+    let frames = lfdpipe_table::Frames::read(&ws.path("out/demos/frames.parquet")).unwrap();
     let mut checked = 0;
     for r in 1..frames.len() {
         if frames.episode_index[r] != frames.episode_index[r - 1] {
@@ -92,15 +92,15 @@ fn demonstrations_to_rewards_agree_with_numpy() {
         checked += 1;
     }
     assert!(checked >= 100, "{checked}");
-    let (_, world_rows) = lfdpipe::table::mdp::read_transitions(&ws.path("out/world-mdp/transitions.parquet")).unwrap();
+    let (_, world_rows) = lfdpipe_table::mdp::read_transitions(&ws.path("out/world-mdp/transitions.parquet")).unwrap();
     assert_eq!(world_rows.len(), 3125 * 5);
     // Learning curves: IRLF's carries λ and the ground-truth values, IRL's has no λ.
-    let curve = lfdpipe::table::metrics::MetricsTable::read(&ws.path("out/irlf/curve.parquet")).unwrap();
+    let curve = lfdpipe_table::metrics::MetricsTable::read(&ws.path("out/irlf/curve.parquet")).unwrap();
     assert_eq!(curve.rows, 20);
     assert!(curve.number("v_d_test").unwrap().iter().all(|v| v.is_some()));
     let last_lambda = curve.number("lambda").unwrap()[19].unwrap();
     assert!((last_lambda - 5.0 * 0.96f64.powi(19)).abs() < 1e-9, "{last_lambda}");
-    let irl = lfdpipe::table::metrics::MetricsTable::read(&ws.path("out/irl/curve.parquet")).unwrap();
+    let irl = lfdpipe_table::metrics::MetricsTable::read(&ws.path("out/irl/curve.parquet")).unwrap();
     assert!(irl.number("lambda").unwrap().iter().all(|v| v.is_none()));
     assert!(
         irl.number("v_d_test").unwrap().iter().all(|v| v.is_none()),
@@ -214,14 +214,16 @@ iterations = 5
     assert_eq!(code, 0, "{v}");
     assert!(st.values().all(|s| s == "ran"), "{st:?}");
     // The frames are exactly the simulated demonstrations.
-    let frames = lfdpipe::table::Frames::read(&ws.path("out/demos/frames.parquet")).unwrap();
-    let episodes = lfdpipe::table::read_episodes(&ws.path("out/demos/episodes.parquet")).unwrap();
+    let frames = lfdpipe_table::Frames::read(&ws.path("out/demos/frames.parquet")).unwrap();
+    let episodes = lfdpipe_table::read_episodes(&ws.path("out/demos/episodes.parquet")).unwrap();
     assert_eq!(episodes.len(), 8);
     let mut row = 0;
     for k in 0..8u64 {
-        let (steps, success) = lfdpipe::synth::tabular::GRID_CONTRASTING.demonstration(4, k).unwrap();
+        let (steps, success) = lfdpipe_sim::synth::tabular::GRID_CONTRASTING
+            .demonstration(4, k)
+            .unwrap();
         let e = &episodes[k as usize];
-        assert_eq!(e.label == lfdpipe::table::Label::Success, success);
+        assert_eq!(e.label == lfdpipe_table::Label::Success, success);
         assert_eq!(e.length as usize, steps.len());
         for &(s, a) in &steps {
             let (rx, ry, ox, oy, dir) = gridworld::decode(s);
@@ -233,7 +235,7 @@ iterations = 5
             row += 1;
         }
     }
-    let fe = lfdpipe::table::mdp::read_expectations(&ws.path("out/fe/expectations.parquet")).unwrap();
+    let fe = lfdpipe_table::mdp::read_expectations(&ws.path("out/fe/expectations.parquet")).unwrap();
     assert_eq!(fe.len(), 2, "success and failure");
     assert!(ws.path("out/irlf/weights.parquet").exists());
 }
@@ -290,7 +292,7 @@ fn irlf_recordings_open_in_rosbags_and_mcap_with_the_simulated_steps() {
                 .lines()
                 .map(|l| serde_json::from_str(l).unwrap())
                 .collect();
-            let (steps, success) = lfdpipe::synth::tabular::GRID_COMPLEMENTARY
+            let (steps, success) = lfdpipe_sim::synth::tabular::GRID_COMPLEMENTARY
                 .demonstration(9, k as u64)
                 .unwrap();
             let states: Vec<&serde_json::Value> = msgs.iter().filter(|m| m["topic"] == "/irlf/state").collect();
@@ -346,7 +348,7 @@ init_scale = 0.0
     assert!(gen.status.success(), "{}", String::from_utf8_lossy(&gen.stderr));
     let (code, _, v) = ws.run(&[]);
     assert_eq!(code, 0, "{v}");
-    let sets = lfdpipe::table::mdp::read_expectations(&ws.path("out/expectations.parquet")).unwrap();
+    let sets = lfdpipe_table::mdp::read_expectations(&ws.path("out/expectations.parquet")).unwrap();
     let get = |kind: &str| {
         sets.iter()
             .find(|e| e.dataset == "success" && e.kind == kind)

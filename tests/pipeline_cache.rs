@@ -1,6 +1,6 @@
 //! The runner and its cache, end to end through the binary.
 
-mod common;
+use crate::common;
 use common::{age, expect, Workspace};
 use std::fs;
 use std::process::{Command, Stdio};

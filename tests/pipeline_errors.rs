@@ -1,6 +1,6 @@
 //! Errors in pipeline files are found before anything runs, and say where and what to do.
 
-mod common;
+use crate::common;
 use common::Workspace;
 
 fn fails(pipeline: &str, args: &[&str]) -> String {

@@ -1,8 +1,8 @@
 //! Independent readers (pyarrow, DuckDB, pandas, polars) open what we write, and numpy
 //! recomputes the stats stage's numbers. `.ci/run` installs tests/peers/requirements.txt.
 
-mod common;
-use lfdpipe::table::frames::{write_episodes, Frames};
+use crate::common;
+use lfdpipe_table::frames::{write_episodes, Frames};
 use std::path::Path;
 use std::process::Command;
 

@@ -6,8 +6,8 @@
 //! Messages are raw bytes made up here, not real serializations: what is checked is the
 //! container, and the decoders are tested on their own.
 
-use lfdpipe::ingest::source::ros1bag::{self, BagWriter, Compression};
-use lfdpipe::ingest::source::{Event, ReadOptions};
+use lfdpipe_formats::source::ros1bag::{self, BagWriter, Compression};
+use lfdpipe_formats::source::{Event, ReadOptions};
 use serde_json::{json, Value};
 use std::collections::HashMap;
 use std::path::Path;

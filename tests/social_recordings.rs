@@ -4,11 +4,11 @@
 //! tests/peers/check_synth.py) decode every message to the simulator's values, the custom
 //! lfdpipe_msgs/People (float32, bool, a Person[] array) included.
 
-mod common;
-use lfdpipe::sim::social::Demo;
+use crate::common;
 use lfdpipe::stages::social_data;
-use lfdpipe::synth::navworld::{episode_start_ns, step_time_ns};
-use lfdpipe::synth::social::{follow_demo, group_demo};
+use lfdpipe_sim::social::Demo;
+use lfdpipe_sim::synth::navworld::{episode_start_ns, step_time_ns};
+use lfdpipe_sim::synth::social::{follow_demo, group_demo};
 use serde_json::{json, Value};
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -159,7 +159,7 @@ fn round_trip(world: &str, format: &str) {
     ingest(&recordings, &rec_dir.join("map.toml"), &frames_dir);
     let episodes = social_data::load(&frames_dir).unwrap();
     assert_eq!(episodes.len(), EPISODES as usize);
-    let frames = lfdpipe::table::Frames::read(&frames_dir.join("frames.parquet")).unwrap();
+    let frames = lfdpipe_table::Frames::read(&frames_dir.join("frames.parquet")).unwrap();
     assert_eq!(
         frames.state_names,
         ["linear.x", "angular.z"].map(|s| format!("/odom/twist:{s}"))

@@ -4,11 +4,11 @@
 //! independent tools (rosbags, mcap + mcap-ros2-support, genpy) decode every message and compare
 //! it with the same expected values (tests/peers/check_synth.py).
 
-mod common;
+use crate::common;
 use arrow::array::{Array, AsArray};
 use arrow::datatypes::{DataType, Float64Type, TimeUnit, TimestampNanosecondType, UInt32Type, UInt8Type};
-use lfdpipe::sim::navworld::{collection_demo, subtask_name};
-use lfdpipe::synth::navworld::{episode_start_ns, step_time_ns};
+use lfdpipe_sim::navworld::{collection_demo, subtask_name};
+use lfdpipe_sim::synth::navworld::{episode_start_ns, step_time_ns};
 use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
 use serde_json::{json, Value};
 use std::path::{Path, PathBuf};

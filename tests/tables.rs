@@ -1,10 +1,10 @@
 //! The data model: tables round-trip, reading validates, schemas files match the code.
 
-mod common;
+use crate::common;
 use arrow::array::{ArrayRef, Float64Builder, Int64Array, ListBuilder, RecordBatch};
 use arrow::datatypes::{Field, Schema};
-use lfdpipe::table::frames::{read_episodes, write_episodes, Frames};
-use lfdpipe::table::{read_validated, tables, write_parquet};
+use lfdpipe_table::frames::{read_episodes, write_episodes, Frames};
+use lfdpipe_table::{read_validated, tables, write_parquet};
 use std::path::Path;
 use std::process::Command;
 use std::sync::Arc;

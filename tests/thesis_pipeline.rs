@@ -1,7 +1,7 @@
 //! The main job (pipelines/thesis.toml) runs end to end on the built-in data, in a copy of
 //! the repository's pipelines/ and fixtures/, and a second run is fully cached.
 
-mod common;
+use crate::common;
 use std::path::Path;
 use std::process::Command;
 
@@ -42,10 +42,10 @@ fn thesis_pipeline_runs_then_is_cached() {
     assert_eq!(summary["valid"], true);
     // synth → ingest --map → stats: 200 Nav-World episodes of frames, the sketches carried over.
     let out = tmp.path().join("pipelines/out/thesis/navworld");
-    let episodes = lfdpipe::table::read_episodes(&out.join("dataset/episodes.parquet")).unwrap();
+    let episodes = lfdpipe_table::read_episodes(&out.join("dataset/episodes.parquet")).unwrap();
     assert_eq!(episodes.len(), 200);
     assert!(episodes.iter().all(|e| e.sketch.len() == 3 && e.length > 0));
-    let frames = lfdpipe::table::Frames::read(&out.join("dataset/frames.parquet")).unwrap();
+    let frames = lfdpipe_table::Frames::read(&out.join("dataset/frames.parquet")).unwrap();
     assert_eq!(frames.state_names.len(), 8);
     assert_eq!(frames.len() as i64, episodes.iter().map(|e| e.length).sum::<i64>());
     let stats: serde_json::Value =

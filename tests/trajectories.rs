@@ -2,7 +2,7 @@
 //! (rosbags), compared row by row with frames recomputed in Python by pandas.merge_asof from
 //! rosbags' own decoding (tests/peers/align_reference.py); and the errors a user meets.
 
-mod common;
+use crate::common;
 use std::path::Path;
 use std::process::{Command, Output};
 
@@ -196,10 +196,10 @@ fn frames_cover_the_span_where_every_topic_has_samples() {
     let map = "fps = 20\nmax_staleness = 0.5\n[state]\n\"/odom\" = [\"pose.pose.position.x\", \"pose.covariance[0]\"]\n[action]\n\"/cmd_vel\" = [\"linear.x\", \"angular.z\"]\n[episode]\nlabel = \"success\"\n";
     let (out, dir) = ingest_with(map);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let frames = lfdpipe::table::Frames::read(&dir.path().join("out/frames.parquet")).unwrap();
-    let episodes = lfdpipe::table::read_episodes(&dir.path().join("out/episodes.parquet")).unwrap();
+    let frames = lfdpipe_table::Frames::read(&dir.path().join("out/frames.parquet")).unwrap();
+    let episodes = lfdpipe_table::read_episodes(&dir.path().join("out/episodes.parquet")).unwrap();
     assert_eq!(episodes.len(), 1);
-    assert_eq!(episodes[0].label, lfdpipe::table::Label::Success);
+    assert_eq!(episodes[0].label, lfdpipe_table::Label::Success);
     assert_eq!(episodes[0].length as usize, frames.len());
     // Frames run every 50 ms from the later first sample to the earlier last sample.
     let t = &frames.t_ns;
@@ -235,7 +235,7 @@ fn ingest_stage_with_a_map_reruns_when_the_map_changes() {
     ws.write("map.toml", &map.replace("fps = 10", "fps = 20"));
     let (_, st, _) = ws.run(&[]);
     assert_eq!(st, common::expect(&[("inline", "cached"), ("traj", "ran")]));
-    let frames = lfdpipe::table::Frames::read(&ws.path("out/frames.parquet")).unwrap();
+    let frames = lfdpipe_table::Frames::read(&ws.path("out/frames.parquet")).unwrap();
     assert_eq!(frames.fps, 20.0);
 
     // A map file outside the deps would not rerun the stage when edited: refused up front.
@@ -251,7 +251,7 @@ fn ingest_stage_with_a_map_reruns_when_the_map_changes() {
 
 #[test]
 fn synth_then_ingest_map_gives_back_exactly_the_simulated_demonstrations() {
-    use lfdpipe::sim::navworld::{collection_demo, subtask_name};
+    use lfdpipe_sim::navworld::{collection_demo, subtask_name};
     const SEED: u64 = 11;
     const EPISODES: u64 = 5;
     for format in ["mcap", "ros1", "ros2-db3", "ros2-mcap"] {
@@ -285,8 +285,8 @@ fn synth_then_ingest_map_gives_back_exactly_the_simulated_demonstrations() {
         );
         let v: serde_json::Value = serde_json::from_slice(&run.stdout).unwrap();
         assert_eq!(v["dropped_frames"], 0, "{format}: {v}");
-        let frames = lfdpipe::table::Frames::read(&d.join("out/frames.parquet")).unwrap();
-        let episodes = lfdpipe::table::read_episodes(&d.join("out/episodes.parquet")).unwrap();
+        let frames = lfdpipe_table::Frames::read(&d.join("out/frames.parquet")).unwrap();
+        let episodes = lfdpipe_table::read_episodes(&d.join("out/episodes.parquet")).unwrap();
         assert_eq!(episodes.len() as u64, EPISODES, "{format}");
         let subtask = frames.column("subtask_index").expect("subtask_index column");
         let subtask = subtask
@@ -303,9 +303,9 @@ fn synth_then_ingest_map_gives_back_exactly_the_simulated_demonstrations() {
                 demo.sketch.iter().map(|&l| subtask_name(l)).collect::<Vec<_>>()
             );
             let want_label = if demo.success {
-                lfdpipe::table::Label::Success
+                lfdpipe_table::Label::Success
             } else {
-                lfdpipe::table::Label::Failure
+                lfdpipe_table::Label::Failure
             };
             assert_eq!(e.label, want_label);
             for (j, step) in demo.steps.iter().enumerate() {

@@ -6,9 +6,9 @@
 //! found and still open are skipped (`known_bug`; `LFDPIPE_FUZZ_KNOWN_BUGS=1` turns that off).
 #![no_main]
 
-use lfdpipe::ingest::decode::{plan, Decoder};
-use lfdpipe::ingest::msg::{parse_bundle, Dialect};
-use lfdpipe::ingest::source::Encoding;
+use lfdpipe_ingest::decode::{plan, Decoder};
+use lfdpipe_formats::msg::{parse_bundle, Dialect};
+use lfdpipe_formats::source::Encoding;
 use lfdpipe_fuzz::{channel, decode_all, known_bug};
 use libfuzzer_sys::fuzz_target;
 

@@ -3,9 +3,9 @@
 //! loop that checks `take_batch` against what `decode` accepted.
 
 use arrow::array::Array;
-use lfdpipe::ingest::decode::Decoder;
-use lfdpipe::ingest::source::{Channel, Encoding, Event, ReadOptions, ReadReport, Sink};
-use lfdpipe::ingest::IngestError;
+use lfdpipe_ingest::decode::Decoder;
+use lfdpipe_formats::source::{Channel, Encoding, Event, ReadOptions, ReadReport, Sink};
+use lfdpipe_formats::ReadError;
 use std::collections::HashSet;
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
@@ -37,8 +37,8 @@ pub fn scratch_file(target: &str) -> &'static Path {
     })
 }
 
-/// A recording reader: `lfdpipe::ingest::source::{ros1bag, mcap}::read`.
-pub type ReadFn = fn(&Path, ReadOptions, &mut Sink<'_>) -> Result<ReadReport, IngestError>;
+/// A recording reader: `lfdpipe_formats::source::{ros1bag, mcap}::read`.
+pub type ReadFn = fn(&Path, ReadOptions, &mut Sink<'_>) -> Result<ReadReport, ReadError>;
 
 /// What one read did, as far as the checks below compare it.
 #[derive(Debug, PartialEq)]
@@ -64,7 +64,7 @@ pub fn read_container(target: &str, data: &[u8], read: ReadFn) {
     for recover in [false, true] {
         let mut seen = HashSet::new();
         let (mut channels, mut messages, mut message_bytes) = (0u64, 0u64, 0u64);
-        let mut sink = |ev: Event<'_>| -> Result<(), IngestError> {
+        let mut sink = |ev: Event<'_>| -> Result<(), ReadError> {
             match ev {
                 Event::Channel(ch) => {
                     assert!(seen.insert(ch.id), "channel {} announced twice", ch.id);
@@ -243,7 +243,7 @@ pub fn frames_cdr(mut rest: &[u8]) -> Vec<Vec<u8>> {
 
 // --- known bugs -------------------------------------------------------------------------
 
-use lfdpipe::ingest::decode::columns::Col;
+use lfdpipe_ingest::decode::columns::Col;
 
 /// Definitions that hit a bug already found and still open (fuzz/README.md, "Crashes found").
 /// `msg_parser` skips them so that a run keeps exploring instead of stopping at the same

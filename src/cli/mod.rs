@@ -2,12 +2,12 @@
 
 mod print;
 
-use crate::pipeline::dag::Dag;
-use crate::pipeline::runner::{self, RunOptions};
-use crate::pipeline::PipelineSpec;
-use crate::table::{inspect, tables};
 use anyhow::{bail, Context, Result};
 use clap::{Args, Parser, Subcommand, ValueEnum};
+use lfdpipe_pipeline::dag::Dag;
+use lfdpipe_pipeline::runner::{self, RunOptions};
+use lfdpipe_pipeline::PipelineSpec;
+use lfdpipe_table::{inspect, tables};
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 
@@ -173,7 +173,7 @@ enum Command {
         #[arg(long, value_name = "DIR", required_unless_present = "list")]
         out: Option<PathBuf>,
         /// Number of episodes (one recording each).
-        #[arg(long, default_value_t = 12, value_parser = clap::value_parser!(u64).range(1..=crate::synth::MAX_EPISODES))]
+        #[arg(long, default_value_t = 12, value_parser = clap::value_parser!(u64).range(1..=lfdpipe_sim::synth::MAX_EPISODES))]
         episodes: u64,
         /// Seed of the random streams.
         #[arg(long, default_value_t = 0)]
@@ -192,7 +192,7 @@ enum Command {
     Kinds,
 }
 
-/// `synth --format`: the recording formats of [`crate::record::Format`].
+/// `synth --format`: the recording formats of [`lfdpipe_formats::record::Format`].
 #[derive(Clone, Copy, ValueEnum)]
 enum SynthFormat {
     /// ROS 2 CDR messages in one .mcap file per episode.
@@ -205,9 +205,9 @@ enum SynthFormat {
     Ros2Mcap,
 }
 
-impl From<SynthFormat> for crate::record::Format {
+impl From<SynthFormat> for lfdpipe_formats::record::Format {
     fn from(f: SynthFormat) -> Self {
-        use crate::record::Format;
+        use lfdpipe_formats::record::Format;
         match f {
             SynthFormat::Mcap => Format::Mcap,
             SynthFormat::Ros1 => Format::Ros1,
@@ -332,29 +332,37 @@ fn dispatch(cli: Cli) -> Result<i32> {
             raw,
             json,
         } => {
-            let inputs = crate::ingest::run::expand_inputs(&inputs)?;
+            let inputs = lfdpipe_ingest::run::expand_inputs(&inputs)?;
             let show_bar = !json && !cli.quiet && std::io::stderr().is_terminal();
             if let Some(map) = map {
-                let map = crate::ingest::trajectory::map::TrajectoryMap::read(&map)?;
+                let map = lfdpipe_ingest::trajectory::map::TrajectoryMap::read(&map)?;
                 if raw {
-                    let opts = crate::ingest::export::IngestOptions { topics, recover };
-                    let summaries = crate::ingest::run::ingest_all(&inputs, &out, &opts, jobs, &|_, _| {})?;
+                    let opts = lfdpipe_ingest::export::IngestOptions { topics, recover };
+                    crate::memory::keep_freed_memory();
+                    let summaries = lfdpipe_ingest::run::ingest_all(&inputs, &out, &opts, jobs, &|_, _| {})?;
                     print::ingest(&summaries, &out, false, true);
                 }
-                let total: u64 = inputs.iter().map(|i| crate::ingest::recording::size_of(&i.path)).sum();
+                let total: u64 = inputs
+                    .iter()
+                    .map(|i| lfdpipe_formats::recording::size_of(&i.path))
+                    .sum();
                 let bar = print::byte_bar(total, show_bar);
                 let summary =
-                    crate::ingest::trajectory::ingest_trajectories(&inputs, &map, &out, jobs, recover, &|bytes| {
+                    lfdpipe_ingest::trajectory::ingest_trajectories(&inputs, &map, &out, jobs, recover, &|bytes| {
                         bar.set_position(bytes)
                     })?;
                 bar.finish_and_clear();
                 print::trajectories(&summary, json, cli.quiet);
                 return Ok(0);
             }
-            let opts = crate::ingest::export::IngestOptions { topics, recover };
-            let total: u64 = inputs.iter().map(|i| crate::ingest::recording::size_of(&i.path)).sum();
+            let opts = lfdpipe_ingest::export::IngestOptions { topics, recover };
+            let total: u64 = inputs
+                .iter()
+                .map(|i| lfdpipe_formats::recording::size_of(&i.path))
+                .sum();
             let bar = print::byte_bar(total, show_bar);
-            let summaries = crate::ingest::run::ingest_all(&inputs, &out, &opts, jobs, &|bytes, msgs| {
+            crate::memory::keep_freed_memory();
+            let summaries = lfdpipe_ingest::run::ingest_all(&inputs, &out, &opts, jobs, &|bytes, msgs| {
                 bar.set_position(bytes);
                 bar.set_message(format!("{msgs} messages"));
             })?;
@@ -367,7 +375,7 @@ fn dispatch(cli: Cli) -> Result<i32> {
                 let info = inspect::inspect(&file, head)?;
                 print::inspection(&info, json);
             } else {
-                let info = crate::ingest::inspect::inspect_recording(&file)?;
+                let info = lfdpipe_formats::inspect::inspect_recording(&file)?;
                 print::recording(&info, json);
             }
             Ok(0)
@@ -383,27 +391,27 @@ fn dispatch(cli: Cli) -> Result<i32> {
             list,
         } => {
             if list {
-                print::worlds(&crate::synth::worlds());
+                print::worlds(&lfdpipe_sim::synth::worlds());
                 return Ok(0);
             }
             // clap requires both unless --list.
             let (Some(world), Some(out)) = (world, out) else {
                 bail!("synth needs a world and --out DIR (or --list)");
             };
-            let opts = crate::synth::SynthOptions {
+            let opts = lfdpipe_sim::synth::SynthOptions {
                 world,
                 episodes,
                 seed,
                 format: format.into(),
             };
-            crate::synth::check(&opts).map_err(anyhow::Error::msg)?;
+            lfdpipe_sim::synth::check(&opts).map_err(anyhow::Error::msg)?;
             let bar = print::count_bar(
                 episodes,
                 "episodes",
                 !json && !cli.quiet && std::io::stderr().is_terminal(),
             );
-            let summary =
-                crate::synth::synthesize(&opts, &out, &|done, _| bar.set_position(done)).map_err(anyhow::Error::msg)?;
+            let summary = lfdpipe_sim::synth::synthesize(&opts, &out, &|done, _| bar.set_position(done))
+                .map_err(anyhow::Error::msg)?;
             bar.finish_and_clear();
             print::synth(&summary, json, cli.quiet);
             Ok(0)
@@ -429,7 +437,7 @@ fn cli_opts(cache: &Option<PathBuf>, verbose: bool, quiet: bool) -> Global {
     }
 }
 
-fn run(g: &Global, args: RunArgs, registry: &crate::pipeline::Registry) -> Result<i32> {
+fn run(g: &Global, args: RunArgs, registry: &lfdpipe_pipeline::Registry) -> Result<i32> {
     let (spec, dag) = load(&args.pipeline, &args.set)?;
     if args.jobs == 0 {
         bail!("--jobs must be at least 1");
@@ -462,12 +470,12 @@ fn schema(write: Option<PathBuf>, check: Option<PathBuf>, table: Option<String>)
         None => tables::all(),
     };
     let render =
-        |s: &crate::table::TableSpec| format!("{}\n", serde_json::to_string_pretty(&s.to_json()).unwrap_or_default());
+        |s: &lfdpipe_table::TableSpec| format!("{}\n", serde_json::to_string_pretty(&s.to_json()).unwrap_or_default());
     if let Some(dir) = write {
         std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
         for s in &specs {
             let path = dir.join(format!("{}.json", s.name));
-            crate::fsx::write_atomic(&path, render(s).as_bytes())
+            lfdpipe_fsx::write_atomic(&path, render(s).as_bytes())
                 .with_context(|| format!("cannot write {}", path.display()))?;
             println!("wrote {}", path.display());
         }

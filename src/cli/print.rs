@@ -1,12 +1,12 @@
 //! Rendering results for people (text) and machines (`--json`).
 
-use crate::ingest::export::RecordingSummary;
-use crate::ingest::inspect::RecordingInfo;
-use crate::pipeline::runner::{RunReport, StageReport, Status};
-use crate::pipeline::Registry;
-use crate::table::inspect::Inspection;
-use crate::table::stats::QUANTILES;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use lfdpipe_formats::inspect::RecordingInfo;
+use lfdpipe_ingest::export::RecordingSummary;
+use lfdpipe_pipeline::runner::{RunReport, StageReport, Status};
+use lfdpipe_pipeline::Registry;
+use lfdpipe_table::inspect::Inspection;
+use lfdpipe_table::stats::QUANTILES;
 use serde_json::json;
 use std::path::Path;
 
@@ -185,14 +185,14 @@ pub fn count_bar(total: u64, unit: &str, show: bool) -> ProgressBar {
     bar
 }
 
-pub fn worlds(worlds: &[&dyn crate::synth::World]) {
+pub fn worlds(worlds: &[&dyn lfdpipe_sim::synth::World]) {
     let width = worlds.iter().map(|w| w.name().len()).max().unwrap_or(0);
     for w in worlds {
         println!("{:<width$}  {}", w.name(), w.summary());
     }
 }
 
-pub fn synth(s: &crate::synth::SynthSummary, as_json: bool, quiet: bool) {
+pub fn synth(s: &lfdpipe_sim::synth::SynthSummary, as_json: bool, quiet: bool) {
     if as_json {
         println!(
             "{}",
@@ -219,8 +219,8 @@ pub fn synth(s: &crate::synth::SynthSummary, as_json: bool, quiet: bool) {
         s.seconds
     );
     let pattern = match s.format {
-        crate::record::Format::Mcap => "*.mcap",
-        crate::record::Format::Ros1 => "*.bag",
+        lfdpipe_formats::record::Format::Mcap => "*.mcap",
+        lfdpipe_formats::record::Format::Ros1 => "*.bag",
         _ => "*/",
     };
     println!(
@@ -304,7 +304,7 @@ pub fn ingest(summaries: &[RecordingSummary], out: &Path, as_json: bool, quiet: 
     println!("inventory: {}", out.join("inventory.parquet").display());
 }
 
-pub fn trajectories(s: &crate::ingest::trajectory::TrajectorySummary, as_json: bool, quiet: bool) {
+pub fn trajectories(s: &lfdpipe_ingest::trajectory::TrajectorySummary, as_json: bool, quiet: bool) {
     if as_json {
         println!(
             "{}",

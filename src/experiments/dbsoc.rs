@@ -3,9 +3,9 @@
 //! DBSoC or an ablation on the training episodes, predict (v, ω) for every step of every
 //! episode carrying the LSTM state through it, and score both splits by MSE.
 
-use crate::algo::nn::dbsoc::stream::predict;
-use crate::algo::nn::dbsoc::train::{train, Episodes, TrainConfig};
-use crate::algo::nn::dbsoc::{Dbsoc, DbsocConfig};
+use lfdpipe_algo::nn::dbsoc::stream::predict;
+use lfdpipe_algo::nn::dbsoc::train::{train, Episodes, TrainConfig};
+use lfdpipe_algo::nn::dbsoc::{Dbsoc, DbsocConfig};
 
 /// Episodes as per-step rows (see [`Episodes`]), owned.
 #[derive(Debug, Clone, Default)]
@@ -104,8 +104,8 @@ pub fn run(
     if training.lengths.is_empty() {
         return Err("no training episodes: every episode is held out".into());
     }
-    let device = crate::algo::nn::cpu_autodiff();
-    let model = crate::algo::nn::seeded(&device, config.seed, || net.init(&device))?;
+    let device = lfdpipe_algo::nn::cpu_autodiff();
+    let model = lfdpipe_algo::nn::seeded(&device, config.seed, || net.init(&device))?;
     use burn::module::Module;
     let held_out = data.select(test);
     let every_row = vec![true; held_out.targets.len() / 2];

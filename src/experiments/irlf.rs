@@ -5,12 +5,12 @@
 //! states: V_D,test = w^D*ᵀ μ^π|test and V_F,test = w^F*ᵀ μ^π|test (higher V_D and lower V_F
 //! are better).
 
-use crate::algo::irl::{learn, Config, Demos, Method};
-use crate::algo::mdp::{
-    empirical_feature_expectations, model_feature_expectations, sample_trajectory, soft_value_iteration, Features, Mdp,
-    SoftPolicy, Transition,
+use lfdpipe_algo::irl::{learn, Config, Demos, Method};
+use lfdpipe_algo::mdp::{
+    empirical_feature_expectations, model_feature_expectations, sample_trajectory, soft_value_iteration, Mdp,
+    SoftPolicy,
 };
-use crate::sim::tabular::{Scenario, TabularWorld};
+use lfdpipe_sim::tabular::Scenario;
 use rand::seq::index::sample;
 use rayon::prelude::*;
 
@@ -93,19 +93,6 @@ pub struct Row {
     pub v_f_test: f64,
     pub grad_norm: f64,
     pub lambda: Option<f64>,
-}
-
-/// The MDP of a tabular world.
-pub fn mdp_of(world: &TabularWorld) -> Result<Mdp, String> {
-    let transitions = world
-        .transitions
-        .iter()
-        .map(|&(s, a, next, p)| Transition { s, a, next, p });
-    let features = Features::StateDense {
-        k: world.n_features(),
-        values: world.features.clone(),
-    };
-    Mdp::new(world.n_states, world.n_actions, transitions, features)
 }
 
 fn uniform_over(n_states: usize, states: &[usize]) -> Vec<f64> {
@@ -198,7 +185,7 @@ pub fn run(
         .par_iter()
         .map(|&(r, method)| {
             // Every method of a run sees the same training states and demonstrations.
-            let mut rng = crate::sim::episode_rng(p.seed, r as u64);
+            let mut rng = lfdpipe_sim::episode_rng(p.seed, r as u64);
             let d_states = sample(&mut rng, n, p.train_states_d).into_vec();
             let f_states = sample(&mut rng, n, p.train_states_f).into_vec();
             let d = demos_from(mdp, &expert_d, &d_states, p, &mut rng)?;

@@ -5,11 +5,11 @@
 //! between the paths it plans there and the demonstrations, under the ground truth; the
 //! initial cost's cost difference and the learning time come with it.
 
-use crate::algo::plan::{Pose, Robot};
-use crate::algo::rlt::features::dot;
-use crate::algo::rlt::learn::{tree_seed, Prepared};
-use crate::algo::rlt::{cost_difference, learn, Config, Demo, Method, PlannerConfig, Social, K};
-use crate::sim::socialnav::{w_gt, Scenario};
+use lfdpipe_algo::plan::{Pose, Robot};
+use lfdpipe_algo::rlt::features::dot;
+use lfdpipe_algo::rlt::learn::{tree_seed, Prepared};
+use lfdpipe_algo::rlt::{cost_difference, learn, Config, Demo, Method, PlannerConfig, Social, K};
+use lfdpipe_sim::socialnav::{w_gt, Scenario};
 use rand::seq::SliceRandom;
 use rayon::prelude::*;
 use std::time::Instant;
@@ -134,7 +134,7 @@ pub fn robot_name(r: Robot) -> &'static str {
 /// The train/test split `split`: a seeded permutation of the demonstrations.
 pub fn split_indices(n: usize, train: usize, seed: u64, split: usize) -> (Vec<usize>, Vec<usize>) {
     let mut idx: Vec<usize> = (0..n).collect();
-    idx.shuffle(&mut crate::sim::episode_rng(seed ^ 0x5eed_5911_u64, split as u64));
+    idx.shuffle(&mut lfdpipe_sim::episode_rng(seed ^ 0x5eed_5911_u64, split as u64));
     let test = idx.split_off(train.min(n));
     (idx, test)
 }
@@ -325,7 +325,7 @@ pub fn run(demos: &[Demo], p: &Protocol, progress: &(dyn Fn(&Row) + Sync)) -> Re
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::sim::socialnav::World;
+    use lfdpipe_sim::socialnav::World;
 
     /// Spearman's rank correlation (ties get their mean rank).
     fn spearman(a: &[f64], b: &[f64]) -> f64 {

@@ -3,13 +3,13 @@
 //! boosted ensemble per output (v, ω) fitted on the training frames, and the MSE of it and of the
 //! thesis' hard-coded controller on both splits.
 
-use crate::algo::gbr::regressor::mse;
-use crate::algo::gbr::{Features, GbrParams, Regressor};
-use crate::algo::social::hardcoded::HardCoded;
-use crate::algo::social::vector::{stacked, FEATURES};
-use crate::algo::social::Episode;
-use crate::table::gbr_features::GbrFeatures;
-use crate::table::predictions::Predictions;
+use lfdpipe_algo::gbr::regressor::mse;
+use lfdpipe_algo::gbr::{Features, GbrParams, Regressor};
+use lfdpipe_algo::social::hardcoded::HardCoded;
+use lfdpipe_algo::social::vector::{stacked, FEATURES};
+use lfdpipe_algo::social::Episode;
+use lfdpipe_table::gbr_features::GbrFeatures;
+use lfdpipe_table::predictions::Predictions;
 
 /// What the protocol is run with.
 #[derive(Debug, Clone, PartialEq)]
@@ -134,7 +134,7 @@ pub fn run(episodes: &[Episode], s: &GbrSettings, params_json: String) -> Result
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::algo::social::Person;
+    use lfdpipe_algo::social::Person;
 
     fn person(rho: f32, phi: f32) -> Person {
         Person {

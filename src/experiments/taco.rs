@@ -5,12 +5,12 @@
 //! elsewhere or has not stopped after 100 steps; a task succeeds only if every sub-task does.
 //! Also the alignment accuracy of decoded segmentations.
 
-use crate::algo::nn::policy::SubPolicy;
-use crate::algo::nn::sequence::Encoder;
-use crate::algo::nn::Device;
-use crate::algo::taco::ctc::{train_ctc, Ctc, CtcConfig};
-use crate::algo::taco::train::{align_demos, train, train_on_paths, Decode, Demo, Segmentation, TacoConfig};
-use crate::sim::navworld::{collection_demo, Config, NavWorld, ACTION_DIM, LANDMARKS, STATE_DIM};
+use lfdpipe_algo::nn::policy::SubPolicy;
+use lfdpipe_algo::nn::sequence::Encoder;
+use lfdpipe_algo::nn::Device;
+use lfdpipe_algo::taco::ctc::{train_ctc, Ctc, CtcConfig};
+use lfdpipe_algo::taco::train::{align_demos, train, train_on_paths, Decode, Demo, Segmentation, TacoConfig};
+use lfdpipe_sim::navworld::{collection_demo, Config, NavWorld, ACTION_DIM, LANDMARKS, STATE_DIM};
 use rand::Rng;
 
 /// What a learned policy gives at a state: for the sub-policy of `landmark`, its mean action
@@ -37,10 +37,10 @@ impl Outcome {
 /// (as in the alignment model, eq 6.10): on STOP, the next sub-policy acts from that state.
 pub fn rollout(policies: &dyn SubPolicies, sketch: &[usize], seed: u64, episode: u64) -> Result<Outcome, String> {
     let cfg = Config::EVALUATION;
-    let mut rng = crate::sim::episode_rng(seed, episode);
+    let mut rng = lfdpipe_sim::episode_rng(seed, episode);
     // The world and the STOP draws use separate streams, so a policy that stops differently
     // still meets the same landmarks and noise.
-    let world_rng = crate::sim::episode_rng(seed ^ 0x005e_ed0f_7ac0, episode);
+    let world_rng = lfdpipe_sim::episode_rng(seed ^ 0x005e_ed0f_7ac0, episode);
     let mut world = NavWorld::reset(cfg, sketch, world_rng)?;
     let mut state = world.state();
     let mut done = 0;
@@ -332,7 +332,7 @@ impl SubPolicies for Learned {
 
 /// The 12 training sketches of benchmarks.md §5 (normal-shot evaluation).
 pub fn training_sketches() -> Vec<Vec<usize>> {
-    crate::sim::navworld::TRAINING_SKETCHES
+    lfdpipe_sim::navworld::TRAINING_SKETCHES
         .iter()
         .map(|s| s.to_vec())
         .collect()
@@ -401,9 +401,9 @@ pub fn claims(rows: &[EvalRow], close: f64) -> serde_json::Value {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::algo::nn::mlp::Nonlinearity;
-    use crate::algo::nn::policy::{ActionSpace, SubPolicyConfig};
-    use crate::algo::taco::train::{align_demos, train, Decode, TacoConfig};
+    use lfdpipe_algo::nn::mlp::Nonlinearity;
+    use lfdpipe_algo::nn::policy::{ActionSpace, SubPolicyConfig};
+    use lfdpipe_algo::taco::train::{align_demos, train, Decode, TacoConfig};
 
     /// The expert as sub-policies: heads for its landmark (read from the relative state) and
     /// STOPs once close.
@@ -456,7 +456,7 @@ mod tests {
         let (train_set, _) = navworld_demos(3, 0..36);
         let (test_set, truth) = navworld_demos(3, 100..112);
         let cfg = quick_settings().taco;
-        let device = crate::algo::nn::cpu_autodiff();
+        let device = lfdpipe_algo::nn::cpu_autodiff();
         let taco = train(&train_set, &cfg, &device).unwrap();
         let first = taco.epoch_nll[0];
         let last = *taco.epoch_nll.last().unwrap();
@@ -495,7 +495,7 @@ mod tests {
     fn every_method_learns_to_segment_and_the_baselines_policies_act() {
         let (train_set, train_truth) = navworld_demos(5, 0..36);
         let (test_set, truth) = navworld_demos(5, 100..112);
-        let device = crate::algo::nn::cpu_autodiff();
+        let device = lfdpipe_algo::nn::cpu_autodiff();
         for method in [Method::GtBc, Method::CtcBcMlp, Method::CtcBcGru] {
             let fitted = fit(method, &train_set, Some(&train_truth), &quick_settings(), &device).unwrap();
             let acc = pooled_alignment_accuracy(&positions(fitted.align(&test_set, Decode::Viterbi).unwrap()), &truth)
@@ -517,7 +517,7 @@ mod tests {
             let mut cfg = quick_settings().taco;
             cfg.epochs = 3;
             cfg.seed = seed;
-            train(&demos, &cfg, &crate::algo::nn::cpu_autodiff()).unwrap()
+            train(&demos, &cfg, &lfdpipe_algo::nn::cpu_autodiff()).unwrap()
         };
         let (beside, _) = std::thread::scope(|s| {
             let one = s.spawn(|| run(1));
@@ -563,7 +563,7 @@ mod tests {
         settings.taco.policy.stop_hidden = vec![100];
         settings.taco.batch = 10;
         settings.taco.epochs = 60;
-        let device = crate::algo::nn::cpu_autodiff();
+        let device = lfdpipe_algo::nn::cpu_autodiff();
         let fitted = fit(Method::GtBc, &train_set, Some(&truth), &settings, &device).unwrap();
         let learned = Learned::new(&fitted.policies).unwrap();
         let a = evaluate(&learned, &training_sketches(), 3, 9).unwrap();

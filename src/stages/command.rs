@@ -1,7 +1,7 @@
 //! `kind = "command"`: any shell command with declared deps and outs, so users can put their
 //! own scripts in the DAG.
 
-use crate::pipeline::{Stage, StageContext, StageError};
+use lfdpipe_pipeline::{Stage, StageContext, StageError};
 use std::fs::File;
 use std::io::{Read, Seek, SeekFrom};
 use std::process::{Command as Process, Stdio};

@@ -18,14 +18,14 @@ use arrow::datatypes::{DataType, Field, Schema};
 
 use super::params::Params;
 use super::social_data;
-use crate::algo::nn::dbsoc::train::TrainConfig;
-use crate::algo::nn::dbsoc::{DbsocConfig, Variant};
-use crate::algo::social::image::{ImageSpec, Renderer};
-use crate::algo::social::Episode;
 use crate::experiments::dbsoc::{run, Data, Mse};
 use crate::experiments::social_split::test_episodes;
-use crate::pipeline::{Stage, StageContext, StageError, StageSpec};
-use crate::table::metrics::Metrics;
+use lfdpipe_algo::nn::dbsoc::train::TrainConfig;
+use lfdpipe_algo::nn::dbsoc::{DbsocConfig, Variant};
+use lfdpipe_algo::social::image::{ImageSpec, Renderer};
+use lfdpipe_algo::social::Episode;
+use lfdpipe_pipeline::{Stage, StageContext, StageError, StageSpec};
+use lfdpipe_table::metrics::Metrics;
 
 pub struct Dbsoc;
 
@@ -86,7 +86,7 @@ fn setup(params: &toml::Table) -> Result<Setup, String> {
     let net = DbsocConfig {
         variant,
         image: [rows, cols],
-        vector: crate::algo::social::vector::FEATURES * people,
+        vector: lfdpipe_algo::social::vector::FEATURES * people,
         conv_layers: 3,
         filters: p.usize("filters", 10)?,
         hidden: p.usizes("hidden", &[200, 100])?,
@@ -130,7 +130,7 @@ fn inputs(episodes: &[Episode], s: &Setup) -> Result<Data, String> {
             if s.net.variant.uses_image() {
                 data.inputs.extend(s.image.render(people));
             } else {
-                data.inputs.extend(crate::algo::social::vector::step(people, s.people));
+                data.inputs.extend(lfdpipe_algo::social::vector::step(people, s.people));
             }
             data.targets.extend_from_slice(action);
         }
@@ -171,7 +171,7 @@ impl Stage for Dbsoc {
         let s = setup(ctx.params)?;
         let dep = &ctx.deps[0];
         let file = social_data::frames_path(dep);
-        let frames = crate::table::Frames::read(&file).map_err(|e| e.to_string())?;
+        let frames = lfdpipe_table::Frames::read(&file).map_err(|e| e.to_string())?;
         let episodes = social_data::episodes(&frames).map_err(|e| format!("{}: {e}", file.display()))?;
         if episodes.is_empty() {
             return Err(format!("{}: no frames", file.display()).into());
@@ -206,9 +206,9 @@ impl Stage for Dbsoc {
             shape("filters", s.net.filters.to_string()),
             shape("hidden", format!("{:?}", s.net.hidden)),
         ];
-        let bytes = crate::algo::nn::store::to_safetensors(&outcome.model, &meta)?;
+        let bytes = lfdpipe_algo::nn::store::to_safetensors(&outcome.model, &meta)?;
         let path = out.join("model.safetensors");
-        crate::fsx::write_atomic(&path, &bytes).map_err(|e| format!("{}: {e}", path.display()))?;
+        lfdpipe_fsx::write_atomic(&path, &bytes).map_err(|e| format!("{}: {e}", path.display()))?;
 
         // Predictions, one row per frame in table order.
         let n = frames.len();
@@ -247,7 +247,7 @@ impl Stage for Dbsoc {
             ("lfdpipe.table".to_string(), "\"predictions\"".to_string()),
             ("stage".to_string(), ctx.name.to_string()),
         ];
-        crate::table::parquet_io::write_parquet(&out.join("predictions.parquet"), schema, &[batch], &table_meta)
+        lfdpipe_table::parquet_io::write_parquet(&out.join("predictions.parquet"), schema, &[batch], &table_meta)
             .map_err(|e| e.to_string())?;
 
         let [train_mse, test_mse] = [mse_row(outcome.train), mse_row(outcome.test)];

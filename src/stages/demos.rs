@@ -5,10 +5,10 @@
 
 use super::params::Params;
 use super::tabular::{scenario, world};
-use crate::algo::mdp::{sample_trajectory, soft_value_iteration};
-use crate::experiments::irlf::mdp_of;
-use crate::pipeline::{Stage, StageContext, StageError, StageSpec};
-use crate::table::{write_episodes, Episode, Frames, Label};
+use lfdpipe_algo::mdp::{sample_trajectory, soft_value_iteration};
+use lfdpipe_pipeline::{Stage, StageContext, StageError, StageSpec};
+use lfdpipe_sim::tabular::mdp_of;
+use lfdpipe_table::{write_episodes, Episode, Frames, Label};
 use rand::Rng;
 
 pub struct Demos;
@@ -82,7 +82,7 @@ impl Stage for Demos {
         ] {
             let expert = soft_value_iteration(&mdp, &mdp.reward(weights)?, s.horizon, s.discount)?;
             // One stream per label, so adding failures never changes the successes.
-            let mut rng = crate::sim::episode_rng(s.seed, label as u64);
+            let mut rng = lfdpipe_sim::episode_rng(s.seed, label as u64);
             for _ in 0..count {
                 let s0 = rng.random_range(0..w.n_states);
                 let trajectory = sample_trajectory(&mdp, &expert, s0, &mut rng)?;

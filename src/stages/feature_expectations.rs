@@ -7,11 +7,11 @@
 use super::mdp::trajectories;
 use super::params::Params;
 use super::tabular::mdp_from_inputs;
-use crate::algo::estimate::Discretizer;
-use crate::algo::mdp::{empirical_feature_expectations, initial_distribution};
-use crate::pipeline::{Stage, StageContext, StageError, StageSpec};
-use crate::table::mdp::{write_expectations, write_initial, Expectation, MdpInfo};
-use crate::table::{read_episodes, Frames, Label};
+use lfdpipe_algo::estimate::Discretizer;
+use lfdpipe_algo::mdp::{empirical_feature_expectations, initial_distribution};
+use lfdpipe_pipeline::{Stage, StageContext, StageError, StageSpec};
+use lfdpipe_table::mdp::{write_expectations, write_initial, Expectation, MdpInfo};
+use lfdpipe_table::{read_episodes, Frames, Label};
 
 pub struct FeatureExpectations;
 

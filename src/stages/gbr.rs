@@ -8,12 +8,12 @@
 //! param as JSON in the file metadata `gbr.params`).
 
 use super::params::Params;
-use crate::algo::gbr::GbrParams;
-use crate::algo::social::hardcoded::HardCoded;
-use crate::algo::social::vector::{GBR_PEOPLE, GBR_STEPS};
 use crate::experiments::social_gbr::{self, GbrSettings};
-use crate::pipeline::{Stage, StageContext, StageError, StageSpec};
-use crate::table::metrics::Metrics;
+use lfdpipe_algo::gbr::GbrParams;
+use lfdpipe_algo::social::hardcoded::HardCoded;
+use lfdpipe_algo::social::vector::{GBR_PEOPLE, GBR_STEPS};
+use lfdpipe_pipeline::{Stage, StageContext, StageError, StageSpec};
+use lfdpipe_table::metrics::Metrics;
 
 pub struct Gbr;
 
@@ -123,7 +123,7 @@ impl Stage for Gbr {
         std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
         for (name, model) in [("model_v.json", &outcome.v), ("model_w.json", &outcome.w)] {
             let path = out.join(name);
-            crate::fsx::write_atomic(&path, model.to_json()?.as_bytes())
+            lfdpipe_fsx::write_atomic(&path, model.to_json()?.as_bytes())
                 .map_err(|e| format!("{}: {e}", path.display()))?;
         }
         outcome

@@ -2,10 +2,10 @@
 //! one out directory, as `lfdpipe ingest`; with a `map` param, trajectories (frames.parquet,
 //! episodes.parquet) as `lfdpipe ingest --map`.
 
-use crate::ingest::export::IngestOptions;
-use crate::ingest::run::{expand_inputs, ingest_all};
-use crate::ingest::trajectory::{ingest_trajectories, map::TrajectoryMap};
-use crate::pipeline::{Stage, StageContext, StageError, StageSpec};
+use lfdpipe_ingest::export::IngestOptions;
+use lfdpipe_ingest::run::{expand_inputs, ingest_all};
+use lfdpipe_ingest::trajectory::{ingest_trajectories, map::TrajectoryMap};
+use lfdpipe_pipeline::{Stage, StageContext, StageError, StageSpec};
 use std::path::{Path, PathBuf};
 
 pub struct Ingest;
@@ -137,11 +137,15 @@ impl Stage for Ingest {
                 i
             })
             .collect();
-        let total: u64 = inputs.iter().map(|i| crate::ingest::recording::size_of(&i.path)).sum();
+        let total: u64 = inputs
+            .iter()
+            .map(|i| lfdpipe_formats::recording::size_of(&i.path))
+            .sum();
         ctx.progress.set_total(total);
         let out = &ctx.outs[0];
         let jobs = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
         if map.is_none() || raw {
+            crate::memory::keep_freed_memory();
             ingest_all(&inputs, out, &opts, jobs, &|bytes, msgs| {
                 ctx.progress
                     .message(&format!("{:.1} MB, {msgs} messages", bytes as f64 / 1e6));

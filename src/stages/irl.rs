@@ -8,14 +8,14 @@
 
 use super::params::Params;
 use super::tabular::{inputs_of_kind, mdp_from_inputs, one_input, scenario};
-use crate::algo::irl::{learn, Config, Demos, Method};
-use crate::algo::mdp::model_feature_expectations;
 use crate::experiments::irlf::{method_name, parse_method};
-use crate::pipeline::{Stage, StageContext, StageError, StageSpec};
-use crate::table::mdp::{
+use lfdpipe_algo::irl::{learn, Config, Demos, Method};
+use lfdpipe_algo::mdp::model_feature_expectations;
+use lfdpipe_pipeline::{Stage, StageContext, StageError, StageSpec};
+use lfdpipe_table::mdp::{
     read_expectations, read_initial, write_expectations, write_policy, write_reward, write_weights, Expectation,
 };
-use crate::table::metrics::Metrics;
+use lfdpipe_table::metrics::Metrics;
 
 pub struct Irl;
 

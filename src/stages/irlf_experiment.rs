@@ -5,9 +5,9 @@
 
 use super::params::Params;
 use crate::experiments::irlf::{self, claims, parse_method, Protocol, Row};
-use crate::pipeline::{Stage, StageContext, StageError, StageSpec};
-use crate::sim::{factory, gridworld};
-use crate::table::metrics::Metrics;
+use lfdpipe_pipeline::{Stage, StageContext, StageError, StageSpec};
+use lfdpipe_sim::{factory, gridworld};
+use lfdpipe_table::metrics::Metrics;
 
 pub struct IrlfExperiment;
 
@@ -34,7 +34,7 @@ const KNOWN: &[&str] = &[
 struct Setup {
     world: String,
     scenarios: Vec<String>,
-    methods: Vec<crate::algo::irl::Method>,
+    methods: Vec<lfdpipe_algo::irl::Method>,
     sizes: Vec<usize>,
     protocol: Protocol,
 }
@@ -162,7 +162,7 @@ impl Stage for IrlfExperiment {
             "factory" => factory::world(),
             _ => gridworld::world(),
         };
-        let mdp = irlf::mdp_of(&world)?;
+        let mdp = lfdpipe_sim::tabular::mdp_of(&world)?;
         let jobs = s.scenarios.len() * s.sizes.len() * s.methods.len() * s.protocol.runs;
         ctx.progress.set_total(jobs as u64);
         let mut rows = Vec::new();
@@ -188,7 +188,7 @@ impl Stage for IrlfExperiment {
             .map_err(|e| e.to_string())?;
         let claims = claims(&rows, &s.world);
         let text = serde_json::to_string_pretty(&claims).map_err(|e| e.to_string())?;
-        crate::fsx::write_atomic(&ctx.outs[1], text.as_bytes())
+        lfdpipe_fsx::write_atomic(&ctx.outs[1], text.as_bytes())
             .map_err(|e| format!("{}: {e}", ctx.outs[1].display()))?;
         Ok(())
     }

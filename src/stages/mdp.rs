@@ -7,10 +7,10 @@
 
 use super::params::Params;
 use super::tabular::world;
-use crate::algo::estimate::{onehot_state_features, transitions_from_counts, Discretizer};
-use crate::pipeline::{Stage, StageContext, StageError, StageSpec};
-use crate::table::mdp::{write_features, write_initial, write_transitions, MdpInfo};
-use crate::table::Frames;
+use lfdpipe_algo::estimate::{onehot_state_features, transitions_from_counts, Discretizer};
+use lfdpipe_pipeline::{Stage, StageContext, StageError, StageSpec};
+use lfdpipe_table::mdp::{write_features, write_initial, write_transitions, MdpInfo};
+use lfdpipe_table::Frames;
 use std::path::Path;
 
 pub struct MdpStage;

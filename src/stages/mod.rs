@@ -27,7 +27,7 @@ mod taco_data;
 mod taco_eval;
 mod taco_model;
 
-use crate::pipeline::Registry;
+use lfdpipe_pipeline::Registry;
 
 /// Every built-in stage kind.
 pub fn registry() -> Registry {

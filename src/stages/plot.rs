@@ -7,10 +7,10 @@
 //! a Pareto plot.
 
 use super::params::Params;
-use crate::pipeline::spec::Located;
-use crate::pipeline::{Stage, StageContext, StageError, StageSpec};
 use crate::report::plot::{write_panels, Curve, Panel};
-use crate::table::metrics::MetricsTable;
+use lfdpipe_pipeline::spec::Located;
+use lfdpipe_pipeline::{Stage, StageContext, StageError, StageSpec};
+use lfdpipe_table::metrics::MetricsTable;
 use std::collections::BTreeMap;
 
 pub struct Plot;
@@ -201,7 +201,7 @@ pub(super) fn check_figure_outs(outs: &[Located<String>]) -> Result<(), String> 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::table::metrics::Metrics;
+    use lfdpipe_table::metrics::Metrics;
 
     #[test]
     fn by_makes_a_point_per_value_with_x_and_y_averaged_in_x_order() {

@@ -13,13 +13,13 @@
 
 use super::params::Params;
 use super::rlt_data;
-use crate::algo::plan::Pose;
-use crate::algo::rlt::{feature_names, Method, Social};
 use crate::experiments::rlt::{robot_name, run_split, split_indices, test_planners, Protocol, Setting, SplitOutcome};
-use crate::pipeline::{Stage, StageContext, StageError, StageSpec};
-use crate::sim::socialnav::Scenario;
-use crate::synth::socialnav::UNICYCLE;
-use crate::table::metrics::Metrics;
+use lfdpipe_algo::plan::Pose;
+use lfdpipe_algo::rlt::{feature_names, Method, Social};
+use lfdpipe_pipeline::{Stage, StageContext, StageError, StageSpec};
+use lfdpipe_sim::socialnav::Scenario;
+use lfdpipe_sim::synth::socialnav::UNICYCLE;
+use lfdpipe_table::metrics::Metrics;
 
 pub struct Rlt;
 
@@ -47,7 +47,7 @@ fn setup(params: &toml::Table) -> Result<Setup, String> {
     let p = Params::new(params, "rlt", KNOWN)?;
     let method = Method::parse(&p.string("method", None)?).map_err(|e| format!("param `method`: {e}"))?;
     let robot = match p.string("robot", Some("holonomic"))?.as_str() {
-        "holonomic" => crate::algo::plan::Robot::Holonomic,
+        "holonomic" => lfdpipe_algo::plan::Robot::Holonomic,
         "unicycle" => UNICYCLE,
         other => {
             return Err(format!(
@@ -55,7 +55,7 @@ fn setup(params: &toml::Table) -> Result<Setup, String> {
             ))
         }
     };
-    if method == Method::Mmp && robot != crate::algo::plan::Robot::Holonomic {
+    if method == Method::Mmp && robot != lfdpipe_algo::plan::Robot::Holonomic {
         return Err("method `mmp` plans on a grid without motion constraints: it needs robot = \"holonomic\"".into());
     }
     let scenario = Scenario::parse(&p.string("scenario", None)?).map_err(|e| format!("param `scenario`: {e}"))?;
@@ -216,7 +216,7 @@ impl Stage for Rlt {
             outcomes.push(run_split(&data.demos, p, &s.setting, split, &planners)?);
             ctx.progress.advance(1);
         }
-        let err = |e: crate::table::TableError| StageError::from(e.to_string());
+        let err = |e: lfdpipe_table::TableError| StageError::from(e.to_string());
         weights_table(&outcomes).write(&ctx.outs[0], ctx.name).map_err(err)?;
         paths_table(&outcomes, &data)
             .write(&ctx.outs[1], ctx.name)

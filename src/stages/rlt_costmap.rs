@@ -7,11 +7,11 @@
 
 use super::params::Params;
 use super::rlt_data;
-use crate::algo::rlt::features::cost_grid;
-use crate::algo::rlt::{feature_names, Social, K};
-use crate::pipeline::{Stage, StageContext, StageError, StageSpec};
 use crate::report::costmap::{write_costmap, CostMap};
-use crate::table::metrics::MetricsTable;
+use lfdpipe_algo::rlt::features::cost_grid;
+use lfdpipe_algo::rlt::{feature_names, Social, K};
+use lfdpipe_pipeline::{Stage, StageContext, StageError, StageSpec};
+use lfdpipe_table::metrics::MetricsTable;
 
 pub struct RltCostmap;
 

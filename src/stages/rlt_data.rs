@@ -4,12 +4,12 @@
 //! room and obstacles — rebuilt from the `observation.*` columns of its first frame (see
 //! `synth::socialnav` for the columns).
 
-use crate::algo::plan::{Disc, ObstacleMap, Pose, Rect};
-use crate::algo::rlt::{Demo, Person, Scene};
-use crate::synth::socialnav::{self as sn, yaw_of};
-use crate::table::{read_episodes, Frames, Label};
 use arrow::array::{Array, ArrayRef, AsArray, StructArray};
 use arrow::datatypes::{DataType, Float64Type};
+use lfdpipe_algo::plan::{Disc, ObstacleMap, Pose, Rect};
+use lfdpipe_algo::rlt::{Demo, Person, Scene};
+use lfdpipe_sim::synth::socialnav::{self as sn, yaw_of};
+use lfdpipe_table::{read_episodes, Frames, Label};
 use std::path::Path;
 
 /// The demonstrations of a dataset, with the episode each came from.
@@ -179,13 +179,13 @@ pub fn load(dir: &Path) -> Result<Dataset, String> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::algo::plan::Robot;
-    use crate::ingest::run::Input;
-    use crate::ingest::trajectory::{ingest_trajectories, map::TrajectoryMap};
-    use crate::record::Format;
-    use crate::sim::socialnav::Scenario;
-    use crate::synth::socialnav::{demonstration, SocialNavSynth, UNICYCLE};
-    use crate::synth::{stem, write_episode, World};
+    use lfdpipe_algo::plan::Robot;
+    use lfdpipe_formats::record::Format;
+    use lfdpipe_ingest::run::Input;
+    use lfdpipe_ingest::trajectory::{ingest_trajectories, map::TrajectoryMap};
+    use lfdpipe_sim::socialnav::Scenario;
+    use lfdpipe_sim::synth::socialnav::{demonstration, SocialNavSynth, UNICYCLE};
+    use lfdpipe_sim::synth::{stem, write_episode, World};
 
     /// Synth → ingest → load gives back the simulator's paths (to f32, the frames' state type)
     /// and its scenes (people, goal, room, clearance and obstacles; headings through yaw

@@ -6,12 +6,12 @@
 //! subgradients (thesis Fig 4.3).
 
 use super::params::Params;
-use crate::algo::plan::Robot;
-use crate::algo::rlt::{feature_names, Method, Social, K};
 use crate::experiments::rlt::{self, Protocol, Results, Setting};
-use crate::pipeline::{Stage, StageContext, StageError, StageSpec};
-use crate::sim::socialnav::{Scenario, World};
-use crate::table::metrics::Metrics;
+use lfdpipe_algo::plan::Robot;
+use lfdpipe_algo::rlt::{feature_names, Method, Social, K};
+use lfdpipe_pipeline::{Stage, StageContext, StageError, StageSpec};
+use lfdpipe_sim::socialnav::{Scenario, World};
+use lfdpipe_table::metrics::Metrics;
 
 pub struct RltExperiment;
 

@@ -10,12 +10,12 @@
 //! to at most that many points by an even stride (deterministic; 0 keeps all).
 
 use super::params::Params;
-use crate::pipeline::{Stage, StageContext, StageError, StageSpec};
 use crate::report::scatter::{write_scatter, ScatterPanel};
-use crate::table::metrics::MetricsTable;
-use crate::table::parquet_io::read_parquet;
 use arrow::array::{Array, AsArray};
 use arrow::datatypes::{DataType, Float64Type};
+use lfdpipe_pipeline::{Stage, StageContext, StageError, StageSpec};
+use lfdpipe_table::metrics::MetricsTable;
+use lfdpipe_table::parquet_io::read_parquet;
 use std::path::{Path, PathBuf};
 
 pub struct Scatter;
@@ -186,7 +186,7 @@ impl Stage for Scatter {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::table::metrics::Metrics;
+    use lfdpipe_table::metrics::Metrics;
 
     fn params(extra: &str) -> Spec {
         spec(&toml::from_str(extra).unwrap()).unwrap()

@@ -3,10 +3,10 @@
 //! frame order. `lfdpipe synth social-group | social-follow` + `ingest --map` write such tables;
 //! so does any recording whose people topic the map file maps to `observation.people`.
 
-use crate::algo::social::{Episode, Person};
-use crate::table::Frames;
 use arrow::array::{Array, AsArray, BooleanArray, Float32Array, StructArray};
 use arrow::datatypes::DataType;
+use lfdpipe_algo::social::{Episode, Person};
+use lfdpipe_table::Frames;
 use std::path::{Path, PathBuf};
 
 /// The people column's name in the frames table.
@@ -131,10 +131,10 @@ fn people_per_frame(column: &dyn Array) -> Result<Vec<Vec<Person>>, String> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::table::tables::person_type;
     use arrow::array::{ArrayRef, ListArray};
     use arrow::buffer::{NullBuffer, OffsetBuffer};
     use arrow::datatypes::Field;
+    use lfdpipe_table::tables::person_type;
     use std::sync::Arc;
 
     fn person(rho: f32, primary: bool) -> Person {

@@ -1,10 +1,10 @@
 //! `kind = "stats"`: per-column statistics of Parquet tables, as LeRobot-style JSON and as a
 //! Parquet table (`stats`).
 
-use crate::pipeline::{Stage, StageContext, StageError, StageSpec};
-use crate::table::stats::{to_lerobot_json, StatsAccumulator, QUANTILES};
-use crate::table::{read_parquet, tables, write_parquet};
 use arrow::array::{ArrayRef, Float64Array, Int64Array, RecordBatch, StringArray};
+use lfdpipe_pipeline::{Stage, StageContext, StageError, StageSpec};
+use lfdpipe_table::stats::{to_lerobot_json, StatsAccumulator, QUANTILES};
+use lfdpipe_table::{read_parquet, tables, write_parquet};
 use std::path::PathBuf;
 use std::sync::Arc;
 
@@ -85,7 +85,7 @@ impl Stage for Stats {
         for out in ctx.outs {
             if out.extension().is_some_and(|e| e == "json") {
                 let text = serde_json::to_string_pretty(&to_lerobot_json(&stats)).map_err(|e| e.to_string())?;
-                crate::fsx::write_atomic(out, text.as_bytes()).map_err(|e| format!("{}: {e}", out.display()))?;
+                lfdpipe_fsx::write_atomic(out, text.as_bytes()).map_err(|e| format!("{}: {e}", out.display()))?;
             } else {
                 let spec = tables::column_stats();
                 let schema = Arc::new(arrow::datatypes::Schema::new(
@@ -94,7 +94,7 @@ impl Stage for Stats {
                         .map(|c| spec.field(c.name, None).expect("declared column"))
                         .collect::<Vec<_>>(),
                 ));
-                let f64col = |get: &dyn Fn(&crate::table::stats::ElementStats) -> Option<f64>| -> ArrayRef {
+                let f64col = |get: &dyn Fn(&lfdpipe_table::stats::ElementStats) -> Option<f64>| -> ArrayRef {
                     Arc::new(stats.iter().map(get).collect::<Float64Array>())
                 };
                 let mut columns: Vec<ArrayRef> = vec![

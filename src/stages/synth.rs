@@ -1,9 +1,9 @@
 //! `kind = "synth"`: simulated expert demonstrations as recordings plus `map.toml` in the one
 //! out directory, as `lfdpipe synth`. Params: `world`, `episodes`, `seed`, `format`.
 
-use crate::pipeline::{Stage, StageContext, StageError, StageSpec};
-use crate::record::Format;
-use crate::synth::{self, SynthOptions};
+use lfdpipe_formats::record::Format;
+use lfdpipe_pipeline::{Stage, StageContext, StageError, StageSpec};
+use lfdpipe_sim::synth::{self, SynthOptions};
 
 pub struct Synth;
 

@@ -1,10 +1,10 @@
 //! Shared by the tabular stages (demos, mdp, feature-expectations, irl): worlds by name, and
 //! the MDP tables found among a stage's inputs by their table kind.
 
-use crate::algo::mdp::{Features, Mdp, Transition};
-use crate::sim::tabular::{Scenario, TabularWorld};
-use crate::sim::{factory, gridworld};
-use crate::table::mdp::{read_features, read_transitions, MdpInfo};
+use lfdpipe_algo::mdp::{Features, Mdp, Transition};
+use lfdpipe_sim::tabular::{Scenario, TabularWorld};
+use lfdpipe_sim::{factory, gridworld};
+use lfdpipe_table::mdp::{read_features, read_transitions, MdpInfo};
 use std::path::{Path, PathBuf};
 
 pub const WORLDS: &str = "irlf-gridworld, factory";

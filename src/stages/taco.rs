@@ -9,12 +9,12 @@
 use super::params::Params;
 use super::taco_data::{self, Dataset};
 use super::taco_model::{self, nonlinearity, Manifest};
-use crate::algo::nn::policy::{ActionSpace, SubPolicyConfig};
-use crate::algo::taco::train::{Decode, TacoConfig};
 use crate::experiments::taco::{fit, Fitted, Method, Settings};
-use crate::pipeline::{Stage, StageContext, StageError, StageSpec};
-use crate::table::metrics::Metrics;
-use crate::table::segments::Segments;
+use lfdpipe_algo::nn::policy::{ActionSpace, SubPolicyConfig};
+use lfdpipe_algo::taco::train::{Decode, TacoConfig};
+use lfdpipe_pipeline::{Stage, StageContext, StageError, StageSpec};
+use lfdpipe_table::metrics::Metrics;
+use lfdpipe_table::segments::Segments;
 
 pub struct Taco;
 
@@ -181,7 +181,7 @@ impl Stage for Taco {
             &demos,
             truth.as_deref(),
             &settings,
-            &crate::algo::nn::cpu_autodiff(),
+            &lfdpipe_algo::nn::cpu_autodiff(),
         )?;
         let train_seconds = started.elapsed().as_secs_f64();
         let out = &ctx.outs[0];
@@ -217,7 +217,7 @@ impl Stage for Taco {
         let aligner = match &fitted.aligner {
             Some(ctc) => {
                 use burn::module::Module;
-                Some(crate::algo::nn::store::to_safetensors(&ctc.net.clone().valid(), &[])?)
+                Some(lfdpipe_algo::nn::store::to_safetensors(&ctc.net.clone().valid(), &[])?)
             }
             None => None,
         };

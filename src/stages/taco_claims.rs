@@ -3,8 +3,8 @@
 
 use super::params::Params;
 use crate::experiments::taco::{claims, EvalRow};
-use crate::pipeline::{Stage, StageContext, StageError, StageSpec};
-use crate::table::metrics::MetricsTable;
+use lfdpipe_pipeline::{Stage, StageContext, StageError, StageSpec};
+use lfdpipe_table::metrics::MetricsTable;
 
 pub struct TacoClaims;
 
@@ -50,7 +50,7 @@ impl Stage for TacoClaims {
             }
         }
         let text = serde_json::to_string_pretty(&claims(&rows, close)).map_err(|e| e.to_string())?;
-        crate::fsx::write_atomic(&ctx.outs[0], text.as_bytes())
+        lfdpipe_fsx::write_atomic(&ctx.outs[0], text.as_bytes())
             .map_err(|e| format!("{}: {e}", ctx.outs[0].display()))?;
         Ok(())
     }

@@ -3,10 +3,10 @@
 //! carry a `subtask_index` column (the sketch position per frame) — the ground-truth
 //! segmentation. Sub-tasks are indexed by name, sorted, unless a trained model fixes them.
 
-use crate::algo::taco::train::Demo;
-use crate::table::{read_episodes, Frames};
 use arrow::array::AsArray;
 use arrow::datatypes::{DataType, Int64Type};
+use lfdpipe_algo::taco::train::Demo;
+use lfdpipe_table::{read_episodes, Frames};
 use std::collections::BTreeSet;
 use std::path::Path;
 
@@ -121,7 +121,7 @@ pub fn load(dir: &Path, subtasks: Option<&[String]>) -> Result<Dataset, String> 
         }
         if let (Some(truth), Some(index)) = (data.truth.as_mut(), &subtask_index) {
             let path: Vec<usize> = index[from..to].iter().map(|&i| i.max(0) as usize).collect();
-            crate::algo::taco::align::path_posteriors(&path, sketch.len())
+            lfdpipe_algo::taco::align::path_posteriors(&path, sketch.len())
                 .map_err(|e| format!("{}: column subtask_index: {e}", where_()))?;
             truth.push(path);
         }

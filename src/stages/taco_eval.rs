@@ -12,9 +12,9 @@ use super::taco_model;
 use crate::experiments::taco::{
     evaluate, pooled_alignment_accuracy, positions, sketches_of_length, training_sketches, Fitted, Learned, Method,
 };
-use crate::pipeline::{Stage, StageContext, StageError, StageSpec};
-use crate::sim::navworld::{subtask_name, LANDMARKS};
-use crate::table::metrics::Metrics;
+use lfdpipe_pipeline::{Stage, StageContext, StageError, StageSpec};
+use lfdpipe_sim::navworld::{subtask_name, LANDMARKS};
+use lfdpipe_table::metrics::Metrics;
 
 pub struct TacoEval;
 
@@ -24,7 +24,7 @@ struct Setup {
     rollouts: usize,
     zero_shot_length: usize,
     seed: u64,
-    decode: crate::algo::taco::train::Decode,
+    decode: lfdpipe_algo::taco::train::Decode,
 }
 
 fn setup(params: &toml::Table) -> Result<Setup, String> {

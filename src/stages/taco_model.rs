@@ -3,9 +3,9 @@
 //! `subtasks.K.{action,stop}.layers.I.{weight,bias}`, K indexing `subtasks` in the manifest)
 //! and, for CTC-BC, `aligner.safetensors`. Files are written temp + rename.
 
-use crate::algo::nn::mlp::Nonlinearity;
-use crate::algo::nn::policy::{ActionSpace, SubPolicy, SubPolicyConfig};
-use crate::algo::nn::store::{load_policies, to_safetensors, PolicySet};
+use lfdpipe_algo::nn::mlp::Nonlinearity;
+use lfdpipe_algo::nn::policy::{ActionSpace, SubPolicy, SubPolicyConfig};
+use lfdpipe_algo::nn::store::{load_policies, to_safetensors, PolicySet};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -80,14 +80,14 @@ pub fn write(dir: &Path, manifest: &Manifest, policies: &[SubPolicy], aligner: O
     ];
     let bytes = to_safetensors(&set, &meta)?;
     let path = dir.join(POLICIES);
-    crate::fsx::write_atomic(&path, &bytes).map_err(|e| io(&path, e))?;
+    lfdpipe_fsx::write_atomic(&path, &bytes).map_err(|e| io(&path, e))?;
     if let Some(bytes) = aligner {
         let path = dir.join(ALIGNER);
-        crate::fsx::write_atomic(&path, &bytes).map_err(|e| io(&path, e))?;
+        lfdpipe_fsx::write_atomic(&path, &bytes).map_err(|e| io(&path, e))?;
     }
     let json = serde_json::to_vec_pretty(manifest).map_err(|e| e.to_string())?;
     let path = dir.join(MANIFEST);
-    crate::fsx::write_atomic(&path, &json).map_err(|e| io(&path, e))
+    lfdpipe_fsx::write_atomic(&path, &json).map_err(|e| io(&path, e))
 }
 
 /// Read a model directory: the manifest and its sub-policies.
@@ -116,8 +116,8 @@ pub fn read(dir: &Path) -> Result<(Manifest, Vec<SubPolicy>), String> {
 }
 
 /// CTC-BC's aligner, when the model has one.
-pub fn read_aligner(dir: &Path, manifest: &Manifest) -> Result<Option<crate::algo::taco::ctc::Ctc>, String> {
-    use crate::algo::nn::sequence::{Encoder, SequenceClassifierConfig};
+pub fn read_aligner(dir: &Path, manifest: &Manifest) -> Result<Option<lfdpipe_algo::taco::ctc::Ctc>, String> {
+    use lfdpipe_algo::nn::sequence::{Encoder, SequenceClassifierConfig};
     let Some((kind, hidden, _)) = &manifest.aligner else {
         return Ok(None);
     };
@@ -135,12 +135,12 @@ pub fn read_aligner(dir: &Path, manifest: &Manifest) -> Result<Option<crate::alg
         encoder,
     };
     // Initial weights (overwritten below) take their turn on the one random stream.
-    let device = crate::algo::nn::cpu();
-    let mut net = crate::algo::nn::seeded(&device, 0, || aligner.init(&device))?;
+    let device = lfdpipe_algo::nn::cpu();
+    let mut net = lfdpipe_algo::nn::seeded(&device, 0, || aligner.init(&device))?;
     let path = dir.join(ALIGNER);
     let bytes = std::fs::read(&path).map_err(|e| format!("{}: {e}", path.display()))?;
-    crate::algo::nn::store::load_safetensors(&mut net, bytes).map_err(|e| format!("{}: {e}", path.display()))?;
-    Ok(Some(crate::algo::taco::ctc::Ctc {
+    lfdpipe_algo::nn::store::load_safetensors(&mut net, bytes).map_err(|e| format!("{}: {e}", path.display()))?;
+    Ok(Some(lfdpipe_algo::taco::ctc::Ctc {
         net,
         state_dim: manifest.state_names.len(),
         epoch_nll: Vec::new(),

@@ -1,0 +1,516 @@
+//! Recordings → Parquet: one table per (recording, topic) and an inventory of them. Each
+//! recording's tables are written into a temporary folder and moved into place only when the
+//! whole recording has been read, so a failure never leaves half a recording behind.
+
+use super::decode::{ChannelDecoder, DefinitionSource};
+use super::table_writer::TableWriter;
+use super::IngestError;
+use arrow::array::RecordBatch;
+use arrow::datatypes::DataType;
+use lfdpipe_formats::recording::{self, Format};
+use lfdpipe_formats::source::{Channel, Encoding, Event, ReadReport};
+use lfdpipe_formats::ReadError;
+use parquet::basic::{Compression, ZstdLevel};
+use parquet::file::metadata::KeyValue;
+use parquet::file::properties::{EnabledStatistics, WriterProperties, WriterPropertiesBuilder};
+use parquet::schema::types::ColumnPath;
+use rustc_hash::FxHashMap;
+use std::collections::HashMap;
+use std::fs::{self, File};
+use std::path::{Path, PathBuf};
+use std::sync::mpsc::{sync_channel, Receiver, SyncSender};
+
+/// Rows buffered per topic before they are written out: bounds memory per topic.
+const BATCH_ROWS: usize = 16 * 1024;
+/// …or bytes of message data, whichever comes first (images, point clouds).
+const BATCH_BYTES: usize = 8 << 20;
+// Each batch is written as one row group (table_writer), so memory is bounded by topics ×
+// BATCH_BYTES plus the writer queue, whatever the recording's size.
+/// zstd level 1: most of level 3's ratio on sensor data at about twice the speed.
+const ZSTD_LEVEL: i32 = 1;
+
+#[derive(Debug, Clone, Default)]
+pub struct IngestOptions {
+    /// Only these topics (all when empty).
+    pub topics: Vec<String>,
+    pub recover: bool,
+}
+
+/// One topic of one recording, as written.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TopicSummary {
+    pub topic: String,
+    pub type_name: String,
+    pub encoding: String,
+    pub count: u64,
+    pub first_log_time: Option<i64>,
+    pub last_log_time: Option<i64>,
+    /// The table, relative to the output directory.
+    pub path: String,
+    pub definition: &'static str,
+    /// Messages skipped under `recover` because they did not decode.
+    pub decode_errors: u64,
+}
+
+#[derive(Debug, Clone)]
+pub struct RecordingSummary {
+    /// The input path, as given.
+    pub recording: String,
+    pub blake3: String,
+    pub format: &'static str,
+    pub topics: Vec<TopicSummary>,
+    pub report: ReadReport,
+    /// Problems skipped under `recover`, in words (the reader's and the decoders').
+    pub skipped: Vec<String>,
+}
+
+struct TopicTable {
+    summary: TopicSummary,
+    decoder: ChannelDecoder,
+    tmp_path: PathBuf,
+    /// Whether the writer thread has this table's file open.
+    opened: bool,
+    pending_bytes: usize,
+}
+
+fn encoding_name(e: &Encoding) -> String {
+    match e {
+        Encoding::Ros1 => "ros1".into(),
+        Encoding::Cdr => "cdr".into(),
+        Encoding::Json => "json".into(),
+        Encoding::Protobuf => "protobuf".into(),
+        Encoding::Other(s) => s.clone(),
+    }
+}
+
+/// A file name for a topic: `/robot/odom` → `robot__odom`.
+pub fn topic_file_stem(topic: &str) -> String {
+    let t = topic.trim_start_matches('/');
+    let s: String = t
+        .replace('/', "__")
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '_' || c == '-' || c == '.' {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect();
+    if s.is_empty() {
+        "root".into()
+    } else {
+        s
+    }
+}
+
+/// Leaf columns of the given kind reachable through structs.
+fn leaf_columns(schema: &arrow::datatypes::Schema, want: fn(&DataType) -> bool) -> Vec<ColumnPath> {
+    fn visit(
+        f: &arrow::datatypes::Field,
+        prefix: &mut Vec<String>,
+        want: fn(&DataType) -> bool,
+        out: &mut Vec<ColumnPath>,
+    ) {
+        prefix.push(f.name().clone());
+        match f.data_type() {
+            DataType::Struct(children) => children.iter().for_each(|c| visit(c, prefix, want, out)),
+            t if want(t) => out.push(ColumnPath::new(prefix.clone())),
+            _ => {}
+        }
+        prefix.pop();
+    }
+    let mut out = Vec::new();
+    for f in schema.fields() {
+        visit(f, &mut Vec::new(), want, &mut out);
+    }
+    out
+}
+
+/// Columns whose statistics readers use to skip data: times, integers, flags and text.
+fn prunable(t: &DataType) -> bool {
+    t.is_integer()
+        || matches!(
+            t,
+            DataType::Timestamp(..) | DataType::Duration(_) | DataType::Boolean | DataType::Utf8
+        )
+}
+
+/// Byte-array columns (images, point clouds, compressed frames).
+fn blob_columns(schema: &arrow::datatypes::Schema) -> Vec<ColumnPath> {
+    leaf_columns(schema, |t| matches!(t, DataType::Binary | DataType::FixedSizeBinary(_)))
+}
+
+/// Text columns (frame ids, names): the ones that repeat, where a dictionary pays.
+fn text_columns(schema: &arrow::datatypes::Schema) -> Vec<ColumnPath> {
+    leaf_columns(schema, |t| matches!(t, DataType::Utf8))
+}
+
+/// Sensor blobs are large and rarely repeat: a dictionary and min/max statistics only cost time,
+/// and LZ4 keeps up with the decoder where zstd would not.
+fn blob_settings(props: WriterPropertiesBuilder, col: ColumnPath) -> WriterPropertiesBuilder {
+    props
+        .set_column_dictionary_enabled(col.clone(), false)
+        .set_column_statistics_enabled(col.clone(), EnabledStatistics::None)
+        .set_column_compression(col, Compression::LZ4_RAW)
+}
+
+/// Work for the writer thread: a batch for a topic's table (the first one opens the file).
+struct Job {
+    table: usize,
+    path: PathBuf,
+    metadata: Vec<KeyValue>,
+    batch: RecordBatch,
+}
+
+impl TopicTable {
+    /// Hand the rows decoded so far to the writer thread.
+    fn flush(&mut self, table: usize, writer: &SyncSender<Job>) -> Result<(), IngestError> {
+        if self.decoder.rows() == 0 && self.opened {
+            return Ok(());
+        }
+        let batch = self.decoder.take_batch().map_err(IngestError::Other)?;
+        let metadata = if self.opened {
+            vec![]
+        } else {
+            vec![
+                KeyValue::new("lfdpipe.table".into(), "\"messages\"".to_string()),
+                KeyValue::new("topic".into(), self.summary.topic.clone()),
+                KeyValue::new("type".into(), self.summary.type_name.clone()),
+                KeyValue::new("encoding".into(), self.summary.encoding.clone()),
+                KeyValue::new("definition".into(), self.summary.definition.to_string()),
+            ]
+        };
+        self.opened = true;
+        self.pending_bytes = 0;
+        writer
+            .send(Job {
+                table,
+                path: self.tmp_path.clone(),
+                metadata,
+                batch,
+            })
+            .map_err(|_| IngestError::Other("the Parquet writer stopped".into()))
+    }
+}
+
+fn writer_properties(schema: &arrow::datatypes::Schema, metadata: Vec<KeyValue>) -> Result<WriterProperties, String> {
+    let level = ZstdLevel::try_new(ZSTD_LEVEL).map_err(|e| e.to_string())?;
+    let mut props = WriterProperties::builder()
+        .set_compression(Compression::ZSTD(level))
+        .set_key_value_metadata(Some(metadata))
+        // Sensor numbers seldom repeat: a dictionary costs more than it saves, so it is kept
+        // for text only (measured: the dictionary attempt was the largest cost).
+        .set_dictionary_enabled(false);
+    for col in text_columns(schema) {
+        props = props.set_column_dictionary_enabled(col, true);
+    }
+    // Values go to the column encoders 64 Ki at a time instead of 1 Ki: fewer per-batch
+    // gathers and page checks (~5 % of ingest's time on the bench bag); a page may then
+    // overshoot its 1 MiB target by one such batch.
+    props = props.set_write_batch_size(64 * 1024);
+    // Min/max statistics are what readers prune row groups and pages with: worth keeping on
+    // times, counters, ids and names, but on sensor floats (poses, covariances, ranges) nobody
+    // filters by them and they cost 15 % of the ingest time (measured on the bench bag).
+    props = props.set_statistics_enabled(EnabledStatistics::None);
+    for col in leaf_columns(schema, prunable) {
+        props = props.set_column_statistics_enabled(col, EnabledStatistics::Page);
+    }
+    for col in blob_columns(schema) {
+        props = blob_settings(props, col);
+    }
+    Ok(props.build())
+}
+
+/// The writer thread: Parquet encoding and compression run here, beside the decoding.
+fn write_tables(jobs: Receiver<Job>) -> Result<(), IngestError> {
+    let mut writers: HashMap<usize, (PathBuf, TableWriter)> = HashMap::new();
+    let pq = |path: &Path, e: parquet::errors::ParquetError| {
+        IngestError::Other(format!("{}: cannot write Parquet: {e}", path.display()))
+    };
+    for job in jobs {
+        if let std::collections::hash_map::Entry::Vacant(slot) = writers.entry(job.table) {
+            let props = writer_properties(&job.batch.schema(), job.metadata).map_err(IngestError::Other)?;
+            let file = File::create(&job.path).map_err(|e| IngestError::Io {
+                path: job.path.clone(),
+                source: e,
+            })?;
+            let w = TableWriter::try_new(file, job.batch.schema(), props).map_err(|e| pq(&job.path, e))?;
+            slot.insert((job.path.clone(), w));
+        }
+        let (path, w) = writers.get_mut(&job.table).expect("inserted above");
+        if job.batch.num_rows() > 0 {
+            w.write(&job.batch).map_err(|e| pq(path, e))?;
+        }
+    }
+    for (_, (path, w)) in writers {
+        w.close().map_err(|e| pq(&path, e))?;
+    }
+    Ok(())
+}
+
+/// Ingest one recording into `out` (tables under `out/<name>/`). `name` must be unique among
+/// the recordings written to `out`.
+pub fn ingest_recording(
+    input: &Path,
+    display: &str,
+    name: &str,
+    out: &Path,
+    opts: &IngestOptions,
+    progress: &(dyn Fn(u64, u64) + Sync),
+) -> Result<RecordingSummary, IngestError> {
+    let format = recording::detect(input)?;
+    let total_bytes: u64 = recording::files_of(input, format)?
+        .iter()
+        .filter_map(|f| fs::metadata(f).ok())
+        .map(|m| m.len())
+        .sum();
+    let final_dir = out.join(name);
+    let tmp_dir = out.join(format!(".{name}.tmp-{}", std::process::id()));
+    let io = |p: &Path| {
+        let p = p.to_path_buf();
+        move |e| IngestError::Io { path: p, source: e }
+    };
+    let _ = fs::remove_dir_all(&tmp_dir);
+    fs::create_dir_all(&tmp_dir).map_err(io(&tmp_dir))?;
+    let result = (|| {
+        // Hash on another thread while decoding: the two read the same (cached) pages.
+        let (digest, read) = rayon::join(
+            || recording::digest(input, format),
+            || {
+                let job = RecordingJob {
+                    input,
+                    format,
+                    name,
+                    tmp_dir: &tmp_dir,
+                    opts,
+                    total_bytes,
+                    progress,
+                };
+                read_tables(&job)
+            },
+        );
+        let digest = digest?;
+        let (report, mut topics, skipped) = read?;
+        topics.sort_by(|a, b| a.topic.cmp(&b.topic).then(a.type_name.cmp(&b.type_name)));
+        Ok::<_, IngestError>(RecordingSummary {
+            recording: display.to_string(),
+            blake3: digest,
+            format: format.name(),
+            topics,
+            report,
+            skipped,
+        })
+    })();
+    match result {
+        Ok(summary) => {
+            if final_dir.exists() {
+                fs::remove_dir_all(&final_dir).map_err(io(&final_dir))?;
+            }
+            fs::rename(&tmp_dir, &final_dir).map_err(io(&final_dir))?;
+            Ok(summary)
+        }
+        Err(e) => {
+            let _ = fs::remove_dir_all(&tmp_dir);
+            Err(e)
+        }
+    }
+}
+
+type Tables = (ReadReport, Vec<TopicSummary>, Vec<String>);
+
+/// One recording being read into tables in `tmp_dir`.
+struct RecordingJob<'a> {
+    input: &'a Path,
+    format: Format,
+    name: &'a str,
+    tmp_dir: &'a Path,
+    opts: &'a IngestOptions,
+    total_bytes: u64,
+    progress: &'a (dyn Fn(u64, u64) + Sync),
+}
+
+fn read_tables(job: &RecordingJob) -> Result<Tables, IngestError> {
+    // Decoding runs here; Parquet encoding on a writer thread, fed through a short queue so
+    // that memory stays bounded when the writer falls behind.
+    let (jobs, queue) = sync_channel::<Job>(2);
+    std::thread::scope(|scope| {
+        let writer = scope.spawn(move || write_tables(queue));
+        let decoded = decode_tables(job, &jobs);
+        drop(jobs);
+        let written = writer
+            .join()
+            .map_err(|_| IngestError::Other("the Parquet writer crashed".into()))?;
+        // A writer error explains a decode-side "writer stopped", so it comes first.
+        written?;
+        decoded
+    })
+}
+
+fn decode_tables(job: &RecordingJob, jobs: &SyncSender<Job>) -> Result<Tables, IngestError> {
+    let RecordingJob {
+        input,
+        format,
+        name,
+        tmp_dir,
+        opts,
+        total_bytes,
+        progress,
+    } = *job;
+    let mut tables: Vec<TopicTable> = Vec::new();
+    // Channel id → table index (None: filtered out or undecodable and skipped).
+    let mut by_channel: FxHashMap<u32, Option<usize>> = FxHashMap::default();
+    let mut by_key: HashMap<(String, String), usize> = HashMap::new();
+    let mut stems: HashMap<String, usize> = HashMap::new();
+    let mut skipped = Vec::new();
+    let mut messages = 0u64;
+    let mut handle = |ev: Event<'_>| -> Result<(), IngestError> {
+        match ev {
+            Event::Channel(ch) => {
+                let slot = open_table(
+                    ch,
+                    input,
+                    name,
+                    tmp_dir,
+                    opts,
+                    &mut tables,
+                    &mut by_key,
+                    &mut stems,
+                    &mut skipped,
+                )?;
+                by_channel.insert(ch.id, slot);
+            }
+            Event::Message(m) => {
+                messages += 1;
+                if messages.is_multiple_of(4096) {
+                    progress(m.offset.min(total_bytes), messages);
+                }
+                let Some(Some(i)) = by_channel.get(&m.channel).copied() else {
+                    return Ok(());
+                };
+                let t = &mut tables[i];
+                match t.decoder.decode(m.log_time, m.publish_time, m.data) {
+                    Ok(()) => {
+                        let s = &mut t.summary;
+                        s.count += 1;
+                        s.first_log_time = Some(s.first_log_time.map_or(m.log_time, |f| f.min(m.log_time)));
+                        s.last_log_time = Some(s.last_log_time.map_or(m.log_time, |l| l.max(m.log_time)));
+                        t.pending_bytes += m.data.len();
+                        if t.decoder.rows() >= BATCH_ROWS || t.pending_bytes >= BATCH_BYTES {
+                            t.flush(i, jobs)?;
+                        }
+                    }
+                    Err(what) => {
+                        let err = ReadError::Decode {
+                            path: input.to_path_buf(),
+                            topic: t.summary.topic.clone(),
+                            type_name: t.summary.type_name.clone(),
+                            offset: m.offset,
+                            what,
+                        };
+                        if !opts.recover {
+                            return Err(err.into());
+                        }
+                        if t.summary.decode_errors == 0 {
+                            skipped.push(format!(
+                                "{err}; skipped (further errors on this topic are only counted)"
+                            ));
+                        }
+                        t.summary.decode_errors += 1;
+                    }
+                }
+            }
+        }
+        Ok(())
+    };
+    let mut sink = |ev: Event<'_>| handle(ev).map_err(ReadError::from);
+    let report = recording::read(
+        input,
+        format,
+        lfdpipe_formats::source::ReadOptions { recover: opts.recover },
+        &mut sink,
+    )?;
+    progress(total_bytes, messages);
+    let mut summaries = Vec::new();
+    for (i, mut t) in tables.into_iter().enumerate() {
+        t.flush(i, jobs)?;
+        summaries.push(t.summary);
+    }
+    Ok((report, summaries, skipped))
+}
+
+#[allow(clippy::too_many_arguments)]
+fn open_table(
+    ch: &Channel,
+    input: &Path,
+    name: &str,
+    tmp_dir: &Path,
+    opts: &IngestOptions,
+    tables: &mut Vec<TopicTable>,
+    by_key: &mut HashMap<(String, String), usize>,
+    stems: &mut HashMap<String, usize>,
+    skipped: &mut Vec<String>,
+) -> Result<Option<usize>, IngestError> {
+    if !opts.topics.is_empty() && !opts.topics.iter().any(|t| t == &ch.topic) {
+        return Ok(None);
+    }
+    let key = (ch.topic.clone(), ch.type_name.clone());
+    if let Some(&i) = by_key.get(&key) {
+        return Ok(Some(i));
+    }
+    let decoder = match ch.encoding {
+        Encoding::Ros1 | Encoding::Cdr | Encoding::Json | Encoding::Protobuf => ChannelDecoder::for_channel(ch)
+            .map_err(|what| {
+                IngestError::Read(ReadError::Definition {
+                    path: input.to_path_buf(),
+                    topic: ch.topic.clone(),
+                    type_name: ch.type_name.clone(),
+                    what,
+                })
+            }),
+        ref e => Err(IngestError::Read(ReadError::UnknownEncoding {
+            path: input.to_path_buf(),
+            topic: ch.topic.clone(),
+            encoding: encoding_name(e),
+        })),
+    };
+    let decoder = match decoder {
+        Ok(d) => d,
+        Err(e) if opts.recover => {
+            skipped.push(format!("{e}; topic skipped"));
+            return Ok(None);
+        }
+        Err(e) => return Err(e),
+    };
+    // Two types on one topic get two tables.
+    let mut stem = topic_file_stem(&ch.topic);
+    let n = stems.entry(stem.clone()).or_insert(0);
+    *n += 1;
+    if *n > 1 {
+        stem = format!("{stem}.{n}");
+    }
+    let file = format!("{stem}.parquet");
+    let definition = match decoder.definition() {
+        DefinitionSource::Recording => "recording",
+        DefinitionSource::Bundled => "bundled",
+    };
+    tables.push(TopicTable {
+        summary: TopicSummary {
+            topic: ch.topic.clone(),
+            type_name: ch.type_name.clone(),
+            encoding: encoding_name(&ch.encoding),
+            count: 0,
+            first_log_time: None,
+            last_log_time: None,
+            path: format!("{name}/{file}"),
+            definition,
+            decode_errors: 0,
+        },
+        decoder,
+        tmp_path: tmp_dir.join(&file),
+        opened: false,
+        pending_bytes: 0,
+    });
+    by_key.insert(key, tables.len() - 1);
+    Ok(Some(tables.len() - 1))
+}

@@ -1,0 +1,198 @@
+//! `lfdpipe ingest`: many recordings, in parallel, into one output directory with an
+//! inventory of every table written.
+
+use super::export::{ingest_recording, IngestOptions, RecordingSummary};
+use super::IngestError;
+use arrow::array::{ArrayRef, Int64Array, RecordBatch, StringArray, TimestampNanosecondArray};
+use arrow::datatypes::Schema;
+use lfdpipe_table::{tables, write_parquet};
+use rayon::prelude::*;
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+/// One recording to ingest: its path and how the user wrote it.
+#[derive(Debug, Clone)]
+pub struct Input {
+    pub path: PathBuf,
+    pub display: String,
+}
+
+/// Expand inputs: globs, and directories that hold recordings (a ROS 2 bag folder is one
+/// recording). Returns them in a stable order.
+pub fn expand_inputs(given: &[String]) -> Result<Vec<Input>, IngestError> {
+    let mut out = Vec::new();
+    for g in given {
+        let paths: Vec<PathBuf> = if g.contains(['*', '?', '[']) {
+            let mut v: Vec<PathBuf> = glob::glob(g)
+                .map_err(|e| IngestError::Other(format!("bad glob `{g}`: {e}")))?
+                .flatten()
+                .collect();
+            v.sort();
+            if v.is_empty() {
+                return Err(IngestError::Other(format!("`{g}` matches no file")));
+            }
+            v
+        } else {
+            vec![PathBuf::from(g)]
+        };
+        for p in paths {
+            if !p.exists() {
+                return Err(IngestError::Io {
+                    path: p,
+                    source: std::io::Error::new(std::io::ErrorKind::NotFound, "no such file or directory"),
+                });
+            }
+            if p.is_dir() && !lfdpipe_formats::source::ros2bag::is_bag_dir(&p) {
+                out.extend(recordings_in(&p)?.into_iter().map(|r| Input {
+                    display: r.display().to_string(),
+                    path: r,
+                }));
+            } else {
+                out.push(Input {
+                    display: p.display().to_string(),
+                    path: p,
+                });
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// Recordings under a directory: `.mcap` and `.bag` files and ROS 2 bag folders.
+fn recordings_in(dir: &Path) -> Result<Vec<PathBuf>, IngestError> {
+    let mut found = Vec::new();
+    let entries = std::fs::read_dir(dir).map_err(|e| IngestError::Io {
+        path: dir.to_path_buf(),
+        source: e,
+    })?;
+    for e in entries.flatten() {
+        let p = e.path();
+        if p.is_dir() {
+            if lfdpipe_formats::source::ros2bag::is_bag_dir(&p) {
+                found.push(p);
+            } else {
+                found.extend(recordings_in(&p)?);
+            }
+        } else if p.extension().is_some_and(|x| x == "mcap" || x == "bag")
+            && !p.parent().is_some_and(lfdpipe_formats::source::ros2bag::is_bag_dir)
+        {
+            found.push(p);
+        }
+    }
+    found.sort();
+    Ok(found)
+}
+
+/// Names for each recording's folder in the output: the file stem, made unique.
+fn folder_names(inputs: &[Input]) -> Vec<String> {
+    let mut seen: HashMap<String, usize> = HashMap::new();
+    inputs
+        .iter()
+        .map(|i| {
+            let stem = i
+                .path
+                .file_stem()
+                .or_else(|| i.path.file_name())
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_else(|| "recording".into());
+            let stem = super::export::topic_file_stem(&stem);
+            let n = seen.entry(stem.clone()).or_insert(0);
+            *n += 1;
+            if *n == 1 {
+                stem
+            } else {
+                format!("{stem}-{n}")
+            }
+        })
+        .collect()
+}
+
+/// Ingest every input into `out`; then write `out/inventory.parquet`. Stops at the first
+/// recording that fails (others in flight finish); what was written for completed
+/// recordings stays, and no inventory is written unless all succeed.
+pub fn ingest_all(
+    inputs: &[Input],
+    out: &Path,
+    opts: &IngestOptions,
+    jobs: usize,
+    progress: &(dyn Fn(u64, u64) + Sync),
+) -> Result<Vec<RecordingSummary>, IngestError> {
+    std::fs::create_dir_all(out).map_err(|e| IngestError::Io {
+        path: out.to_path_buf(),
+        source: e,
+    })?;
+    let names = folder_names(inputs);
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(jobs.max(1))
+        .build()
+        .map_err(|e| IngestError::Other(e.to_string()))?;
+    // Progress from all recordings at once: sum of bytes and messages.
+    let done: Vec<std::sync::Mutex<(u64, u64)>> = inputs.iter().map(|_| std::sync::Mutex::new((0, 0))).collect();
+    let report = |k: usize, bytes: u64, msgs: u64| {
+        if let Ok(mut d) = done[k].lock() {
+            *d = (bytes, msgs);
+        }
+        let (b, m) = done
+            .iter()
+            .filter_map(|d| d.lock().ok().map(|d| *d))
+            .fold((0, 0), |a, d| (a.0 + d.0, a.1 + d.1));
+        progress(b, m);
+    };
+    let results: Vec<Result<RecordingSummary, IngestError>> = pool.install(|| {
+        inputs
+            .par_iter()
+            .enumerate()
+            .map(|(k, i)| ingest_recording(&i.path, &i.display, &names[k], out, opts, &|b, m| report(k, b, m)))
+            .collect()
+    });
+    let summaries = results.into_iter().collect::<Result<Vec<_>, _>>()?;
+    write_inventory(&out.join("inventory.parquet"), &summaries)?;
+    Ok(summaries)
+}
+
+pub fn write_inventory(path: &Path, summaries: &[RecordingSummary]) -> Result<(), IngestError> {
+    let spec = tables::inventory();
+    let schema = Arc::new(Schema::new(
+        spec.columns
+            .iter()
+            .map(|c| spec.field(c.name, None).expect("declared"))
+            .collect::<Vec<_>>(),
+    ));
+    let rows: Vec<(&RecordingSummary, &super::export::TopicSummary)> = summaries
+        .iter()
+        .flat_map(|s| s.topics.iter().map(move |t| (s, t)))
+        .collect();
+    let strs = |f: &dyn Fn(&(&RecordingSummary, &super::export::TopicSummary)) -> String| -> ArrayRef {
+        Arc::new(rows.iter().map(|r| Some(f(r))).collect::<StringArray>())
+    };
+    let columns: Vec<ArrayRef> = vec![
+        strs(&|(s, _)| s.recording.clone()),
+        strs(&|(s, _)| s.blake3.clone()),
+        strs(&|(_, t)| t.topic.clone()),
+        strs(&|(_, t)| t.type_name.clone()),
+        strs(&|(_, t)| t.encoding.clone()),
+        Arc::new(rows.iter().map(|(_, t)| t.count as i64).collect::<Int64Array>()),
+        Arc::new(
+            rows.iter()
+                .map(|(_, t)| t.first_log_time)
+                .collect::<TimestampNanosecondArray>(),
+        ),
+        Arc::new(
+            rows.iter()
+                .map(|(_, t)| t.last_log_time)
+                .collect::<TimestampNanosecondArray>(),
+        ),
+        strs(&|(_, t)| t.path.clone()),
+        strs(&|(_, t)| t.definition.to_string()),
+        Arc::new(rows.iter().map(|(_, t)| t.decode_errors as i64).collect::<Int64Array>()),
+    ];
+    let batch = RecordBatch::try_new(schema.clone(), columns).map_err(|e| IngestError::Other(e.to_string()))?;
+    write_parquet(
+        path,
+        schema,
+        &[batch],
+        &[("lfdpipe.table".into(), "\"inventory\"".into())],
+    )
+    .map_err(|e| IngestError::Other(e.to_string()))
+}

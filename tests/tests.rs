@@ -1,0 +1,21 @@
+//! The integration tests of the `lfdpipe` binary and of the layers working together, as one test
+//! binary (one link instead of one per file): each module is one area, `common` their helpers.
+
+mod common;
+mod dbsoc_stages;
+mod gbr_peers;
+mod ingest_damage;
+mod ingest_peers;
+mod irl_data_path;
+mod irlf_stages;
+mod pipeline_cache;
+mod pipeline_errors;
+mod python_peers;
+mod rlt_stages;
+mod ros1bag_peers;
+mod social_recordings;
+mod synth_recordings;
+mod tables;
+mod taco_stages;
+mod thesis_pipeline;
+mod trajectories;
