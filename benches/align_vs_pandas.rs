@@ -12,6 +12,9 @@
 //!
 //! Run: `cargo bench --bench align_vs_pandas` (needs `pip install rosbags pandas pyarrow`).
 
+// A benchmark is a script: a failed step panics with its message, and main reads top to bottom.
+#![allow(clippy::unwrap_used, clippy::too_many_lines)]
+
 mod common;
 
 use common::{write_bag, Mix};

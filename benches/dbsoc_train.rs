@@ -57,6 +57,9 @@
 //! src/algo/nn/dbsoc/lstm.rs). The streaming predictor answers a frame in 0.16–0.4 ms on one
 //! thread, 250–600× the robot's 10 Hz.
 
+// A benchmark is a script: a failed step panics with its message, and main reads top to bottom.
+#![allow(clippy::unwrap_used, clippy::too_many_lines)]
+
 use lfdpipe_algo::nn::dbsoc::stream::Predictor;
 use lfdpipe_algo::nn::dbsoc::train::{train, Episodes, TrainConfig};
 use lfdpipe_algo::nn::dbsoc::{DbsocConfig, Variant};

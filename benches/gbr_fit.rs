@@ -41,6 +41,9 @@
 //! `tiled_histograms` option changed the time by ~10 % at most on a synthetic matrix of this
 //! shape (same MSE), so it is left off.
 
+// A benchmark is a script: a failed step panics with its message, and main reads top to bottom.
+#![allow(clippy::unwrap_used, clippy::too_many_lines)]
+
 use lfdpipe_algo::gbr::regressor::mse;
 use lfdpipe_algo::gbr::{Features, GbrParams, Regressor};
 use lfdpipe_table::gbr_features::GbrFeatures;

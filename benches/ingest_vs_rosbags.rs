@@ -8,6 +8,9 @@
 //!
 //! Run: `cargo bench --bench ingest_vs_rosbags` (needs `pip install rosbags`).
 
+// A benchmark is a script: a failed step panics with its message, and main reads top to bottom.
+#![allow(clippy::unwrap_used, clippy::too_many_lines)]
+
 mod common;
 
 use common::{write_bag, Mix};

@@ -111,6 +111,9 @@
 //! LFDPIPE_BENCH_DIR (where the MDP is written for the peer; default a temp dir),
 //! LFDPIPE_BENCH_SKIP_PEER=1 to time lfdpipe alone.
 
+// A benchmark is a script: a failed step panics with its message, and main reads top to bottom.
+#![allow(clippy::unwrap_used, clippy::too_many_lines)]
+
 use lfdpipe_algo::mdp::{
     model_feature_expectations_many, soft_value_iteration_into, Features, Mdp, SoftPolicy, Transition,
 };

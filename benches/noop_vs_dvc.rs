@@ -22,6 +22,9 @@
 //! The summary is printed as markdown and written as JSON to
 //! `<target dir>/bench-noop-vs-dvc.json`.
 
+// A benchmark is a script: a failed step panics with its message, and main reads top to bottom.
+#![allow(clippy::unwrap_used, clippy::too_many_lines)]
+
 use serde_json::{json, Value};
 use std::fs::{self, File};
 use std::io::Read;

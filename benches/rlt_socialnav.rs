@@ -44,6 +44,9 @@
 //! 489.6 s. At the same budget the fresh trees fit better (each iteration sees new samples); at
 //! the same time, RLT* with a larger cache is better: it is the faster learner for any target.
 
+// A benchmark is a script: a failed step panics with its message, and main reads top to bottom.
+#![allow(clippy::unwrap_used, clippy::too_many_lines)]
+
 use lfdpipe::experiments::rlt::{run, Protocol, Row, Setting};
 use lfdpipe_algo::plan::Robot;
 use lfdpipe_algo::rlt::Method;
@@ -99,12 +102,17 @@ fn main() -> Result<(), String> {
         "ground truth: 20 demonstrations in {:.1} s",
         started.elapsed().as_secs_f64()
     );
-    let results = run(&demos, &p, &|r| {
-        println!(
-            "  {} split {}: learn {:.1} s, cost difference {:.3} (initial {:.3})",
-            r.method, r.split, r.learn_seconds, r.cost_diff, r.initial_cost_diff
-        )
-    })?;
+    let results = run(
+        &demos,
+        &p,
+        &|r| {
+            println!(
+                "  {} split {}: learn {:.1} s, cost difference {:.3} (initial {:.3})",
+                r.method, r.split, r.learn_seconds, r.cost_diff, r.initial_cost_diff
+            )
+        },
+        &lfdpipe::clock::wall_seconds(),
+    )?;
     let mut seconds = Vec::new();
     for s in &p.settings {
         let rows: Vec<&Row> = results.rows.iter().filter(|r| r.method == s.method.name()).collect();

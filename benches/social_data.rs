@@ -20,6 +20,9 @@
 //! | group  | 27 000 | 0.27 s | 0.11 s | 0.01 s | 0.085 s          | 0.004 s     | 4.92 s       | 58×             | 2000 of 2000 |
 //! | follow | 43 500 | 0.85 s | 0.25 s | 0.05 s | 0.216 s          | 0.010 s     | 8.12 s       | 38×             | 2000 of 2000 |
 
+// A benchmark is a script: a failed step panics with its message, and main reads top to bottom.
+#![allow(clippy::unwrap_used, clippy::too_many_lines)]
+
 use lfdpipe::stages::social_data;
 use lfdpipe_algo::social::image::{ImageSpec, Renderer};
 use lfdpipe_algo::social::vector;

@@ -56,6 +56,9 @@
 //! −113.05). In the peer, `autograd` mode is ~1.3× slower than `posteriors` (40 demonstrations × 10
 //! epochs, 1 thread: 0.48 s vs 0.37 s), same result.
 
+// A benchmark is a script: a failed step panics with its message, and main reads top to bottom.
+#![allow(clippy::unwrap_used, clippy::too_many_lines)]
+
 use arrow::array::{ArrayRef, Float32Array, UInt32Array};
 use arrow::record_batch::RecordBatch;
 use lfdpipe::experiments::taco::{navworld_demos, pooled_alignment_accuracy, positions};

@@ -17,6 +17,7 @@
 //! the one process-wide setting, which only this crate may change.
 
 pub mod cli;
+pub mod clock;
 pub mod experiments;
 pub mod memory;
 pub mod report;

@@ -1,6 +1,9 @@
 //! The integration tests of the `lfdpipe` binary and of the layers working together, as one test
 //! binary (one link instead of one per file): each module is one area, `common` their helpers.
 
+// Tests unwrap: a panic is the test failing, with its message (clippy.toml allows it only in #[test] fns).
+#![allow(clippy::unwrap_used)]
+
 mod common;
 mod dbsoc_stages;
 mod gbr_peers;

@@ -12,7 +12,6 @@ use lfdpipe_algo::rlt::{cost_difference, learn, Config, Demo, Method, PlannerCon
 use lfdpipe_sim::socialnav::{w_gt, Scenario};
 use rand::seq::SliceRandom;
 use rayon::prelude::*;
-use std::time::Instant;
 
 /// One method at one planning budget.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -216,14 +215,20 @@ fn mean(v: impl Iterator<Item = f64>) -> f64 {
     sum / n.max(1) as f64
 }
 
+/// Seconds on a clock of the caller's (from any origin). The protocol reads no clock itself:
+/// a stage passes the wall clock, for `learn_seconds`, and a test can pass a fixed one.
+pub type Clock<'a> = &'a (dyn Fn() -> f64 + Sync);
+
 /// Learns on split `split`'s training demonstrations with setting `s` and scores the test
-/// ones; `planners` from [`test_planners`] (at least for the test split).
+/// ones; `planners` from [`test_planners`] (at least for the test split). `clock` times the
+/// learning.
 pub fn run_split(
     demos: &[Demo],
     p: &Protocol,
     s: &Setting,
     split: usize,
     planners: &[Option<Prepared>],
+    clock: Clock<'_>,
 ) -> Result<SplitOutcome, String> {
     if p.train == 0 || p.train >= demos.len() {
         return Err(format!(
@@ -243,7 +248,7 @@ pub fn run_split(
     let (train, test) = split_indices(demos.len(), p.train, p.seed, split);
     let train_demos: Vec<Demo> = train.iter().map(|&i| demos[i].clone()).collect();
     cfg.seed = tree_seed(p.seed, split, 1);
-    let started = Instant::now();
+    let started = clock();
     let mut previous: Option<[f64; K]> = None;
     let mut inner = Vec::new();
     let learned = learn(&train_demos, Social::S1, &cfg, |it| {
@@ -252,7 +257,7 @@ pub fn run_split(
         }
         previous = Some(it.gradient);
     })?;
-    let learn_seconds = started.elapsed().as_secs_f64();
+    let learn_seconds = clock() - started;
     let seed = eval_seed(p);
     let after = plan_tests(demos, &test, planners, &planner, &learned.weights, gt, seed)?;
     let before = plan_tests(demos, &test, planners, &planner, &cfg.initial, gt, seed)?;
@@ -297,8 +302,14 @@ pub fn run_split(
 }
 
 /// Runs the protocol on ground-truth demonstrations (from `World::demonstrations` with the
-/// protocol's robot and scenario). `progress` is told each finished (setting, split).
-pub fn run(demos: &[Demo], p: &Protocol, progress: &(dyn Fn(&Row) + Sync)) -> Result<Results, String> {
+/// protocol's robot and scenario). `progress` is told each finished (setting, split); `clock`
+/// times the learning ([`run_split`]).
+pub fn run(
+    demos: &[Demo],
+    p: &Protocol,
+    progress: &(dyn Fn(&Row) + Sync),
+    clock: Clock<'_>,
+) -> Result<Results, String> {
     if p.train == 0 || p.train >= demos.len() || p.splits == 0 {
         return Err(format!(
             "RLT protocol: needs 1 ≤ train < {} demonstrations and splits ≥ 1 (got train {}, splits {})",
@@ -313,7 +324,7 @@ pub fn run(demos: &[Demo], p: &Protocol, progress: &(dyn Fn(&Row) + Sync)) -> Re
         // Test-time planners, one per demonstration, shared by the splits.
         let planners = test_planners(demos, p, s, &all)?;
         for split in 0..p.splits {
-            let o = run_split(demos, p, s, split, &planners)?;
+            let o = run_split(demos, p, s, split, &planners, clock)?;
             progress(&o.row);
             out.rows.push(o.row);
             out.gradients.extend(o.gradients);
@@ -368,7 +379,7 @@ mod tests {
         );
         p.train = 4;
         p.splits = 1;
-        let r = run(&demos, &p, &|_| {}).unwrap();
+        let r = run(&demos, &p, &|_| {}, &|| 0.0).unwrap();
         let row = &r.rows[0];
         let truth = w_gt(Social::S1);
         let rho = spearman(&row.weights, &truth);

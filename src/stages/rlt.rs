@@ -213,7 +213,14 @@ impl Stage for Rlt {
         let planners = test_planners(&data.demos, p, &s.setting, &tested)?;
         let mut outcomes = Vec::with_capacity(p.splits);
         for split in 0..p.splits {
-            outcomes.push(run_split(&data.demos, p, &s.setting, split, &planners)?);
+            outcomes.push(run_split(
+                &data.demos,
+                p,
+                &s.setting,
+                split,
+                &planners,
+                &crate::clock::wall_seconds(),
+            )?);
             ctx.progress.advance(1);
         }
         let err = |e: lfdpipe_table::TableError| StageError::from(e.to_string());

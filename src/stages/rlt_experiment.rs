@@ -202,7 +202,12 @@ impl Stage for RltExperiment {
             let demos = World::default().demonstrations(p.robot, scenario, s.demos, s.demo_vertices, p.seed)?;
             let protocol = Protocol { scenario, ..p.clone() };
             ctx.progress.message(scenario.name());
-            let r = rlt::run(&demos, &protocol, &|_| ctx.progress.advance(1))?;
+            let r = rlt::run(
+                &demos,
+                &protocol,
+                &|_| ctx.progress.advance(1),
+                &crate::clock::wall_seconds(),
+            )?;
             all.rows.extend(r.rows);
             all.gradients.extend(r.gradients);
         }

@@ -235,6 +235,8 @@ impl Progress for BarProgress {
 }
 
 /// Run the selected stages (and what they need).
+// Long by design: the scheduler's loop (ready stages, workers, results, the lock and the report) in one place, so its invariants are seen together.
+#[allow(clippy::too_many_lines)]
 pub fn run(spec: &PipelineSpec, dag: &Dag, registry: &Registry, opts: &RunOptions) -> Result<RunReport, PipelineError> {
     let started = Instant::now();
     let keep = selection(spec, dag, &opts.targets)?;

@@ -153,6 +153,8 @@ impl Frames {
     }
 
     /// Read and validate a frames table.
+    // Long by design: one column check after another against the frames schema, each a few lines.
+    #[allow(clippy::too_many_lines)]
     pub fn read(path: &Path) -> Result<Frames, TableError> {
         let t = read_validated(path, &tables::frames())?;
         let invalid = |message: String| TableError::Invalid {

@@ -5,8 +5,8 @@
 //! - [`features`]: the column-major feature matrix forust trains on, built from rows.
 //! - [`regressor`]: fit, predict, and forust's own JSON format for a fitted model.
 
-pub mod features;
-pub mod params;
+mod features;
+mod params;
 pub mod regressor;
 
 pub use features::Features;

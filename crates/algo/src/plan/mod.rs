@@ -11,11 +11,11 @@
 
 pub mod astar;
 pub mod neighbours;
-pub mod obstacles;
+mod obstacles;
 pub mod pose;
 pub mod posq;
 pub mod rrt_star;
-pub mod steer;
+mod steer;
 
 #[cfg(test)]
 mod tests;

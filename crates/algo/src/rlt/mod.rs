@@ -10,7 +10,7 @@
 
 pub mod features;
 pub mod learn;
-pub mod margin;
+mod margin;
 pub mod planner;
 
 #[cfg(test)]

@@ -8,13 +8,13 @@
 //! Every file or folder is written under a temporary name beside its target and renamed when
 //! complete, so a reader never sees a half-written recording under the real name.
 
-pub mod cdr;
+mod cdr;
 mod mcap;
-pub mod ros1;
+mod ros1;
 mod ros1bag;
 mod ros2bag;
 pub mod types;
-pub mod value;
+mod value;
 
 use std::path::{Path, PathBuf};
 pub use value::Value;

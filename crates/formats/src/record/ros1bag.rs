@@ -1,5 +1,6 @@
-//! ROS 1 bags, through the bag writer of the ingest layer (the one the ROS 1 tests and
-//! benchmarks use): ROS 1 type names, definitions and md5sums from [`super::types`], lz4 chunks.
+//! ROS 1 bags, through the format's own bag writer ([`crate::source::ros1bag::BagWriter`], which
+//! the ROS 1 tests and benchmarks use too): ROS 1 type names, definitions and md5sums from
+//! [`super::types`], lz4 chunks.
 
 use super::types::{definition_bundle, ros1_md5, Dialect};
 use super::{disk_bytes, ros1, RecordError, RecordingWriter, Tally, Value, Written};

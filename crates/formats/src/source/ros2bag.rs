@@ -97,6 +97,8 @@ pub fn read(dir: &Path, opts: ReadOptions, sink: &mut Sink) -> Result<ReadReport
     Ok(total)
 }
 
+// Long by design: one pass over the SQLite rows with its recover paths; split, the damage handling would be spread over several functions.
+#[allow(clippy::too_many_lines)]
 fn read_db3(path: &Path, opts: ReadOptions, sink: &mut Sink) -> Result<ReadReport, ReadError> {
     let corrupt = |what: String| ReadError::Corrupt {
         path: path.to_path_buf(),

@@ -2,9 +2,9 @@
 //! fields to column builders, and batches of rows are taken out as they fill.
 
 pub mod columns;
-pub mod json;
+mod json;
 pub mod plan;
-pub mod protobuf;
+mod protobuf;
 pub use lfdpipe_formats::wire;
 
 use arrow::array::{ArrayRef, RecordBatch, TimestampNanosecondArray};

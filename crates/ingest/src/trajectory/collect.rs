@@ -127,6 +127,8 @@ fn times_of(batch: &RecordBatch, clock: Clock) -> Result<Vec<i64>, String> {
 }
 
 /// Read `input`, decoding only the topics of `paths`.
+// Long by design: the sink closure holds the per-topic state of one read; splitting it would mean a struct of borrowed state for one caller.
+#[allow(clippy::too_many_lines)]
 pub fn collect(
     input: &Path,
     format: Format,

@@ -247,6 +247,8 @@ fn episode_sketch(
 
 /// Frames and episodes of one recording. `file_labels` are labels from a sidecar file, per
 /// episode of this recording (missing ones are unknown).
+// Long by design: one frame-grid build: the grid, the as-of alignment of every column and the episode cut share their locals.
+#[allow(clippy::too_many_lines)]
 pub fn build(
     map: &TrajectoryMap,
     topics: &HashMap<String, TopicSamples>,

@@ -118,6 +118,8 @@ impl TrajectoryMap {
     }
 
     /// Build from an already-parsed table (an inline `map = {…}` stage param).
+    // Long by design: one validation pass over the map file's sections, each a short block, in the order the README documents them.
+    #[allow(clippy::too_many_lines)]
     pub fn from_table(t: &toml::Table, file: &Path) -> Result<TrajectoryMap, MapError> {
         let err = |message: String| MapError {
             file: file.to_path_buf(),

@@ -7,10 +7,10 @@
 //! both tables, each atomically. What was dropped, and every gap, is counted per topic, in the
 //! frames' file metadata (`lfdpipe.alignment`) and in the returned summary.
 
-pub mod align;
+mod align;
 pub mod collect;
-pub mod fieldpath;
-pub mod frames;
+mod fieldpath;
+mod frames;
 pub mod map;
 
 use crate::run::Input;
@@ -225,6 +225,8 @@ fn assemble_column(name: &str, parts: Vec<ArrayRef>) -> Result<(Field, ArrayRef)
 }
 
 /// Ingest `inputs` through `map` into `out/frames.parquet` and `out/episodes.parquet`.
+// Long by design: the orchestration of one trajectory ingest (inputs, parallel recordings, frames, episodes, summary), read top to bottom.
+#[allow(clippy::too_many_lines)]
 pub fn ingest_trajectories(
     inputs: &[Input],
     map: &TrajectoryMap,

@@ -24,7 +24,7 @@
 
 pub mod follow;
 pub mod group;
-pub mod perception;
+mod perception;
 
 use lfdpipe_algo::social::Person;
 use rand::Rng;

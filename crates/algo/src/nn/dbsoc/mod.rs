@@ -16,8 +16,8 @@
 //!   across the successive chunks of an episode.
 //! - [`stream`]: whole-episode prediction and a one-frame-at-a-time predictor for the robot.
 
-pub mod lstm;
-pub mod pool;
+mod lstm;
+mod pool;
 pub mod stream;
 #[cfg(test)]
 mod tests_learning;
