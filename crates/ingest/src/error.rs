@@ -9,12 +9,35 @@ pub enum IngestError {
     /// Reading the recording failed (damage, a definition that does not fit, …).
     #[error(transparent)]
     Read(ReadError),
+    /// Writing or checking one of the tables failed.
     #[error(transparent)]
     Table(#[from] TableError),
     #[error("{path}: {source}")]
     Io { path: PathBuf, source: std::io::Error },
+    #[error("{path}: cannot write Parquet: {source}")]
+    Parquet {
+        path: PathBuf,
+        source: parquet::errors::ParquetError,
+    },
+    /// Arrow refused to put columns together: a bug, or columns the decoder could not make
+    /// agree. `what` says which step.
+    #[error("{what}: {source}")]
+    Arrow {
+        what: String,
+        source: arrow::error::ArrowError,
+    },
+    /// What the user asked for does not fit the recordings: a glob that matches nothing, a
+    /// topic with two types under a map, a labels file that does not parse, no frames at all.
     #[error("{0}")]
-    Other(String),
+    Input(String),
+    /// The decoded rows could not be assembled into a batch (names the topic).
+    #[error("{0}")]
+    Batch(String),
+    /// The Parquet writer thread ended before the decoder did (its own error comes first).
+    #[error("the Parquet writer {0}")]
+    Writer(&'static str),
+    #[error("cannot start the worker threads: {0}")]
+    Threads(#[from] rayon::ThreadPoolBuildError),
 }
 
 /// A read stopped by ingest's own sink gives back ingest's error, as the sink raised it.

@@ -169,7 +169,7 @@ impl TopicTable {
         if self.decoder.rows() == 0 && self.opened {
             return Ok(());
         }
-        let batch = self.decoder.take_batch().map_err(IngestError::Other)?;
+        let batch = self.decoder.take_batch().map_err(IngestError::Batch)?;
         let metadata = if self.opened {
             vec![]
         } else {
@@ -190,12 +190,15 @@ impl TopicTable {
                 metadata,
                 batch,
             })
-            .map_err(|_| IngestError::Other("the Parquet writer stopped".into()))
+            .map_err(|_| IngestError::Writer("stopped"))
     }
 }
 
-fn writer_properties(schema: &arrow::datatypes::Schema, metadata: Vec<KeyValue>) -> Result<WriterProperties, String> {
-    let level = ZstdLevel::try_new(ZSTD_LEVEL).map_err(|e| e.to_string())?;
+fn writer_properties(
+    schema: &arrow::datatypes::Schema,
+    metadata: Vec<KeyValue>,
+) -> Result<WriterProperties, parquet::errors::ParquetError> {
+    let level = ZstdLevel::try_new(ZSTD_LEVEL)?;
     let mut props = WriterProperties::builder()
         .set_compression(Compression::ZSTD(level))
         .set_key_value_metadata(Some(metadata))
@@ -225,12 +228,13 @@ fn writer_properties(schema: &arrow::datatypes::Schema, metadata: Vec<KeyValue>)
 /// The writer thread: Parquet encoding and compression run here, beside the decoding.
 fn write_tables(jobs: Receiver<Job>) -> Result<(), IngestError> {
     let mut writers: HashMap<usize, (PathBuf, TableWriter)> = HashMap::new();
-    let pq = |path: &Path, e: parquet::errors::ParquetError| {
-        IngestError::Other(format!("{}: cannot write Parquet: {e}", path.display()))
+    let pq = |path: &Path, source: parquet::errors::ParquetError| IngestError::Parquet {
+        path: path.to_path_buf(),
+        source,
     };
     for job in jobs {
         if let std::collections::hash_map::Entry::Vacant(slot) = writers.entry(job.table) {
-            let props = writer_properties(&job.batch.schema(), job.metadata).map_err(IngestError::Other)?;
+            let props = writer_properties(&job.batch.schema(), job.metadata).map_err(|e| pq(&job.path, e))?;
             let file = File::create(&job.path).map_err(|e| IngestError::Io {
                 path: job.path.clone(),
                 source: e,
@@ -338,9 +342,7 @@ fn read_tables(job: &RecordingJob) -> Result<Tables, IngestError> {
         let writer = scope.spawn(move || write_tables(queue));
         let decoded = decode_tables(job, &jobs);
         drop(jobs);
-        let written = writer
-            .join()
-            .map_err(|_| IngestError::Other("the Parquet writer crashed".into()))?;
+        let written = writer.join().map_err(|_| IngestError::Writer("crashed"))?;
         // A writer error explains a decode-side "writer stopped", so it comes first.
         written?;
         decoded

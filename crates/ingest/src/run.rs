@@ -25,12 +25,12 @@ pub fn expand_inputs(given: &[String]) -> Result<Vec<Input>, IngestError> {
     for g in given {
         let paths: Vec<PathBuf> = if g.contains(['*', '?', '[']) {
             let mut v: Vec<PathBuf> = glob::glob(g)
-                .map_err(|e| IngestError::Other(format!("bad glob `{g}`: {e}")))?
+                .map_err(|e| IngestError::Input(format!("bad glob `{g}`: {e}")))?
                 .flatten()
                 .collect();
             v.sort();
             if v.is_empty() {
-                return Err(IngestError::Other(format!("`{g}` matches no file")));
+                return Err(IngestError::Input(format!("`{g}` matches no file")));
             }
             v
         } else {
@@ -123,10 +123,7 @@ pub fn ingest_all(
         source: e,
     })?;
     let names = folder_names(inputs);
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(jobs.max(1))
-        .build()
-        .map_err(|e| IngestError::Other(e.to_string()))?;
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(jobs.max(1)).build()?;
     // Progress from all recordings at once: sum of bytes and messages.
     let done: Vec<std::sync::Mutex<(u64, u64)>> = inputs.iter().map(|_| std::sync::Mutex::new((0, 0))).collect();
     let report = |k: usize, bytes: u64, msgs: u64| {
@@ -187,12 +184,15 @@ pub fn write_inventory(path: &Path, summaries: &[RecordingSummary]) -> Result<()
         strs(&|(_, t)| t.definition.to_string()),
         Arc::new(rows.iter().map(|(_, t)| t.decode_errors as i64).collect::<Int64Array>()),
     ];
-    let batch = RecordBatch::try_new(schema.clone(), columns).map_err(|e| IngestError::Other(e.to_string()))?;
+    let batch = RecordBatch::try_new(schema.clone(), columns).map_err(|source| IngestError::Arrow {
+        what: format!("{}: the inventory's columns", path.display()),
+        source,
+    })?;
     write_parquet(
         path,
         schema,
         &[batch],
         &[("lfdpipe.table".into(), "\"inventory\"".into())],
     )
-    .map_err(|e| IngestError::Other(e.to_string()))
+    .map_err(IngestError::from)
 }

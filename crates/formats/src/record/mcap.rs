@@ -20,7 +20,7 @@ pub struct McapWriter {
 
 impl McapWriter {
     pub fn create(path: &Path) -> Result<Self, RecordError> {
-        let file = AtomicFile::create(path).map_err(|e| RecordError::at(path, e))?;
+        let file = AtomicFile::create(path).map_err(|e| RecordError::io(path, e))?;
         let writer = ::mcap::WriteOptions::new()
             .profile("ros2")
             .library(concat!("lfdpipe ", env!("CARGO_PKG_VERSION")))
@@ -46,7 +46,7 @@ impl McapWriter {
             .into_inner()
             .into_inner()
             .map_err(|e| RecordError::at(&path, e.into_error()))?;
-        file.commit().map_err(|e| RecordError::at(&path, e))?;
+        file.commit().map_err(|e| RecordError::io(&path, e))?;
         Ok((path, self.tally))
     }
 }

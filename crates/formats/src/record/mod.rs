@@ -21,12 +21,40 @@ pub use value::Value;
 
 /// What went wrong writing a recording, naming the file.
 #[derive(Debug, thiserror::Error)]
-#[error("{0}")]
-pub struct RecordError(pub String);
+pub enum RecordError {
+    #[error("{path}: {source}")]
+    Io { path: PathBuf, source: std::io::Error },
+    #[error("{path}: {source}")]
+    Sqlite { path: PathBuf, source: rusqlite::Error },
+    /// The ROS 1 bag writer's own errors (they name the file).
+    #[error(transparent)]
+    Bag(#[from] crate::ReadError),
+    /// Anything else: a message the writer refused, an MCAP error, a name already taken.
+    #[error("{path}: {what}")]
+    Invalid { path: PathBuf, what: String },
+}
 
 impl RecordError {
+    /// A failure at `path`, in words.
     pub fn at(path: &Path, what: impl std::fmt::Display) -> Self {
-        RecordError(format!("{}: {what}", path.display()))
+        RecordError::Invalid {
+            path: path.to_path_buf(),
+            what: what.to_string(),
+        }
+    }
+
+    pub fn io(path: &Path, source: std::io::Error) -> Self {
+        RecordError::Io {
+            path: path.to_path_buf(),
+            source,
+        }
+    }
+
+    pub fn sqlite(path: &Path, source: rusqlite::Error) -> Self {
+        RecordError::Sqlite {
+            path: path.to_path_buf(),
+            source,
+        }
     }
 }
 

@@ -16,8 +16,7 @@ pub struct Ros1Writer {
 
 impl Ros1Writer {
     pub fn create(path: &Path) -> Result<Self, RecordError> {
-        let bag =
-            BagWriter::create(path, Compression::Lz4, DEFAULT_CHUNK_BYTES).map_err(|e| RecordError(e.to_string()))?;
+        let bag = BagWriter::create(path, Compression::Lz4, DEFAULT_CHUNK_BYTES).map_err(RecordError::Bag)?;
         Ok(Ros1Writer {
             path: path.to_path_buf(),
             bag,
@@ -41,14 +40,12 @@ impl RecordingWriter for Ros1Writer {
         self.tally.count(&self.path, topic, time_ns)?;
         let data = ros1::encode(msg).map_err(|e| RecordError::at(&self.path, e))?;
         let conn = self.connections[topic as usize];
-        self.bag
-            .write(conn, time_ns, &data)
-            .map_err(|e| RecordError(e.to_string()))
+        self.bag.write(conn, time_ns, &data).map_err(RecordError::Bag)
     }
 
     fn finish(self: Box<Self>) -> Result<Written, RecordError> {
         let Ros1Writer { path, bag, tally, .. } = *self;
-        bag.finish().map_err(|e| RecordError(e.to_string()))?;
+        bag.finish().map_err(RecordError::Bag)?;
         Ok(Written {
             bytes: disk_bytes(&path),
             path,

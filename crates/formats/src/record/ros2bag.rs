@@ -94,13 +94,13 @@ impl Ros2BagWriter {
             path: lfdpipe_fsx::temp_path_for(target),
             keep: false,
         };
-        std::fs::create_dir(&tmp.path).map_err(|e| RecordError::at(&tmp.path, e))?;
+        std::fs::create_dir(&tmp.path).map_err(|e| RecordError::io(&tmp.path, e))?;
         let file_name = format!("{stem}_0.{}", storage.extension());
         let file = tmp.path.join(&file_name);
         let store = match storage {
             Storage::Mcap => Store::Mcap(Box::new(McapWriter::create(&file)?)),
             Storage::Sqlite3 => {
-                let sql = |e: rusqlite::Error| RecordError::at(&file, e);
+                let sql = |e: rusqlite::Error| RecordError::sqlite(&file, e);
                 let conn = rusqlite::Connection::open(&file).map_err(sql)?;
                 conn.execute_batch(SQLITE_SCHEMA).map_err(sql)?;
                 conn.execute(
@@ -169,7 +169,7 @@ impl RecordingWriter for Ros2BagWriter {
                 w.add_topic(topic, type_name)?;
             }
             Store::Sqlite3 { conn, defined } => {
-                let sql = |e: rusqlite::Error| RecordError::at(&file, e);
+                let sql = |e: rusqlite::Error| RecordError::sqlite(&file, e);
                 let name = ros2_name(type_name);
                 if defined.insert(type_name.to_string()) {
                     let text = definition_bundle(type_name, Dialect::Ros2).map_err(|e| RecordError::at(&file, e))?;
@@ -224,7 +224,7 @@ impl RecordingWriter for Ros2BagWriter {
                 w.close()?;
             }
             Store::Sqlite3 { conn, .. } => {
-                let sql = |e: rusqlite::Error| RecordError::at(&file, e);
+                let sql = |e: rusqlite::Error| RecordError::sqlite(&file, e);
                 conn.execute(
                     "INSERT INTO metadata(metadata_version, metadata) VALUES (?1, ?2)",
                     rusqlite::params![METADATA_VERSION, yaml],
@@ -235,7 +235,7 @@ impl RecordingWriter for Ros2BagWriter {
             }
         }
         let meta = tmp.path.join("metadata.yaml");
-        lfdpipe_fsx::write_atomic(&meta, yaml.as_bytes()).map_err(|e| RecordError::at(&meta, e))?;
+        lfdpipe_fsx::write_atomic(&meta, yaml.as_bytes()).map_err(|e| RecordError::io(&meta, e))?;
         // A bag folder of an earlier run is replaced; anything else under the name is kept.
         if target.exists() {
             if !target.join("metadata.yaml").is_file() {
@@ -244,9 +244,9 @@ impl RecordingWriter for Ros2BagWriter {
                     "exists and is no ROS 2 bag folder; move it away or choose another --out",
                 ));
             }
-            std::fs::remove_dir_all(&target).map_err(|e| RecordError::at(&target, e))?;
+            std::fs::remove_dir_all(&target).map_err(|e| RecordError::io(&target, e))?;
         }
-        std::fs::rename(&tmp.path, &target).map_err(|e| RecordError::at(&target, e))?;
+        std::fs::rename(&tmp.path, &target).map_err(|e| RecordError::io(&target, e))?;
         tmp.keep = true;
         Ok(Written {
             bytes: disk_bytes(&target),

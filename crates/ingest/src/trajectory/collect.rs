@@ -94,9 +94,9 @@ impl Pending {
         if self.decoder.rows() == 0 {
             return Ok(());
         }
-        let batch = self.decoder.take_batch().map_err(IngestError::Other)?;
+        let batch = self.decoder.take_batch().map_err(IngestError::Batch)?;
         self.header = clock == Clock::Header && batch.column_by_name("header").is_some();
-        let bad = |what: String| IngestError::Other(format!("{}: topic `{}`: {what}", input.display(), self.topic));
+        let bad = |what: String| IngestError::Input(format!("{}: topic `{}`: {what}", input.display(), self.topic));
         self.times.extend(times_of(&batch, clock).map_err(&bad)?);
         let mut arrays = Vec::with_capacity(paths.len());
         for p in paths {
@@ -150,7 +150,7 @@ pub fn collect(
                 }
                 if let Some(i) = pending.iter().position(|p| p.topic == ch.topic) {
                     if pending[i].type_name != ch.type_name {
-                        return Err(IngestError::Other(format!(
+                        return Err(IngestError::Input(format!(
                             "{}: topic `{}` carries two types, `{}` and `{}`; a map reads one type per topic",
                             input.display(),
                             ch.topic,
@@ -233,7 +233,10 @@ pub fn collect(
                 if parts.is_empty() {
                     return Ok(arrow::array::new_empty_array(&DataType::Null));
                 }
-                arrow::compute::concat(&parts).map_err(|e| IngestError::Other(e.to_string()))
+                arrow::compute::concat(&parts).map_err(|source| IngestError::Arrow {
+                    what: format!("{}: topic `{}`: joining its batches", input.display(), p.topic),
+                    source,
+                })
             })
             .collect::<Result<Vec<_>, _>>()?;
         let mut samples = TopicSamples {
@@ -265,7 +268,10 @@ fn sort_by_time(s: &mut TopicSamples) -> Result<(), IngestError> {
     s.times = order.iter().map(|&i| s.times[i as usize]).collect();
     let idx = UInt32Array::from(order);
     for v in &mut s.values {
-        *v = arrow::compute::take(v.as_ref(), &idx, None).map_err(|e| IngestError::Other(e.to_string()))?;
+        *v = arrow::compute::take(v.as_ref(), &idx, None).map_err(|source| IngestError::Arrow {
+            what: format!("topic `{}`: ordering its messages by time", s.topic),
+            source,
+        })?;
     }
     Ok(())
 }

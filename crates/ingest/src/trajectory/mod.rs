@@ -79,7 +79,7 @@ impl LabelFile {
             path: path.to_path_buf(),
             source: e,
         })?;
-        let bad = |line: usize, what: String| IngestError::Other(format!("{}:{line}: {what}", path.display()));
+        let bad = |line: usize, what: String| IngestError::Input(format!("{}:{line}: {what}", path.display()));
         let mut lines = text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty());
         let Some((_, header)) = lines.next() else {
             return Ok(LabelFile::default());
@@ -152,7 +152,7 @@ fn one_recording(
     let read_s = started.elapsed().as_secs_f64();
     let started = std::time::Instant::now();
     let frames = frames::build(map, &collected.topics, &input.display, &|k| labels.label(input, k))
-        .map_err(IngestError::Other)?;
+        .map_err(IngestError::Input)?;
     let align_s = started.elapsed().as_secs_f64();
     let mut warnings = collected.report.skipped;
     if map.clock == map::Clock::Header {
@@ -236,7 +236,7 @@ pub fn ingest_trajectories(
     progress: &(dyn Fn(u64) + Sync),
 ) -> Result<TrajectorySummary, IngestError> {
     if inputs.is_empty() {
-        return Err(IngestError::Other("no recordings to ingest".into()));
+        return Err(IngestError::Input("no recordings to ingest".into()));
     }
     let started = std::time::Instant::now();
     let labels = match &map.label {
@@ -250,10 +250,7 @@ pub fn ingest_trajectories(
         done[k].store(bytes.min(sizes[k]), Relaxed);
         progress(done.iter().map(|d| d.load(Relaxed)).sum());
     };
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(jobs.max(1))
-        .build()
-        .map_err(|e| IngestError::Other(e.to_string()))?;
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(jobs.max(1)).build()?;
     let results: Vec<Result<RecordingResult, IngestError>> = pool.install(|| {
         inputs
             .par_iter()
@@ -335,7 +332,7 @@ pub fn ingest_trajectories(
     for (c, parts) in map.columns.iter().zip(column_parts) {
         frames
             .columns
-            .push(assemble_column(&c.name, parts).map_err(IngestError::Other)?);
+            .push(assemble_column(&c.name, parts).map_err(IngestError::Batch)?);
     }
     let mut summary = TrajectorySummary {
         frames_path: out.join("frames.parquet"),
@@ -364,7 +361,7 @@ pub fn ingest_trajectories(
         if let Some(w) = summary.warnings.first() {
             msg.push_str(&format!(" ({w})"));
         }
-        return Err(IngestError::Other(msg));
+        return Err(IngestError::Input(msg));
     }
     let alignment = serde_json::json!({
         "map": map.file.display().to_string(),
@@ -384,10 +381,8 @@ pub fn ingest_trajectories(
         source: e,
     })?;
     let writing = std::time::Instant::now();
-    frames
-        .write(&summary.frames_path)
-        .map_err(|e| IngestError::Other(e.to_string()))?;
-    table::write_episodes(&summary.episodes_path, &episodes).map_err(|e| IngestError::Other(e.to_string()))?;
+    frames.write(&summary.frames_path)?;
+    table::write_episodes(&summary.episodes_path, &episodes)?;
     summary.seconds.write = writing.elapsed().as_secs_f64();
     summary.seconds.total = started.elapsed().as_secs_f64();
     Ok(summary)

@@ -206,10 +206,10 @@ pub fn write_episode(
         .collect::<Result<Vec<u32>, _>>()?;
     for m in &episode.messages {
         let id = ids.get(m.topic).ok_or_else(|| {
-            record::RecordError(format!(
-                "{stem}: a message names topic {}, which the world did not declare",
-                m.topic
-            ))
+            record::RecordError::at(
+                &dir.join(stem),
+                format!("a message names topic {}, which the world did not declare", m.topic),
+            )
         })?;
         w.write(*id, m.time_ns, &m.msg)?;
     }
