@@ -33,7 +33,7 @@
 //! So PyTorch trained 1.6–1.9× faster then: the goal (within 1.5×) was not met. Where
 //! lfdpipe's time went (`LFDPIPE_BENCH_PROFILE=1`, one gradient step of 32 × 20 at load 3.3):
 //! forward 115 ms, backward 161 ms, Adam 2 ms; the CNN alone (+ the dense head) 92 + 119 ms of
-//! it. Two changes since (src/algo/nn/dbsoc/pool.rs, src/memory.rs):
+//! it. Two changes since (crates/algo/src/nn/dbsoc/pool.rs, src/memory.rs):
 //! - 2×2 max-pooling as a backend extension of our own, one direct pass each way (burn-flex
 //!   pools through its general 3-D kernel): CNN forward 93 → 72 ms. Pooling as reshape +
 //!   max_dim or as the max of four strided slices had been faster forward but slower through
@@ -54,7 +54,7 @@
 //! of the time, forward ~24 %; the pooling ~6 %). burn's `simd` feature (macerator kernels for
 //! element-wise ops) changed nothing measurable (120 vs 123 seq/s) and is not enabled. The LSTMs
 //! are a fused-gate layer of ours (two products per step instead of burn Lstm's eight; see
-//! src/algo/nn/dbsoc/lstm.rs). The streaming predictor answers a frame in 0.16–0.4 ms on one
+//! crates/algo/src/nn/dbsoc/lstm.rs). The streaming predictor answers a frame in 0.16–0.4 ms on one
 //! thread, 250–600× the robot's 10 Hz.
 
 // A benchmark is a script: a failed step panics with its message, and main reads top to bottom.

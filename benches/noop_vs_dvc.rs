@@ -42,7 +42,7 @@ const REPEATS: usize = 3;
 /// it was hashed; waiting this long before the warm-up makes every entry it writes trusted.
 const RACY_WAIT: Duration = Duration::from_millis(2_500);
 const GIB: f64 = (1u64 << 30) as f64;
-/// The buffer lfdpipe streams files through (src/pipeline/digest.rs), used for the in-process
+/// The buffer lfdpipe streams files through (crates/pipeline/src/digest.rs), used for the in-process
 /// read + BLAKE3 ceiling so it does the same syscalls.
 const HASH_BUF: usize = 256 << 10;
 

@@ -8,9 +8,9 @@ is. Prints one JSON line: seconds, sequences_per_s, mse_first, mse_last (mean ov
 steps and both outputs), stream_fps (one frame at a time through the trained net, no grad),
 torch version, threads.
 
-The network is lfdpipe's (src/algo/nn/dbsoc): 3 x [Conv2d(., filters, 3, padding=1) -> ReLU ->
+The network is lfdpipe's (crates/algo/src/nn/dbsoc): 3 x [Conv2d(., filters, 3, padding=1) -> ReLU ->
 MaxPool2d(2)] -> flatten -> LSTM(200) -> LSTM(100) -> Linear(2). Training as
-src/algo/nn/dbsoc/train.rs: each epoch the episodes are shuffled and dealt onto `batch` lanes;
+crates/algo/src/nn/dbsoc/train.rs: each epoch the episodes are shuffled and dealt onto `batch` lanes;
 gradient step k trains on chunk k (T steps) of every lane, the whole batch of B*T images
 through the CNN at once; the LSTM state is carried (detached) to the next chunk of the lane and
 zeroed where a lane starts a new episode. All episodes have the same length here, a multiple

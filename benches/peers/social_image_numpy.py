@@ -1,4 +1,4 @@
-"""DBSoC ternary images in numpy, by the rules of src/algo/social/image.rs (default spec:
+"""DBSoC ternary images in numpy, by the rules of crates/algo/src/social/image.rs (default spec:
 x in (-1, 5], y in (-3, 3], 0.1 m cells, person radius 0.15 m, velocity scale 1 s).
 
     python3 benches/peers/social_image_numpy.py FRAMES_PARQUET HEAD_F32

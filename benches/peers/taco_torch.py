@@ -10,7 +10,7 @@ is. Prints one JSON line: seconds (wall), cpu_seconds (all threads), epochs_per_
 demonstrations), nll_first, nll_last (mean -log p per demonstration in the first and last
 epoch), and the torch version, threads and gradient mode.
 
-The model is lfdpipe's (src/algo/nn/policy.rs): per sub-task one action MLP
+The model is lfdpipe's (crates/algo/src/nn/policy.rs): per sub-task one action MLP
 8 -> 100 (ReLU or tanh, as settings.json says) -> 2, the mean of a Gaussian with fixed sigma per dimension, and one STOP
 MLP 8 -> 100 (same, dropout) -> 2, a 2-way log-softmax over (continue, STOP). The nets are
 float32; their per-step log-probabilities go to float64 for the alignment. Dropout decays
@@ -19,7 +19,7 @@ epoch), each sub-policy scores every step of the batch in one pass and takes one
 (burn's defaults: betas 0.9/0.999, eps 1e-5), skipped for a sub-task no demonstration of the
 batch names, on -sum_demos log p(tau, a | s) / batch.
 
-The alignment (thesis eqs 6.9-6.10, as src/algo/taco/align.rs): a path starts at sketch
+The alignment (thesis eqs 6.9-6.10, as crates/algo/src/taco/align.rs): a path starts at sketch
 position 0, ends at L-1, advances by 0 or 1 per step; moving l-1 -> l at step t costs
 P_{b_{l-1}}(STOP | s_t), staying costs P_{b_l}(continue | s_t); every step multiplies by
 pi_{b_l}(a_t | s_t). The forward variables are normalised by their sum C_t at each step, and

@@ -1,4 +1,4 @@
-"""Independent forward pass of a DBSoC network (src/algo/nn/dbsoc) in numpy, from its
+"""Independent forward pass of a DBSoC network (crates/algo/src/nn/dbsoc) in numpy, from its
 SafeTensors file: the second opinion of tests/dbsoc_stages.rs.
 
 Usage: python3 dbsoc_forward.py DIR
