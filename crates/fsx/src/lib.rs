@@ -1,5 +1,7 @@
 //! Small filesystem helpers shared by the layers: atomic writes, so nothing half-written is ever
 //! left where a reader would trust it.
+//!
+//! The bottom of the workspace: depends on nothing but std.
 
 use std::fs::{self, File};
 use std::io::{self, Seek, SeekFrom, Write};

@@ -40,4 +40,12 @@ pub enum TableError {
     },
     #[error("{path}: {message}")]
     Invalid { path: PathBuf, message: String },
+    /// An episode's row range does not hold that episode's frames.
+    #[error("{path} episode {episode}: its frames {from}..{to} are not in frames.parquet; were the two tables written together?")]
+    EpisodeFrames {
+        path: PathBuf,
+        episode: i64,
+        from: i64,
+        to: i64,
+    },
 }
