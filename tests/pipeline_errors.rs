@@ -119,3 +119,26 @@ fn dag_renders_text_dot_and_mermaid() {
     let text = String::from_utf8(w.cmd(&["dag"]).stdout).unwrap();
     assert!(text.contains("b (command)\n  ← a"), "{text}");
 }
+
+#[test]
+fn kinds_shows_a_kinds_params_and_refuses_an_unknown_kind() {
+    let w = Workspace::new("");
+    let out = w.cmd(&["kinds", "mdp"]);
+    assert_eq!(out.status.code(), Some(0));
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("state_edges: list of number lists, optional"), "{text}");
+    assert!(text.contains("bin edges per element of observation.state"), "{text}");
+    assert!(text.contains("deps: ") && text.contains("outs: "), "{text}");
+    let out = w.cmd(&["kinds", "mdp", "--json"]);
+    assert_eq!(out.status.code(), Some(0));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("one JSON object");
+    let prior = v["params"]
+        .as_array()
+        .and_then(|a| a.iter().find(|p| p["name"] == "prior"));
+    assert_eq!(prior.map(|p| p["default"].clone()), Some(serde_json::json!(0)), "{v}");
+    let out = w.cmd(&["kinds", "nosuch"]);
+    assert_eq!(out.status.code(), Some(2));
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert!(e.contains("unknown kind `nosuch`; known kinds: command, dbsoc"), "{e}");
+    assert!(e.contains("mdp") && e.contains("taco-eval"), "{e}");
+}

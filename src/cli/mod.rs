@@ -26,7 +26,8 @@ Start here:
   lfdpipe status pipelines/thesis.toml  what is fresh, what would rerun, and why
   lfdpipe dag pipelines/thesis.toml     the stages and their edges
   lfdpipe inspect out/frames.parquet    look inside a table
-  lfdpipe kinds                         the stage kinds a pipeline can use";
+  lfdpipe kinds                         the stage kinds a pipeline can use
+  lfdpipe kinds mdp                     a kind's params (type, default, meaning), deps and outs";
 
 const RUN_EXAMPLES: &str = "\
 Examples:
@@ -106,32 +107,7 @@ enum Command {
         Add --raw to also write the per-topic tables. See README \"Trajectories\" for the map format.",
         after_help = "Examples:\n  lfdpipe ingest run1.mcap run2.bag bags/ --out tables/\n  lfdpipe ingest 'data/*.bag' --topics /odom,/cmd_vel --out tables/\n  lfdpipe ingest cut_short.bag --recover --out tables/ --json\n  lfdpipe ingest demos/ --map demos/map.toml --out frames/\n\nA map file:\n  fps = 10\n  align = \"asof\"            # or \"linear\"\n  max_staleness = 0.25       # seconds\n  [state]\n  \"/odom\" = [\"pose.pose.position.x\", \"pose.pose.position.y\"]\n  [action]\n  \"/cmd_vel\" = [\"linear.x\", \"angular.z\"]\n  [episode]\n  label = \"success\""
     )]
-    Ingest {
-        /// Recordings: .mcap files, .bag files, ROS 2 bag folders, directories holding them, globs.
-        #[arg(required = true, value_name = "INPUT")]
-        inputs: Vec<String>,
-        /// Output directory.
-        #[arg(long, value_name = "DIR")]
-        out: PathBuf,
-        /// Only these topics (comma-separated).
-        #[arg(long, value_delimiter = ',', value_name = "T,...")]
-        topics: Vec<String>,
-        /// Recordings to read at once.
-        #[arg(long, short = 'j', default_value_t = default_jobs())]
-        jobs: usize,
-        /// Keep every complete message of a damaged recording; report what was skipped.
-        #[arg(long)]
-        recover: bool,
-        /// Write trajectories (frames.parquet, episodes.parquet) as this map file says.
-        #[arg(long, value_name = "MAP.toml")]
-        map: Option<PathBuf>,
-        /// With --map: also write the per-topic tables and the inventory.
-        #[arg(long, requires = "map")]
-        raw: bool,
-        /// Print one JSON object.
-        #[arg(long)]
-        json: bool,
-    },
+    Ingest(IngestArgs),
     /// Show a Parquet file (schema, rows, statistics, first rows) or a recording (topics, types, counts, time range).
     Inspect {
         file: PathBuf,
@@ -188,8 +164,21 @@ enum Command {
         #[arg(long, conflicts_with_all = ["world", "out"])]
         list: bool,
     },
-    /// List the stage kinds a pipeline can use.
-    Kinds,
+    /// List the stage kinds a pipeline can use, or show one kind's params, deps and outs.
+    #[command(
+        long_about = "List the stage kinds a pipeline can use (name, version, summary). With KIND, show that \
+        kind: its summary, each param with its type, default and meaning, and what its deps and outs must be.\n\n\
+        Exit code: 0 success, 2 unknown KIND.",
+        after_help = "Examples:\n  lfdpipe kinds\n  lfdpipe kinds mdp\n  lfdpipe kinds irl --json | jq '.params[].name'"
+    )]
+    Kinds {
+        /// The kind to show (e.g. mdp).
+        kind: Option<String>,
+        /// Print one JSON object: {kind, version, summary, takes_cmd, deps, outs, params, other_params}
+        /// (without KIND: {"kinds": [...]}, one such object per kind).
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 /// `synth --format`: the recording formats of [`lfdpipe_formats::record::Format`].
@@ -215,6 +204,34 @@ impl From<SynthFormat> for lfdpipe_formats::record::Format {
             SynthFormat::Ros2Mcap => Format::Ros2Mcap,
         }
     }
+}
+
+#[derive(Args, Clone)]
+struct IngestArgs {
+    /// Recordings: .mcap files, .bag files, ROS 2 bag folders, directories holding them, globs.
+    #[arg(required = true, value_name = "INPUT")]
+    inputs: Vec<String>,
+    /// Output directory.
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
+    /// Only these topics (comma-separated).
+    #[arg(long, value_delimiter = ',', value_name = "T,...")]
+    topics: Vec<String>,
+    /// Recordings to read at once.
+    #[arg(long, short = 'j', default_value_t = default_jobs())]
+    jobs: usize,
+    /// Keep every complete message of a damaged recording; report what was skipped.
+    #[arg(long)]
+    recover: bool,
+    /// Write trajectories (frames.parquet, episodes.parquet) as this map file says.
+    #[arg(long, value_name = "MAP.toml")]
+    map: Option<PathBuf>,
+    /// With --map: also write the per-topic tables and the inventory.
+    #[arg(long, requires = "map")]
+    raw: bool,
+    /// Print one JSON object.
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(Args, Clone)]
@@ -322,54 +339,7 @@ fn dispatch(cli: Cli) -> Result<i32> {
             print!("{}", dag.render(&spec, f)?);
             Ok(0)
         }
-        Command::Ingest {
-            inputs,
-            out,
-            topics,
-            jobs,
-            recover,
-            map,
-            raw,
-            json,
-        } => {
-            let inputs = lfdpipe_ingest::run::expand_inputs(&inputs)?;
-            let show_bar = !json && !cli.quiet && std::io::stderr().is_terminal();
-            if let Some(map) = map {
-                let map = lfdpipe_ingest::trajectory::map::TrajectoryMap::read(&map)?;
-                if raw {
-                    let opts = lfdpipe_ingest::export::IngestOptions { topics, recover };
-                    crate::memory::keep_freed_memory();
-                    let summaries = lfdpipe_ingest::run::ingest_all(&inputs, &out, &opts, jobs, &|_, _| {})?;
-                    print::ingest(&summaries, &out, false, true);
-                }
-                let total: u64 = inputs
-                    .iter()
-                    .map(|i| lfdpipe_formats::recording::size_of(&i.path))
-                    .sum();
-                let bar = print::byte_bar(total, show_bar);
-                let summary =
-                    lfdpipe_ingest::trajectory::ingest_trajectories(&inputs, &map, &out, jobs, recover, &|bytes| {
-                        bar.set_position(bytes)
-                    })?;
-                bar.finish_and_clear();
-                print::trajectories(&summary, json, cli.quiet);
-                return Ok(0);
-            }
-            let opts = lfdpipe_ingest::export::IngestOptions { topics, recover };
-            let total: u64 = inputs
-                .iter()
-                .map(|i| lfdpipe_formats::recording::size_of(&i.path))
-                .sum();
-            let bar = print::byte_bar(total, show_bar);
-            crate::memory::keep_freed_memory();
-            let summaries = lfdpipe_ingest::run::ingest_all(&inputs, &out, &opts, jobs, &|bytes, msgs| {
-                bar.set_position(bytes);
-                bar.set_message(format!("{msgs} messages"));
-            })?;
-            bar.finish_and_clear();
-            print::ingest(&summaries, &out, json, cli.quiet);
-            Ok(0)
-        }
+        Command::Ingest(args) => ingest(args, cli.quiet),
         Command::Inspect { file, head, json } => {
             if inspect::is_parquet(&file) {
                 let info = inspect::inspect(&file, head)?;
@@ -404,23 +374,81 @@ fn dispatch(cli: Cli) -> Result<i32> {
                 seed,
                 format: format.into(),
             };
-            lfdpipe_sim::synth::check(&opts).map_err(anyhow::Error::msg)?;
-            let bar = print::count_bar(
-                episodes,
-                "episodes",
-                !json && !cli.quiet && std::io::stderr().is_terminal(),
-            );
-            let summary = lfdpipe_sim::synth::synthesize(&opts, &out, &|done, _| bar.set_position(done))
-                .map_err(anyhow::Error::msg)?;
-            bar.finish_and_clear();
-            print::synth(&summary, json, cli.quiet);
-            Ok(0)
+            synth(&opts, &out, json, cli.quiet)
         }
-        Command::Kinds => {
-            print::kinds(&registry);
+        Command::Kinds { kind, json } => {
+            match kind {
+                None => print::kinds(&registry, json),
+                Some(k) => print::kind(registry.lookup(&k).map_err(anyhow::Error::msg)?, json),
+            }
             Ok(0)
         }
     }
+}
+
+/// `lfdpipe ingest`: per-topic tables, or with a map, trajectories (and with `raw` both).
+fn ingest(args: IngestArgs, quiet: bool) -> Result<i32> {
+    let IngestArgs {
+        inputs,
+        out,
+        topics,
+        jobs,
+        recover,
+        map,
+        raw,
+        json,
+    } = args;
+    let inputs = lfdpipe_ingest::run::expand_inputs(&inputs)?;
+    let show_bar = !json && !quiet && std::io::stderr().is_terminal();
+    if let Some(map) = map {
+        let map = lfdpipe_ingest::trajectory::map::TrajectoryMap::read(&map)?;
+        if raw {
+            let opts = lfdpipe_ingest::export::IngestOptions { topics, recover };
+            crate::memory::keep_freed_memory();
+            let summaries = lfdpipe_ingest::run::ingest_all(&inputs, &out, &opts, jobs, &|_, _| {})?;
+            print::ingest(&summaries, &out, false, true);
+        }
+        let total: u64 = inputs
+            .iter()
+            .map(|i| lfdpipe_formats::recording::size_of(&i.path))
+            .sum();
+        let bar = print::byte_bar(total, show_bar);
+        let summary = lfdpipe_ingest::trajectory::ingest_trajectories(&inputs, &map, &out, jobs, recover, &|bytes| {
+            bar.set_position(bytes)
+        })?;
+        bar.finish_and_clear();
+        print::trajectories(&summary, json, quiet);
+        return Ok(0);
+    }
+    let opts = lfdpipe_ingest::export::IngestOptions { topics, recover };
+    let total: u64 = inputs
+        .iter()
+        .map(|i| lfdpipe_formats::recording::size_of(&i.path))
+        .sum();
+    let bar = print::byte_bar(total, show_bar);
+    crate::memory::keep_freed_memory();
+    let summaries = lfdpipe_ingest::run::ingest_all(&inputs, &out, &opts, jobs, &|bytes, msgs| {
+        bar.set_position(bytes);
+        bar.set_message(format!("{msgs} messages"));
+    })?;
+    bar.finish_and_clear();
+    print::ingest(&summaries, &out, json, quiet);
+    Ok(0)
+}
+
+/// `lfdpipe synth WORLD --out DIR`.
+fn synth(opts: &lfdpipe_sim::synth::SynthOptions, out: &Path, json: bool, quiet: bool) -> Result<i32> {
+    lfdpipe_sim::synth::check(opts).map_err(anyhow::Error::msg)?;
+    let bar = print::count_bar(
+        opts.episodes,
+        "episodes",
+        !json && !quiet && std::io::stderr().is_terminal(),
+    );
+    let summary =
+        lfdpipe_sim::synth::synthesize(opts, out, &|done, _| bar.set_position(done)).map_err(anyhow::Error::msg)?;
+    bar.finish_and_clear();
+    print::synth(&summary, json, quiet);
+    Ok(0)
 }
 
 struct Global {

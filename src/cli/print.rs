@@ -4,7 +4,8 @@ use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use lfdpipe_formats::inspect::RecordingInfo;
 use lfdpipe_ingest::export::RecordingSummary;
 use lfdpipe_pipeline::runner::{RunReport, StageReport, Status};
-use lfdpipe_pipeline::Registry;
+use lfdpipe_pipeline::stage::ParamDefault;
+use lfdpipe_pipeline::{Registry, Stage};
 use lfdpipe_table::inspect::Inspection;
 use lfdpipe_table::stats::QUANTILES;
 use serde_json::json;
@@ -58,11 +59,97 @@ pub fn plan(reports: &[StageReport], as_json: bool) {
     }
 }
 
-pub fn kinds(registry: &Registry) {
+pub fn kinds(registry: &Registry, as_json: bool) {
+    if as_json {
+        let kinds: Vec<serde_json::Value> = registry.kinds().map(kind_json).collect();
+        println!("{}", json!({ "kinds": kinds }));
+        return;
+    }
     let width = registry.kinds().map(|k| k.kind().len()).max().unwrap_or(0);
     for k in registry.kinds() {
         println!("{:<width$}  v{}  {}", k.kind(), k.version(), k.summary());
     }
+}
+
+/// `lfdpipe kinds KIND`: the kind's summary, params, deps and outs.
+pub fn kind(stage: &dyn Stage, as_json: bool) {
+    if as_json {
+        println!("{}", kind_json(stage));
+    } else {
+        print!("{}", kind_text(stage));
+    }
+}
+
+/// How a param's default reads after its type.
+fn default_text(d: ParamDefault) -> String {
+    match d {
+        ParamDefault::Required => "required".into(),
+        ParamDefault::Unset => "optional".into(),
+        ParamDefault::Value(v) => format!("default {v}"),
+        ParamDefault::Described(words) => format!("default: {words}"),
+    }
+}
+
+fn kind_text(stage: &dyn Stage) -> String {
+    let doc = stage.doc();
+    let mut out = format!(
+        "{} (version {}): {}\n\n",
+        stage.kind(),
+        stage.version(),
+        stage.summary()
+    );
+    if stage.takes_cmd() {
+        out.push_str("cmd:  required: a shell command, run with `sh -c` in the pipeline's directory\n");
+    }
+    out.push_str(&format!("deps: {}\nouts: {}\n", doc.deps, doc.outs));
+    let params = stage.params();
+    if params.is_empty() && doc.other_params.is_none() {
+        out.push_str("\nparams: none\n");
+    }
+    if !params.is_empty() {
+        out.push_str("\nparams:\n");
+    }
+    for p in params {
+        out.push_str(&format!(
+            "  {}: {}, {}\n      {}\n",
+            p.name,
+            p.ty.name(),
+            default_text(p.default),
+            p.meaning
+        ));
+    }
+    if let Some(other) = doc.other_params {
+        out.push_str(&format!("\nother params: {other}\n"));
+    }
+    out
+}
+
+fn kind_json(stage: &dyn Stage) -> serde_json::Value {
+    let doc = stage.doc();
+    let params: Vec<serde_json::Value> = stage
+        .params()
+        .iter()
+        .map(|p| {
+            json!({
+                "name": p.name,
+                "type": p.ty.name(),
+                "required": p.default == ParamDefault::Required,
+                "default": p.default.toml().and_then(|v| serde_json::to_value(v).ok()),
+                "default_text": p.default.to_string(),
+                "meaning": p.meaning,
+            })
+        })
+        .collect();
+    json!({
+        "kind": stage.kind(),
+        "version": stage.version(),
+        "summary": stage.summary(),
+        "takes_cmd": stage.takes_cmd(),
+        "deps": doc.deps,
+        "outs": doc.outs,
+        "params": params,
+        "other_params": doc.other_params,
+    })
 }
 
 /// Numbers for a table: integers whole, very large or small values in scientific notation.
@@ -382,5 +469,51 @@ pub fn recording(info: &RecordingInfo, as_json: bool) {
     }
     for p in &info.problems {
         println!("warning: {p}");
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `lfdpipe kinds KIND` shows every declared param with its type, default and meaning, and
+    /// the kind's deps and outs; `--json` has the same params, defaults as values.
+    #[test]
+    fn a_kind_shows_each_param_its_deps_and_outs() {
+        let registry = crate::stages::registry();
+        for stage in registry.kinds() {
+            let text = kind_text(stage);
+            let doc = stage.doc();
+            assert!(text.contains(doc.deps) && text.contains(doc.outs), "{text}");
+            for p in stage.params() {
+                let line = format!(
+                    "  {}: {}, {}\n      {}\n",
+                    p.name,
+                    p.ty.name(),
+                    default_text(p.default),
+                    p.meaning
+                );
+                assert!(text.contains(&line), "{}: no {line:?} in\n{text}", stage.kind());
+            }
+            let v = kind_json(stage);
+            let names: Vec<&str> = v["params"]
+                .as_array()
+                .map(|a| a.iter().filter_map(|p| p["name"].as_str()).collect())
+                .unwrap_or_default();
+            assert_eq!(names, stage.params().iter().map(|p| p.name).collect::<Vec<_>>());
+            for (p, j) in stage.params().iter().zip(v["params"].as_array().into_iter().flatten()) {
+                let is_value = matches!(p.default, ParamDefault::Value(_));
+                assert_eq!(!j["default"].is_null(), is_value, "{}.{}: {j}", stage.kind(), p.name);
+            }
+        }
+        let mdp = kind_text(registry.get("mdp").expect("mdp"));
+        assert!(mdp.starts_with("mdp (version 1): a tabular MDP"), "{mdp}");
+        assert!(mdp.contains("  prior: number, default 0\n"), "{mdp}");
+        assert!(mdp.contains("  world: string, optional\n"), "{mdp}");
+        let command = kind_text(registry.get("command").expect("command"));
+        assert!(
+            command.contains("cmd:  required") && command.contains("other params: any"),
+            "{command}"
+        );
     }
 }

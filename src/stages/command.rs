@@ -1,6 +1,7 @@
 //! `kind = "command"`: any shell command with declared deps and outs, so users can put their
 //! own scripts in the DAG.
 
+use lfdpipe_pipeline::stage::{KindDoc, ParamDecl, StageResultExt};
 use lfdpipe_pipeline::{Stage, StageContext, StageError};
 use std::fs::File;
 use std::io::{Read, Seek, SeekFrom};
@@ -21,14 +22,25 @@ impl Stage for Command {
     fn summary(&self) -> &'static str {
         "run `cmd` with `sh -c` in the pipeline's directory; ${param} is replaced by the stage's params"
     }
+    fn params(&self) -> &'static [ParamDecl] {
+        &[]
+    }
+    fn doc(&self) -> KindDoc {
+        KindDoc {
+            deps: "the files, directories or globs the command reads (a change to any reruns it)",
+            outs: "the files or directories the command writes; each must exist when it exits",
+            other_params: Some("any: each `${name}` in `cmd` is replaced by the value of param `name`"),
+        }
+    }
     fn takes_cmd(&self) -> bool {
         true
     }
 
     fn run(&self, ctx: &StageContext) -> Result<(), StageError> {
         let cmd = ctx.cmd.ok_or("a command stage needs `cmd`")?;
-        let log = File::create(ctx.log).map_err(|e| format!("cannot create log {}: {e}", ctx.log.display()))?;
-        let log_err = log.try_clone().map_err(|e| format!("{}: {e}", ctx.log.display()))?;
+        let log = File::create(ctx.log)
+            .map_err(|e| StageError::caused_by(e).context(format!("cannot create log {}", ctx.log.display())))?;
+        let log_err = log.try_clone().in_file(ctx.log)?;
         let exe = std::env::current_exe()
             .map(|p| p.to_string_lossy().into_owned())
             .unwrap_or_else(|_| "lfdpipe".into());
@@ -44,7 +56,9 @@ impl Stage for Command {
             .stdout(log)
             .stderr(log_err);
         kill_with_parent(&mut child);
-        let status = child.status().map_err(|e| format!("cannot start `sh`: {e}"))?;
+        let status = child
+            .status()
+            .map_err(|e| StageError::caused_by(e).context("cannot start `sh`"))?;
         if status.success() {
             return Ok(());
         }
@@ -52,7 +66,7 @@ impl Stage for Command {
             .code()
             .map(|c| format!("exit status {c}"))
             .unwrap_or_else(|| "a signal".into());
-        Err(StageError(format!(
+        Err(StageError::new(format!(
             "command `{}` failed with {code}{}\n  full log: {}",
             shorten(cmd, 120),
             tail(ctx.log)

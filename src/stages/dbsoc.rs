@@ -21,106 +21,109 @@ use super::social_data;
 use crate::experiments::dbsoc::{run, Data, Mse};
 use crate::experiments::social_split::test_episodes;
 use lfdpipe_algo::nn::dbsoc::train::TrainConfig;
-use lfdpipe_algo::nn::dbsoc::{DbsocConfig, Variant};
+use lfdpipe_algo::nn::dbsoc::{DbsocConfig as NetConfig, Variant};
 use lfdpipe_algo::social::image::{ImageSpec, Renderer};
 use lfdpipe_algo::social::Episode;
+use lfdpipe_pipeline::stage::{KindDoc, ParamDecl, ParamDefault as D, ParamType as T, StageResultExt};
 use lfdpipe_pipeline::{Stage, StageContext, StageError, StageSpec};
 use lfdpipe_table::metrics::Metrics;
 
 pub struct Dbsoc;
 
-const KNOWN: &[&str] = &[
-    "variant",
-    "task",
-    "seed",
-    "split_seed",
-    "test_fraction",
-    "epochs",
-    "batch",
-    "chunk",
-    "learning_rate",
-    "weight_decay",
-    "hidden",
-    "filters",
-    "x_min",
-    "x_max",
-    "y_max",
-    "cell",
-    "people",
+#[rustfmt::skip]
+const PARAMS: &[ParamDecl] = &[
+    ParamDecl::new("variant", T::Text, D::Value("\"dbsoc\""), "the network: \"dbsoc\" (image → CNN → LSTM), \"lstm\" (the eq 5.1 people vector → LSTM) or \"conv\" (image → CNN, no memory)"),
+    ParamDecl::new("task", T::Text, D::Required, "the task's name, written into the metrics and the model's metadata (e.g. \"group\")"),
+    ParamDecl::new("seed", T::Int, D::Value("1"), "seeds the network's initial weights and the training's shuffles"),
+    ParamDecl::new("split_seed", T::Int, D::Value("0"), "seeds the 80/20 split by episode (the gbr stage's param: the same value gives the same split)"),
+    ParamDecl::new("test_fraction", T::Number, D::Value("0.2"), "share of the episodes held out for testing, in (0, 1)"),
+    ParamDecl::new("epochs", T::Int, D::Value("30"), "training epochs"),
+    ParamDecl::new("batch", T::Int, D::Value("32"), "episodes trained side by side (lanes of a gradient step)"),
+    ParamDecl::new("chunk", T::Int, D::Value("20"), "T: steps per chunk of truncated back-propagation through time"),
+    ParamDecl::new("learning_rate", T::Number, D::Value("0.001"), "Adam's learning rate"),
+    ParamDecl::new("weight_decay", T::Number, D::Value("0"), "weight decay; > 0 trains with AdamW instead of Adam"),
+    ParamDecl::new("hidden", T::Ints, D::Value("[200, 100]"), "the LSTM layers' sizes (ignored by the conv variant)"),
+    ParamDecl::new("filters", T::Int, D::Value("10"), "filters per convolutional layer (3 layers of 3×3, ReLU, max-pool 2)"),
+    ParamDecl::new("x_min", T::Number, D::Value("-1"), "the image's near edge, m ahead of the robot (negative: behind it)"),
+    ParamDecl::new("x_max", T::Number, D::Value("5"), "the image's far edge, m ahead of the robot"),
+    ParamDecl::new("y_max", T::Number, D::Value("3"), "the image's half width, m to each side"),
+    ParamDecl::new("cell", T::Number, D::Value("0.2"), "the image's cell side, m (the range must be whole cells)"),
+    ParamDecl::new("people", T::Int, D::Value("4"), "K: the closest people in the eq 5.1 vector (lstm variant), at least 1"),
 ];
 
-struct Setup {
+#[derive(Debug)]
+pub(super) struct DbsocConfig {
     task: String,
     /// Seeds the 80/20 split by episode; the gbr stage's param of the same name and default
     /// gives the same split, so Table 5.1's rows compare like with like.
     split_seed: u64,
     test_fraction: f64,
-    net: DbsocConfig,
+    net: NetConfig,
     train: TrainConfig,
     image: Renderer,
     /// K: the closest people in the eq 5.1 vector (the LSTM variant).
     people: usize,
 }
 
-/// Defaults: the thesis' network (10 filters, LSTM 200 + 100, T = 20) and Adam's usual
-/// learning rate 1e-3 without weight decay (`weight_decay` > 0 trains with AdamW); batch 32 and the image ([`ImageSpec::default`]'s range; 20 cm cells,
-/// 30 × 30) are ours (the thesis gives neither).
-fn setup(params: &toml::Table) -> Result<Setup, String> {
-    let p = Params::new(params, "dbsoc", KNOWN)?;
-    let variant = Variant::parse(&p.string("variant", Some("dbsoc"))?).map_err(|e| format!("param `variant`: {e}"))?;
-    let seed = p.u64("seed", 1)?;
-    let people = p.usize("people", 4)?;
-    if people == 0 {
-        return Err("param `people` (K, the people in the eq 5.1 vector) must be at least 1".into());
+impl DbsocConfig {
+    /// Defaults: the thesis' network (10 filters, LSTM 200 + 100, T = 20) and Adam's usual
+    /// learning rate 1e-3 without weight decay (`weight_decay` > 0 trains with AdamW); batch 32 and the image ([`ImageSpec::default`]'s range; 20 cm cells,
+    /// 30 × 30) are ours (the thesis gives neither).
+    pub(super) fn from_params(params: &toml::Table) -> Result<Self, StageError> {
+        let p = Params::new(params, "dbsoc", PARAMS)?;
+        let variant =
+            Variant::parse(&p.string("variant", Some("dbsoc"))?).map_err(|e| format!("param `variant`: {e}"))?;
+        let seed = p.u64("seed", 1)?;
+        let people = p.usize("people", 4)?;
+        if people == 0 {
+            return Err("param `people` (K, the people in the eq 5.1 vector) must be at least 1".into());
+        }
+        let d = ImageSpec::default();
+        let image = Renderer::new(ImageSpec {
+            x_min: p.f64("x_min", f64::from(d.x_min))? as f32,
+            x_max: p.f64("x_max", f64::from(d.x_max))? as f32,
+            y_max: p.f64("y_max", f64::from(d.y_max))? as f32,
+            cell: p.f64("cell", 0.2)? as f32,
+            ..d
+        })
+        .map_err(|e| format!("params `x_min`, `x_max`, `y_max`, `cell`: {e}"))?;
+        let (rows, cols) = image.shape();
+        let net = NetConfig {
+            variant,
+            image: [rows, cols],
+            vector: lfdpipe_algo::social::vector::FEATURES * people,
+            conv_layers: 3,
+            filters: p.usize("filters", 10)?,
+            hidden: p.usizes("hidden", &[200, 100])?,
+        };
+        net.validate().map_err(|e| format!("params: {e}"))?;
+        let train = TrainConfig {
+            epochs: p.usize("epochs", 30)?,
+            batch_size: p.usize("batch", 32)?,
+            chunk: p.usize("chunk", 20)?,
+            learning_rate: p.f64("learning_rate", 1e-3)?,
+            weight_decay: p.f64("weight_decay", 0.0)?,
+            seed,
+        };
+        train.validate().map_err(|e| format!("params: {e}"))?;
+        let s = DbsocConfig {
+            task: p.string("task", None)?,
+            split_seed: p.u64("split_seed", 0)?,
+            test_fraction: p.f64("test_fraction", 0.2)?,
+            net,
+            train,
+            image,
+            people,
+        };
+        if !(0.0..1.0).contains(&s.test_fraction) {
+            return Err(format!("param `test_fraction` must be in [0, 1), got {}", s.test_fraction).into());
+        }
+        Ok(s)
     }
-    let d = ImageSpec::default();
-    let image = Renderer::new(ImageSpec {
-        x_min: p.f64("x_min", f64::from(d.x_min))? as f32,
-        x_max: p.f64("x_max", f64::from(d.x_max))? as f32,
-        y_max: p.f64("y_max", f64::from(d.y_max))? as f32,
-        cell: p.f64("cell", 0.2)? as f32,
-        ..d
-    })
-    .map_err(|e| format!("params `x_min`, `x_max`, `y_max`, `cell`: {e}"))?;
-    let (rows, cols) = image.shape();
-    let net = DbsocConfig {
-        variant,
-        image: [rows, cols],
-        vector: lfdpipe_algo::social::vector::FEATURES * people,
-        conv_layers: 3,
-        filters: p.usize("filters", 10)?,
-        hidden: p.usizes("hidden", &[200, 100])?,
-    };
-    net.validate().map_err(|e| format!("params: {e}"))?;
-    let train = TrainConfig {
-        epochs: p.usize("epochs", 30)?,
-        batch_size: p.usize("batch", 32)?,
-        chunk: p.usize("chunk", 20)?,
-        learning_rate: p.f64("learning_rate", 1e-3)?,
-        weight_decay: p.f64("weight_decay", 0.0)?,
-        seed,
-    };
-    train.validate().map_err(|e| format!("params: {e}"))?;
-    let s = Setup {
-        task: p.string("task", None)?,
-        split_seed: p.u64("split_seed", 0)?,
-        test_fraction: p.f64("test_fraction", 0.2)?,
-        net,
-        train,
-        image,
-        people,
-    };
-    if !(0.0..1.0).contains(&s.test_fraction) {
-        return Err(format!(
-            "param `test_fraction` must be in [0, 1), got {}",
-            s.test_fraction
-        ));
-    }
-    Ok(s)
 }
 
 /// The network's input rows for `episodes`: the ternary image or the eq 5.1 vector per frame.
-fn inputs(episodes: &[Episode], s: &Setup) -> Result<Data, String> {
+fn inputs(episodes: &[Episode], s: &DbsocConfig) -> Result<Data, String> {
     let mut data = Data {
         input_len: s.net.input_len(),
         ..Data::default()
@@ -155,8 +158,19 @@ impl Stage for Dbsoc {
         "DBSoC (image → CNN → LSTM → (v, ω)) or its LSTM-only / CONV-only ablation on social frames, 80/20 by episode → safetensors model, predictions, train/test MSE"
     }
 
-    fn check(&self, spec: &StageSpec) -> Result<(), String> {
-        setup(&spec.params)?;
+    fn params(&self) -> &'static [ParamDecl] {
+        PARAMS
+    }
+    fn doc(&self) -> KindDoc {
+        KindDoc {
+            deps: "one social trajectory dataset: a directory with frames.parquet (an `observation.people` list column, a 2-element action (v, ω)), or that file",
+            outs: "one directory: model.safetensors, predictions.parquet, metrics.parquet (train/test MSE), training.parquet (per-epoch MSE)",
+            other_params: None,
+        }
+    }
+
+    fn check(&self, spec: &StageSpec) -> Result<(), StageError> {
+        DbsocConfig::from_params(&spec.params)?;
         if spec.outs.len() != 1 {
             return Err("needs exactly one out: the model directory".into());
         }
@@ -168,11 +182,11 @@ impl Stage for Dbsoc {
 
     fn run(&self, ctx: &StageContext) -> Result<(), StageError> {
         crate::memory::keep_freed_memory();
-        let s = setup(ctx.params)?;
+        let s = DbsocConfig::from_params(ctx.params)?;
         let dep = &ctx.deps[0];
         let file = social_data::frames_path(dep);
-        let frames = lfdpipe_table::Frames::read(&file).map_err(|e| e.to_string())?;
-        let episodes = social_data::episodes(&frames).map_err(|e| format!("{}: {e}", file.display()))?;
+        let frames = lfdpipe_table::Frames::read(&file).stage_err()?;
+        let episodes = social_data::episodes(&frames).in_file(&file)?;
         if episodes.is_empty() {
             return Err(format!("{}: no frames", file.display()).into());
         }
@@ -195,7 +209,7 @@ impl Stage for Dbsoc {
         })?;
         let train_seconds = started.elapsed().as_secs_f64();
         let out = &ctx.outs[0];
-        std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
+        std::fs::create_dir_all(out).in_file(out)?;
 
         let shape = |k: &str, v: String| (format!("lfdpipe.{k}"), v);
         let meta = vec![
@@ -208,7 +222,7 @@ impl Stage for Dbsoc {
         ];
         let bytes = lfdpipe_algo::nn::store::to_safetensors(&outcome.model, &meta)?;
         let path = out.join("model.safetensors");
-        lfdpipe_fsx::write_atomic(&path, &bytes).map_err(|e| format!("{}: {e}", path.display()))?;
+        lfdpipe_fsx::write_atomic(&path, &bytes).in_file(&path)?;
 
         // Predictions, one row per frame in table order.
         let n = frames.len();
@@ -242,13 +256,13 @@ impl Stage for Dbsoc {
                 })
                 .collect::<Vec<_>>(),
         ));
-        let batch = RecordBatch::try_new(schema.clone(), columns).map_err(|e| e.to_string())?;
+        let batch = RecordBatch::try_new(schema.clone(), columns).stage_err()?;
         let table_meta = [
             ("lfdpipe.table".to_string(), "\"predictions\"".to_string()),
             ("stage".to_string(), ctx.name.to_string()),
         ];
         lfdpipe_table::parquet_io::write_parquet(&out.join("predictions.parquet"), schema, &[batch], &table_meta)
-            .map_err(|e| e.to_string())?;
+            .stage_err()?;
 
         let [train_mse, test_mse] = [mse_row(outcome.train), mse_row(outcome.test)];
         let pick = |k: usize| vec![train_mse[k], test_mse[k]];
@@ -261,7 +275,7 @@ impl Stage for Dbsoc {
             .float("mse_w", pick(2))
             .meta("train_seconds", format!("{train_seconds:.3}"))
             .write(&out.join("metrics.parquet"), ctx.name)
-            .map_err(|e| e.to_string())?;
+            .stage_err()?;
         let epochs = outcome.epoch_loss.len();
         Metrics::new()
             .text("method", vec![variant.into(); epochs])
@@ -269,7 +283,7 @@ impl Stage for Dbsoc {
             .float("mse", outcome.epoch_loss.iter().map(|&v| Some(v)).collect())
             .float("test_mse", outcome.epoch_test_mse.clone())
             .write(&out.join("training.parquet"), ctx.name)
-            .map_err(|e| e.to_string())?;
+            .stage_err()?;
         Ok(())
     }
 }

@@ -6,6 +6,7 @@
 use super::params::Params;
 use super::tabular::{scenario, world};
 use lfdpipe_algo::mdp::{sample_trajectory, soft_value_iteration};
+use lfdpipe_pipeline::stage::{KindDoc, ParamDecl, ParamDefault as D, ParamType as T, StageResultExt};
 use lfdpipe_pipeline::{Stage, StageContext, StageError, StageSpec};
 use lfdpipe_sim::tabular::mdp_of;
 use lfdpipe_table::{write_episodes, Episode, Frames, Label};
@@ -13,9 +14,19 @@ use rand::Rng;
 
 pub struct Demos;
 
-const KNOWN: &[&str] = &["world", "scenario", "success", "failure", "horizon", "discount", "seed"];
+#[rustfmt::skip]
+const PARAMS: &[ParamDecl] = &[
+    ParamDecl::new("world", T::Text, D::Required, "the tabular world: irlf-gridworld or factory"),
+    ParamDecl::new("scenario", T::Text, D::Required, "the world's scenario, whose experts demonstrate: contrasting, overlapping, complementary (irlf-gridworld) or factory"),
+    ParamDecl::new("success", T::Int, D::Value("20"), "successful demonstrations, by the maximum causal entropy expert for w^D*"),
+    ParamDecl::new("failure", T::Int, D::Value("20"), "failed demonstrations, by the expert for w^F*"),
+    ParamDecl::new("horizon", T::Int, D::Value("15"), "the experts' horizon: steps per demonstration (at least 1)"),
+    ParamDecl::new("discount", T::Number, D::Value("0.9"), "the experts' discount factor"),
+    ParamDecl::new("seed", T::Int, D::Value("0"), "seeds the start states and the sampled actions (one stream per label)"),
+];
 
-struct Setup {
+#[derive(Debug)]
+pub(super) struct DemosConfig {
     world: String,
     scenario: String,
     success: usize,
@@ -25,23 +36,25 @@ struct Setup {
     seed: u64,
 }
 
-fn setup(params: &toml::Table) -> Result<Setup, String> {
-    let p = Params::new(params, "demos", KNOWN)?;
-    let s = Setup {
-        world: p.string("world", None)?,
-        scenario: p.string("scenario", None)?,
-        success: p.usize("success", 20)?,
-        failure: p.usize("failure", 20)?,
-        horizon: p.usize("horizon", 15)?,
-        discount: p.f64("discount", 0.9)?,
-        seed: p.u64("seed", 0)?,
-    };
-    world(&s.world)?;
-    scenario(&s.world, &s.scenario)?;
-    if s.success + s.failure == 0 || s.horizon == 0 {
-        return Err("params `success` + `failure` and `horizon` must be at least 1".into());
+impl DemosConfig {
+    pub(super) fn from_params(params: &toml::Table) -> Result<Self, StageError> {
+        let p = Params::new(params, "demos", PARAMS)?;
+        let s = DemosConfig {
+            world: p.string("world", None)?,
+            scenario: p.string("scenario", None)?,
+            success: p.usize("success", 20)?,
+            failure: p.usize("failure", 20)?,
+            horizon: p.usize("horizon", 15)?,
+            discount: p.f64("discount", 0.9)?,
+            seed: p.u64("seed", 0)?,
+        };
+        world(&s.world)?;
+        scenario(&s.world, &s.scenario)?;
+        if s.success + s.failure == 0 || s.horizon == 0 {
+            return Err("params `success` + `failure` and `horizon` must be at least 1".into());
+        }
+        Ok(s)
     }
-    Ok(s)
 }
 
 impl Stage for Demos {
@@ -55,8 +68,19 @@ impl Stage for Demos {
         "demonstrations of a tabular world (irlf-gridworld, factory) by its scenario's experts → frames.parquet + episodes.parquet (labels success/failure)"
     }
 
-    fn check(&self, spec: &StageSpec) -> Result<(), String> {
-        setup(&spec.params)?;
+    fn params(&self) -> &'static [ParamDecl] {
+        PARAMS
+    }
+    fn doc(&self) -> KindDoc {
+        KindDoc {
+            deps: "none: the demonstrations come from the world's model",
+            outs: "one directory: frames.parquet (the state variables, the action index) and episodes.parquet (label success or failure)",
+            other_params: None,
+        }
+    }
+
+    fn check(&self, spec: &StageSpec) -> Result<(), StageError> {
+        DemosConfig::from_params(&spec.params)?;
         if spec.outs.len() != 1 {
             return Err("needs exactly one out: the directory for frames.parquet and episodes.parquet".into());
         }
@@ -64,7 +88,7 @@ impl Stage for Demos {
     }
 
     fn run(&self, ctx: &StageContext) -> Result<(), StageError> {
-        let s = setup(ctx.params)?;
+        let s = DemosConfig::from_params(ctx.params)?;
         let w = world(&s.world)?;
         let sc = scenario(&s.world, &s.scenario)?;
         let mdp = mdp_of(&w)?;
@@ -107,9 +131,9 @@ impl Stage for Demos {
             }
         }
         let out = &ctx.outs[0];
-        std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
-        frames.write(&out.join("frames.parquet")).map_err(|e| e.to_string())?;
-        write_episodes(&out.join("episodes.parquet"), &episodes).map_err(|e| e.to_string())?;
+        std::fs::create_dir_all(out).in_file(out)?;
+        frames.write(&out.join("frames.parquet")).stage_err()?;
+        write_episodes(&out.join("episodes.parquet"), &episodes).stage_err()?;
         Ok(())
     }
 }

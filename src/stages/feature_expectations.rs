@@ -9,6 +9,7 @@ use super::params::Params;
 use super::tabular::mdp_from_inputs;
 use lfdpipe_algo::estimate::Discretizer;
 use lfdpipe_algo::mdp::{empirical_feature_expectations, initial_distribution};
+use lfdpipe_pipeline::stage::{KindDoc, ParamDecl, ParamDefault as D, ParamType as T, StageResultExt};
 use lfdpipe_pipeline::{Stage, StageContext, StageError, StageSpec};
 use lfdpipe_table::mdp::{write_expectations, write_initial, Expectation, MdpInfo};
 use lfdpipe_table::{read_episodes, Frames, Label};
@@ -18,7 +19,27 @@ pub struct FeatureExpectations;
 /// (state, action) index pairs of one demonstration.
 type Trajectory = Vec<(usize, usize)>;
 
-const KNOWN: &[&str] = &["discount", "horizon"];
+#[rustfmt::skip]
+const PARAMS: &[ParamDecl] = &[
+    ParamDecl::new("discount", T::Number, D::Value("1"), "the discount γ of the expectations (thesis eq 2.7); 1 is undiscounted"),
+    ParamDecl::new("horizon", T::Int, D::Value("0"), "cut each demonstration to its first this many steps; 0 keeps them whole"),
+];
+
+#[derive(Debug)]
+pub(super) struct FeatureExpectationsConfig {
+    discount: f64,
+    horizon: usize,
+}
+
+impl FeatureExpectationsConfig {
+    pub(super) fn from_params(params: &toml::Table) -> Result<Self, StageError> {
+        let p = Params::new(params, "feature-expectations", PARAMS)?;
+        Ok(FeatureExpectationsConfig {
+            discount: p.f64("discount", 1.0)?,
+            horizon: p.usize("horizon", 0)?,
+        })
+    }
+}
 
 /// Integer-valued variables with `n` values: edges between them.
 fn integer_bins(n: usize) -> Vec<f64> {
@@ -50,10 +71,19 @@ impl Stage for FeatureExpectations {
         "empirical feature expectations and initial-state distributions of the success and failure demonstrations (frames + episodes + an mdp's tables)"
     }
 
-    fn check(&self, spec: &StageSpec) -> Result<(), String> {
-        let p = Params::new(&spec.params, "feature-expectations", KNOWN)?;
-        p.f64("discount", 1.0)?;
-        p.usize("horizon", 0)?;
+    fn params(&self) -> &'static [ParamDecl] {
+        PARAMS
+    }
+    fn doc(&self) -> KindDoc {
+        KindDoc {
+            deps: "the trajectory tables (frames.parquet, episodes.parquet: the label splits them) and an mdp stage's out directory (its bins map frames to states and actions)",
+            outs: "one directory: expectations.parquet and initial.parquet (per label)",
+            other_params: None,
+        }
+    }
+
+    fn check(&self, spec: &StageSpec) -> Result<(), StageError> {
+        FeatureExpectationsConfig::from_params(&spec.params)?;
         if spec.outs.len() != 1 {
             return Err("needs exactly one out: the directory for expectations.parquet and initial.parquet".into());
         }
@@ -67,9 +97,7 @@ impl Stage for FeatureExpectations {
     }
 
     fn run(&self, ctx: &StageContext) -> Result<(), StageError> {
-        let p = Params::new(ctx.params, "feature-expectations", KNOWN)?;
-        let discount = p.f64("discount", 1.0)?;
-        let horizon = p.usize("horizon", 0)?;
+        let FeatureExpectationsConfig { discount, horizon } = FeatureExpectationsConfig::from_params(ctx.params)?;
         let (info, mdp) = mdp_from_inputs(ctx.inputs)?;
         let find = |name: &str| {
             ctx.inputs
@@ -78,8 +106,8 @@ impl Stage for FeatureExpectations {
                 .ok_or_else(|| format!("no {name} among the deps (add the trajectory tables' directory)"))
         };
         let frames_path = find("frames.parquet")?;
-        let frames = Frames::read(frames_path).map_err(|e| e.to_string())?;
-        let episodes = read_episodes(find("episodes.parquet")?).map_err(|e| e.to_string())?;
+        let frames = Frames::read(frames_path).stage_err()?;
+        let episodes = read_episodes(find("episodes.parquet")?).stage_err()?;
         let (states, actions) = discretizers(&info)?;
         if states.size() != info.n_states || actions.size() != info.n_actions {
             return Err(format!(
@@ -100,8 +128,7 @@ impl Stage for FeatureExpectations {
             if from >= to {
                 continue;
             }
-            let mut ts = trajectories(&frames, from..to, &states, &actions)
-                .map_err(|err| format!("{}: {err}", frames_path.display()))?;
+            let mut ts = trajectories(&frames, from..to, &states, &actions).in_file(frames_path)?;
             if horizon > 0 {
                 ts.iter_mut().for_each(|t| t.truncate(horizon));
             }
@@ -136,7 +163,7 @@ impl Stage for FeatureExpectations {
             );
         }
         let out = &ctx.outs[0];
-        std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
+        std::fs::create_dir_all(out).in_file(out)?;
         write_expectations(
             &out.join("expectations.parquet"),
             &info.feature_names,
@@ -144,8 +171,8 @@ impl Stage for FeatureExpectations {
             &sets,
             counts.into(),
         )
-        .map_err(|e| e.to_string())?;
-        write_initial(&out.join("initial.parquet"), &initial).map_err(|e| e.to_string())?;
+        .stage_err()?;
+        write_initial(&out.join("initial.parquet"), &initial).stage_err()?;
         Ok(())
     }
 }

@@ -2,15 +2,26 @@
 //! one out directory, as `lfdpipe ingest`; with a `map` param, trajectories (frames.parquet,
 //! episodes.parquet) as `lfdpipe ingest --map`.
 
+use super::params::Params;
 use lfdpipe_ingest::export::IngestOptions;
 use lfdpipe_ingest::run::{expand_inputs, ingest_all};
 use lfdpipe_ingest::trajectory::{ingest_trajectories, map::TrajectoryMap};
+use lfdpipe_pipeline::stage::{KindDoc, ParamDecl, ParamDefault as D, ParamType as T, StageResultExt};
 use lfdpipe_pipeline::{Stage, StageContext, StageError, StageSpec};
 use std::path::{Path, PathBuf};
 
 pub struct Ingest;
 
+#[rustfmt::skip]
+const PARAMS: &[ParamDecl] = &[
+    ParamDecl::new("topics", T::TextList, D::Described("every topic"), "only these topics, e.g. [\"/odom\"]"),
+    ParamDecl::new("recover", T::Bool, D::Value("false"), "keep every complete message of a damaged recording and report what was skipped"),
+    ParamDecl::new("map", T::Other("string or table"), D::Unset, "a map file (relative to the pipeline, inside deps) or an inline map table: write trajectories instead (README \"Trajectories\")"),
+    ParamDecl::new("raw", T::Bool, D::Value("false"), "with `map`: also write the per-topic tables and the inventory"),
+];
+
 /// Where the stage's map comes from.
+#[derive(Debug)]
 enum MapParam {
     None,
     /// A map file, relative to the pipeline; it must be inside the deps so that editing it
@@ -20,46 +31,54 @@ enum MapParam {
     Inline(toml::Table),
 }
 
-fn map_param(params: &toml::Table) -> Result<MapParam, String> {
-    match params.get("map") {
-        None => Ok(MapParam::None),
-        Some(toml::Value::String(s)) => Ok(MapParam::File(s.clone())),
-        Some(toml::Value::Table(t)) => Ok(MapParam::Inline(t.clone())),
-        Some(_) => {
-            Err("param `map` must be the path of a map file or an inline table (README \"Trajectories\")".into())
-        }
-    }
+#[derive(Debug)]
+pub(super) struct IngestConfig {
+    opts: IngestOptions,
+    raw: bool,
+    map: MapParam,
 }
 
-fn options(params: &toml::Table) -> Result<(IngestOptions, bool), String> {
-    let mut opts = IngestOptions::default();
-    let mut raw = false;
-    for (k, v) in params {
-        match (k.as_str(), v) {
-            ("map", _) => {}
-            ("raw", toml::Value::Boolean(b)) => raw = *b,
-            ("raw", _) => return Err("param `raw` must be true or false".into()),
-            ("topics", toml::Value::Array(a)) => {
-                opts.topics = a
-                    .iter()
-                    .map(|t| {
-                        t.as_str()
-                            .map(str::to_string)
-                            .ok_or("param `topics` must be a list of topic names")
-                    })
-                    .collect::<Result<_, _>>()?;
-            }
-            ("recover", toml::Value::Boolean(b)) => opts.recover = *b,
-            ("topics", _) => return Err("param `topics` must be a list of topic names, e.g. [\"/odom\"]".into()),
-            ("recover", _) => return Err("param `recover` must be true or false".into()),
-            (other, _) => {
-                return Err(format!(
-                    "unknown param `{other}`; the ingest stage takes `topics`, `recover`, `map` and `raw`"
-                ))
+impl IngestConfig {
+    pub(super) fn from_params(params: &toml::Table) -> Result<Self, StageError> {
+        Params::new(params, "ingest", PARAMS)?;
+        let mut opts = IngestOptions::default();
+        let mut raw = false;
+        for (k, v) in params {
+            match (k.as_str(), v) {
+                ("raw", toml::Value::Boolean(b)) => raw = *b,
+                ("raw", _) => return Err("param `raw` must be true or false".into()),
+                ("topics", toml::Value::Array(a)) => {
+                    opts.topics = a
+                        .iter()
+                        .map(|t| {
+                            t.as_str()
+                                .map(str::to_string)
+                                .ok_or("param `topics` must be a list of topic names")
+                        })
+                        .collect::<Result<_, _>>()?;
+                }
+                ("recover", toml::Value::Boolean(b)) => opts.recover = *b,
+                ("topics", _) => return Err("param `topics` must be a list of topic names, e.g. [\"/odom\"]".into()),
+                ("recover", _) => return Err("param `recover` must be true or false".into()),
+                // `map` below; no other param gets past `Params::new`.
+                _ => {}
             }
         }
+        let map = match params.get("map") {
+            None => MapParam::None,
+            Some(toml::Value::String(s)) => MapParam::File(s.clone()),
+            Some(toml::Value::Table(t)) => {
+                TrajectoryMap::from_table(t, Path::new("params.map")).map_err(|e| e.message)?;
+                MapParam::Inline(t.clone())
+            }
+            Some(_) => {
+                return Err(
+                    "param `map` must be the path of a map file or an inline table (README \"Trajectories\")".into(),
+                )
+            }
+        };
+        Ok(IngestConfig { opts, raw, map })
     }
-    Ok((opts, raw))
 }
 
 /// Whether the dep `dep` (as declared) covers the file `file` (both relative to the pipeline).
@@ -80,20 +99,26 @@ impl Stage for Ingest {
         "recordings in deps (MCAP, ROS 1 bags, ROS 2 bag folders) → one Parquet table per topic + inventory.parquet; with param `map`, frames.parquet + episodes.parquet"
     }
 
-    fn check(&self, spec: &StageSpec) -> Result<(), String> {
-        options(&spec.params)?;
-        match map_param(&spec.params)? {
-            MapParam::File(f) => {
-                if !spec.deps.iter().any(|d| covers(&d.value, &f)) {
-                    return Err(format!(
-                        "the map file `{f}` must be in deps (itself or a directory holding it), so that editing it reruns the stage"
-                    ));
-                }
+    fn params(&self) -> &'static [ParamDecl] {
+        PARAMS
+    }
+    fn doc(&self) -> KindDoc {
+        KindDoc {
+            deps: "the recordings: MCAP files, ROS 1 bags, ROS 2 bag folders, directories holding them or globs (and the map file, with `map` naming one)",
+            outs: "one directory: a Parquet table per topic + inventory.parquet; with `map`, frames.parquet + episodes.parquet",
+            other_params: None,
+        }
+    }
+
+    fn check(&self, spec: &StageSpec) -> Result<(), StageError> {
+        let config = IngestConfig::from_params(&spec.params)?;
+        if let MapParam::File(f) = &config.map {
+            if !spec.deps.iter().any(|d| covers(&d.value, f)) {
+                return Err(format!(
+                    "the map file `{f}` must be in deps (itself or a directory holding it), so that editing it reruns the stage"
+                )
+                .into());
             }
-            MapParam::Inline(t) => {
-                TrajectoryMap::from_table(&t, Path::new("params.map")).map_err(|e| e.message)?;
-            }
-            MapParam::None => {}
         }
         if spec.outs.len() != 1 {
             return Err("needs exactly one out: the directory the tables are written to".into());
@@ -105,19 +130,18 @@ impl Stage for Ingest {
     }
 
     fn run(&self, ctx: &StageContext) -> Result<(), StageError> {
-        let (opts, raw) = options(ctx.params)?;
-        let map = match map_param(ctx.params)? {
-            MapParam::None => None,
-            MapParam::File(f) => Some(TrajectoryMap::read(&ctx.dir.join(&f)).map_err(|e| e.to_string())?),
-            MapParam::Inline(t) => Some(
-                TrajectoryMap::from_table(&t, &ctx.dir.join(format!("{}.params.map", ctx.name)))
-                    .map_err(|e| e.to_string())?,
-            ),
-        };
+        let IngestConfig { opts, raw, map } = IngestConfig::from_params(ctx.params)?;
         // The map file itself may be a dep; it is not a recording.
-        let map_file: Option<PathBuf> = match map_param(ctx.params)? {
+        let map_file: Option<PathBuf> = match &map {
             MapParam::File(f) => Some(ctx.dir.join(f)),
             _ => None,
+        };
+        let map = match map {
+            MapParam::None => None,
+            MapParam::File(f) => Some(TrajectoryMap::read(&ctx.dir.join(&f)).stage_err()?),
+            MapParam::Inline(t) => {
+                Some(TrajectoryMap::from_table(&t, &ctx.dir.join(format!("{}.params.map", ctx.name))).stage_err()?)
+            }
         };
         let given: Vec<String> = ctx
             .deps
@@ -125,7 +149,7 @@ impl Stage for Ingest {
             .filter(|d| map_file.as_ref() != Some(*d))
             .map(|d| d.display().to_string())
             .collect();
-        let inputs = expand_inputs(&given).map_err(|e| e.to_string())?;
+        let inputs = expand_inputs(&given).stage_err()?;
         // Recordings are named in the inventory relative to the pipeline, so the table is the
         // same wherever the workspace lives.
         let inputs: Vec<_> = inputs
@@ -150,20 +174,20 @@ impl Stage for Ingest {
                 ctx.progress
                     .message(&format!("{:.1} MB, {msgs} messages", bytes as f64 / 1e6));
             })
-            .map_err(|e| e.to_string())?;
+            .stage_err()?;
         }
         if let Some(map) = map {
             let s = ingest_trajectories(&inputs, &map, out, jobs, opts.recover, &|bytes| {
                 ctx.progress.message(&format!("{:.1} MB aligned", bytes as f64 / 1e6));
             })
-            .map_err(|e| e.to_string())?;
+            .stage_err()?;
             ctx.progress.message(&format!(
                 "{} episodes, {} frames, {} dropped",
                 s.episodes, s.frames, s.dropped_frames
             ));
             // The summary goes to the stage log (`lfdpipe run -v` shows it).
             let text = serde_json::to_string_pretty(&s).unwrap_or_default();
-            std::fs::write(ctx.log, text).map_err(|e| format!("{}: {e}", ctx.log.display()))?;
+            std::fs::write(ctx.log, text).in_file(ctx.log)?;
         }
         Ok(())
     }

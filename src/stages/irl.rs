@@ -10,7 +10,8 @@ use super::params::Params;
 use super::tabular::{inputs_of_kind, mdp_from_inputs, one_input, scenario};
 use crate::experiments::irlf::{method_name, parse_method};
 use lfdpipe_algo::irl::{learn, Config, Demos, Method};
-use lfdpipe_algo::mdp::model_feature_expectations;
+use lfdpipe_algo::mdp::{model_feature_expectations, Mdp, SoftPolicy};
+use lfdpipe_pipeline::stage::{KindDoc, ParamDecl, ParamDefault as D, ParamType as T, StageResultExt};
 use lfdpipe_pipeline::{Stage, StageContext, StageError, StageSpec};
 use lfdpipe_table::mdp::{
     read_expectations, read_initial, write_expectations, write_policy, write_reward, write_weights, Expectation,
@@ -22,50 +23,64 @@ pub struct Irl;
 /// (iteration, gradient norm, λ, ground-truth (V_D,test, V_F,test) if known).
 type CurvePoint = (usize, f64, Option<f64>, Option<(f64, f64)>);
 
-const KNOWN: &[&str] = &[
-    "method",
-    "learning_rate",
-    "iterations",
-    "seed",
-    "horizon",
-    "discount",
-    "lambda",
-    "lambda_decay",
-    "lambda_min",
-    "init_scale",
-    "tolerance",
-    "world",
-    "scenario",
+#[rustfmt::skip]
+const PARAMS: &[ParamDecl] = &[
+    ParamDecl::new("method", T::Text, D::Value("\"irlf-annealed\""), "\"irl\" (successes only), \"irlf\" (failures too, constant λ) or \"irlf-annealed\" (λ annealed)"),
+    ParamDecl::new("learning_rate", T::Number, D::Value("0.08"), "α: the gradient step on w^D"),
+    ParamDecl::new("iterations", T::Int, D::Value("60"), "gradient iterations"),
+    ParamDecl::new("seed", T::Int, D::Value("0"), "seeds the initial w^D"),
+    ParamDecl::new("horizon", T::Int, D::Value("15"), "the policy's horizon, steps"),
+    ParamDecl::new("discount", T::Number, D::Value("1"), "discount in [0, 1] for planning and feature expectations (1: the thesis' undiscounted horizon)"),
+    ParamDecl::new("lambda", T::Number, D::Described("1.4285714285714286 (1/0.7) for irlf, else 5"), "λ of irlf, λ_0 of irlf-annealed (irl ignores it)"),
+    ParamDecl::new("lambda_decay", T::Number, D::Value("0.96"), "α_λ: the annealed λ's factor per iteration"),
+    ParamDecl::new("lambda_min", T::Number, D::Value("1.4285714285714286"), "λ_min (1/0.7): the annealed λ's floor"),
+    ParamDecl::new("init_scale", T::Number, D::Value("1"), "w^D starts uniform in [−init_scale, init_scale] (from `seed`); 0 starts at zero"),
+    ParamDecl::new("tolerance", T::Number, D::Value("0"), "stop once ‖μ^π|_D − μ̃^D‖ < tolerance; 0 runs every iteration"),
+    ParamDecl::new("world", T::Text, D::Unset, "with `scenario`: the tabular world whose ground truth scores the curve (v_d_test, v_f_test)"),
+    ParamDecl::new("scenario", T::Text, D::Unset, "with `world`: the scenario giving that ground truth"),
 ];
 
-fn config(params: &toml::Table) -> Result<(Config, Option<(String, String)>), String> {
-    let p = Params::new(params, "irl", KNOWN)?;
-    let method = parse_method(&p.string("method", Some("irlf-annealed"))?)?;
-    let d = Config::thesis(method, 0);
-    let cfg = Config {
-        method,
-        learning_rate: p.f64("learning_rate", d.learning_rate)?,
-        iterations: p.usize("iterations", d.iterations)?,
-        seed: p.u64("seed", 0)?,
-        horizon: p.usize("horizon", d.horizon)?,
-        discount: p.f64("discount", d.discount)?,
-        lambda: p.f64("lambda", if method == Method::Irlf { d.lambda_min } else { d.lambda })?,
-        lambda_decay: p.f64("lambda_decay", d.lambda_decay)?,
-        lambda_min: p.f64("lambda_min", d.lambda_min)?,
-        init_scale: p.f64("init_scale", d.init_scale)?,
-        tolerance: p.f64("tolerance", 0.0)?,
-    };
-    let truth = match (p.has("world"), p.has("scenario")) {
-        (true, true) => {
-            let w = p.string("world", None)?;
-            let s = p.string("scenario", None)?;
-            scenario(&w, &s)?;
-            Some((w, s))
-        }
-        (false, false) => None,
-        _ => return Err("params `world` and `scenario` go together (the ground truth for v_d_test, v_f_test)".into()),
-    };
-    Ok((cfg, truth))
+#[derive(Debug)]
+pub(super) struct IrlConfig {
+    learn: Config,
+    /// The ground truth (world, scenario) that scores the curve, if given.
+    truth: Option<(String, String)>,
+}
+
+impl IrlConfig {
+    pub(super) fn from_params(params: &toml::Table) -> Result<Self, StageError> {
+        let p = Params::new(params, "irl", PARAMS)?;
+        let method = parse_method(&p.string("method", Some("irlf-annealed"))?)?;
+        let d = Config::thesis(method, 0);
+        let learn = Config {
+            method,
+            learning_rate: p.f64("learning_rate", d.learning_rate)?,
+            iterations: p.usize("iterations", d.iterations)?,
+            seed: p.u64("seed", 0)?,
+            horizon: p.usize("horizon", d.horizon)?,
+            discount: p.f64("discount", d.discount)?,
+            lambda: p.f64("lambda", if method == Method::Irlf { d.lambda_min } else { d.lambda })?,
+            lambda_decay: p.f64("lambda_decay", d.lambda_decay)?,
+            lambda_min: p.f64("lambda_min", d.lambda_min)?,
+            init_scale: p.f64("init_scale", d.init_scale)?,
+            tolerance: p.f64("tolerance", 0.0)?,
+        };
+        let truth = match (p.has("world"), p.has("scenario")) {
+            (true, true) => {
+                let w = p.string("world", None)?;
+                let s = p.string("scenario", None)?;
+                scenario(&w, &s)?;
+                Some((w, s))
+            }
+            (false, false) => None,
+            _ => {
+                return Err(
+                    "params `world` and `scenario` go together (the ground truth for v_d_test, v_f_test)".into(),
+                )
+            }
+        };
+        Ok(IrlConfig { learn, truth })
+    }
 }
 
 fn demos_of(expectations: &[Expectation], initial: &[(usize, f64, String)], n: usize, set: &str) -> Option<Demos> {
@@ -84,6 +99,44 @@ fn demos_of(expectations: &[Expectation], initial: &[(usize, f64, String)], n: u
     })
 }
 
+/// The model's feature expectations from each dataset's initial states, next to the empirical
+/// ones (success, then failure if there are failed demonstrations).
+fn expectation_sets(
+    mdp: &Mdp,
+    policy: &SoftPolicy,
+    d: &Demos,
+    f: Option<&Demos>,
+    discount: f64,
+) -> Result<Vec<Expectation>, String> {
+    let mut sets = Vec::new();
+    for (set, demos) in [("success", Some(d)), ("failure", f)] {
+        if let Some(demos) = demos {
+            sets.push(Expectation {
+                dataset: set.into(),
+                kind: "model".into(),
+                values: model_feature_expectations(mdp, policy, &demos.initial, discount)?,
+            });
+            sets.push(Expectation {
+                dataset: set.into(),
+                kind: "empirical".into(),
+                values: demos.feature_expectations.clone(),
+            });
+        }
+    }
+    Ok(sets)
+}
+
+/// The learning curve: a row per iteration.
+fn curve_table(method: &str, curve: &[CurvePoint]) -> Metrics {
+    Metrics::new()
+        .text("method", curve.iter().map(|_| method.to_string()).collect())
+        .int("iteration", curve.iter().map(|c| c.0 as i64).collect())
+        .float("grad_norm", curve.iter().map(|c| Some(c.1)).collect())
+        .float("lambda", curve.iter().map(|c| c.2).collect())
+        .float("v_d_test", curve.iter().map(|c| c.3.map(|v| v.0)).collect())
+        .float("v_f_test", curve.iter().map(|c| c.3.map(|v| v.1)).collect())
+}
+
 impl Stage for Irl {
     fn kind(&self) -> &'static str {
         "irl"
@@ -95,8 +148,19 @@ impl Stage for Irl {
         "maximum causal entropy IRL or IRLF on an MDP's tables and feature expectations → weights, reward, policy, model expectations, learning curve"
     }
 
-    fn check(&self, spec: &StageSpec) -> Result<(), String> {
-        config(&spec.params)?;
+    fn params(&self) -> &'static [ParamDecl] {
+        PARAMS
+    }
+    fn doc(&self) -> KindDoc {
+        KindDoc {
+            deps: "an MDP's tables (an mdp stage's out, or transitions + features tables) and a feature-expectations stage's out",
+            outs: "one directory: weights.parquet, reward.parquet, policy.parquet, expectations.parquet, curve.parquet",
+            other_params: None,
+        }
+    }
+
+    fn check(&self, spec: &StageSpec) -> Result<(), StageError> {
+        IrlConfig::from_params(&spec.params)?;
         if spec.outs.len() != 1 {
             return Err(
                 "needs exactly one out: the directory for weights, reward, policy, expectations and curve".into(),
@@ -109,17 +173,17 @@ impl Stage for Irl {
     }
 
     fn run(&self, ctx: &StageContext) -> Result<(), StageError> {
-        let (cfg, truth) = config(ctx.params)?;
+        let IrlConfig { learn: cfg, truth } = IrlConfig::from_params(ctx.params)?;
         let (info, mdp) = mdp_from_inputs(ctx.inputs)?;
         let fe_path = one_input(
             ctx.inputs,
             "expectations",
             "add a feature-expectations stage's out directory to deps",
         )?;
-        let expectations = read_expectations(&fe_path).map_err(|e| e.to_string())?;
+        let expectations = read_expectations(&fe_path).stage_err()?;
         let mut initial = Vec::new();
         for p in inputs_of_kind(ctx.inputs, "initial") {
-            initial.extend(read_initial(&p).map_err(|e| e.to_string())?);
+            initial.extend(read_initial(&p).stage_err()?);
         }
         let n = info.n_states;
         let d = demos_of(&expectations, &initial, n, "success")
@@ -163,7 +227,7 @@ impl Stage for Irl {
             return Err(e.into());
         }
         let out = &ctx.outs[0];
-        std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
+        std::fs::create_dir_all(out).in_file(out)?;
         let name = method_name(cfg.method);
         write_weights(
             &out.join("weights.parquet"),
@@ -172,13 +236,13 @@ impl Stage for Irl {
             &learned.w_d,
             &learned.w_f,
         )
-        .map_err(|e| e.to_string())?;
+        .stage_err()?;
         write_reward(
             &out.join("reward.parquet"),
             info.n_actions,
             &mdp.reward(&learned.weights)?,
         )
-        .map_err(|e| e.to_string())?;
+        .stage_err()?;
         let pol = &learned.policy;
         write_policy(
             &out.join("policy.parquet"),
@@ -188,22 +252,8 @@ impl Stage for Irl {
             cfg.discount,
             &|t, s, a| pol.prob(t, s, a),
         )
-        .map_err(|e| e.to_string())?;
-        let mut sets = Vec::new();
-        for (set, demos) in [("success", Some(&d)), ("failure", f.as_ref())] {
-            if let Some(demos) = demos {
-                sets.push(Expectation {
-                    dataset: set.into(),
-                    kind: "model".into(),
-                    values: model_feature_expectations(&mdp, pol, &demos.initial, cfg.discount)?,
-                });
-                sets.push(Expectation {
-                    dataset: set.into(),
-                    kind: "empirical".into(),
-                    values: demos.feature_expectations.clone(),
-                });
-            }
-        }
+        .stage_err()?;
+        let sets = expectation_sets(&mdp, pol, &d, f.as_ref(), cfg.discount)?;
         write_expectations(
             &out.join("expectations.parquet"),
             &info.feature_names,
@@ -211,16 +261,10 @@ impl Stage for Irl {
             &sets,
             serde_json::json!({}),
         )
-        .map_err(|e| e.to_string())?;
-        Metrics::new()
-            .text("method", curve.iter().map(|_| name.to_string()).collect())
-            .int("iteration", curve.iter().map(|c| c.0 as i64).collect())
-            .float("grad_norm", curve.iter().map(|c| Some(c.1)).collect())
-            .float("lambda", curve.iter().map(|c| c.2).collect())
-            .float("v_d_test", curve.iter().map(|c| c.3.map(|v| v.0)).collect())
-            .float("v_f_test", curve.iter().map(|c| c.3.map(|v| v.1)).collect())
+        .stage_err()?;
+        curve_table(name, &curve)
             .write(&out.join("curve.parquet"), ctx.name)
-            .map_err(|e| e.to_string())?;
+            .stage_err()?;
         Ok(())
     }
 }

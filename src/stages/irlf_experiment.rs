@@ -5,33 +5,36 @@
 
 use super::params::Params;
 use crate::experiments::irlf::{self, claims, parse_method, Protocol, Row};
+use lfdpipe_pipeline::stage::{KindDoc, ParamDecl, ParamDefault as D, ParamType as T, StageResultExt};
 use lfdpipe_pipeline::{Stage, StageContext, StageError, StageSpec};
 use lfdpipe_sim::{factory, gridworld};
 use lfdpipe_table::metrics::Metrics;
 
 pub struct IrlfExperiment;
 
-const KNOWN: &[&str] = &[
-    "world",
-    "scenarios",
-    "methods",
-    "runs",
-    "iterations",
-    "train_states_d",
-    "train_states_f",
-    "demos_per_state",
-    "horizon",
-    "discount",
-    "learning_rate",
-    "lambda0",
-    "lambda_decay",
-    "lambda_min",
-    "lambda_fixed",
-    "init_scale",
-    "seed",
+#[rustfmt::skip]
+const PARAMS: &[ParamDecl] = &[
+    ParamDecl::new("world", T::Text, D::Required, "the tabular world: irlf-gridworld or factory"),
+    ParamDecl::new("scenarios", T::Texts, D::Described("the world's: contrasting, overlapping, complementary (irlf-gridworld); factory"), "the scenarios to run"),
+    ParamDecl::new("methods", T::Texts, D::Value("[\"irl\", \"irlf\", \"irlf-annealed\"]"), "the methods to compare: irl, irlf, irlf-annealed"),
+    ParamDecl::new("runs", T::Int, D::Value("20"), "runs per scenario, size and method, at least 1"),
+    ParamDecl::new("iterations", T::Int, D::Value("60"), "gradient iterations per run, at least 1"),
+    ParamDecl::new("train_states_d", T::Ints, D::Value("5"), "training initial states of the successful demonstrations; a list runs each size"),
+    ParamDecl::new("train_states_f", T::Int, D::Value("5"), "training initial states of the failed demonstrations"),
+    ParamDecl::new("demos_per_state", T::Int, D::Value("0"), "demonstrations sampled from each training state; 0 takes the experts' exact feature expectations (the thesis)"),
+    ParamDecl::new("horizon", T::Int, D::Value("15"), "the policies' horizon, steps"),
+    ParamDecl::new("discount", T::Number, D::Value("1"), "discount in [0, 1] (1: the thesis' undiscounted horizon)"),
+    ParamDecl::new("learning_rate", T::Number, D::Value("0.08"), "α: the gradient step on w^D"),
+    ParamDecl::new("lambda0", T::Number, D::Value("5"), "λ_0 of irlf-annealed"),
+    ParamDecl::new("lambda_decay", T::Number, D::Value("0.96"), "α_λ: the annealed λ's factor per iteration"),
+    ParamDecl::new("lambda_min", T::Number, D::Value("1.4285714285714286"), "λ_min (1/0.7): the annealed λ's floor"),
+    ParamDecl::new("lambda_fixed", T::Number, D::Value("1.4285714285714286"), "λ of irlf, constant (the thesis gives none: λ_min)"),
+    ParamDecl::new("init_scale", T::Number, D::Value("1"), "w^D starts uniform in ±init_scale"),
+    ParamDecl::new("seed", T::Int, D::Value("0"), "seeds each run's training states, sampled demonstrations and initial weights"),
 ];
 
-struct Setup {
+#[derive(Debug)]
+pub(super) struct IrlfExperimentConfig {
     world: String,
     scenarios: Vec<String>,
     methods: Vec<lfdpipe_algo::irl::Method>,
@@ -39,65 +42,65 @@ struct Setup {
     protocol: Protocol,
 }
 
-fn setup(params: &toml::Table) -> Result<Setup, String> {
-    let p = Params::new(params, "irlf-experiment", KNOWN)?;
-    let d = Protocol::default();
-    let world = p.string("world", None)?;
-    let default_scenarios: &[&str] = match world.as_str() {
-        "irlf-gridworld" => &gridworld::SCENARIOS,
-        "factory" => &["factory"],
-        other => {
-            return Err(format!(
-                "param `world` = \"{other}\": the IRLF worlds are irlf-gridworld and factory"
-            ))
+impl IrlfExperimentConfig {
+    pub(super) fn from_params(params: &toml::Table) -> Result<Self, StageError> {
+        let p = Params::new(params, "irlf-experiment", PARAMS)?;
+        let d = Protocol::default();
+        let world = p.string("world", None)?;
+        let default_scenarios: &[&str] = match world.as_str() {
+            "irlf-gridworld" => &gridworld::SCENARIOS,
+            "factory" => &["factory"],
+            other => {
+                return Err(
+                    format!("param `world` = \"{other}\": the IRLF worlds are irlf-gridworld and factory").into(),
+                )
+            }
+        };
+        let scenarios = p.strings("scenarios", default_scenarios)?;
+        for s in &scenarios {
+            if world == "factory" && s != "factory" {
+                return Err(format!("scenario `{s}`: the factory world has the one scenario `factory`").into());
+            }
+            if world == "irlf-gridworld" {
+                gridworld::scenario(s)?;
+            }
         }
-    };
-    let scenarios = p.strings("scenarios", default_scenarios)?;
-    for s in &scenarios {
-        if world == "factory" && s != "factory" {
-            return Err(format!(
-                "scenario `{s}`: the factory world has the one scenario `factory`"
-            ));
+        let methods = p
+            .strings("methods", &["irl", "irlf", "irlf-annealed"])?
+            .iter()
+            .map(|m| parse_method(m))
+            .collect::<Result<Vec<_>, _>>()?;
+        let sizes = p.usizes("train_states_d", &[d.train_states_d])?;
+        if sizes.is_empty() || sizes.contains(&0) {
+            return Err("param `train_states_d` must be positive (or a list of positive sizes)".into());
         }
-        if world == "irlf-gridworld" {
-            gridworld::scenario(s)?;
+        let protocol = Protocol {
+            runs: p.usize("runs", d.runs)?,
+            iterations: p.usize("iterations", d.iterations)?,
+            train_states_d: sizes[0],
+            train_states_f: p.usize("train_states_f", d.train_states_f)?,
+            demos_per_state: p.usize("demos_per_state", d.demos_per_state)?,
+            horizon: p.usize("horizon", d.horizon)?,
+            discount: p.f64("discount", d.discount)?,
+            learning_rate: p.f64("learning_rate", d.learning_rate)?,
+            lambda0: p.f64("lambda0", d.lambda0)?,
+            lambda_decay: p.f64("lambda_decay", d.lambda_decay)?,
+            lambda_min: p.f64("lambda_min", d.lambda_min)?,
+            lambda_fixed: p.f64("lambda_fixed", d.lambda_fixed)?,
+            init_scale: p.f64("init_scale", d.init_scale)?,
+            seed: p.u64("seed", d.seed)?,
+        };
+        if protocol.runs == 0 || protocol.iterations == 0 {
+            return Err("params `runs` and `iterations` must be at least 1".into());
         }
+        Ok(IrlfExperimentConfig {
+            world,
+            scenarios,
+            methods,
+            sizes,
+            protocol,
+        })
     }
-    let methods = p
-        .strings("methods", &["irl", "irlf", "irlf-annealed"])?
-        .iter()
-        .map(|m| parse_method(m))
-        .collect::<Result<Vec<_>, _>>()?;
-    let sizes = p.usizes("train_states_d", &[d.train_states_d])?;
-    if sizes.is_empty() || sizes.contains(&0) {
-        return Err("param `train_states_d` must be positive (or a list of positive sizes)".into());
-    }
-    let protocol = Protocol {
-        runs: p.usize("runs", d.runs)?,
-        iterations: p.usize("iterations", d.iterations)?,
-        train_states_d: sizes[0],
-        train_states_f: p.usize("train_states_f", d.train_states_f)?,
-        demos_per_state: p.usize("demos_per_state", d.demos_per_state)?,
-        horizon: p.usize("horizon", d.horizon)?,
-        discount: p.f64("discount", d.discount)?,
-        learning_rate: p.f64("learning_rate", d.learning_rate)?,
-        lambda0: p.f64("lambda0", d.lambda0)?,
-        lambda_decay: p.f64("lambda_decay", d.lambda_decay)?,
-        lambda_min: p.f64("lambda_min", d.lambda_min)?,
-        lambda_fixed: p.f64("lambda_fixed", d.lambda_fixed)?,
-        init_scale: p.f64("init_scale", d.init_scale)?,
-        seed: p.u64("seed", d.seed)?,
-    };
-    if protocol.runs == 0 || protocol.iterations == 0 {
-        return Err("params `runs` and `iterations` must be at least 1".into());
-    }
-    Ok(Setup {
-        world,
-        scenarios,
-        methods,
-        sizes,
-        protocol,
-    })
 }
 
 fn metrics(rows: &[Row], world: &str, protocol: &Protocol) -> Metrics {
@@ -147,8 +150,19 @@ impl Stage for IrlfExperiment {
         "the thesis' IRL/IRLF experiments on irlf-gridworld or factory → metrics.parquet (per scenario, method, run, iteration) + claims.json"
     }
 
-    fn check(&self, spec: &StageSpec) -> Result<(), String> {
-        setup(&spec.params)?;
+    fn params(&self) -> &'static [ParamDecl] {
+        PARAMS
+    }
+    fn doc(&self) -> KindDoc {
+        KindDoc {
+            deps: "none: the demonstrations come from the world's experts",
+            outs: "two: the metrics table (.parquet; per scenario, method, run, iteration) and the claims (.json)",
+            other_params: None,
+        }
+    }
+
+    fn check(&self, spec: &StageSpec) -> Result<(), StageError> {
+        IrlfExperimentConfig::from_params(&spec.params)?;
         let outs: Vec<&str> = spec.outs.iter().map(|o| o.value.as_str()).collect();
         if outs.len() != 2 || !outs[0].ends_with(".parquet") || !outs[1].ends_with(".json") {
             return Err("needs two outs: the metrics table (.parquet) and the claims (.json)".into());
@@ -157,7 +171,7 @@ impl Stage for IrlfExperiment {
     }
 
     fn run(&self, ctx: &StageContext) -> Result<(), StageError> {
-        let s = setup(ctx.params)?;
+        let s = IrlfExperimentConfig::from_params(ctx.params)?;
         let world = match s.world.as_str() {
             "factory" => factory::world(),
             _ => gridworld::world(),
@@ -185,11 +199,10 @@ impl Stage for IrlfExperiment {
         }
         metrics(&rows, &s.world, &s.protocol)
             .write(&ctx.outs[0], ctx.name)
-            .map_err(|e| e.to_string())?;
+            .stage_err()?;
         let claims = claims(&rows, &s.world);
-        let text = serde_json::to_string_pretty(&claims).map_err(|e| e.to_string())?;
-        lfdpipe_fsx::write_atomic(&ctx.outs[1], text.as_bytes())
-            .map_err(|e| format!("{}: {e}", ctx.outs[1].display()))?;
+        let text = serde_json::to_string_pretty(&claims).stage_err()?;
+        lfdpipe_fsx::write_atomic(&ctx.outs[1], text.as_bytes()).in_file(&ctx.outs[1])?;
         Ok(())
     }
 }

@@ -8,6 +8,7 @@
 use super::params::Params;
 use super::tabular::world;
 use lfdpipe_algo::estimate::{onehot_state_features, transitions_from_counts, Discretizer};
+use lfdpipe_pipeline::stage::{KindDoc, ParamDecl, ParamDefault as D, ParamType as T, StageResultExt};
 use lfdpipe_pipeline::{Stage, StageContext, StageError, StageSpec};
 use lfdpipe_table::mdp::{write_features, write_initial, write_transitions, MdpInfo};
 use lfdpipe_table::Frames;
@@ -15,7 +16,14 @@ use std::path::Path;
 
 pub struct MdpStage;
 
-const KNOWN: &[&str] = &["world", "state_edges", "action_edges", "prior", "state_names"];
+#[rustfmt::skip]
+const PARAMS: &[ParamDecl] = &[
+    ParamDecl::new("world", T::Text, D::Unset, "a world's model: irlf-gridworld or factory (instead of `state_edges` + `action_edges`)"),
+    ParamDecl::new("state_edges", T::NumberLists, D::Unset, "bin edges per element of observation.state, e.g. [[0.5, 1.5], [0.0]]: estimate from frames.parquet"),
+    ParamDecl::new("action_edges", T::NumberLists, D::Unset, "bin edges per element of the action (with `state_edges`)"),
+    ParamDecl::new("prior", T::Number, D::Value("0"), "estimating: pseudo-counts of staying added to every (state, action)"),
+    ParamDecl::new("state_names", T::Texts, D::Described("the frames' state names"), "estimating: the state elements' names, for the features"),
+];
 
 fn edges(params: &toml::Table, name: &str) -> Result<Vec<Vec<f64>>, String> {
     let bad =
@@ -36,7 +44,9 @@ fn edges(params: &toml::Table, name: &str) -> Result<Vec<Vec<f64>>, String> {
         .collect()
 }
 
-enum Source {
+/// Where the MDP comes from.
+#[derive(Debug)]
+pub(super) enum MdpConfig {
     World(String),
     Frames {
         states: Discretizer,
@@ -46,27 +56,31 @@ enum Source {
     },
 }
 
-fn source(params: &toml::Table) -> Result<Source, String> {
-    let p = Params::new(params, "mdp", KNOWN)?;
-    if p.has("world") {
-        if p.has("state_edges") || p.has("action_edges") {
-            return Err("give either `world` (a world's model) or `state_edges` + `action_edges` (estimated from frames), not both".into());
+impl MdpConfig {
+    pub(super) fn from_params(params: &toml::Table) -> Result<Self, StageError> {
+        let p = Params::new(params, "mdp", PARAMS)?;
+        if p.has("world") {
+            if p.has("state_edges") || p.has("action_edges") {
+                return Err("give either `world` (a world's model) or `state_edges` + `action_edges` (estimated from frames), not both".into());
+            }
+            let name = p.string("world", None)?;
+            world(&name)?;
+            return Ok(MdpConfig::World(name));
         }
-        let name = p.string("world", None)?;
-        world(&name)?;
-        return Ok(Source::World(name));
+        if !p.has("state_edges") || !p.has("action_edges") {
+            return Err("needs `world` (e.g. world = \"irlf-gridworld\"), or `state_edges` and `action_edges` to estimate the MDP from frames.parquet in deps".into());
+        }
+        let states =
+            Discretizer::new(edges(params, "state_edges")?).map_err(|e| format!("param `state_edges`: {e}"))?;
+        let actions =
+            Discretizer::new(edges(params, "action_edges")?).map_err(|e| format!("param `action_edges`: {e}"))?;
+        Ok(MdpConfig::Frames {
+            states,
+            actions,
+            prior: p.f64("prior", 0.0)?,
+            names: p.strings("state_names", &[])?,
+        })
     }
-    if !p.has("state_edges") || !p.has("action_edges") {
-        return Err("needs `world` (e.g. world = \"irlf-gridworld\"), or `state_edges` and `action_edges` to estimate the MDP from frames.parquet in deps".into());
-    }
-    let states = Discretizer::new(edges(params, "state_edges")?).map_err(|e| format!("param `state_edges`: {e}"))?;
-    let actions = Discretizer::new(edges(params, "action_edges")?).map_err(|e| format!("param `action_edges`: {e}"))?;
-    Ok(Source::Frames {
-        states,
-        actions,
-        prior: p.f64("prior", 0.0)?,
-        names: p.strings("state_names", &[])?,
-    })
 }
 
 fn write_all(
@@ -75,11 +89,11 @@ fn write_all(
     transitions: &[(usize, usize, usize, f64)],
     features: &[(usize, Option<usize>, usize, f64)],
     initial: &[(usize, f64, String)],
-) -> Result<(), String> {
-    std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
-    write_transitions(&out.join("transitions.parquet"), info, transitions).map_err(|e| e.to_string())?;
-    write_features(&out.join("features.parquet"), info, features).map_err(|e| e.to_string())?;
-    write_initial(&out.join("initial.parquet"), initial).map_err(|e| e.to_string())
+) -> Result<(), StageError> {
+    std::fs::create_dir_all(out).in_file(out)?;
+    write_transitions(&out.join("transitions.parquet"), info, transitions).stage_err()?;
+    write_features(&out.join("features.parquet"), info, features).stage_err()?;
+    write_initial(&out.join("initial.parquet"), initial).stage_err()
 }
 
 impl Stage for MdpStage {
@@ -93,12 +107,23 @@ impl Stage for MdpStage {
         "a tabular MDP (transitions, features, initial tables) from a world, or estimated from frames.parquet with bins per element"
     }
 
-    fn check(&self, spec: &StageSpec) -> Result<(), String> {
-        let s = source(&spec.params)?;
+    fn params(&self) -> &'static [ParamDecl] {
+        PARAMS
+    }
+    fn doc(&self) -> KindDoc {
+        KindDoc {
+            deps: "with `world`: none; estimating: a frames.parquet (or the directory holding it)",
+            outs: "one directory: transitions.parquet, features.parquet, initial.parquet",
+            other_params: None,
+        }
+    }
+
+    fn check(&self, spec: &StageSpec) -> Result<(), StageError> {
+        let s = MdpConfig::from_params(&spec.params)?;
         if spec.outs.len() != 1 {
             return Err("needs exactly one out: the directory for the MDP tables".into());
         }
-        if matches!(s, Source::Frames { .. }) && spec.deps.is_empty() {
+        if matches!(s, MdpConfig::Frames { .. }) && spec.deps.is_empty() {
             return Err(
                 "estimating from demonstrations needs deps: a frames.parquet (or the directory holding it)".into(),
             );
@@ -108,8 +133,8 @@ impl Stage for MdpStage {
 
     fn run(&self, ctx: &StageContext) -> Result<(), StageError> {
         let out = &ctx.outs[0];
-        match source(ctx.params)? {
-            Source::World(name) => {
+        match MdpConfig::from_params(ctx.params)? {
+            MdpConfig::World(name) => {
                 let w = world(&name)?;
                 w.check()?;
                 let info = MdpInfo {
@@ -133,7 +158,7 @@ impl Stage for MdpStage {
                 let initial: Vec<_> = (0..w.n_states).map(|s| (s, uniform, "uniform".to_string())).collect();
                 write_all(out, &info, &w.transitions, &features, &initial)?;
             }
-            Source::Frames {
+            MdpConfig::Frames {
                 states,
                 actions,
                 prior,
@@ -144,14 +169,13 @@ impl Stage for MdpStage {
                     .iter()
                     .find(|p| p.file_name().is_some_and(|n| n == "frames.parquet"))
                     .ok_or("no frames.parquet among the deps")?;
-                let frames = Frames::read(path).map_err(|e| e.to_string())?;
+                let frames = Frames::read(path).stage_err()?;
                 let names = if names.is_empty() {
                     frames.state_names.clone()
                 } else {
                     names
                 };
-                let trajectories = trajectories(&frames, 0..frames.len(), &states, &actions)
-                    .map_err(|e| format!("{}: {e}", path.display()))?;
+                let trajectories = trajectories(&frames, 0..frames.len(), &states, &actions).in_file(path)?;
                 let transitions = transitions_from_counts(states.size(), actions.size(), &trajectories, prior)?;
                 let (rows, feature_names) = onehot_state_features(&states, &names);
                 let features: Vec<_> = rows

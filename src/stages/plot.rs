@@ -9,17 +9,29 @@
 use super::params::Params;
 use crate::report::plot::{write_panels, Curve, Panel};
 use lfdpipe_pipeline::spec::Located;
+use lfdpipe_pipeline::stage::{KindDoc, ParamDecl, ParamDefault as D, ParamType as T, StageResultExt};
 use lfdpipe_pipeline::{Stage, StageContext, StageError, StageSpec};
 use lfdpipe_table::metrics::MetricsTable;
 use std::collections::BTreeMap;
 
 pub struct Plot;
 
-const KNOWN: &[&str] = &[
-    "x", "y", "panel", "group", "by", "last", "log_x", "exclude", "title", "labels",
+#[rustfmt::skip]
+const PARAMS: &[ParamDecl] = &[
+    ParamDecl::new("x", T::Text, D::Value("\"iteration\""), "the numeric column on the x axis"),
+    ParamDecl::new("y", T::Texts, D::Required, "the numeric column(s) to plot, e.g. [\"v_d_test\"]: a panel each"),
+    ParamDecl::new("panel", T::Text, D::Unset, "a text column: one panel per value (per y)"),
+    ParamDecl::new("group", T::Text, D::Value("\"method\""), "a text column: one curve per value"),
+    ParamDecl::new("by", T::Text, D::Unset, "a numeric column: rows with the same value make one point, x and y averaged (e.g. a budget)"),
+    ParamDecl::new("last", T::Text, D::Unset, "a numeric column: keep only the rows where it is at its maximum (e.g. the last iteration)"),
+    ParamDecl::new("log_x", T::Bool, D::Value("false"), "a logarithmic x axis"),
+    ParamDecl::new("exclude", T::Texts, D::Value("[]"), "`group` values to leave out"),
+    ParamDecl::new("title", T::Text, D::Value("\"\""), "the figure's title, in front of each panel's"),
+    ParamDecl::new("labels", T::Table, D::Value("{}"), "axis titles by column name, e.g. { v_d_test = \"V_D,test\" }"),
 ];
 
-struct Spec {
+#[derive(Debug)]
+pub(super) struct PlotConfig {
     x: String,
     y: Vec<String>,
     panel: Option<String>,
@@ -32,40 +44,44 @@ struct Spec {
     labels: BTreeMap<String, String>,
 }
 
-fn spec(params: &toml::Table) -> Result<Spec, String> {
-    let p = Params::new(params, "plot", KNOWN)?;
-    let labels = match params.get("labels") {
-        None => BTreeMap::new(),
-        Some(toml::Value::Table(t)) => t
-            .iter()
-            .map(|(k, v)| v.as_str().map(|s| (k.clone(), s.to_string())))
-            .collect::<Option<_>>()
-            .ok_or("param `labels` maps column names to axis titles: { v_d_test = \"V_D,test\" }")?,
-        Some(_) => return Err("param `labels` maps column names to axis titles: { v_d_test = \"V_D,test\" }".into()),
-    };
-    let y = p.strings("y", &[])?;
-    if y.is_empty() {
-        return Err("param `y` is missing: the numeric column(s) to plot, e.g. y = [\"v_d_test\"]".into());
+impl PlotConfig {
+    pub(super) fn from_params(params: &toml::Table) -> Result<Self, StageError> {
+        let p = Params::new(params, "plot", PARAMS)?;
+        let labels = match p.raw("labels") {
+            None => BTreeMap::new(),
+            Some(toml::Value::Table(t)) => t
+                .iter()
+                .map(|(k, v)| v.as_str().map(|s| (k.clone(), s.to_string())))
+                .collect::<Option<_>>()
+                .ok_or("param `labels` maps column names to axis titles: { v_d_test = \"V_D,test\" }")?,
+            Some(_) => {
+                return Err("param `labels` maps column names to axis titles: { v_d_test = \"V_D,test\" }".into())
+            }
+        };
+        let y = p.strings("y", &[])?;
+        if y.is_empty() {
+            return Err("param `y` is missing: the numeric column(s) to plot, e.g. y = [\"v_d_test\"]".into());
+        }
+        Ok(PlotConfig {
+            x: p.string("x", Some("iteration"))?,
+            y,
+            panel: p.has("panel").then(|| p.string("panel", None)).transpose()?,
+            group: p.string("group", Some("method"))?,
+            by: p.has("by").then(|| p.string("by", None)).transpose()?,
+            last: p.has("last").then(|| p.string("last", None)).transpose()?,
+            log_x: p.bool("log_x", false)?,
+            exclude: p.strings("exclude", &[])?,
+            title: p.string("title", Some(""))?,
+            labels,
+        })
     }
-    Ok(Spec {
-        x: p.string("x", Some("iteration"))?,
-        y,
-        panel: p.has("panel").then(|| p.string("panel", None)).transpose()?,
-        group: p.string("group", Some("method"))?,
-        by: p.has("by").then(|| p.string("by", None)).transpose()?,
-        last: p.has("last").then(|| p.string("last", None)).transpose()?,
-        log_x: p.bool("log_x", false)?,
-        exclude: p.strings("exclude", &[])?,
-        title: p.string("title", Some(""))?,
-        labels,
-    })
 }
 
 /// The x and y values of the runs that make one point.
 type Point = (Vec<f64>, Vec<f64>);
 
 /// The panels of the figure, from the table.
-fn panels(t: &MetricsTable, s: &Spec) -> Result<Vec<Panel>, String> {
+fn panels(t: &MetricsTable, s: &PlotConfig) -> Result<Vec<Panel>, String> {
     let x = t.number(&s.x)?;
     let group = t.text(&s.group)?;
     let by = s.by.as_ref().map(|b| t.number(b)).transpose()?;
@@ -161,8 +177,19 @@ impl Stage for Plot {
         "curves from a metrics table (mean ± std over runs; one panel per y and per `panel` value, one curve per `group` value) → .png and/or .svg"
     }
 
-    fn check(&self, spec_: &StageSpec) -> Result<(), String> {
-        spec(&spec_.params)?;
+    fn params(&self) -> &'static [ParamDecl] {
+        PARAMS
+    }
+    fn doc(&self) -> KindDoc {
+        KindDoc {
+            deps: "metrics tables (.parquet with the same columns; several are stacked)",
+            outs: ".png and/or .svg files: the same figure in each",
+            other_params: None,
+        }
+    }
+
+    fn check(&self, spec_: &StageSpec) -> Result<(), StageError> {
+        PlotConfig::from_params(&spec_.params)?;
         if spec_.deps.is_empty() {
             return Err("needs deps: the metrics table(s), which are stacked (same columns)".into());
         }
@@ -171,13 +198,13 @@ impl Stage for Plot {
     }
 
     fn run(&self, ctx: &StageContext) -> Result<(), StageError> {
-        let s = spec(ctx.params)?;
+        let s = PlotConfig::from_params(ctx.params)?;
         let mut table = MetricsTable::default();
         for input in ctx.inputs {
-            let part = MetricsTable::read(input).map_err(|e| e.to_string())?;
-            table.append(part).map_err(|e| format!("{}: {e}", input.display()))?;
+            let part = MetricsTable::read(input).stage_err()?;
+            table.append(part).in_file(input)?;
         }
-        let panels = panels(&table, &s).map_err(|e| format!("{}: {e}", ctx.inputs[0].display()))?;
+        let panels = panels(&table, &s).in_file(&ctx.inputs[0])?;
         let cols = (panels.len() / s.y.len()).max(1);
         for out in ctx.outs {
             write_panels(out, &panels, cols)?;
@@ -187,7 +214,7 @@ impl Stage for Plot {
 }
 
 /// A figure stage's outs: at least one, each a .png or .svg (the same figure in each format).
-pub(super) fn check_figure_outs(outs: &[Located<String>]) -> Result<(), String> {
+pub(super) fn check_figure_outs(outs: &[Located<String>]) -> Result<(), StageError> {
     if outs.is_empty()
         || !outs
             .iter()
@@ -219,11 +246,11 @@ mod tests {
         let params = |extra: &str| -> toml::Table {
             toml::from_str(&format!("x = \"learn_seconds\"\ny = [\"cost_diff\"]\n{extra}")).unwrap()
         };
-        let by = panels(&t, &spec(&params("by = \"budget\"")).unwrap()).unwrap();
+        let by = panels(&t, &PlotConfig::from_params(&params("by = \"budget\"")).unwrap()).unwrap();
         let c = &by[0].curves[0];
         assert_eq!((c.x.clone(), c.mean.clone()), (vec![2.0, 15.0], vec![3.0, 1.0]));
         assert_eq!((c.lo[0], c.hi[0]), (2.0, 4.0));
-        let plain = panels(&t, &spec(&params("")).unwrap()).unwrap();
+        let plain = panels(&t, &PlotConfig::from_params(&params("")).unwrap()).unwrap();
         assert_eq!(plain[0].curves[0].x, vec![1.0, 3.0, 10.0, 20.0]);
     }
 }

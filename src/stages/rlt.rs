@@ -13,9 +13,11 @@
 
 use super::params::Params;
 use super::rlt_data;
+use super::rlt_experiment::{DELTA, ITERATIONS, LAMBDA, MARGIN_RADIUS, MARGIN_SCALE};
 use crate::experiments::rlt::{robot_name, run_split, split_indices, test_planners, Protocol, Setting, SplitOutcome};
 use lfdpipe_algo::plan::Pose;
 use lfdpipe_algo::rlt::{feature_names, Method, Social};
+use lfdpipe_pipeline::stage::{KindDoc, ParamDecl, ParamDefault as D, ParamType as T, StageResultExt};
 use lfdpipe_pipeline::{Stage, StageContext, StageError, StageSpec};
 use lfdpipe_sim::socialnav::Scenario;
 use lfdpipe_sim::synth::socialnav::UNICYCLE;
@@ -23,73 +25,77 @@ use lfdpipe_table::metrics::Metrics;
 
 pub struct Rlt;
 
-const KNOWN: &[&str] = &[
-    "method",
-    "robot",
-    "scenario",
-    "budget",
-    "train",
-    "splits",
-    "iterations",
-    "lambda",
-    "delta",
-    "margin_scale",
-    "margin_radius",
-    "seed",
+#[rustfmt::skip]
+const PARAMS: &[ParamDecl] = &[
+    ParamDecl::new("method", T::Text, D::Required, "rlt (RLT*), rlt-nc (RLT*-NC) or mmp"),
+    ParamDecl::new("robot", T::Text, D::Value("\"holonomic\""), "holonomic or unicycle (mmp needs holonomic)"),
+    ParamDecl::new("scenario", T::Text, D::Required, "the ground truth that scores the paths, the recordings': unknown-weights or unknown-weights-and-features"),
+    ParamDecl::new("budget", T::Number, D::Described("1000; mmp: 0.2"), "RRT* vertices (a whole number ≥ 1) for rlt and rlt-nc; the grid resolution in m (> 0) for mmp"),
+    ParamDecl::new("train", T::Int, D::Value("10"), "demonstrations learnt from per split; the rest are tested on"),
+    ParamDecl::new("splits", T::Int, D::Value("1"), "random train/test partitions, at least 1"),
+    ITERATIONS,
+    LAMBDA,
+    DELTA,
+    MARGIN_SCALE,
+    MARGIN_RADIUS,
+    ParamDecl::new("seed", T::Int, D::Value("0"), "seeds the splits and the planners' trees"),
 ];
 
-struct Setup {
+#[derive(Debug)]
+pub(super) struct RltConfig {
     protocol: Protocol,
     setting: Setting,
 }
 
-fn setup(params: &toml::Table) -> Result<Setup, String> {
-    let p = Params::new(params, "rlt", KNOWN)?;
-    let method = Method::parse(&p.string("method", None)?).map_err(|e| format!("param `method`: {e}"))?;
-    let robot = match p.string("robot", Some("holonomic"))?.as_str() {
-        "holonomic" => lfdpipe_algo::plan::Robot::Holonomic,
-        "unicycle" => UNICYCLE,
-        other => {
-            return Err(format!(
-                "param `robot` = \"{other}\": the robots are holonomic and unicycle"
-            ))
+impl RltConfig {
+    pub(super) fn from_params(params: &toml::Table) -> Result<Self, StageError> {
+        let p = Params::new(params, "rlt", PARAMS)?;
+        let method = Method::parse(&p.string("method", None)?).map_err(|e| format!("param `method`: {e}"))?;
+        let robot = match p.string("robot", Some("holonomic"))?.as_str() {
+            "holonomic" => lfdpipe_algo::plan::Robot::Holonomic,
+            "unicycle" => UNICYCLE,
+            other => return Err(format!("param `robot` = \"{other}\": the robots are holonomic and unicycle").into()),
+        };
+        if method == Method::Mmp && robot != lfdpipe_algo::plan::Robot::Holonomic {
+            return Err(
+                "method `mmp` plans on a grid without motion constraints: it needs robot = \"holonomic\"".into(),
+            );
         }
-    };
-    if method == Method::Mmp && robot != lfdpipe_algo::plan::Robot::Holonomic {
-        return Err("method `mmp` plans on a grid without motion constraints: it needs robot = \"holonomic\"".into());
-    }
-    let scenario = Scenario::parse(&p.string("scenario", None)?).map_err(|e| format!("param `scenario`: {e}"))?;
-    let default_budget = if method == Method::Mmp { 0.2 } else { 1000.0 };
-    let budget = p.f64("budget", default_budget)?;
-    let budget_ok = match method {
-        Method::Mmp => budget > 0.0 && budget.is_finite(),
-        _ => budget >= 1.0 && budget.fract() == 0.0 && budget <= 1e7,
-    };
-    if !budget_ok {
-        return Err(format!(
+        let scenario = Scenario::parse(&p.string("scenario", None)?).map_err(|e| format!("param `scenario`: {e}"))?;
+        let default_budget = if method == Method::Mmp { 0.2 } else { 1000.0 };
+        let budget = p.f64("budget", default_budget)?;
+        let budget_ok = match method {
+            Method::Mmp => budget > 0.0 && budget.is_finite(),
+            _ => budget >= 1.0 && budget.fract() == 0.0 && budget <= 1e7,
+        };
+        if !budget_ok {
+            return Err(format!(
             "param `budget` = {budget}: RRT* vertices (a whole number ≥ 1) for rlt and rlt-nc, the grid resolution in metres (> 0) for mmp"
-        ));
-    }
-    let d = Protocol::holonomic(scenario, Vec::new());
-    let protocol = Protocol {
-        robot,
-        scenario,
-        train: p.usize("train", d.train)?,
-        splits: p.usize("splits", 1)?,
-        settings: vec![Setting { method, budget }],
-        ..super::rlt_experiment::learner_params(&p, d)?
-    };
-    let q = &protocol;
-    if q.train == 0 || q.splits == 0 || q.iterations == 0 || !(q.lambda > 0.0 && q.delta > 0.0) {
-        return Err(format!(
+        )
+        .into());
+        }
+        let d = Protocol::holonomic(scenario, Vec::new());
+        let protocol = Protocol {
+            robot,
+            scenario,
+            train: p.usize("train", d.train)?,
+            splits: p.usize("splits", 1)?,
+            settings: vec![Setting { method, budget }],
+            ..super::rlt_experiment::learner_params(&p, d)?
+        };
+        let q = &protocol;
+        if q.train == 0 || q.splits == 0 || q.iterations == 0 || !(q.lambda > 0.0 && q.delta > 0.0) {
+            return Err(format!(
             "params: needs train ≥ 1, splits ≥ 1, iterations ≥ 1, lambda > 0 and delta > 0 (got {}, {}, {}, {}, {})",
             q.train, q.splits, q.iterations, q.lambda, q.delta
-        ));
+        )
+            .into());
+        }
+        Ok(RltConfig {
+            setting: Setting { method, budget },
+            protocol,
+        })
     }
-    Ok(Setup {
-        setting: Setting { method, budget },
-        protocol,
-    })
 }
 
 fn weights_table(outcomes: &[SplitOutcome]) -> Metrics {
@@ -172,8 +178,19 @@ impl Stage for Rlt {
         "RLT* / RLT*-NC / MMP on an ingested social-navigation dataset (params method, robot, scenario, budget, train, splits, …) → weights, test paths and metrics (.parquet)"
     }
 
-    fn check(&self, spec: &StageSpec) -> Result<(), String> {
-        setup(&spec.params)?;
+    fn params(&self) -> &'static [ParamDecl] {
+        PARAMS
+    }
+    fn doc(&self) -> KindDoc {
+        KindDoc {
+            deps: "one ingested social-navigation dataset directory (frames.parquet + episodes.parquet of `lfdpipe synth socialnav-*` recordings)",
+            outs: "three .parquet, in order: the learned weights, the test paths (demonstrated, learned, initial) and the metrics",
+            other_params: None,
+        }
+    }
+
+    fn check(&self, spec: &StageSpec) -> Result<(), StageError> {
+        RltConfig::from_params(&spec.params)?;
         if spec.deps.len() != 1 {
             return Err("needs one dep: the ingested dataset directory (frames.parquet, episodes.parquet)".into());
         }
@@ -185,7 +202,7 @@ impl Stage for Rlt {
     }
 
     fn run(&self, ctx: &StageContext) -> Result<(), StageError> {
-        let s = setup(ctx.params)?;
+        let s = RltConfig::from_params(ctx.params)?;
         let p = &s.protocol;
         let data = rlt_data::load(&ctx.deps[0])?;
         let n = data.demos.len();
@@ -223,14 +240,13 @@ impl Stage for Rlt {
             )?);
             ctx.progress.advance(1);
         }
-        let err = |e: lfdpipe_table::TableError| StageError::from(e.to_string());
-        weights_table(&outcomes).write(&ctx.outs[0], ctx.name).map_err(err)?;
+        weights_table(&outcomes).write(&ctx.outs[0], ctx.name).stage_err()?;
         paths_table(&outcomes, &data)
             .write(&ctx.outs[1], ctx.name)
-            .map_err(err)?;
+            .stage_err()?;
         metrics_table(&outcomes, p, data.skipped)
             .write(&ctx.outs[2], ctx.name)
-            .map_err(err)?;
+            .stage_err()?;
         Ok(())
     }
 }

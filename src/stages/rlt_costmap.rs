@@ -10,33 +10,42 @@ use super::rlt_data;
 use crate::report::costmap::{write_costmap, CostMap};
 use lfdpipe_algo::rlt::features::cost_grid;
 use lfdpipe_algo::rlt::{feature_names, Social, K};
+use lfdpipe_pipeline::stage::{KindDoc, ParamDecl, ParamDefault as D, ParamType as T, StageResultExt};
 use lfdpipe_pipeline::{Stage, StageContext, StageError, StageSpec};
 use lfdpipe_table::metrics::MetricsTable;
 
 pub struct RltCostmap;
 
-const KNOWN: &[&str] = &["run", "episode", "cells"];
+#[rustfmt::skip]
+const PARAMS: &[ParamDecl] = &[
+    ParamDecl::new("run", T::Int, D::Value("0"), "the rlt stage's partition (`run`) whose weights and test paths are drawn"),
+    ParamDecl::new("episode", T::Int, D::Described("the run's first test episode"), "the test episode whose scene is drawn"),
+    ParamDecl::new("cells", T::Int, D::Value("120"), "heat-map cells across the room, 4 to 1000"),
+];
 
-struct Spec {
+#[derive(Debug)]
+pub(super) struct RltCostmapConfig {
     run: i64,
     episode: Option<i64>,
     cells: usize,
 }
 
-fn spec(params: &toml::Table) -> Result<Spec, String> {
-    let p = Params::new(params, "rlt-costmap", KNOWN)?;
-    let cells = p.usize("cells", 120)?;
-    if !(4..=1000).contains(&cells) {
-        return Err(format!("param `cells` = {cells}: from 4 to 1000 cells across the room"));
+impl RltCostmapConfig {
+    pub(super) fn from_params(params: &toml::Table) -> Result<Self, StageError> {
+        let p = Params::new(params, "rlt-costmap", PARAMS)?;
+        let cells = p.usize("cells", 120)?;
+        if !(4..=1000).contains(&cells) {
+            return Err(format!("param `cells` = {cells}: from 4 to 1000 cells across the room").into());
+        }
+        Ok(RltCostmapConfig {
+            run: p.u64("run", 0)? as i64,
+            episode: p
+                .has("episode")
+                .then(|| p.u64("episode", 0).map(|e| e as i64))
+                .transpose()?,
+            cells,
+        })
     }
-    Ok(Spec {
-        run: p.u64("run", 0)? as i64,
-        episode: p
-            .has("episode")
-            .then(|| p.u64("episode", 0).map(|e| e as i64))
-            .transpose()?,
-        cells,
-    })
 }
 
 fn ints(t: &MetricsTable, name: &str) -> Result<Vec<i64>, String> {
@@ -54,8 +63,19 @@ impl Stage for RltCostmap {
         "the learned cost over a test scene with demonstrated, learned and initial paths (deps: dataset dir, rlt weights, rlt paths) → .png/.svg"
     }
 
-    fn check(&self, s: &StageSpec) -> Result<(), String> {
-        spec(&s.params)?;
+    fn params(&self) -> &'static [ParamDecl] {
+        PARAMS
+    }
+    fn doc(&self) -> KindDoc {
+        KindDoc {
+            deps: "three, in order: the ingested dataset directory, the rlt stage's weights table and its paths table",
+            outs: ".png and/or .svg files: the same figure in each",
+            other_params: None,
+        }
+    }
+
+    fn check(&self, s: &StageSpec) -> Result<(), StageError> {
+        RltCostmapConfig::from_params(&s.params)?;
         if s.deps.len() != 3 {
             return Err(
                 "needs three deps: the dataset directory, the rlt weights table and the rlt paths table".into(),
@@ -66,11 +86,11 @@ impl Stage for RltCostmap {
     }
 
     fn run(&self, ctx: &StageContext) -> Result<(), StageError> {
-        let s = spec(ctx.params)?;
+        let s = RltCostmapConfig::from_params(ctx.params)?;
         let data = rlt_data::load(&ctx.deps[0])?;
         let (wpath, ppath) = (&ctx.deps[1], &ctx.deps[2]);
         let named = |p: &std::path::Path, e: String| format!("{}: {e}", p.display());
-        let wt = MetricsTable::read(wpath).map_err(|e| e.to_string())?;
+        let wt = MetricsTable::read(wpath).stage_err()?;
         let names = feature_names(Social::S1);
         let mut w = [f64::NAN; K];
         let (runs, features, weights) = (
@@ -86,7 +106,7 @@ impl Stage for RltCostmap {
         if w.iter().any(|v| !v.is_finite()) {
             return Err(named(wpath, format!("no full weight vector for run {} (param `run`)", s.run)).into());
         }
-        let pt = MetricsTable::read(ppath).map_err(|e| e.to_string())?;
+        let pt = MetricsTable::read(ppath).stage_err()?;
         let (prun, pep, kind, xs, ys) = (
             ints(&pt, "run").map_err(|e| named(ppath, e))?,
             ints(&pt, "episode_index").map_err(|e| named(ppath, e))?,

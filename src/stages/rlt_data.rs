@@ -8,6 +8,8 @@ use arrow::array::{Array, ArrayRef, AsArray, StructArray};
 use arrow::datatypes::{DataType, Float64Type};
 use lfdpipe_algo::plan::{Disc, ObstacleMap, Pose, Rect};
 use lfdpipe_algo::rlt::{Demo, Person, Scene};
+use lfdpipe_pipeline::stage::StageResultExt;
+use lfdpipe_pipeline::StageError;
 use lfdpipe_sim::synth::socialnav::{self as sn, yaw_of};
 use lfdpipe_table::{read_episodes, Frames, Label};
 use std::path::Path;
@@ -115,7 +117,7 @@ fn scene_at(frames: &Frames, row: usize, start: Pose) -> Result<Scene, String> {
 }
 
 /// Reads the dataset in `dir`.
-pub fn load(dir: &Path) -> Result<Dataset, String> {
+pub fn load(dir: &Path) -> Result<Dataset, StageError> {
     let frames_path = dir.join("frames.parquet");
     let episodes_path = dir.join("episodes.parquet");
     for p in [&frames_path, &episodes_path] {
@@ -123,18 +125,20 @@ pub fn load(dir: &Path) -> Result<Dataset, String> {
             return Err(format!(
                 "{}: not found; the dep must be a trajectory dataset directory (what `lfdpipe ingest --map` writes)",
                 p.display()
-            ));
+            )
+            .into());
         }
     }
-    let frames = Frames::read(&frames_path).map_err(|e| e.to_string())?;
-    let episodes = read_episodes(&episodes_path).map_err(|e| e.to_string())?;
+    let frames = Frames::read(&frames_path).stage_err()?;
+    let episodes = read_episodes(&episodes_path).stage_err()?;
     let names: Vec<&str> = frames.state_names.iter().map(String::as_str).collect();
     if names != ["x", "y", "theta"] {
         return Err(format!(
             "{}: the state must be the robot's pose [x, y, theta]; found [{}]",
             frames_path.display(),
             names.join(", ")
-        ));
+        )
+        .into());
     }
     let mut data = Dataset {
         demos: Vec::new(),
@@ -152,7 +156,8 @@ pub fn load(dir: &Path) -> Result<Dataset, String> {
             return Err(format!(
                 "{}: its frames {from}..{to} are not in frames.parquet; were the two tables written together?",
                 where_()
-            ));
+            )
+            .into());
         }
         let path: Vec<Pose> = (from..to)
             .map(|r| {
@@ -161,17 +166,14 @@ pub fn load(dir: &Path) -> Result<Dataset, String> {
             })
             .collect();
         if path.len() < 2 {
-            return Err(format!("{}: a demonstrated path needs at least two frames", where_()));
+            return Err(format!("{}: a demonstrated path needs at least two frames", where_()).into());
         }
         let scene = scene_at(&frames, from, path[0]).map_err(|e| format!("{}: {e}", where_()))?;
         data.demos.push(Demo { scene, path });
         data.episode_index.push(ep.episode_index);
     }
     if data.demos.is_empty() {
-        return Err(format!(
-            "{}: no successful episode to learn from",
-            episodes_path.display()
-        ));
+        return Err(format!("{}: no successful episode to learn from", episodes_path.display()).into());
     }
     Ok(data)
 }

@@ -13,6 +13,7 @@ use super::params::Params;
 use crate::report::scatter::{write_scatter, ScatterPanel};
 use arrow::array::{Array, AsArray};
 use arrow::datatypes::{DataType, Float64Type};
+use lfdpipe_pipeline::stage::{KindDoc, ParamDecl, ParamDefault as D, ParamType as T, StageResultExt};
 use lfdpipe_pipeline::{Stage, StageContext, StageError, StageSpec};
 use lfdpipe_table::metrics::MetricsTable;
 use lfdpipe_table::parquet_io::read_parquet;
@@ -20,9 +21,17 @@ use std::path::{Path, PathBuf};
 
 pub struct Scatter;
 
-const KNOWN: &[&str] = &["methods", "outputs", "split", "max_points", "title"];
+#[rustfmt::skip]
+const PARAMS: &[ParamDecl] = &[
+    ParamDecl::new("methods", T::Texts, D::Described("per dep: the method of the metrics.parquet beside it, else its directory's name"), "the methods' labels, one per dep, in order"),
+    ParamDecl::new("outputs", T::Texts, D::Value("[\"v\", \"w\"]"), "the output columns drawn: a panel per output `o`, `o_pred` against `o`"),
+    ParamDecl::new("split", T::Text, D::Value("\"test\""), "the rows drawn: a `split` value (\"test\", \"train\") or \"all\""),
+    ParamDecl::new("max_points", T::Int, D::Value("0"), "thin each panel to at most this many points by an even stride; 0 keeps all"),
+    ParamDecl::new("title", T::Text, D::Value("\"\""), "the figure's title, in front of each panel's"),
+];
 
-struct Spec {
+#[derive(Debug)]
+pub(super) struct ScatterConfig {
     methods: Vec<String>,
     outputs: Vec<String>,
     split: String,
@@ -30,19 +39,21 @@ struct Spec {
     title: String,
 }
 
-fn spec(params: &toml::Table) -> Result<Spec, String> {
-    let p = Params::new(params, "scatter", KNOWN)?;
-    let outputs = p.strings("outputs", &["v", "w"])?;
-    if outputs.is_empty() {
-        return Err("param `outputs` is empty: the output columns to draw, e.g. outputs = [\"v\", \"w\"]".into());
+impl ScatterConfig {
+    pub(super) fn from_params(params: &toml::Table) -> Result<Self, StageError> {
+        let p = Params::new(params, "scatter", PARAMS)?;
+        let outputs = p.strings("outputs", &["v", "w"])?;
+        if outputs.is_empty() {
+            return Err("param `outputs` is empty: the output columns to draw, e.g. outputs = [\"v\", \"w\"]".into());
+        }
+        Ok(ScatterConfig {
+            methods: p.strings("methods", &[])?,
+            outputs,
+            split: p.string("split", Some("test"))?,
+            max_points: p.usize("max_points", 0)?,
+            title: p.string("title", Some(""))?,
+        })
     }
-    Ok(Spec {
-        methods: p.strings("methods", &[])?,
-        outputs,
-        split: p.string("split", Some("test"))?,
-        max_points: p.usize("max_points", 0)?,
-        title: p.string("title", Some(""))?,
-    })
 }
 
 /// The predictions file of a dep: the file itself, or `predictions.parquet` in a directory.
@@ -77,10 +88,10 @@ fn display(output: &str) -> &str {
 }
 
 /// One panel per output: the (demonstrated, predicted) pairs of the chosen split.
-fn read_panels(path: &Path, label: &str, s: &Spec) -> Result<Vec<ScatterPanel>, String> {
+fn read_panels(path: &Path, label: &str, s: &ScatterConfig) -> Result<Vec<ScatterPanel>, StageError> {
     let at = |e: String| format!("{}: {e}", path.display());
-    let table = read_parquet(path).map_err(|e| e.to_string())?;
-    let batch = table.concat().map_err(|e| e.to_string())?;
+    let table = read_parquet(path).stage_err()?;
+    let batch = table.concat().stage_err()?;
     let column = |name: &str| {
         batch.column_by_name(name).ok_or_else(|| {
             let have: Vec<String> = batch.schema().fields().iter().map(|f| f.name().clone()).collect();
@@ -90,12 +101,12 @@ fn read_panels(path: &Path, label: &str, s: &Spec) -> Result<Vec<ScatterPanel>, 
             ))
         })
     };
-    let floats = |name: &str| -> Result<Vec<Option<f64>>, String> {
+    let floats = |name: &str| -> Result<Vec<Option<f64>>, StageError> {
         let c = column(name)?;
         if !c.data_type().is_numeric() {
-            return Err(at(format!("column `{name}` is {}, not numeric", c.data_type())));
+            return Err(at(format!("column `{name}` is {}, not numeric", c.data_type())).into());
         }
-        let f = arrow::compute::cast(c, &DataType::Float64).map_err(|e| at(e.to_string()))?;
+        let f = arrow::compute::cast(c, &DataType::Float64).in_file(path)?;
         Ok(f.as_primitive::<Float64Type>().iter().collect())
     };
     let split = column("split")?;
@@ -109,7 +120,8 @@ fn read_panels(path: &Path, label: &str, s: &Spec) -> Result<Vec<ScatterPanel>, 
         return Err(at(format!(
             "no rows with split `{}` (param `split`: e.g. \"test\", \"train\" or \"all\")",
             s.split
-        )));
+        ))
+        .into());
     }
     let stride = match s.max_points {
         0 => 1,
@@ -152,8 +164,19 @@ impl Stage for Scatter {
         "predicted against demonstrated (v, ω) from predictions tables: a row per method, a column per output, the y = x diagonal (Fig 5.5) → .png and/or .svg"
     }
 
-    fn check(&self, spec_: &StageSpec) -> Result<(), String> {
-        let s = spec(&spec_.params)?;
+    fn params(&self) -> &'static [ParamDecl] {
+        PARAMS
+    }
+    fn doc(&self) -> KindDoc {
+        KindDoc {
+            deps: "one per method: a predictions table (`split`, `o` and `o_pred` per output) or a gbr/dbsoc out directory holding predictions.parquet",
+            outs: ".png and/or .svg files: the same figure in each",
+            other_params: None,
+        }
+    }
+
+    fn check(&self, spec_: &StageSpec) -> Result<(), StageError> {
+        let s = ScatterConfig::from_params(&spec_.params)?;
         if spec_.deps.is_empty() {
             return Err("needs deps: one predictions table (or a gbr/dbsoc out directory) per method".into());
         }
@@ -162,14 +185,15 @@ impl Stage for Scatter {
                 "param `methods` names {} methods for {} deps: give one label per dep, in order",
                 s.methods.len(),
                 spec_.deps.len()
-            ));
+            )
+            .into());
         }
         super::plot::check_figure_outs(&spec_.outs)?;
         Ok(())
     }
 
     fn run(&self, ctx: &StageContext) -> Result<(), StageError> {
-        let s = spec(ctx.params)?;
+        let s = ScatterConfig::from_params(ctx.params)?;
         let mut panels = Vec::new();
         for (k, dep) in ctx.deps.iter().enumerate() {
             let path = predictions_path(dep);
@@ -188,8 +212,8 @@ mod tests {
     use super::*;
     use lfdpipe_table::metrics::Metrics;
 
-    fn params(extra: &str) -> Spec {
-        spec(&toml::from_str(extra).unwrap()).unwrap()
+    fn params(extra: &str) -> ScatterConfig {
+        ScatterConfig::from_params(&toml::from_str(extra).unwrap()).unwrap()
     }
 
     #[test]
@@ -222,8 +246,11 @@ mod tests {
         );
         assert!(read_panels(&path, "gbr", &params("split = \"val\""))
             .unwrap_err()
+            .to_string()
             .contains("param `split`"));
-        let e = read_panels(&path, "gbr", &params("outputs = [\"x\"]")).unwrap_err();
+        let e = read_panels(&path, "gbr", &params("outputs = [\"x\"]"))
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("no column `x`"), "{e}");
         // The method's label defaults to the metrics table beside the predictions.
         Metrics::new()

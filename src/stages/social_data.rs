@@ -6,6 +6,8 @@
 use arrow::array::{Array, AsArray, BooleanArray, Float32Array, StructArray};
 use arrow::datatypes::DataType;
 use lfdpipe_algo::social::{Episode, Person};
+use lfdpipe_pipeline::stage::StageResultExt;
+use lfdpipe_pipeline::StageError;
 use lfdpipe_table::Frames;
 use std::path::{Path, PathBuf};
 
@@ -22,16 +24,22 @@ pub fn frames_path(path: &Path) -> PathBuf {
 }
 
 /// Reads the episodes of a frames table (a `frames.parquet` or a dataset directory holding one).
-pub fn load(path: &Path) -> Result<Vec<Episode>, String> {
+pub fn read(path: &Path) -> Result<Vec<Episode>, StageError> {
     let file = frames_path(path);
     if !file.is_file() {
         return Err(format!(
             "{}: not found; the dep must be a trajectory dataset (what `lfdpipe ingest --map` writes) or its frames.parquet",
             file.display()
-        ));
+        )
+        .into());
     }
-    let frames = Frames::read(&file).map_err(|e| e.to_string())?;
-    episodes(&frames).map_err(|e| format!("{}: {e}", file.display()))
+    let frames = Frames::read(&file).stage_err()?;
+    episodes(&frames).in_file(&file)
+}
+
+/// [`read`], with the error as its message.
+pub fn load(path: &Path) -> Result<Vec<Episode>, String> {
+    read(path).map_err(|e| e.to_string())
 }
 
 /// The episodes of `frames`, in the order of the table (one per run of equal `episode_index`).

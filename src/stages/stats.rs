@@ -1,7 +1,9 @@
 //! `kind = "stats"`: per-column statistics of Parquet tables, as LeRobot-style JSON and as a
 //! Parquet table (`stats`).
 
+use super::params::Params;
 use arrow::array::{ArrayRef, Float64Array, Int64Array, RecordBatch, StringArray};
+use lfdpipe_pipeline::stage::{KindDoc, ParamDecl, ParamDefault as D, ParamType as T, StageResultExt};
 use lfdpipe_pipeline::{Stage, StageContext, StageError, StageSpec};
 use lfdpipe_table::stats::{to_lerobot_json, StatsAccumulator, QUANTILES};
 use lfdpipe_table::{read_parquet, tables, write_parquet};
@@ -10,19 +12,36 @@ use std::sync::Arc;
 
 pub struct Stats;
 
-fn wanted_columns(params: &toml::Table) -> Result<Option<Vec<String>>, String> {
-    match params.get("columns") {
-        None => Ok(None),
-        Some(toml::Value::Array(a)) => a
-            .iter()
-            .map(|v| {
-                v.as_str()
-                    .map(str::to_string)
-                    .ok_or_else(|| "param `columns` must be a list of column names".to_string())
-            })
-            .collect::<Result<Vec<_>, _>>()
-            .map(Some),
-        Some(_) => Err("param `columns` must be a list of column names, e.g. columns = [\"action\"]".into()),
+#[rustfmt::skip]
+const PARAMS: &[ParamDecl] = &[
+    ParamDecl::new("columns", T::TextList, D::Described("every numeric column"), "only these columns, e.g. [\"action\"]"),
+];
+
+#[derive(Debug)]
+pub(super) struct StatsConfig {
+    /// None: every numeric column.
+    columns: Option<Vec<String>>,
+}
+
+impl StatsConfig {
+    pub(super) fn from_params(params: &toml::Table) -> Result<Self, StageError> {
+        let p = Params::new(params, "stats", PARAMS)?;
+        let columns = match p.raw("columns") {
+            None => None,
+            Some(toml::Value::Array(a)) => Some(
+                a.iter()
+                    .map(|v| {
+                        v.as_str()
+                            .map(str::to_string)
+                            .ok_or_else(|| "param `columns` must be a list of column names".to_string())
+                    })
+                    .collect::<Result<Vec<_>, _>>()?,
+            ),
+            Some(_) => {
+                return Err("param `columns` must be a list of column names, e.g. columns = [\"action\"]".into())
+            }
+        };
+        Ok(StatsConfig { columns })
     }
 }
 
@@ -37,19 +56,25 @@ impl Stage for Stats {
         "per-column statistics (count, min, max, mean, std, q01…q99) of the Parquet files in deps; outs: a .json and/or a .parquet"
     }
 
-    fn check(&self, spec: &StageSpec) -> Result<(), String> {
-        wanted_columns(&spec.params)?;
-        if let Some(k) = spec.params.keys().find(|k| k.as_str() != "columns") {
-            return Err(format!(
-                "unknown param `{k}`; the stats stage takes `columns` (optional list)"
-            ));
+    fn params(&self) -> &'static [ParamDecl] {
+        PARAMS
+    }
+    fn doc(&self) -> KindDoc {
+        KindDoc {
+            deps: "the Parquet files to summarise (files, directories or globs)",
+            outs: "a .json (LeRobot stats.json layout) and/or a .parquet (a `stats` table)",
+            other_params: None,
         }
+    }
+
+    fn check(&self, spec: &StageSpec) -> Result<(), StageError> {
+        StatsConfig::from_params(&spec.params)?;
         if spec.outs.is_empty() {
             return Err("needs outs: a .json file (LeRobot stats.json layout) and/or a .parquet file".into());
         }
         for o in &spec.outs {
             if !(o.value.ends_with(".json") || o.value.ends_with(".parquet")) {
-                return Err(format!("out `{}` must end in .json or .parquet", o.value));
+                return Err(format!("out `{}` must end in .json or .parquet", o.value).into());
             }
         }
         if spec.deps.is_empty() {
@@ -67,11 +92,11 @@ impl Stage for Stats {
         if files.is_empty() {
             return Err("no .parquet file among the deps".into());
         }
-        let mut acc = StatsAccumulator::new(wanted_columns(ctx.params)?);
+        let mut acc = StatsAccumulator::new(StatsConfig::from_params(ctx.params)?.columns);
         ctx.progress.set_total(files.len() as u64);
         for f in &files {
             ctx.progress.message(&format!("reading {}", f.display()));
-            let t = read_parquet(f).map_err(|e| e.to_string())?;
+            let t = read_parquet(f).stage_err()?;
             for b in &t.batches {
                 acc.add_batch(b);
             }
@@ -84,8 +109,8 @@ impl Stage for Stats {
             .collect();
         for out in ctx.outs {
             if out.extension().is_some_and(|e| e == "json") {
-                let text = serde_json::to_string_pretty(&to_lerobot_json(&stats)).map_err(|e| e.to_string())?;
-                lfdpipe_fsx::write_atomic(out, text.as_bytes()).map_err(|e| format!("{}: {e}", out.display()))?;
+                let text = serde_json::to_string_pretty(&to_lerobot_json(&stats)).stage_err()?;
+                lfdpipe_fsx::write_atomic(out, text.as_bytes()).in_file(out)?;
             } else {
                 let spec = tables::column_stats();
                 let schema = Arc::new(arrow::datatypes::Schema::new(
@@ -110,12 +135,12 @@ impl Stage for Stats {
                 for k in 0..QUANTILES.len() {
                     columns.push(f64col(&|s| s.quantiles[k]));
                 }
-                let batch = RecordBatch::try_new(schema.clone(), columns).map_err(|e| e.to_string())?;
+                let batch = RecordBatch::try_new(schema.clone(), columns).stage_err()?;
                 let meta = vec![
                     ("lfdpipe.table".to_string(), "\"stats\"".to_string()),
                     ("inputs".to_string(), serde_json::to_string(&inputs).unwrap_or_default()),
                 ];
-                write_parquet(out, schema, &[batch], &meta).map_err(|e| e.to_string())?;
+                write_parquet(out, schema, &[batch], &meta).stage_err()?;
             }
         }
         Ok(())

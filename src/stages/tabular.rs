@@ -2,6 +2,8 @@
 //! the MDP tables found among a stage's inputs by their table kind.
 
 use lfdpipe_algo::mdp::{Features, Mdp, Transition};
+use lfdpipe_pipeline::stage::StageResultExt;
+use lfdpipe_pipeline::StageError;
 use lfdpipe_sim::tabular::{Scenario, TabularWorld};
 use lfdpipe_sim::{factory, gridworld};
 use lfdpipe_table::mdp::{read_features, read_transitions, MdpInfo};
@@ -66,12 +68,12 @@ pub fn one_input(inputs: &[PathBuf], kind: &str, hint: &str) -> Result<PathBuf, 
 }
 
 /// The MDP of the transitions and features tables among `inputs`.
-pub fn mdp_from_inputs(inputs: &[PathBuf]) -> Result<(MdpInfo, Mdp), String> {
+pub fn mdp_from_inputs(inputs: &[PathBuf]) -> Result<(MdpInfo, Mdp), StageError> {
     let hint = "add the out directory of an `mdp` stage (or your own transitions and features tables) to deps";
     let t = one_input(inputs, "transitions", hint)?;
     let f = one_input(inputs, "features", hint)?;
-    let (mut info, rows) = read_transitions(&t).map_err(|e| e.to_string())?;
-    let feats = read_features(&f).map_err(|e| e.to_string())?;
+    let (mut info, rows) = read_transitions(&t).stage_err()?;
+    let feats = read_features(&f).stage_err()?;
     if info.n_features == 0 {
         // Tables written by other tools: the features table says how many there are.
         info.n_features = feats.iter().map(|r| r.2 + 1).max().unwrap_or(0);
@@ -92,7 +94,8 @@ pub fn mdp_from_inputs(inputs: &[PathBuf]) -> Result<(MdpInfo, Mdp), String> {
                 info.n_states,
                 info.n_actions,
                 info.n_features
-            ));
+            )
+            .into());
         }
         let row = match a {
             Some(a) if per_pair => s * info.n_actions + a,
@@ -100,7 +103,8 @@ pub fn mdp_from_inputs(inputs: &[PathBuf]) -> Result<(MdpInfo, Mdp), String> {
                 return Err(format!(
                     "{}: mixes state features (a null) and state-action features",
                     f.display()
-                ))
+                )
+                .into())
             }
             _ => s,
         };
@@ -118,7 +122,6 @@ pub fn mdp_from_inputs(inputs: &[PathBuf]) -> Result<(MdpInfo, Mdp), String> {
         }
     };
     let transitions = rows.iter().map(|&(s, a, next, p)| Transition { s, a, next, p });
-    let mdp =
-        Mdp::new(info.n_states, info.n_actions, transitions, features).map_err(|e| format!("{}: {e}", t.display()))?;
+    let mdp = Mdp::new(info.n_states, info.n_actions, transitions, features).in_file(&t)?;
     Ok((info, mdp))
 }

@@ -3,12 +3,30 @@
 
 use super::params::Params;
 use crate::experiments::taco::{claims, EvalRow};
+use lfdpipe_pipeline::stage::{KindDoc, ParamDecl, ParamDefault as D, ParamType as T, StageResultExt};
 use lfdpipe_pipeline::{Stage, StageContext, StageError, StageSpec};
 use lfdpipe_table::metrics::MetricsTable;
 
 pub struct TacoClaims;
 
-const KNOWN: &[&str] = &["close"];
+#[rustfmt::skip]
+const PARAMS: &[ParamDecl] = &[
+    ParamDecl::new("close", T::Number, D::Value("0.1"), "how close TACO's zero-shot task accuracy must come to GT-BC's at the largest size"),
+];
+
+#[derive(Debug)]
+pub(super) struct TacoClaimsConfig {
+    close: f64,
+}
+
+impl TacoClaimsConfig {
+    pub(super) fn from_params(params: &toml::Table) -> Result<Self, StageError> {
+        let p = Params::new(params, "taco-claims", PARAMS)?;
+        Ok(TacoClaimsConfig {
+            close: p.f64("close", 0.1)?,
+        })
+    }
+}
 
 impl Stage for TacoClaims {
     fn kind(&self) -> &'static str {
@@ -21,8 +39,19 @@ impl Stage for TacoClaims {
         "the thesis' TACO claims checked on taco-eval metrics → claims.json"
     }
 
-    fn check(&self, spec: &StageSpec) -> Result<(), String> {
-        Params::new(&spec.params, "taco-claims", KNOWN)?.f64("close", 0.1)?;
+    fn params(&self) -> &'static [ParamDecl] {
+        PARAMS
+    }
+    fn doc(&self) -> KindDoc {
+        KindDoc {
+            deps: "taco-eval metrics tables (with held-out alignment accuracy)",
+            outs: "one file: claims.json",
+            other_params: None,
+        }
+    }
+
+    fn check(&self, spec: &StageSpec) -> Result<(), StageError> {
+        TacoClaimsConfig::from_params(&spec.params)?;
         if spec.outs.len() != 1 || spec.deps.is_empty() {
             return Err("needs deps (taco-eval metrics tables) and one out (claims.json)".into());
         }
@@ -30,10 +59,10 @@ impl Stage for TacoClaims {
     }
 
     fn run(&self, ctx: &StageContext) -> Result<(), StageError> {
-        let close = Params::new(ctx.params, "taco-claims", KNOWN)?.f64("close", 0.1)?;
+        let close = TacoClaimsConfig::from_params(ctx.params)?.close;
         let mut rows: Vec<EvalRow> = Vec::new();
         for input in ctx.inputs {
-            let t = MetricsTable::read(input).map_err(|e| e.to_string())?;
+            let t = MetricsTable::read(input).stage_err()?;
             let named = |e: String| format!("{}: {e}", input.display());
             let (method, split) = (t.text("method").map_err(named)?, t.text("split").map_err(named)?);
             let n = t.number("n_demos").map_err(named)?;
@@ -49,9 +78,8 @@ impl Stage for TacoClaims {
                 rows.push((method[i].clone(), n as i64, split[i].clone(), a, k));
             }
         }
-        let text = serde_json::to_string_pretty(&claims(&rows, close)).map_err(|e| e.to_string())?;
-        lfdpipe_fsx::write_atomic(&ctx.outs[0], text.as_bytes())
-            .map_err(|e| format!("{}: {e}", ctx.outs[0].display()))?;
+        let text = serde_json::to_string_pretty(&claims(&rows, close)).stage_err()?;
+        lfdpipe_fsx::write_atomic(&ctx.outs[0], text.as_bytes()).in_file(&ctx.outs[0])?;
         Ok(())
     }
 }

@@ -6,6 +6,8 @@
 use arrow::array::AsArray;
 use arrow::datatypes::{DataType, Int64Type};
 use lfdpipe_algo::taco::train::Demo;
+use lfdpipe_pipeline::stage::StageResultExt;
+use lfdpipe_pipeline::StageError;
 use lfdpipe_table::{read_episodes, Frames};
 use std::collections::BTreeSet;
 use std::path::Path;
@@ -42,7 +44,7 @@ impl Dataset {
 
 /// Read the dataset in `dir`. With `subtasks`, sketches must use those names (a trained
 /// model's); otherwise the names found, sorted, become the sub-tasks.
-pub fn load(dir: &Path, subtasks: Option<&[String]>) -> Result<Dataset, String> {
+pub fn load(dir: &Path, subtasks: Option<&[String]>) -> Result<Dataset, StageError> {
     let frames_path = dir.join("frames.parquet");
     let episodes_path = dir.join("episodes.parquet");
     for p in [&frames_path, &episodes_path] {
@@ -50,11 +52,12 @@ pub fn load(dir: &Path, subtasks: Option<&[String]>) -> Result<Dataset, String> 
             return Err(format!(
                 "{}: not found; the dep must be a trajectory dataset directory (what `lfdpipe ingest --map` writes)",
                 p.display()
-            ));
+            )
+            .into());
         }
     }
-    let frames = Frames::read(&frames_path).map_err(|e| e.to_string())?;
-    let episodes = read_episodes(&episodes_path).map_err(|e| e.to_string())?;
+    let frames = Frames::read(&frames_path).stage_err()?;
+    let episodes = read_episodes(&episodes_path).stage_err()?;
     let names: Vec<String> = match subtasks {
         Some(s) => s.to_vec(),
         None => {
@@ -66,12 +69,16 @@ pub fn load(dir: &Path, subtasks: Option<&[String]>) -> Result<Dataset, String> 
         return Err(format!(
             "{}: no episode has a sketch; TACO needs each episode's ordered sub-tasks (the map's [episode] sketch)",
             episodes_path.display()
-        ));
+        )
+        .into());
     }
     let subtask_index = match frames.column("subtask_index") {
         Some(col) => {
-            let ints = arrow::compute::cast(col, &DataType::Int64)
-                .map_err(|e| format!("{}: column subtask_index: {e}", frames_path.display()))?;
+            let ints = arrow::compute::cast(col, &DataType::Int64).map_err(|e| {
+                StageError::caused_by(e)
+                    .context("column subtask_index")
+                    .with_file(&frames_path)
+            })?;
             Some(ints.as_primitive::<Int64Type>().values().to_vec())
         }
         None => None,
@@ -102,14 +109,15 @@ pub fn load(dir: &Path, subtasks: Option<&[String]>) -> Result<Dataset, String> 
             })
             .collect::<Result<Vec<usize>, String>>()?;
         if sketch.is_empty() {
-            return Err(format!("{}: empty sketch; every training episode needs one", where_()));
+            return Err(format!("{}: empty sketch; every training episode needs one", where_()).into());
         }
         let (from, to) = (ep.dataset_from_index as usize, ep.dataset_to_index as usize);
         if from >= to || to > frames.len() || frames.episode_index[from..to].iter().any(|&e| e != ep.episode_index) {
             return Err(format!(
                 "{}: its frames {from}..{to} are not in frames.parquet; were the two tables written together?",
                 where_()
-            ));
+            )
+            .into());
         }
         if to - from < sketch.len() {
             return Err(format!(
@@ -117,7 +125,8 @@ pub fn load(dir: &Path, subtasks: Option<&[String]>) -> Result<Dataset, String> 
                 where_(),
                 to - from,
                 sketch.len()
-            ));
+            )
+            .into());
         }
         if let (Some(truth), Some(index)) = (data.truth.as_mut(), &subtask_index) {
             let path: Vec<usize> = index[from..to].iter().map(|&i| i.max(0) as usize).collect();

@@ -12,39 +12,48 @@ use super::taco_model;
 use crate::experiments::taco::{
     evaluate, pooled_alignment_accuracy, positions, sketches_of_length, training_sketches, Fitted, Learned, Method,
 };
+use lfdpipe_pipeline::stage::{KindDoc, ParamDecl, ParamDefault as D, ParamType as T, StageResultExt};
 use lfdpipe_pipeline::{Stage, StageContext, StageError, StageSpec};
 use lfdpipe_sim::navworld::{subtask_name, LANDMARKS};
 use lfdpipe_table::metrics::Metrics;
 
 pub struct TacoEval;
 
-const KNOWN: &[&str] = &["world", "rollouts", "zero_shot_length", "seed", "decode"];
+#[rustfmt::skip]
+const PARAMS: &[ParamDecl] = &[
+    ParamDecl::new("world", T::Text, D::Value("\"navworld\""), "the simulator: navworld (the only one)"),
+    ParamDecl::new("rollouts", T::Int, D::Value("108"), "rollouts per sketch set, about (each sketch ceil(rollouts / sketches) times), at least 1"),
+    ParamDecl::new("zero_shot_length", T::Int, D::Value("4"), "the zero-shot set: every sketch of this length, at least 1"),
+    ParamDecl::new("seed", T::Int, D::Value("1"), "seeds the rollouts: the worlds, their noise and the sampled STOPs"),
+    ParamDecl::new("decode", T::Text, D::Value("\"filtered\""), "the held-out segmentation: \"filtered\" (the thesis) or \"viterbi\""),
+];
 
-struct Setup {
+#[derive(Debug)]
+pub(super) struct TacoEvalConfig {
     rollouts: usize,
     zero_shot_length: usize,
     seed: u64,
     decode: lfdpipe_algo::taco::train::Decode,
 }
 
-fn setup(params: &toml::Table) -> Result<Setup, String> {
-    let p = Params::new(params, "taco-eval", KNOWN)?;
-    let world = p.string("world", Some("navworld"))?;
-    if world != "navworld" {
-        return Err(format!(
-            "param `world` = \"{world}\": the TACO simulator here is navworld"
-        ));
+impl TacoEvalConfig {
+    pub(super) fn from_params(params: &toml::Table) -> Result<Self, StageError> {
+        let p = Params::new(params, "taco-eval", PARAMS)?;
+        let world = p.string("world", Some("navworld"))?;
+        if world != "navworld" {
+            return Err(format!("param `world` = \"{world}\": the TACO simulator here is navworld").into());
+        }
+        let s = TacoEvalConfig {
+            rollouts: p.usize("rollouts", 108)?,
+            zero_shot_length: p.usize("zero_shot_length", 4)?,
+            seed: p.u64("seed", 1)?,
+            decode: decode_of(&p.string("decode", Some("filtered"))?)?,
+        };
+        if s.rollouts == 0 || s.zero_shot_length == 0 {
+            return Err("params `rollouts` and `zero_shot_length` must be at least 1".into());
+        }
+        Ok(s)
     }
-    let s = Setup {
-        rollouts: p.usize("rollouts", 108)?,
-        zero_shot_length: p.usize("zero_shot_length", 4)?,
-        seed: p.u64("seed", 1)?,
-        decode: decode_of(&p.string("decode", Some("filtered"))?)?,
-    };
-    if s.rollouts == 0 || s.zero_shot_length == 0 {
-        return Err("params `rollouts` and `zero_shot_length` must be at least 1".into());
-    }
-    Ok(s)
 }
 
 /// The model's sub-policies in landmark order (sub-policy of `landmark_k` at index k).
@@ -79,8 +88,19 @@ impl Stage for TacoEval {
         "a taco model rolled out in Nav-World (normal-shot and zero-shot task and sub-task accuracy) and its alignment accuracy on held-out demonstrations → metrics"
     }
 
-    fn check(&self, spec: &StageSpec) -> Result<(), String> {
-        setup(&spec.params)?;
+    fn params(&self) -> &'static [ParamDecl] {
+        PARAMS
+    }
+    fn doc(&self) -> KindDoc {
+        KindDoc {
+            deps: "a taco stage's out directory, then optionally a held-out dataset directory (for the alignment accuracy)",
+            outs: "one metrics table: a row per sketch set (normal-shot, zero-shot)",
+            other_params: None,
+        }
+    }
+
+    fn check(&self, spec: &StageSpec) -> Result<(), StageError> {
+        TacoEvalConfig::from_params(&spec.params)?;
         if spec.outs.len() != 1 {
             return Err("needs exactly one out: the metrics table".into());
         }
@@ -93,7 +113,7 @@ impl Stage for TacoEval {
     }
 
     fn run(&self, ctx: &StageContext) -> Result<(), StageError> {
-        let s = setup(ctx.params)?;
+        let s = TacoEvalConfig::from_params(ctx.params)?;
         let model_dir = &ctx.deps[0];
         let (manifest, policies) = taco_model::read(model_dir)?;
         let method = Method::parse(&manifest.method)?;
@@ -145,7 +165,7 @@ impl Stage for TacoEval {
             .int("rollouts", rows.iter().map(|r| r.2.rollouts as i64).collect())
             .float("train_seconds", vec![Some(manifest.train_seconds); n])
             .write(&ctx.outs[0], ctx.name)
-            .map_err(|e| e.to_string())?;
+            .stage_err()?;
         Ok(())
     }
 }

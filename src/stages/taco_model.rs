@@ -6,6 +6,8 @@
 use lfdpipe_algo::nn::mlp::Nonlinearity;
 use lfdpipe_algo::nn::policy::{ActionSpace, SubPolicy, SubPolicyConfig};
 use lfdpipe_algo::nn::store::{load_policies, to_safetensors, PolicySet};
+use lfdpipe_pipeline::stage::StageResultExt;
+use lfdpipe_pipeline::StageError;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -64,9 +66,13 @@ impl Manifest {
 }
 
 /// Write the manifest and the weights into `dir` (which exists).
-pub fn write(dir: &Path, manifest: &Manifest, policies: &[SubPolicy], aligner: Option<Vec<u8>>) -> Result<(), String> {
+pub fn write(
+    dir: &Path,
+    manifest: &Manifest,
+    policies: &[SubPolicy],
+    aligner: Option<Vec<u8>>,
+) -> Result<(), StageError> {
     use burn::module::Module;
-    let io = |p: &Path, e: std::io::Error| format!("{}: {e}", p.display());
     let set = PolicySet {
         subtasks: policies.iter().map(|p| p.valid()).collect(),
     };
@@ -80,18 +86,18 @@ pub fn write(dir: &Path, manifest: &Manifest, policies: &[SubPolicy], aligner: O
     ];
     let bytes = to_safetensors(&set, &meta)?;
     let path = dir.join(POLICIES);
-    lfdpipe_fsx::write_atomic(&path, &bytes).map_err(|e| io(&path, e))?;
+    lfdpipe_fsx::write_atomic(&path, &bytes).in_file(&path)?;
     if let Some(bytes) = aligner {
         let path = dir.join(ALIGNER);
-        lfdpipe_fsx::write_atomic(&path, &bytes).map_err(|e| io(&path, e))?;
+        lfdpipe_fsx::write_atomic(&path, &bytes).in_file(&path)?;
     }
-    let json = serde_json::to_vec_pretty(manifest).map_err(|e| e.to_string())?;
+    let json = serde_json::to_vec_pretty(manifest).stage_err()?;
     let path = dir.join(MANIFEST);
-    lfdpipe_fsx::write_atomic(&path, &json).map_err(|e| io(&path, e))
+    lfdpipe_fsx::write_atomic(&path, &json).in_file(&path)
 }
 
 /// Read a model directory: the manifest and its sub-policies.
-pub fn read(dir: &Path) -> Result<(Manifest, Vec<SubPolicy>), String> {
+pub fn read(dir: &Path) -> Result<(Manifest, Vec<SubPolicy>), StageError> {
     let path = dir.join(MANIFEST);
     let text = std::fs::read(&path).map_err(|e| {
         format!(
@@ -99,24 +105,22 @@ pub fn read(dir: &Path) -> Result<(Manifest, Vec<SubPolicy>), String> {
             path.display()
         )
     })?;
-    let manifest: Manifest =
-        serde_json::from_slice(&text).map_err(|e| format!("{}: not a TACO model manifest: {e}", path.display()))?;
+    let manifest: Manifest = serde_json::from_slice(&text).map_err(|e| {
+        StageError::caused_by(e)
+            .context("not a TACO model manifest")
+            .with_file(&path)
+    })?;
     if manifest.format != FORMAT {
-        return Err(format!(
-            "{}: format `{}`, expected `{FORMAT}`",
-            path.display(),
-            manifest.format
-        ));
+        return Err(format!("{}: format `{}`, expected `{FORMAT}`", path.display(), manifest.format).into());
     }
     let weights = dir.join(POLICIES);
-    let bytes = std::fs::read(&weights).map_err(|e| format!("{}: {e}", weights.display()))?;
-    let policies = load_policies(bytes, &manifest.policy_config()?, manifest.subtasks.len())
-        .map_err(|e| format!("{}: {e}", weights.display()))?;
+    let bytes = std::fs::read(&weights).in_file(&weights)?;
+    let policies = load_policies(bytes, &manifest.policy_config()?, manifest.subtasks.len()).in_file(&weights)?;
     Ok((manifest, policies))
 }
 
 /// CTC-BC's aligner, when the model has one.
-pub fn read_aligner(dir: &Path, manifest: &Manifest) -> Result<Option<lfdpipe_algo::taco::ctc::Ctc>, String> {
+pub fn read_aligner(dir: &Path, manifest: &Manifest) -> Result<Option<lfdpipe_algo::taco::ctc::Ctc>, StageError> {
     use lfdpipe_algo::nn::sequence::{Encoder, SequenceClassifierConfig};
     let Some((kind, hidden, _)) = &manifest.aligner else {
         return Ok(None);
@@ -127,7 +131,7 @@ pub fn read_aligner(dir: &Path, manifest: &Manifest) -> Result<Option<lfdpipe_al
             nonlinearity: nonlinearity(&manifest.nonlinearity)?,
         },
         "bigru" => Encoder::BiGru { hidden: *hidden },
-        other => return Err(format!("{}: unknown aligner `{other}`", dir.join(MANIFEST).display())),
+        other => return Err(format!("{}: unknown aligner `{other}`", dir.join(MANIFEST).display()).into()),
     };
     let aligner = SequenceClassifierConfig {
         input: manifest.state_names.len() + manifest.action_names.len(),
@@ -138,8 +142,8 @@ pub fn read_aligner(dir: &Path, manifest: &Manifest) -> Result<Option<lfdpipe_al
     let device = lfdpipe_algo::nn::cpu();
     let mut net = lfdpipe_algo::nn::seeded(&device, 0, || aligner.init(&device))?;
     let path = dir.join(ALIGNER);
-    let bytes = std::fs::read(&path).map_err(|e| format!("{}: {e}", path.display()))?;
-    lfdpipe_algo::nn::store::load_safetensors(&mut net, bytes).map_err(|e| format!("{}: {e}", path.display()))?;
+    let bytes = std::fs::read(&path).in_file(&path)?;
+    lfdpipe_algo::nn::store::load_safetensors(&mut net, bytes).in_file(&path)?;
     Ok(Some(lfdpipe_algo::taco::ctc::Ctc {
         net,
         state_dim: manifest.state_names.len(),

@@ -84,7 +84,7 @@ impl Dag {
                 }
             }
             if let Err(m) = kind.check(st) {
-                return Err(err(st.line, &st.name, m));
+                return Err(err(st.line, &st.name, m.to_string()));
             }
         }
         // Outs may not clash, within a stage or across stages.

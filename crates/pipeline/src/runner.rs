@@ -497,7 +497,7 @@ fn run_and_record(
     let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| kind.run(&ctx)));
     match result {
         Ok(Ok(())) => {}
-        Ok(Err(e)) => return Err(e.0),
+        Ok(Err(e)) => return Err(e.to_string()),
         Err(panic) => {
             let msg = panic
                 .downcast_ref::<String>()

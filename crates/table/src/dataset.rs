@@ -24,8 +24,9 @@ impl Dataset {
             if !p.is_file() {
                 return Err(TableError::Invalid {
                     path: p.clone(),
-                    message: "not found; the dep must be a trajectory dataset directory (what `lfdpipe ingest --map` writes)"
-                        .into(),
+                    message:
+                        "not found; the dep must be a trajectory dataset directory (what `lfdpipe ingest --map` writes)"
+                            .into(),
                 });
             }
         }
@@ -87,7 +88,10 @@ mod tests {
     fn a_missing_table_is_named_with_what_the_dep_should_be() {
         let dir = tempfile::tempdir().unwrap();
         let err = Dataset::open(dir.path()).err().unwrap().to_string();
-        assert!(err.contains("frames.parquet: not found; the dep must be a trajectory dataset directory"), "{err}");
+        assert!(
+            err.contains("frames.parquet: not found; the dep must be a trajectory dataset directory"),
+            "{err}"
+        );
         write_episodes(&dir.path().join("episodes.parquet"), &[episode(0, 0, 1)]).unwrap();
         let err = Dataset::open(dir.path()).err().unwrap().to_string();
         assert!(err.contains("frames.parquet: not found"), "{err}");
