@@ -1,6 +1,6 @@
 //! The DBSoC data at the thesis' sizes: `lfdpipe synth` of social-group (90 episodes, 27 000
 //! samples) and social-follow (100 episodes, 43 500), `lfdpipe ingest --map` of each (the
-//! release binary, as a user runs it), then reading the frames with `stages::social_data`,
+//! release binary, as a user runs it), then reading the frames with `data::social`,
 //! rendering every frame's ternary image (default spec: 60 × 60) and building every frame's
 //! GBR vector (K = 4, T = 5: 120 numbers).
 //!
@@ -23,7 +23,7 @@
 // A benchmark is a script: a failed step panics with its message, and main reads top to bottom.
 #![allow(clippy::unwrap_used, clippy::too_many_lines)]
 
-use lfdpipe::stages::social_data;
+use lfdpipe::data::social as social_data;
 use lfdpipe_algo::social::image::{ImageSpec, Renderer};
 use lfdpipe_algo::social::vector;
 use std::io::Write;

@@ -12,12 +12,13 @@
 //! - `lfdpipe-sim`: the simulated worlds, and `synth`, their demonstrations as recordings;
 //! - `lfdpipe-pipeline`: pipeline files, the DAG, the cache and the runner (no algorithm).
 //!
-//! Here: `cli` → `stages` (thin adapters from tables to algorithms, one file a kind) →
-//! `experiments` (the thesis' protocols over the worlds) and `report` (figures). `memory` holds
+//! Here: `cli` → `stages` (thin adapters, one file a kind) → `data` (tables into algorithm
+//! inputs), `experiments` (the thesis' protocols over the worlds) and `report` (figures). `memory` holds
 //! the one process-wide setting, which only this crate may change.
 
 pub mod cli;
 pub mod clock;
+pub mod data;
 pub mod experiments;
 pub mod memory;
 pub mod report;

@@ -5,7 +5,7 @@
 //! lfdpipe_msgs/People (float32, bool, a Person[] array) included.
 
 use crate::common;
-use lfdpipe::stages::social_data;
+use lfdpipe::data::social as social_data;
 use lfdpipe_sim::social::Demo;
 use lfdpipe_sim::synth::navworld::{episode_start_ns, step_time_ns};
 use lfdpipe_sim::synth::social::{follow_demo, group_demo};

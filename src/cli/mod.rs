@@ -4,9 +4,9 @@ mod print;
 
 use anyhow::{bail, Context, Result};
 use clap::{Args, Parser, Subcommand, ValueEnum};
-use lfdpipe_pipeline::dag::Dag;
-use lfdpipe_pipeline::runner::{self, RunOptions};
+use lfdpipe_pipeline::Dag;
 use lfdpipe_pipeline::PipelineSpec;
+use lfdpipe_pipeline::{self as runner, RunOptions};
 use lfdpipe_table::{inspect, tables};
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};

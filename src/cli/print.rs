@@ -3,9 +3,9 @@
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use lfdpipe_formats::inspect::RecordingInfo;
 use lfdpipe_ingest::export::RecordingSummary;
-use lfdpipe_pipeline::runner::{RunReport, StageReport, Status};
-use lfdpipe_pipeline::stage::ParamDefault;
+use lfdpipe_pipeline::ParamDefault;
 use lfdpipe_pipeline::{Registry, Stage};
+use lfdpipe_pipeline::{RunReport, StageReport, Status};
 use lfdpipe_table::inspect::Inspection;
 use lfdpipe_table::stats::QUANTILES;
 use serde_json::json;

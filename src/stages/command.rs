@@ -1,7 +1,7 @@
 //! `kind = "command"`: any shell command with declared deps and outs, so users can put their
 //! own scripts in the DAG.
 
-use lfdpipe_pipeline::stage::{KindDoc, ParamDecl, StageResultExt};
+use lfdpipe_pipeline::{KindDoc, ParamDecl, StageResultExt};
 use lfdpipe_pipeline::{Stage, StageContext, StageError};
 use std::fs::File;
 use std::io::{Read, Seek, SeekFrom};

@@ -17,14 +17,14 @@ use arrow::array::{ArrayRef, Float32Array, Int64Array, RecordBatch, StringArray}
 use arrow::datatypes::{DataType, Field, Schema};
 
 use super::params::Params;
-use super::social_data;
+use crate::data::social as social_data;
 use crate::experiments::dbsoc::{run, Data, Mse};
 use crate::experiments::social_split::test_episodes;
 use lfdpipe_algo::nn::dbsoc::train::TrainConfig;
 use lfdpipe_algo::nn::dbsoc::{DbsocConfig as NetConfig, Variant};
 use lfdpipe_algo::social::image::{ImageSpec, Renderer};
 use lfdpipe_algo::social::Episode;
-use lfdpipe_pipeline::stage::{KindDoc, ParamDecl, ParamDefault as D, ParamType as T, StageResultExt};
+use lfdpipe_pipeline::{KindDoc, ParamDecl, ParamDefault as D, ParamType as T, StageResultExt};
 use lfdpipe_pipeline::{Stage, StageContext, StageError, StageSpec};
 use lfdpipe_table::metrics::Metrics;
 

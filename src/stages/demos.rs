@@ -4,9 +4,9 @@
 //! success or failure) in the one out directory.
 
 use super::params::Params;
-use super::tabular::{scenario, world};
+use crate::data::tabular::{scenario, world};
 use lfdpipe_algo::mdp::{sample_trajectory, soft_value_iteration};
-use lfdpipe_pipeline::stage::{KindDoc, ParamDecl, ParamDefault as D, ParamType as T, StageResultExt};
+use lfdpipe_pipeline::{KindDoc, ParamDecl, ParamDefault as D, ParamType as T, StageResultExt};
 use lfdpipe_pipeline::{Stage, StageContext, StageError, StageSpec};
 use lfdpipe_sim::tabular::mdp_of;
 use lfdpipe_table::{write_episodes, Episode, Frames, Label};

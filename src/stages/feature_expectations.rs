@@ -6,10 +6,10 @@
 
 use super::mdp::trajectories;
 use super::params::Params;
-use super::tabular::mdp_from_inputs;
+use crate::data::tabular::mdp_from_inputs;
 use lfdpipe_algo::estimate::Discretizer;
 use lfdpipe_algo::mdp::{empirical_feature_expectations, initial_distribution};
-use lfdpipe_pipeline::stage::{KindDoc, ParamDecl, ParamDefault as D, ParamType as T, StageResultExt};
+use lfdpipe_pipeline::{KindDoc, ParamDecl, ParamDefault as D, ParamType as T, StageResultExt};
 use lfdpipe_pipeline::{Stage, StageContext, StageError, StageSpec};
 use lfdpipe_table::mdp::{write_expectations, write_initial, Expectation, MdpInfo};
 use lfdpipe_table::{read_episodes, Frames, Label};

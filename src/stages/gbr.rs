@@ -12,7 +12,7 @@ use crate::experiments::social_gbr::{self, GbrSettings};
 use lfdpipe_algo::gbr::GbrParams;
 use lfdpipe_algo::social::hardcoded::HardCoded;
 use lfdpipe_algo::social::vector::{GBR_PEOPLE, GBR_STEPS};
-use lfdpipe_pipeline::stage::{KindDoc, ParamDecl, ParamDefault as D, ParamType as T, StageResultExt};
+use lfdpipe_pipeline::{KindDoc, ParamDecl, ParamDefault as D, ParamType as T, StageResultExt};
 use lfdpipe_pipeline::{Stage, StageContext, StageError, StageSpec};
 use lfdpipe_table::metrics::Metrics;
 
@@ -133,7 +133,7 @@ impl Stage for Gbr {
 
     fn run(&self, ctx: &StageContext) -> Result<(), StageError> {
         let GbrConfig { task, settings: s } = GbrConfig::from_params(ctx.params)?;
-        let episodes = super::social_data::read(&ctx.deps[0])?;
+        let episodes = crate::data::social::read(&ctx.deps[0])?;
         ctx.progress.message(&format!(
             "GBR on {} episodes ({} × {} features, {} trees per output)",
             episodes.len(),

@@ -6,7 +6,7 @@ use super::params::Params;
 use lfdpipe_ingest::export::IngestOptions;
 use lfdpipe_ingest::run::{expand_inputs, ingest_all};
 use lfdpipe_ingest::trajectory::{ingest_trajectories, map::TrajectoryMap};
-use lfdpipe_pipeline::stage::{KindDoc, ParamDecl, ParamDefault as D, ParamType as T, StageResultExt};
+use lfdpipe_pipeline::{KindDoc, ParamDecl, ParamDefault as D, ParamType as T, StageResultExt};
 use lfdpipe_pipeline::{Stage, StageContext, StageError, StageSpec};
 use std::path::{Path, PathBuf};
 

@@ -7,11 +7,11 @@
 //! v_d_test / v_f_test when params `world` and `scenario` give the ground truth).
 
 use super::params::Params;
-use super::tabular::{inputs_of_kind, mdp_from_inputs, one_input, scenario};
+use crate::data::tabular::{inputs_of_kind, mdp_from_inputs, one_input, scenario};
 use crate::experiments::irlf::{method_name, parse_method};
 use lfdpipe_algo::irl::{learn, Config, Demos, Method};
 use lfdpipe_algo::mdp::{model_feature_expectations, Mdp, SoftPolicy};
-use lfdpipe_pipeline::stage::{KindDoc, ParamDecl, ParamDefault as D, ParamType as T, StageResultExt};
+use lfdpipe_pipeline::{KindDoc, ParamDecl, ParamDefault as D, ParamType as T, StageResultExt};
 use lfdpipe_pipeline::{Stage, StageContext, StageError, StageSpec};
 use lfdpipe_table::mdp::{
     read_expectations, read_initial, write_expectations, write_policy, write_reward, write_weights, Expectation,

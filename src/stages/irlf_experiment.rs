@@ -5,7 +5,7 @@
 
 use super::params::Params;
 use crate::experiments::irlf::{self, claims, parse_method, Protocol, Row};
-use lfdpipe_pipeline::stage::{KindDoc, ParamDecl, ParamDefault as D, ParamType as T, StageResultExt};
+use lfdpipe_pipeline::{KindDoc, ParamDecl, ParamDefault as D, ParamType as T, StageResultExt};
 use lfdpipe_pipeline::{Stage, StageContext, StageError, StageSpec};
 use lfdpipe_sim::{factory, gridworld};
 use lfdpipe_table::metrics::Metrics;

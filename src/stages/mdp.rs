@@ -6,9 +6,9 @@
 //! features one-hot over the state bins.
 
 use super::params::Params;
-use super::tabular::world;
+use crate::data::tabular::world;
 use lfdpipe_algo::estimate::{onehot_state_features, transitions_from_counts, Discretizer};
-use lfdpipe_pipeline::stage::{KindDoc, ParamDecl, ParamDefault as D, ParamType as T, StageResultExt};
+use lfdpipe_pipeline::{KindDoc, ParamDecl, ParamDefault as D, ParamType as T, StageResultExt};
 use lfdpipe_pipeline::{Stage, StageContext, StageError, StageSpec};
 use lfdpipe_table::mdp::{write_features, write_initial, write_transitions, MdpInfo};
 use lfdpipe_table::Frames;

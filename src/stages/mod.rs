@@ -1,4 +1,5 @@
-//! Stage kinds: thin adapters that read tables, call the library, and write outputs.
+//! Stage kinds: thin adapters that read tables (through [`crate::data`]), call the library, and
+//! write outputs.
 //! Adding a kind = one file here and one line in [`registry`].
 
 mod command;
@@ -14,18 +15,13 @@ mod params;
 mod plot;
 mod rlt;
 mod rlt_costmap;
-mod rlt_data;
 mod rlt_experiment;
 mod scatter;
-pub mod social_data;
 mod stats;
 mod synth;
-mod tabular;
 mod taco;
 mod taco_claims;
-mod taco_data;
 mod taco_eval;
-mod taco_model;
 
 use lfdpipe_pipeline::Registry;
 
@@ -57,8 +53,8 @@ pub fn registry() -> Registry {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use lfdpipe_pipeline::stage::{ParamDefault, StageResultExt};
     use lfdpipe_pipeline::StageError;
+    use lfdpipe_pipeline::{ParamDefault, StageResultExt};
     use std::collections::BTreeSet;
 
     /// A kind's params parsed into its config, as Debug text (`command` has none: it takes any).

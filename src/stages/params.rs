@@ -2,8 +2,8 @@
 //! the param, its expected type and an example; unknown params are refused with the list of the
 //! declared ones.
 
-use lfdpipe_pipeline::stage::{unknown_param, ParamDecl, ParamType};
 use lfdpipe_pipeline::StageError;
+use lfdpipe_pipeline::{unknown_param, ParamDecl, ParamType};
 
 pub struct Params<'a> {
     table: &'a toml::Table,

@@ -8,8 +8,8 @@
 
 use super::params::Params;
 use crate::report::plot::{write_panels, Curve, Panel};
-use lfdpipe_pipeline::spec::Located;
-use lfdpipe_pipeline::stage::{KindDoc, ParamDecl, ParamDefault as D, ParamType as T, StageResultExt};
+use lfdpipe_pipeline::Located;
+use lfdpipe_pipeline::{KindDoc, ParamDecl, ParamDefault as D, ParamType as T, StageResultExt};
 use lfdpipe_pipeline::{Stage, StageContext, StageError, StageSpec};
 use lfdpipe_table::metrics::MetricsTable;
 use std::collections::BTreeMap;

@@ -12,12 +12,12 @@
 //! demonstrator used); it must be the one the recordings were made under.
 
 use super::params::Params;
-use super::rlt_data;
 use super::rlt_experiment::{DELTA, ITERATIONS, LAMBDA, MARGIN_RADIUS, MARGIN_SCALE};
+use crate::data::rlt as rlt_data;
 use crate::experiments::rlt::{robot_name, run_split, split_indices, test_planners, Protocol, Setting, SplitOutcome};
 use lfdpipe_algo::plan::Pose;
 use lfdpipe_algo::rlt::{feature_names, Method, Social};
-use lfdpipe_pipeline::stage::{KindDoc, ParamDecl, ParamDefault as D, ParamType as T, StageResultExt};
+use lfdpipe_pipeline::{KindDoc, ParamDecl, ParamDefault as D, ParamType as T, StageResultExt};
 use lfdpipe_pipeline::{Stage, StageContext, StageError, StageSpec};
 use lfdpipe_sim::socialnav::Scenario;
 use lfdpipe_sim::synth::socialnav::UNICYCLE;

@@ -9,7 +9,7 @@ use super::params::Params;
 use crate::experiments::rlt::{self, Protocol, Results, Setting};
 use lfdpipe_algo::plan::Robot;
 use lfdpipe_algo::rlt::{feature_names, Method, Social, K};
-use lfdpipe_pipeline::stage::{KindDoc, ParamDecl, ParamDefault as D, ParamType as T, StageResultExt};
+use lfdpipe_pipeline::{KindDoc, ParamDecl, ParamDefault as D, ParamType as T, StageResultExt};
 use lfdpipe_pipeline::{Stage, StageContext, StageError, StageSpec};
 use lfdpipe_sim::socialnav::{Scenario, World};
 use lfdpipe_table::metrics::Metrics;

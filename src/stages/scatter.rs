@@ -13,7 +13,7 @@ use super::params::Params;
 use crate::report::scatter::{write_scatter, ScatterPanel};
 use arrow::array::{Array, AsArray};
 use arrow::datatypes::{DataType, Float64Type};
-use lfdpipe_pipeline::stage::{KindDoc, ParamDecl, ParamDefault as D, ParamType as T, StageResultExt};
+use lfdpipe_pipeline::{KindDoc, ParamDecl, ParamDefault as D, ParamType as T, StageResultExt};
 use lfdpipe_pipeline::{Stage, StageContext, StageError, StageSpec};
 use lfdpipe_table::metrics::MetricsTable;
 use lfdpipe_table::parquet_io::read_parquet;

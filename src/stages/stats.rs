@@ -3,7 +3,7 @@
 
 use super::params::Params;
 use arrow::array::{ArrayRef, Float64Array, Int64Array, RecordBatch, StringArray};
-use lfdpipe_pipeline::stage::{KindDoc, ParamDecl, ParamDefault as D, ParamType as T, StageResultExt};
+use lfdpipe_pipeline::{KindDoc, ParamDecl, ParamDefault as D, ParamType as T, StageResultExt};
 use lfdpipe_pipeline::{Stage, StageContext, StageError, StageSpec};
 use lfdpipe_table::stats::{to_lerobot_json, StatsAccumulator, QUANTILES};
 use lfdpipe_table::{read_parquet, tables, write_parquet};

@@ -3,7 +3,7 @@
 
 use super::params::Params;
 use lfdpipe_formats::record::Format;
-use lfdpipe_pipeline::stage::{KindDoc, ParamDecl, ParamDefault as D, ParamType as T};
+use lfdpipe_pipeline::{KindDoc, ParamDecl, ParamDefault as D, ParamType as T};
 use lfdpipe_pipeline::{Stage, StageContext, StageError, StageSpec};
 use lfdpipe_sim::synth::{self, SynthOptions};
 

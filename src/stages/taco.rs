@@ -7,13 +7,13 @@
 //! epoch, a metrics table).
 
 use super::params::Params;
-use super::taco_data::{self, Dataset};
-use super::taco_model::{self, nonlinearity, Manifest};
+use crate::data::taco::{self as taco_data, Dataset};
+use crate::data::taco_model::{self, nonlinearity, Manifest};
 use crate::experiments::taco::{fit, Fitted, Method, Settings};
 use lfdpipe_algo::nn::mlp::Nonlinearity;
 use lfdpipe_algo::nn::policy::{ActionSpace, SubPolicyConfig};
 use lfdpipe_algo::taco::train::{Decode, TacoConfig as TacoTrainConfig};
-use lfdpipe_pipeline::stage::{KindDoc, ParamDecl, ParamDefault as D, ParamType as T, StageResultExt};
+use lfdpipe_pipeline::{KindDoc, ParamDecl, ParamDefault as D, ParamType as T, StageResultExt};
 use lfdpipe_pipeline::{Stage, StageContext, StageError, StageSpec};
 use lfdpipe_table::metrics::Metrics;
 use lfdpipe_table::segments::Segments;

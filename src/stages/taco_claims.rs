@@ -3,7 +3,7 @@
 
 use super::params::Params;
 use crate::experiments::taco::{claims, EvalRow};
-use lfdpipe_pipeline::stage::{KindDoc, ParamDecl, ParamDefault as D, ParamType as T, StageResultExt};
+use lfdpipe_pipeline::{KindDoc, ParamDecl, ParamDefault as D, ParamType as T, StageResultExt};
 use lfdpipe_pipeline::{Stage, StageContext, StageError, StageSpec};
 use lfdpipe_table::metrics::MetricsTable;
 

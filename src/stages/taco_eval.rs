@@ -7,12 +7,12 @@
 
 use super::params::Params;
 use super::taco::decode_of;
-use super::taco_data;
-use super::taco_model;
+use crate::data::taco as taco_data;
+use crate::data::taco_model;
 use crate::experiments::taco::{
     evaluate, pooled_alignment_accuracy, positions, sketches_of_length, training_sketches, Fitted, Learned, Method,
 };
-use lfdpipe_pipeline::stage::{KindDoc, ParamDecl, ParamDefault as D, ParamType as T, StageResultExt};
+use lfdpipe_pipeline::{KindDoc, ParamDecl, ParamDefault as D, ParamType as T, StageResultExt};
 use lfdpipe_pipeline::{Stage, StageContext, StageError, StageSpec};
 use lfdpipe_sim::navworld::{subtask_name, LANDMARKS};
 use lfdpipe_table::metrics::Metrics;

@@ -15,6 +15,7 @@ const BUF_BYTES: usize = 256 << 10;
 pub struct Digest(pub [u8; 32]);
 
 impl Digest {
+    #[cfg(test)]
     pub fn of_bytes(bytes: &[u8]) -> Self {
         Digest(*blake3::hash(bytes).as_bytes())
     }

@@ -5,18 +5,23 @@
 //! stage's error carries its own message, context and source, so no other crate's error type
 //! is needed here.
 
-pub mod dag;
-pub mod digest;
+mod dag;
+mod digest;
 mod error;
-pub mod key;
-pub mod plan;
-pub mod resolve;
-pub mod runner;
-pub mod spec;
-pub mod stage;
-pub mod statcache;
-pub mod store;
+mod key;
+mod plan;
+mod resolve;
+mod runner;
+mod spec;
+mod stage;
+mod statcache;
+mod store;
 
+pub use dag::Dag;
 pub use error::PipelineError;
-pub use spec::{PipelineSpec, StageSpec};
-pub use stage::{Registry, Stage, StageContext, StageError};
+pub use runner::{plan, run, RunOptions, RunReport, StageReport, Status, STAGE_THREAD_PREFIX};
+pub use spec::{Located, PipelineSpec, StageSpec};
+pub use stage::{
+    unknown_param, KindDoc, NoProgress, ParamDecl, ParamDefault, ParamType, Progress, Registry, Stage, StageContext,
+    StageError, StageResultExt,
+};

@@ -27,6 +27,8 @@ pub struct Engine<'a> {
 
 /// A stage's inputs, resolved.
 pub struct Prepared {
+    // What the key was computed from, kept beside it for `status --json` to come (read by none yet).
+    #[allow(dead_code)]
     pub inputs: KeyInputs,
     pub key: String,
     pub state: StageState,

@@ -17,6 +17,8 @@ pub type Known = HashMap<String, (Digest, u64)>;
 /// One declared dep, resolved.
 #[derive(Debug, Clone)]
 pub struct ResolvedDep {
+    // The dep as written, for messages that name it (read by none yet).
+    #[allow(dead_code)]
     pub dep: String,
     /// (pipeline-relative path, digest, size), sorted by path.
     pub files: Vec<(String, Digest, u64)>,

@@ -83,6 +83,8 @@ impl Store {
         })
     }
 
+    // The store's API for push, pull and gc (a remote cache), which no command calls yet.
+    #[allow(dead_code)]
     pub fn root(&self) -> &Path {
         &self.root
     }
@@ -172,6 +174,8 @@ impl Store {
     }
 
     /// Whether an object is present and its bytes match its digest.
+    // The store's API for push, pull and gc (a remote cache), which no command calls yet.
+    #[allow(dead_code)]
     pub fn verify_object(&self, digest: &Digest) -> io::Result<bool> {
         match super::digest::hash_file(&self.object_path(digest)) {
             Ok((d, _)) => Ok(d == *digest),
@@ -207,6 +211,8 @@ impl Store {
     }
 
     /// Every record in the store.
+    // The store's API for push, pull and gc (a remote cache), which no command calls yet.
+    #[allow(dead_code)]
     pub fn records(&self) -> io::Result<Vec<ActionRecord>> {
         let mut out = Vec::new();
         for e in fs::read_dir(self.root.join("actions"))? {

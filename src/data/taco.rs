@@ -6,9 +6,9 @@
 use arrow::array::AsArray;
 use arrow::datatypes::{DataType, Int64Type};
 use lfdpipe_algo::taco::train::Demo;
-use lfdpipe_pipeline::stage::StageResultExt;
 use lfdpipe_pipeline::StageError;
-use lfdpipe_table::{read_episodes, Frames};
+use lfdpipe_pipeline::StageResultExt;
+use lfdpipe_table::Dataset as TableDataset;
 use std::collections::BTreeSet;
 use std::path::Path;
 
@@ -45,19 +45,9 @@ impl Dataset {
 /// Read the dataset in `dir`. With `subtasks`, sketches must use those names (a trained
 /// model's); otherwise the names found, sorted, become the sub-tasks.
 pub fn load(dir: &Path, subtasks: Option<&[String]>) -> Result<Dataset, StageError> {
-    let frames_path = dir.join("frames.parquet");
-    let episodes_path = dir.join("episodes.parquet");
-    for p in [&frames_path, &episodes_path] {
-        if !p.is_file() {
-            return Err(format!(
-                "{}: not found; the dep must be a trajectory dataset directory (what `lfdpipe ingest --map` writes)",
-                p.display()
-            )
-            .into());
-        }
-    }
-    let frames = Frames::read(&frames_path).stage_err()?;
-    let episodes = read_episodes(&episodes_path).stage_err()?;
+    let dataset = TableDataset::open(dir).stage_err()?;
+    let (frames, episodes) = (&dataset.frames, &dataset.episodes);
+    let (frames_path, episodes_path) = (&dataset.frames_path, &dataset.episodes_path);
     let names: Vec<String> = match subtasks {
         Some(s) => s.to_vec(),
         None => {
@@ -77,7 +67,7 @@ pub fn load(dir: &Path, subtasks: Option<&[String]>) -> Result<Dataset, StageErr
             let ints = arrow::compute::cast(col, &DataType::Int64).map_err(|e| {
                 StageError::caused_by(e)
                     .context("column subtask_index")
-                    .with_file(&frames_path)
+                    .with_file(frames_path)
             })?;
             Some(ints.as_primitive::<Int64Type>().values().to_vec())
         }
@@ -93,7 +83,7 @@ pub fn load(dir: &Path, subtasks: Option<&[String]>) -> Result<Dataset, StageErr
         state_names: frames.state_names.clone(),
         action_names: frames.action_names.clone(),
     };
-    for ep in &episodes {
+    for ep in episodes {
         let where_ = || format!("{} episode {}", episodes_path.display(), ep.episode_index);
         let sketch = ep
             .sketch
@@ -111,14 +101,8 @@ pub fn load(dir: &Path, subtasks: Option<&[String]>) -> Result<Dataset, StageErr
         if sketch.is_empty() {
             return Err(format!("{}: empty sketch; every training episode needs one", where_()).into());
         }
-        let (from, to) = (ep.dataset_from_index as usize, ep.dataset_to_index as usize);
-        if from >= to || to > frames.len() || frames.episode_index[from..to].iter().any(|&e| e != ep.episode_index) {
-            return Err(format!(
-                "{}: its frames {from}..{to} are not in frames.parquet; were the two tables written together?",
-                where_()
-            )
-            .into());
-        }
+        let rows = dataset.frames_of(ep).stage_err()?;
+        let (from, to) = (rows.start, rows.end);
         if to - from < sketch.len() {
             return Err(format!(
                 "{}: {} frames cannot cover a sketch of {} sub-tasks",

@@ -8,10 +8,10 @@ use arrow::array::{Array, ArrayRef, AsArray, StructArray};
 use arrow::datatypes::{DataType, Float64Type};
 use lfdpipe_algo::plan::{Disc, ObstacleMap, Pose, Rect};
 use lfdpipe_algo::rlt::{Demo, Person, Scene};
-use lfdpipe_pipeline::stage::StageResultExt;
 use lfdpipe_pipeline::StageError;
+use lfdpipe_pipeline::StageResultExt;
 use lfdpipe_sim::synth::socialnav::{self as sn, yaw_of};
-use lfdpipe_table::{read_episodes, Frames, Label};
+use lfdpipe_table::{Dataset as TableDataset, Frames, Label};
 use std::path::Path;
 
 /// The demonstrations of a dataset, with the episode each came from.
@@ -118,19 +118,9 @@ fn scene_at(frames: &Frames, row: usize, start: Pose) -> Result<Scene, String> {
 
 /// Reads the dataset in `dir`.
 pub fn load(dir: &Path) -> Result<Dataset, StageError> {
-    let frames_path = dir.join("frames.parquet");
-    let episodes_path = dir.join("episodes.parquet");
-    for p in [&frames_path, &episodes_path] {
-        if !p.is_file() {
-            return Err(format!(
-                "{}: not found; the dep must be a trajectory dataset directory (what `lfdpipe ingest --map` writes)",
-                p.display()
-            )
-            .into());
-        }
-    }
-    let frames = Frames::read(&frames_path).stage_err()?;
-    let episodes = read_episodes(&episodes_path).stage_err()?;
+    let dataset = TableDataset::open(dir).stage_err()?;
+    let (frames, episodes) = (&dataset.frames, &dataset.episodes);
+    let (frames_path, episodes_path) = (&dataset.frames_path, &dataset.episodes_path);
     let names: Vec<&str> = frames.state_names.iter().map(String::as_str).collect();
     if names != ["x", "y", "theta"] {
         return Err(format!(
@@ -145,20 +135,14 @@ pub fn load(dir: &Path) -> Result<Dataset, StageError> {
         episode_index: Vec::new(),
         skipped: 0,
     };
-    for ep in &episodes {
+    for ep in episodes {
         if ep.label != Label::Success {
             data.skipped += 1;
             continue;
         }
         let where_ = || format!("{} episode {}", frames_path.display(), ep.episode_index);
-        let (from, to) = (ep.dataset_from_index as usize, ep.dataset_to_index as usize);
-        if from >= to || to > frames.len() || frames.episode_index[from..to].iter().any(|&e| e != ep.episode_index) {
-            return Err(format!(
-                "{}: its frames {from}..{to} are not in frames.parquet; were the two tables written together?",
-                where_()
-            )
-            .into());
-        }
+        let rows = dataset.frames_of(ep).stage_err()?;
+        let (from, to) = (rows.start, rows.end);
         let path: Vec<Pose> = (from..to)
             .map(|r| {
                 let s = frames.state_of(r);
@@ -168,7 +152,7 @@ pub fn load(dir: &Path) -> Result<Dataset, StageError> {
         if path.len() < 2 {
             return Err(format!("{}: a demonstrated path needs at least two frames", where_()).into());
         }
-        let scene = scene_at(&frames, from, path[0]).map_err(|e| format!("{}: {e}", where_()))?;
+        let scene = scene_at(frames, from, path[0]).map_err(|e| format!("{}: {e}", where_()))?;
         data.demos.push(Demo { scene, path });
         data.episode_index.push(ep.episode_index);
     }

@@ -6,8 +6,8 @@
 use arrow::array::{Array, AsArray, BooleanArray, Float32Array, StructArray};
 use arrow::datatypes::DataType;
 use lfdpipe_algo::social::{Episode, Person};
-use lfdpipe_pipeline::stage::StageResultExt;
 use lfdpipe_pipeline::StageError;
+use lfdpipe_pipeline::StageResultExt;
 use lfdpipe_table::Frames;
 use std::path::{Path, PathBuf};
 

@@ -6,8 +6,8 @@
 use lfdpipe_algo::nn::mlp::Nonlinearity;
 use lfdpipe_algo::nn::policy::{ActionSpace, SubPolicy, SubPolicyConfig};
 use lfdpipe_algo::nn::store::{load_policies, to_safetensors, PolicySet};
-use lfdpipe_pipeline::stage::StageResultExt;
 use lfdpipe_pipeline::StageError;
+use lfdpipe_pipeline::StageResultExt;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 

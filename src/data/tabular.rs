@@ -2,8 +2,8 @@
 //! the MDP tables found among a stage's inputs by their table kind.
 
 use lfdpipe_algo::mdp::{Features, Mdp, Transition};
-use lfdpipe_pipeline::stage::StageResultExt;
 use lfdpipe_pipeline::StageError;
+use lfdpipe_pipeline::StageResultExt;
 use lfdpipe_sim::tabular::{Scenario, TabularWorld};
 use lfdpipe_sim::{factory, gridworld};
 use lfdpipe_table::mdp::{read_features, read_transitions, MdpInfo};
