@@ -23,7 +23,7 @@ pub type BoxError = Box<dyn Error + Send + Sync + 'static>;
 /// [`StageError::cause`], and [`StageError::downcast_ref`] finds it by type.
 ///
 /// ```
-/// use lfdpipe_pipeline::stage::{StageError, StageResultExt};
+/// use lfdpipe_pipeline::{StageError, StageResultExt};
 /// let e = StageError::new("must be at least 1").with_param("runs");
 /// assert_eq!(e.to_string(), "param `runs`: must be at least 1");
 /// let e = StageError::new("param `runs` must be at least 1").with_param("runs");
