@@ -1,5 +1,5 @@
-//! Code shared by the fuzz targets: the scratch file the container readers read, the event
-//! sink with its invariants, the fixed definitions of the decoder targets, and the decode
+//! Code shared by the fuzz targets: the event sink with its invariants (the container
+//! readers read the input from memory, no scratch file), the fixed definitions of the decoder targets, and the decode
 //! loop that checks `take_batch` against what `decode` accepted.
 
 use arrow::array::Array;
@@ -7,38 +7,14 @@ use lfdpipe_ingest::decode::Decoder;
 use lfdpipe_formats::source::{Channel, Encoding, Event, ReadOptions, ReadReport, Sink};
 use lfdpipe_formats::ReadError;
 use std::collections::HashSet;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::OnceLock;
 
 // --- container readers ------------------------------------------------------------------
 
-static SCRATCH: OnceLock<PathBuf> = OnceLock::new();
-
-extern "C" fn remove_scratch() {
-    if let Some(p) = SCRATCH.get() {
-        let _ = std::fs::remove_file(p);
-    }
-}
-
-/// This process's scratch file under /dev/shm (one per process, so parallel jobs never share
-/// one), reused by every iteration and removed when the process exits normally.
-pub fn scratch_file(target: &str) -> &'static Path {
-    SCRATCH.get_or_init(|| {
-        let dir = if Path::new("/dev/shm").is_dir() {
-            PathBuf::from("/dev/shm")
-        } else {
-            std::env::temp_dir()
-        };
-        // SAFETY: registers a plain extern "C" fn with no captured state.
-        unsafe {
-            libc::atexit(remove_scratch);
-        }
-        dir.join(format!("lfdpipe-fuzz-{target}-{}.bin", std::process::id()))
-    })
-}
-
-/// A recording reader: `lfdpipe_formats::source::{ros1bag, mcap}::read`.
-pub type ReadFn = fn(&Path, ReadOptions, &mut Sink<'_>) -> Result<ReadReport, ReadError>;
+/// A recording reader over bytes in memory: `lfdpipe_formats::source::{ros1bag, mcap}::read_bytes`
+/// (the same reader as over a file: the readers' tests compare the two on damaged fixtures).
+pub type ReadFn = fn(&[u8], &Path, ReadOptions, &mut Sink<'_>) -> Result<ReadReport, ReadError>;
 
 /// What one read did, as far as the checks below compare it.
 #[derive(Debug, PartialEq)]
@@ -50,7 +26,7 @@ struct Outcome {
     skipped: usize,
 }
 
-/// Write `data` to the scratch file and read it with `read`, without and with `recover`.
+/// Read `data` with `read`, without and with `recover`.
 ///
 /// Besides "never panic", checks the contract of the event stream:
 /// * a channel is announced once, and before any message on it;
@@ -58,8 +34,7 @@ struct Outcome {
 /// * a read that succeeds without `recover` met no damage, so with `recover` it sees exactly
 ///   the same events and skips nothing.
 pub fn read_container(target: &str, data: &[u8], read: ReadFn) {
-    let path = scratch_file(target);
-    std::fs::write(path, data).expect("write the scratch file");
+    let path = Path::new(target);
     let mut outcomes = Vec::with_capacity(2);
     for recover in [false, true] {
         let mut seen = HashSet::new();
@@ -83,7 +58,7 @@ pub fn read_container(target: &str, data: &[u8], read: ReadFn) {
             }
             Ok(())
         };
-        let result = read(path, ReadOptions { recover }, &mut sink);
+        let result = read(data, path, ReadOptions { recover }, &mut sink);
         let skipped = match &result {
             Ok(report) => {
                 assert_eq!(

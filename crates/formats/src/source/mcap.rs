@@ -298,7 +298,27 @@ pub fn read(path: &Path, opts: ReadOptions, sink: &mut Sink) -> Result<ReadRepor
     };
     let file = File::open(path).map_err(io)?;
     let len = file.metadata().map_err(io)?.len();
-    let mut r = BufReader::with_capacity(1 << 20, file);
+    read_from(BufReader::with_capacity(1 << 20, file), len, path, opts, sink)
+}
+
+/// [`read`] over an MCAP file already in memory; `name` stands for it in errors (the fuzz
+/// targets and damage tests read bytes, no file).
+pub fn read_bytes(bytes: &[u8], name: &Path, opts: ReadOptions, sink: &mut Sink) -> Result<ReadReport, ReadError> {
+    read_from(bytes, bytes.len() as u64, name, opts, sink)
+}
+
+/// The reader proper, over any byte stream of `len` bytes.
+fn read_from(
+    mut r: impl Read,
+    len: u64,
+    path: &Path,
+    opts: ReadOptions,
+    sink: &mut Sink,
+) -> Result<ReadReport, ReadError> {
+    let io = |e| ReadError::Io {
+        path: path.to_path_buf(),
+        source: e,
+    };
     let mut magic = [0u8; 8];
     if read_exact_or_eof(&mut r, &mut magic).map_err(io)? < 8 || &magic != MAGIC {
         return Err(ReadError::NotARecording {

@@ -74,3 +74,74 @@ pub struct ReadOptions {
 
 /// A sink for events; returning an error stops the read.
 pub type Sink<'s> = dyn FnMut(Event<'_>) -> Result<(), ReadError> + 's;
+
+#[cfg(test)]
+mod bytes_tests {
+    //! Reading a recording from memory must see exactly what reading the file sees: the same
+    //! events, report and errors, whole, cut short and damaged, with and without `recover`.
+
+    use super::{mcap, ros1bag, Event, ReadOptions, ReadReport};
+    use crate::ReadError;
+    use std::path::{Path, PathBuf};
+
+    type Reader = fn(&Path, ReadOptions, &mut super::Sink<'_>) -> Result<ReadReport, ReadError>;
+    type BytesReader = fn(&[u8], &Path, ReadOptions, &mut super::Sink<'_>) -> Result<ReadReport, ReadError>;
+
+    fn fixtures(ext: &str) -> Vec<PathBuf> {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fixtures/recordings");
+        let mut v: Vec<PathBuf> = std::fs::read_dir(dir)
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .filter(|p| p.extension().is_some_and(|e| e == ext))
+            .collect();
+        v.sort();
+        assert!(!v.is_empty(), "no .{ext} fixtures");
+        v
+    }
+
+    /// Every event as text (channels with their definitions, messages with their bytes and
+    /// offsets), then the report or the error.
+    fn run(read: impl FnOnce(&mut super::Sink<'_>) -> Result<ReadReport, ReadError>) -> (Vec<String>, String) {
+        let mut events = Vec::new();
+        let result = read(&mut |ev: Event<'_>| {
+            events.push(format!("{ev:?}"));
+            Ok(())
+        });
+        (events, format!("{result:?}"))
+    }
+
+    fn same_from_bytes(ext: &str, from_file: Reader, from_bytes: BytesReader) {
+        let scratch = tempfile::tempdir().unwrap();
+        for path in fixtures(ext) {
+            let whole = std::fs::read(&path).unwrap();
+            let mut damaged = whole.clone();
+            let mid = damaged.len() / 2;
+            damaged[mid] ^= 0x5a;
+            let cuts = [whole.len() / 3, whole.len() - 1];
+            let variants: Vec<Vec<u8>> = std::iter::once(whole.clone())
+                .chain(std::iter::once(damaged))
+                .chain(cuts.iter().map(|&k| whole[..k].to_vec()))
+                .collect();
+            for (k, bytes) in variants.iter().enumerate() {
+                let file = scratch.path().join(format!("v{k}.{ext}"));
+                std::fs::write(&file, bytes).unwrap();
+                for recover in [false, true] {
+                    let opts = ReadOptions { recover };
+                    let a = run(|sink| from_file(&file, opts, sink));
+                    let b = run(|sink| from_bytes(bytes, &file, opts, sink));
+                    assert_eq!(a, b, "{} variant {k}, recover {recover}", path.display());
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn ros1_bags_read_from_memory_as_from_their_files() {
+        same_from_bytes("bag", ros1bag::read, ros1bag::read_bytes);
+    }
+
+    #[test]
+    fn mcap_files_read_from_memory_as_from_their_files() {
+        same_from_bytes("mcap", mcap::read, mcap::read_bytes);
+    }
+}

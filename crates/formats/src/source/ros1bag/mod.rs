@@ -19,7 +19,7 @@ use crate::ReadError;
 use rustc_hash::{FxHashMap, FxHashSet};
 use std::collections::BTreeMap;
 use std::fs::File;
-use std::io::{self, BufReader, Read, Seek, SeekFrom};
+use std::io::{self, BufRead, BufReader, Read, Seek, SeekFrom};
 use std::path::Path;
 
 const MAGIC: &[u8] = b"#ROSBAG V2.0\n";
@@ -232,15 +232,27 @@ pub fn read(path: &Path, opts: ReadOptions, sink: &mut Sink<'_>) -> Result<ReadR
     };
     let file = File::open(path).map_err(io_err)?;
     let len = file.metadata().map_err(io_err)?.len();
+    read_from(BufReader::with_capacity(1 << 16, file), len, path, opts, sink)
+}
+
+/// [`read`] over a bag already in memory; `name` stands for it in errors. Used where there is
+/// no file (the fuzz targets, tests of damage); the records are borrowed, never copied out.
+pub fn read_bytes(bytes: &[u8], name: &Path, opts: ReadOptions, sink: &mut Sink<'_>) -> Result<ReadReport, ReadError> {
+    read_from(io::Cursor::new(bytes), bytes.len() as u64, name, opts, sink)
+}
+
+fn read_from<'b, S: BagSource<'b>>(
+    source: S,
+    len: u64,
+    path: &Path,
+    opts: ReadOptions,
+    sink: &mut Sink<'_>,
+) -> Result<ReadReport, ReadError> {
     let mut reader = BagReader {
         path,
         recover: opts.recover,
         sink,
-        input: Input {
-            r: BufReader::with_capacity(1 << 16, file),
-            pos: 0,
-            len,
-        },
+        input: Input { r: source, pos: 0, len },
         report: ReadReport::default(),
         emitted: FxHashSet::default(),
         from_index: FxHashMap::default(),
@@ -254,14 +266,79 @@ pub fn read(path: &Path, opts: ReadOptions, sink: &mut Sink<'_>) -> Result<ReadR
     Ok(reader.finish())
 }
 
-/// The file, with the offset we are at and its length, against which every length is checked.
-struct Input {
-    r: BufReader<File>,
+/// Where a bag's bytes come from: a reader that can seek, and where the bytes can be had in
+/// place (a map of the file, or memory already holding them), a view of them.
+trait BagSource<'b>: BufRead + Seek {
+    /// Moves `delta` bytes forward, keeping any read buffer where it can.
+    fn skip(&mut self, delta: i64) -> io::Result<()>;
+    /// The bytes `at..at + len` in place; `None` where they can only be read.
+    fn view(&self, at: u64, len: u32) -> Option<View<'b>>;
+}
+
+impl BagSource<'static> for BufReader<File> {
+    fn skip(&mut self, delta: i64) -> io::Result<()> {
+        self.seek_relative(delta)
+    }
+
+    /// The file's bytes mapped into memory, for data read once in place; `None` where the map
+    /// fails (the caller reads instead). Like any map of a file, one that another process
+    /// truncates meanwhile faults rather than reading short: the same exposure as the
+    /// recording's hash.
+    fn view(&self, at: u64, len: u32) -> Option<View<'static>> {
+        const PAGE: u64 = 4096;
+        let start = at - at % PAGE;
+        let skip = (at - start) as usize;
+        // SAFETY: the map is read-only and dropped before the reader returns; see above for
+        // what a concurrent truncation does.
+        let map = unsafe {
+            memmap2::MmapOptions::new()
+                .offset(start)
+                .len(skip + len as usize)
+                .populate()
+                .map(self.get_ref())
+        }
+        .ok()?;
+        Some(View::Mapped { map, skip })
+    }
+}
+
+impl<'b> BagSource<'b> for io::Cursor<&'b [u8]> {
+    fn skip(&mut self, delta: i64) -> io::Result<()> {
+        self.seek(SeekFrom::Current(delta)).map(|_| ())
+    }
+
+    fn view(&self, at: u64, len: u32) -> Option<View<'b>> {
+        let bytes: &'b [u8] = self.get_ref();
+        let from = usize::try_from(at).ok()?;
+        bytes.get(from..from.checked_add(len as usize)?).map(View::Borrowed)
+    }
+}
+
+/// Bytes of the bag seen in place: a mapped region of the file, starting `skip` bytes into the
+/// map (maps start on pages), or a slice of a bag in memory.
+enum View<'b> {
+    Mapped { map: memmap2::Mmap, skip: usize },
+    Borrowed(&'b [u8]),
+}
+
+impl std::ops::Deref for View<'_> {
+    type Target = [u8];
+    fn deref(&self) -> &[u8] {
+        match self {
+            View::Mapped { map, skip } => &map[*skip..],
+            View::Borrowed(bytes) => bytes,
+        }
+    }
+}
+
+/// The bag, with the offset we are at and its length, against which every length is checked.
+struct Input<S> {
+    r: S,
     pos: u64,
     len: u64,
 }
 
-impl Input {
+impl<'b, S: BagSource<'b>> Input<S> {
     fn left(&self) -> u64 {
         self.len.saturating_sub(self.pos)
     }
@@ -289,49 +366,19 @@ impl Input {
     fn skip_to(&mut self, end: u64) -> io::Result<()> {
         let delta = i64::try_from(end.saturating_sub(self.pos))
             .map_err(|_| io::Error::new(io::ErrorKind::InvalidInput, "seek too far"))?;
-        self.r.seek_relative(delta)?;
+        self.r.skip(delta)?;
         self.pos += delta.unsigned_abs();
         Ok(())
     }
 
-    /// The file's bytes `at..at + len` mapped into memory, for data read once in place; `None`
-    /// where the map fails (the caller reads instead). Like any map of a file, one that
-    /// another process truncates meanwhile faults rather than reading short: the same
-    /// exposure as the recording's hash.
-    fn map(&self, at: u64, len: u32) -> Option<MappedBytes> {
-        const PAGE: u64 = 4096;
-        let start = at - at % PAGE;
-        let skip = (at - start) as usize;
-        // SAFETY: the map is read-only and dropped before the reader returns; see above for
-        // what a concurrent truncation does.
-        let map = unsafe {
-            memmap2::MmapOptions::new()
-                .offset(start)
-                .len(skip + len as usize)
-                .populate()
-                .map(self.r.get_ref())
-        }
-        .ok()?;
-        Some(MappedBytes { map, skip })
+    fn view(&self, at: u64, len: u32) -> Option<View<'b>> {
+        self.r.view(at, len)
     }
 
     fn seek_to(&mut self, pos: u64) -> io::Result<()> {
         self.r.seek(SeekFrom::Start(pos))?;
         self.pos = pos;
         Ok(())
-    }
-}
-
-/// A mapped region of the file, starting `skip` bytes into the map (maps start on pages).
-struct MappedBytes {
-    map: memmap2::Mmap,
-    skip: usize,
-}
-
-impl std::ops::Deref for MappedBytes {
-    type Target = [u8];
-    fn deref(&self) -> &[u8] {
-        &self.map[self.skip..]
     }
 }
 
@@ -363,11 +410,11 @@ enum Damage {
     Corrupt { offset: u64, what: String },
 }
 
-struct BagReader<'a, 's> {
+struct BagReader<'a, 's, S> {
     path: &'a Path,
     recover: bool,
     sink: &'a mut Sink<'s>,
-    input: Input,
+    input: Input<S>,
     report: ReadReport,
     /// Connection ids already sent to the sink.
     emitted: FxHashSet<u32>,
@@ -388,7 +435,7 @@ struct BagReader<'a, 's> {
     index_pos: u64,
 }
 
-impl BagReader<'_, '_> {
+impl<'b, S: BagSource<'b>> BagReader<'_, '_, S> {
     fn io(&self, source: io::Error) -> ReadError {
         ReadError::Io {
             path: self.path.to_path_buf(),
@@ -720,7 +767,7 @@ impl BagReader<'_, '_> {
             }));
         }
         if complete && method == b"none" {
-            if let Some(map) = self.input.map(head.data_at, head.data_len) {
+            if let Some(map) = self.input.view(head.data_at, head.data_len) {
                 // Uncompressed, whole: the records are read where the page cache holds them
                 // (the read copy was an eighth of ingest's time on uncompressed bags).
                 self.input.skip_to(head.data_end()).map_err(|e| self.io(e))?;
