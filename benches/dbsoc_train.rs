@@ -60,8 +60,8 @@
 // A benchmark is a script: a failed step panics with its message, and main reads top to bottom.
 #![allow(clippy::unwrap_used, clippy::too_many_lines)]
 
-use lfdpipe_algo::nn::dbsoc::stream::Predictor;
-use lfdpipe_algo::nn::dbsoc::train::{train, Episodes, TrainConfig};
+use lfdpipe_algo::nn::dbsoc::Predictor;
+use lfdpipe_algo::nn::dbsoc::{train, Episodes, TrainConfig};
 use lfdpipe_algo::nn::dbsoc::{DbsocConfig, Variant};
 use lfdpipe_algo::nn::{cpu_autodiff, seeded};
 use std::io::Write;

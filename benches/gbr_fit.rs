@@ -44,9 +44,9 @@
 // A benchmark is a script: a failed step panics with its message, and main reads top to bottom.
 #![allow(clippy::unwrap_used, clippy::too_many_lines)]
 
-use lfdpipe_algo::gbr::regressor::mse;
+use lfdpipe_algo::gbr::mse;
 use lfdpipe_algo::gbr::{Features, GbrParams, Regressor};
-use lfdpipe_table::gbr_features::GbrFeatures;
+use lfdpipe_table::GbrFeatures;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::Instant;

@@ -72,7 +72,7 @@ fn main() -> Result<(), String> {
         p.settings = methods
             .split(',')
             .map(|m| {
-                let method = Method::parse(m.trim())?;
+                let method = Method::parse(m.trim()).map_err(|e| e.to_string())?;
                 // MMP's budget is its grid resolution (m).
                 let budget = match method {
                     Method::Mmp => std::env::var("LFDPIPE_BENCH_GRID")
@@ -97,7 +97,9 @@ fn main() -> Result<(), String> {
         rayon::current_num_threads()
     );
     let started = Instant::now();
-    let demos = World::default().demonstrations(p.robot, Scenario::UnknownWeights, 20, demo_vertices, 7)?;
+    let demos = World::default()
+        .demonstrations(p.robot, Scenario::UnknownWeights, 20, demo_vertices, 7)
+        .map_err(|e| e.to_string())?;
     println!(
         "ground truth: 20 demonstrations in {:.1} s",
         started.elapsed().as_secs_f64()

@@ -24,8 +24,8 @@
 #![allow(clippy::unwrap_used, clippy::too_many_lines)]
 
 use lfdpipe::data::social as social_data;
-use lfdpipe_algo::social::image::{ImageSpec, Renderer};
-use lfdpipe_algo::social::vector;
+use lfdpipe_algo::social::{stacked, GBR_PEOPLE, GBR_STEPS};
+use lfdpipe_algo::social::{ImageSpec, Renderer};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -109,9 +109,7 @@ fn main() {
         let t = Instant::now();
         let mut numbers = 0;
         for e in &eps {
-            numbers += vector::stacked(&e.people, vector::GBR_PEOPLE, vector::GBR_STEPS)
-                .unwrap()
-                .len();
+            numbers += stacked(&e.people, GBR_PEOPLE, GBR_STEPS).unwrap().len();
         }
         let vectors = t.elapsed().as_secs_f64();
         println!(

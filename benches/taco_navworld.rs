@@ -62,9 +62,9 @@
 use arrow::array::{ArrayRef, Float32Array, UInt32Array};
 use arrow::record_batch::RecordBatch;
 use lfdpipe::experiments::taco::{navworld_demos, pooled_alignment_accuracy, positions};
-use lfdpipe_algo::nn::mlp::Nonlinearity;
-use lfdpipe_algo::nn::policy::{ActionSpace, SubPolicyConfig};
-use lfdpipe_algo::taco::train::{align_demos, train, Decode, Demo, TacoConfig};
+use lfdpipe_algo::nn::Nonlinearity;
+use lfdpipe_algo::nn::{ActionSpace, SubPolicyConfig};
+use lfdpipe_algo::taco::{align_demos, train, Decode, Demo, TacoConfig};
 use parquet::arrow::ArrowWriter;
 use std::path::{Path, PathBuf};
 use std::process::Command;

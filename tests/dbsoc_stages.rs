@@ -6,7 +6,7 @@
 
 use crate::common;
 
-use lfdpipe_table::metrics::MetricsTable;
+use lfdpipe_table::MetricsTable;
 
 const PIPELINE: &str = r#"
 [stages.rec]
@@ -172,8 +172,8 @@ fn bad_params_are_refused_before_anything_runs() {
 /// unnoticed) and two episodes (the state starts afresh at each).
 #[test]
 fn numpy_redoes_the_saved_networks_predictions() {
-    use lfdpipe_algo::nn::dbsoc::stream::predict;
-    use lfdpipe_algo::nn::dbsoc::train::Episodes;
+    use lfdpipe_algo::nn::dbsoc::predict;
+    use lfdpipe_algo::nn::dbsoc::Episodes;
     use lfdpipe_algo::nn::dbsoc::{DbsocConfig, Variant};
     if !common::peers_available("numpy, safetensors") {
         return;
@@ -218,7 +218,7 @@ fn numpy_redoes_the_saved_networks_predictions() {
         .unwrap();
         std::fs::write(
             dir.join("model.safetensors"),
-            lfdpipe_algo::nn::store::to_safetensors(&model, &[]).unwrap(),
+            lfdpipe_algo::nn::to_safetensors(&model, &[]).unwrap(),
         )
         .unwrap();
         let out = std::process::Command::new("python3")

@@ -8,8 +8,8 @@
 use crate::common;
 
 use lfdpipe_algo::gbr::{Features, Regressor};
-use lfdpipe_table::gbr_features::GbrFeatures;
-use lfdpipe_table::metrics::MetricsTable;
+use lfdpipe_table::GbrFeatures;
+use lfdpipe_table::MetricsTable;
 use std::path::Path;
 use std::process::Command;
 

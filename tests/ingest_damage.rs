@@ -3,9 +3,9 @@
 //! and `--recover` keeps every complete message.
 
 use crate::common;
-use lfdpipe_formats::recording::{self, Format};
-use lfdpipe_formats::source::{Event, ReadOptions};
 use lfdpipe_formats::ReadError;
+use lfdpipe_formats::{self as formats, Format};
+use lfdpipe_formats::{Event, ReadOptions};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -24,7 +24,7 @@ fn count(path: &Path, format: Format, recover: bool) -> Result<u64, ReadError> {
         }
         Ok(())
     };
-    recording::read(path, format, ReadOptions { recover }, &mut sink)?;
+    formats::read_recording(path, format, ReadOptions { recover }, &mut sink)?;
     Ok(n)
 }
 

@@ -73,7 +73,7 @@ fn demonstrations_to_rewards_agree_with_numpy() {
     assert_eq!(code, 0, "{v}");
     assert!(st.values().all(|s| s == "ran"), "{st:?}");
     // The estimated MDP: every observed step of the deterministic world is recovered exactly.
-    let (info, rows) = lfdpipe_table::mdp::read_transitions(&ws.path("out/data-mdp/transitions.parquet")).unwrap();
+    let (info, rows) = lfdpipe_table::read_transitions(&ws.path("out/data-mdp/transitions.parquet")).unwrap();
     assert_eq!((info.n_states, info.n_actions, info.n_features), (3125, 5, 25));
     let frames = lfdpipe_table::Frames::read(&ws.path("out/demos/frames.parquet")).unwrap();
     let mut checked = 0;
@@ -92,15 +92,15 @@ fn demonstrations_to_rewards_agree_with_numpy() {
         checked += 1;
     }
     assert!(checked >= 100, "{checked}");
-    let (_, world_rows) = lfdpipe_table::mdp::read_transitions(&ws.path("out/world-mdp/transitions.parquet")).unwrap();
+    let (_, world_rows) = lfdpipe_table::read_transitions(&ws.path("out/world-mdp/transitions.parquet")).unwrap();
     assert_eq!(world_rows.len(), 3125 * 5);
     // Learning curves: IRLF's carries λ and the ground-truth values, IRL's has no λ.
-    let curve = lfdpipe_table::metrics::MetricsTable::read(&ws.path("out/irlf/curve.parquet")).unwrap();
+    let curve = lfdpipe_table::MetricsTable::read(&ws.path("out/irlf/curve.parquet")).unwrap();
     assert_eq!(curve.rows, 20);
     assert!(curve.number("v_d_test").unwrap().iter().all(|v| v.is_some()));
     let last_lambda = curve.number("lambda").unwrap()[19].unwrap();
     assert!((last_lambda - 5.0 * 0.96f64.powi(19)).abs() < 1e-9, "{last_lambda}");
-    let irl = lfdpipe_table::metrics::MetricsTable::read(&ws.path("out/irl/curve.parquet")).unwrap();
+    let irl = lfdpipe_table::MetricsTable::read(&ws.path("out/irl/curve.parquet")).unwrap();
     assert!(irl.number("lambda").unwrap().iter().all(|v| v.is_none()));
     assert!(
         irl.number("v_d_test").unwrap().iter().all(|v| v.is_none()),
@@ -235,7 +235,7 @@ iterations = 5
             row += 1;
         }
     }
-    let fe = lfdpipe_table::mdp::read_expectations(&ws.path("out/fe/expectations.parquet")).unwrap();
+    let fe = lfdpipe_table::read_expectations(&ws.path("out/fe/expectations.parquet")).unwrap();
     assert_eq!(fe.len(), 2, "success and failure");
     assert!(ws.path("out/irlf/weights.parquet").exists());
 }
@@ -348,7 +348,7 @@ init_scale = 0.0
     assert!(gen.status.success(), "{}", String::from_utf8_lossy(&gen.stderr));
     let (code, _, v) = ws.run(&[]);
     assert_eq!(code, 0, "{v}");
-    let sets = lfdpipe_table::mdp::read_expectations(&ws.path("out/expectations.parquet")).unwrap();
+    let sets = lfdpipe_table::read_expectations(&ws.path("out/expectations.parquet")).unwrap();
     let get = |kind: &str| {
         sets.iter()
             .find(|e| e.dataset == "success" && e.kind == kind)

@@ -30,7 +30,7 @@ fn a_tiny_experiment_writes_every_row_and_a_figure() {
     let (code, st, v) = ws.run(&[]);
     assert_eq!(code, 0, "{v}");
     assert_eq!(st, common::expect(&[("exp", "ran"), ("fig", "ran")]));
-    let m = lfdpipe_table::metrics::MetricsTable::read(&ws.path("out/m.parquet")).unwrap();
+    let m = lfdpipe_table::MetricsTable::read(&ws.path("out/m.parquet")).unwrap();
     // 2 experts × 3 iterations + 3 methods × 2 runs × 3 iterations.
     assert_eq!(m.rows, 6 + 18);
     let method = m.text("method").unwrap();

@@ -2,7 +2,7 @@
 //! recomputes the stats stage's numbers. `.ci/run` installs tests/peers/requirements.txt.
 
 use crate::common;
-use lfdpipe_table::frames::{write_episodes, Frames};
+use lfdpipe_table::{write_episodes, Frames};
 use std::path::Path;
 use std::process::Command;
 

@@ -26,7 +26,7 @@ fn a_tiny_experiment_writes_a_row_per_setting_and_the_gradients() {
     let (code, st, v) = ws.run(&[]);
     assert_eq!(code, 0, "{v}");
     assert_eq!(st, common::expect(&[("exp", "ran")]));
-    let m = lfdpipe_table::metrics::MetricsTable::read(&ws.path("out/m.parquet")).unwrap();
+    let m = lfdpipe_table::MetricsTable::read(&ws.path("out/m.parquet")).unwrap();
     assert_eq!(m.rows, 3);
     assert_eq!(m.text("method").unwrap(), &["rlt", "rlt-nc", "mmp"]);
     assert_eq!(m.number("budget").unwrap(), &[Some(150.0), Some(150.0), Some(0.4)]);
@@ -36,7 +36,7 @@ fn a_tiny_experiment_writes_a_row_per_setting_and_the_gradients() {
             "{col}"
         );
     }
-    let g = lfdpipe_table::metrics::MetricsTable::read(&ws.path("out/g.parquet")).unwrap();
+    let g = lfdpipe_table::MetricsTable::read(&ws.path("out/g.parquet")).unwrap();
     // 3 settings × (3 iterations − 1) successive pairs.
     assert_eq!(g.rows, 6);
 }
@@ -108,7 +108,7 @@ cells = 40
 
 #[test]
 fn rlt_learns_from_ingested_recordings_and_draws_the_cost_map() {
-    use lfdpipe_table::metrics::MetricsTable;
+    use lfdpipe_table::MetricsTable;
     let ws = common::Workspace::new(DATA_PIPELINE);
     let (code, st, v) = ws.run(&[]);
     assert_eq!(code, 0, "{v}");

@@ -6,8 +6,8 @@
 //! Messages are raw bytes made up here, not real serializations: what is checked is the
 //! container, and the decoders are tested on their own.
 
-use lfdpipe_formats::source::ros1bag::{self, BagWriter, Compression};
-use lfdpipe_formats::source::{Event, ReadOptions};
+use lfdpipe_formats::{read_ros1_bag, BagWriter, Compression};
+use lfdpipe_formats::{Event, ReadOptions};
 use serde_json::{json, Value};
 use std::collections::HashMap;
 use std::path::Path;
@@ -67,7 +67,7 @@ fn summary<'a>(
 fn our_summary(path: &Path) -> Value {
     let mut connections: HashMap<u32, [String; 4]> = HashMap::new();
     let mut messages: Vec<(u32, i64, Vec<u8>)> = Vec::new();
-    let report = ros1bag::read(path, ReadOptions::default(), &mut |ev: Event<'_>| {
+    let report = read_ros1_bag(path, ReadOptions::default(), &mut |ev: Event<'_>| {
         match ev {
             Event::Channel(c) => {
                 let fields = [

@@ -3,7 +3,7 @@
 use crate::common;
 use arrow::array::{ArrayRef, Float64Builder, Int64Array, ListBuilder, RecordBatch};
 use arrow::datatypes::{Field, Schema};
-use lfdpipe_table::frames::{read_episodes, write_episodes, Frames};
+use lfdpipe_table::{read_episodes, write_episodes, Frames};
 use lfdpipe_table::{read_validated, tables, write_parquet};
 use std::path::Path;
 use std::process::Command;

@@ -114,7 +114,7 @@ fn recordings_to_models_to_rollouts() {
     let frames = lfdpipe_table::Frames::read(&ws.path("out/data/frames.parquet")).unwrap();
     let first20 = frames.episode_index.iter().filter(|&&e| e < 20).count();
     assert_eq!(seg.num_rows(), first20);
-    let training = lfdpipe_table::metrics::MetricsTable::read(&ws.path("out/taco/training.parquet")).unwrap();
+    let training = lfdpipe_table::MetricsTable::read(&ws.path("out/taco/training.parquet")).unwrap();
     assert_eq!(training.rows, 6);
 
     // The independent reader agrees with the segmentation, for TACO and for GT-BC's policies.
@@ -152,7 +152,7 @@ fn recordings_to_models_to_rollouts() {
     assert!(claims["all_hold"].is_boolean());
 
     for (file, method) in [("out/eval.parquet", "taco"), ("out/eval-gru.parquet", "ctc-bc-gru")] {
-        let m = lfdpipe_table::metrics::MetricsTable::read(&ws.path(file)).unwrap();
+        let m = lfdpipe_table::MetricsTable::read(&ws.path(file)).unwrap();
         assert_eq!(m.rows, 2);
         assert_eq!(m.text("split").unwrap(), ["normal-shot", "zero-shot"]);
         assert!(m.text("method").unwrap().iter().all(|x| x == method));

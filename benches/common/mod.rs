@@ -2,7 +2,7 @@
 //! `BagWriter` (whose output rosbags reads identically; tests/ros1bag_peers.rs).
 #![allow(dead_code)]
 
-use lfdpipe_formats::source::ros1bag::{BagWriter, Compression, DEFAULT_CHUNK_BYTES};
+use lfdpipe_formats::{BagWriter, Compression, DEFAULT_CHUNK_BYTES};
 use std::path::Path;
 
 /// Which topics besides odometry (200 Hz), IMU (400 Hz), TF (100 Hz) and scans (40 Hz).

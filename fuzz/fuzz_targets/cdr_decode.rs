@@ -4,7 +4,7 @@
 //! Ok or Err, and `take_batch` must then hold exactly the rows that decoded Ok.
 #![no_main]
 
-use lfdpipe_formats::source::Encoding;
+use lfdpipe_formats::Encoding;
 use lfdpipe_fuzz::{decode_all, fixed_decoder, frames_cdr, ROS2_DEFS};
 use libfuzzer_sys::fuzz_target;
 

@@ -5,5 +5,5 @@
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {
-    lfdpipe_fuzz::read_container("mcap", data, lfdpipe_formats::source::mcap::read_bytes);
+    lfdpipe_fuzz::read_container("mcap", data, lfdpipe_formats::read_mcap_bytes);
 });

@@ -6,9 +6,9 @@
 //! found and still open are skipped (`known_bug`; `LFDPIPE_FUZZ_KNOWN_BUGS=1` turns that off).
 #![no_main]
 
-use lfdpipe_ingest::decode::{plan, Decoder};
-use lfdpipe_formats::msg::{parse_bundle, Dialect};
-use lfdpipe_formats::source::Encoding;
+use lfdpipe_ingest::{compile_message, Decoder};
+use lfdpipe_formats::{parse_bundle, Dialect};
+use lfdpipe_formats::Encoding;
 use lfdpipe_fuzz::{channel, decode_all, known_bug};
 use libfuzzer_sys::fuzz_target;
 
@@ -58,7 +58,7 @@ fuzz_target!(|data: &[u8]| {
             continue;
         };
         // The decoder's column layout, to skip definitions that hit a bug already reported.
-        let layout = plan::message(ROOT, &reg, 0).expect("for_channel compiled the same plan");
+        let layout = compile_message(ROOT, &reg, 0).expect("for_channel compiled the same plan");
         if known_bug(&layout).is_some() {
             continue;
         }

@@ -3,7 +3,7 @@
 //! Err, and `take_batch` must then hold exactly the rows that decoded Ok (see `decode_all`).
 #![no_main]
 
-use lfdpipe_formats::source::Encoding;
+use lfdpipe_formats::Encoding;
 use lfdpipe_fuzz::{decode_all, fixed_decoder, frames_ros1, ROS1_DEFS};
 use libfuzzer_sys::fuzz_target;
 

@@ -5,5 +5,5 @@
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {
-    lfdpipe_fuzz::read_container("ros1bag", data, lfdpipe_formats::source::ros1bag::read_bytes);
+    lfdpipe_fuzz::read_container("ros1bag", data, lfdpipe_formats::read_ros1_bag_bytes);
 });

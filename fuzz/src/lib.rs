@@ -3,8 +3,8 @@
 //! loop that checks `take_batch` against what `decode` accepted.
 
 use arrow::array::Array;
-use lfdpipe_ingest::decode::Decoder;
-use lfdpipe_formats::source::{Channel, Encoding, Event, ReadOptions, ReadReport, Sink};
+use lfdpipe_ingest::Decoder;
+use lfdpipe_formats::{Channel, Encoding, Event, ReadOptions, ReadReport, Sink};
 use lfdpipe_formats::ReadError;
 use std::collections::HashSet;
 use std::path::Path;
@@ -12,7 +12,7 @@ use std::sync::OnceLock;
 
 // --- container readers ------------------------------------------------------------------
 
-/// A recording reader over bytes in memory: `lfdpipe_formats::source::{ros1bag, mcap}::read_bytes`
+/// A recording reader over bytes in memory: `lfdpipe_formats::{read_ros1_bag_bytes, read_mcap_bytes}`
 /// (the same reader as over a file: the readers' tests compare the two on damaged fixtures).
 pub type ReadFn = fn(&[u8], &Path, ReadOptions, &mut Sink<'_>) -> Result<ReadReport, ReadError>;
 
@@ -218,7 +218,7 @@ pub fn frames_cdr(mut rest: &[u8]) -> Vec<Vec<u8>> {
 
 // --- known bugs -------------------------------------------------------------------------
 
-use lfdpipe_ingest::decode::columns::Col;
+use lfdpipe_ingest::DecodeColumn as Col;
 
 /// Definitions that hit a bug already found and still open (fuzz/README.md, "Crashes found").
 /// `msg_parser` skips them so that a run keeps exploring instead of stopping at the same

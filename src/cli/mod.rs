@@ -7,7 +7,7 @@ use clap::{Args, Parser, Subcommand, ValueEnum};
 use lfdpipe_pipeline::Dag;
 use lfdpipe_pipeline::PipelineSpec;
 use lfdpipe_pipeline::{self as runner, RunOptions};
-use lfdpipe_table::{inspect, tables};
+use lfdpipe_table::{inspect_table, is_parquet, tables};
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 
@@ -181,7 +181,7 @@ enum Command {
     },
 }
 
-/// `synth --format`: the recording formats of [`lfdpipe_formats::record::Format`].
+/// `synth --format`: the recording formats of [`lfdpipe_formats::WriteFormat`].
 #[derive(Clone, Copy, ValueEnum)]
 enum SynthFormat {
     /// ROS 2 CDR messages in one .mcap file per episode.
@@ -194,9 +194,9 @@ enum SynthFormat {
     Ros2Mcap,
 }
 
-impl From<SynthFormat> for lfdpipe_formats::record::Format {
+impl From<SynthFormat> for lfdpipe_formats::WriteFormat {
     fn from(f: SynthFormat) -> Self {
-        use lfdpipe_formats::record::Format;
+        use lfdpipe_formats::WriteFormat as Format;
         match f {
             SynthFormat::Mcap => Format::Mcap,
             SynthFormat::Ros1 => Format::Ros1,
@@ -341,11 +341,11 @@ fn dispatch(cli: Cli) -> Result<i32> {
         }
         Command::Ingest(args) => ingest(args, cli.quiet),
         Command::Inspect { file, head, json } => {
-            if inspect::is_parquet(&file) {
-                let info = inspect::inspect(&file, head)?;
+            if is_parquet(&file) {
+                let info = inspect_table(&file, head)?;
                 print::inspection(&info, json);
             } else {
-                let info = lfdpipe_formats::inspect::inspect_recording(&file)?;
+                let info = lfdpipe_formats::inspect_recording(&file)?;
                 print::recording(&info, json);
             }
             Ok(0)
@@ -398,36 +398,29 @@ fn ingest(args: IngestArgs, quiet: bool) -> Result<i32> {
         raw,
         json,
     } = args;
-    let inputs = lfdpipe_ingest::run::expand_inputs(&inputs)?;
+    let inputs = lfdpipe_ingest::expand_inputs(&inputs)?;
     let show_bar = !json && !quiet && std::io::stderr().is_terminal();
     if let Some(map) = map {
-        let map = lfdpipe_ingest::trajectory::map::TrajectoryMap::read(&map)?;
+        let map = lfdpipe_ingest::TrajectoryMap::read(&map)?;
         if raw {
-            let opts = lfdpipe_ingest::export::IngestOptions { topics, recover };
+            let opts = lfdpipe_ingest::IngestOptions { topics, recover };
             crate::memory::keep_freed_memory();
-            let summaries = lfdpipe_ingest::run::ingest_all(&inputs, &out, &opts, jobs, &|_, _| {})?;
+            let summaries = lfdpipe_ingest::ingest_all(&inputs, &out, &opts, jobs, &|_, _| {})?;
             print::ingest(&summaries, &out, false, true);
         }
-        let total: u64 = inputs
-            .iter()
-            .map(|i| lfdpipe_formats::recording::size_of(&i.path))
-            .sum();
+        let total: u64 = inputs.iter().map(|i| lfdpipe_formats::size_of(&i.path)).sum();
         let bar = print::byte_bar(total, show_bar);
-        let summary = lfdpipe_ingest::trajectory::ingest_trajectories(&inputs, &map, &out, jobs, recover, &|bytes| {
-            bar.set_position(bytes)
-        })?;
+        let summary =
+            lfdpipe_ingest::ingest_trajectories(&inputs, &map, &out, jobs, recover, &|bytes| bar.set_position(bytes))?;
         bar.finish_and_clear();
         print::trajectories(&summary, json, quiet);
         return Ok(0);
     }
-    let opts = lfdpipe_ingest::export::IngestOptions { topics, recover };
-    let total: u64 = inputs
-        .iter()
-        .map(|i| lfdpipe_formats::recording::size_of(&i.path))
-        .sum();
+    let opts = lfdpipe_ingest::IngestOptions { topics, recover };
+    let total: u64 = inputs.iter().map(|i| lfdpipe_formats::size_of(&i.path)).sum();
     let bar = print::byte_bar(total, show_bar);
     crate::memory::keep_freed_memory();
-    let summaries = lfdpipe_ingest::run::ingest_all(&inputs, &out, &opts, jobs, &|bytes, msgs| {
+    let summaries = lfdpipe_ingest::ingest_all(&inputs, &out, &opts, jobs, &|bytes, msgs| {
         bar.set_position(bytes);
         bar.set_message(format!("{msgs} messages"));
     })?;

@@ -1,13 +1,13 @@
 //! Rendering results for people (text) and machines (`--json`).
 
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
-use lfdpipe_formats::inspect::RecordingInfo;
-use lfdpipe_ingest::export::RecordingSummary;
+use lfdpipe_formats::RecordingInfo;
+use lfdpipe_ingest::RecordingSummary;
 use lfdpipe_pipeline::ParamDefault;
 use lfdpipe_pipeline::{Registry, Stage};
 use lfdpipe_pipeline::{RunReport, StageReport, Status};
-use lfdpipe_table::inspect::Inspection;
-use lfdpipe_table::stats::QUANTILES;
+use lfdpipe_table::Inspection;
+use lfdpipe_table::QUANTILES;
 use serde_json::json;
 use std::path::Path;
 
@@ -306,8 +306,8 @@ pub fn synth(s: &lfdpipe_sim::synth::SynthSummary, as_json: bool, quiet: bool) {
         s.seconds
     );
     let pattern = match s.format {
-        lfdpipe_formats::record::Format::Mcap => "*.mcap",
-        lfdpipe_formats::record::Format::Ros1 => "*.bag",
+        lfdpipe_formats::WriteFormat::Mcap => "*.mcap",
+        lfdpipe_formats::WriteFormat::Ros1 => "*.bag",
         _ => "*/",
     };
     println!(
@@ -391,7 +391,7 @@ pub fn ingest(summaries: &[RecordingSummary], out: &Path, as_json: bool, quiet: 
     println!("inventory: {}", out.join("inventory.parquet").display());
 }
 
-pub fn trajectories(s: &lfdpipe_ingest::trajectory::TrajectorySummary, as_json: bool, quiet: bool) {
+pub fn trajectories(s: &lfdpipe_ingest::TrajectorySummary, as_json: bool, quiet: bool) {
     if as_json {
         println!(
             "{}",

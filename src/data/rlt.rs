@@ -112,7 +112,7 @@ fn scene_at(frames: &Frames, row: usize, start: Pose) -> Result<Scene, String> {
         people,
         start,
         goal: Pose::new(gx, gy, gtheta),
-        map: ObstacleMap::new(room, discs, Vec::new(), clearance)?,
+        map: ObstacleMap::new(room, discs, Vec::new(), clearance).map_err(|e| e.to_string())?,
     })
 }
 
@@ -166,9 +166,9 @@ pub fn load(dir: &Path) -> Result<Dataset, StageError> {
 mod tests {
     use super::*;
     use lfdpipe_algo::plan::Robot;
-    use lfdpipe_formats::record::Format;
-    use lfdpipe_ingest::run::Input;
-    use lfdpipe_ingest::trajectory::{ingest_trajectories, map::TrajectoryMap};
+    use lfdpipe_formats::WriteFormat as Format;
+    use lfdpipe_ingest::Input;
+    use lfdpipe_ingest::{ingest_trajectories, TrajectoryMap};
     use lfdpipe_sim::socialnav::Scenario;
     use lfdpipe_sim::synth::socialnav::{demonstration, SocialNavSynth, UNICYCLE};
     use lfdpipe_sim::synth::{stem, write_episode, World};

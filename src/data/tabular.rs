@@ -6,7 +6,7 @@ use lfdpipe_pipeline::StageError;
 use lfdpipe_pipeline::StageResultExt;
 use lfdpipe_sim::tabular::{Scenario, TabularWorld};
 use lfdpipe_sim::{factory, gridworld};
-use lfdpipe_table::mdp::{read_features, read_transitions, MdpInfo};
+use lfdpipe_table::{read_features, read_transitions, MdpInfo};
 use std::path::{Path, PathBuf};
 
 pub const WORLDS: &str = "irlf-gridworld, factory";
@@ -25,7 +25,7 @@ pub fn scenario(world: &str, name: &str) -> Result<Scenario, String> {
         "factory" => Err(format!(
             "scenario `{name}`: the factory world has the one scenario `factory`"
         )),
-        _ => gridworld::scenario(name),
+        _ => gridworld::scenario(name).map_err(|e| e.to_string()),
     }
 }
 

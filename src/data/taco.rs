@@ -5,7 +5,7 @@
 
 use arrow::array::AsArray;
 use arrow::datatypes::{DataType, Int64Type};
-use lfdpipe_algo::taco::train::Demo;
+use lfdpipe_algo::taco::Demo;
 use lfdpipe_pipeline::StageError;
 use lfdpipe_pipeline::StageResultExt;
 use lfdpipe_table::Dataset as TableDataset;
@@ -114,7 +114,7 @@ pub fn load(dir: &Path, subtasks: Option<&[String]>) -> Result<Dataset, StageErr
         }
         if let (Some(truth), Some(index)) = (data.truth.as_mut(), &subtask_index) {
             let path: Vec<usize> = index[from..to].iter().map(|&i| i.max(0) as usize).collect();
-            lfdpipe_algo::taco::align::path_posteriors(&path, sketch.len())
+            lfdpipe_algo::taco::path_posteriors(&path, sketch.len())
                 .map_err(|e| format!("{}: column subtask_index: {e}", where_()))?;
             truth.push(path);
         }

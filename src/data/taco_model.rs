@@ -3,9 +3,9 @@
 //! `subtasks.K.{action,stop}.layers.I.{weight,bias}`, K indexing `subtasks` in the manifest)
 //! and, for CTC-BC, `aligner.safetensors`. Files are written temp + rename.
 
-use lfdpipe_algo::nn::mlp::Nonlinearity;
-use lfdpipe_algo::nn::policy::{ActionSpace, SubPolicy, SubPolicyConfig};
-use lfdpipe_algo::nn::store::{load_policies, to_safetensors, PolicySet};
+use lfdpipe_algo::nn::Nonlinearity;
+use lfdpipe_algo::nn::{load_policies, to_safetensors, PolicySet};
+use lfdpipe_algo::nn::{ActionSpace, SubPolicy, SubPolicyConfig};
 use lfdpipe_pipeline::StageError;
 use lfdpipe_pipeline::StageResultExt;
 use serde::{Deserialize, Serialize};
@@ -84,7 +84,7 @@ pub fn write(
             serde_json::to_string(&manifest.subtasks).unwrap_or_default(),
         ),
     ];
-    let bytes = to_safetensors(&set, &meta)?;
+    let bytes = to_safetensors(&set, &meta).stage_err()?;
     let path = dir.join(POLICIES);
     lfdpipe_fsx::write_atomic(&path, &bytes).in_file(&path)?;
     if let Some(bytes) = aligner {
@@ -120,8 +120,8 @@ pub fn read(dir: &Path) -> Result<(Manifest, Vec<SubPolicy>), StageError> {
 }
 
 /// CTC-BC's aligner, when the model has one.
-pub fn read_aligner(dir: &Path, manifest: &Manifest) -> Result<Option<lfdpipe_algo::taco::ctc::Ctc>, StageError> {
-    use lfdpipe_algo::nn::sequence::{Encoder, SequenceClassifierConfig};
+pub fn read_aligner(dir: &Path, manifest: &Manifest) -> Result<Option<lfdpipe_algo::taco::Ctc>, StageError> {
+    use lfdpipe_algo::nn::{Encoder, SequenceClassifierConfig};
     let Some((kind, hidden, _)) = &manifest.aligner else {
         return Ok(None);
     };
@@ -140,11 +140,11 @@ pub fn read_aligner(dir: &Path, manifest: &Manifest) -> Result<Option<lfdpipe_al
     };
     // Initial weights (overwritten below) take their turn on the one random stream.
     let device = lfdpipe_algo::nn::cpu();
-    let mut net = lfdpipe_algo::nn::seeded(&device, 0, || aligner.init(&device))?;
+    let mut net = lfdpipe_algo::nn::seeded(&device, 0, || aligner.init(&device)).stage_err()?;
     let path = dir.join(ALIGNER);
     let bytes = std::fs::read(&path).in_file(&path)?;
-    lfdpipe_algo::nn::store::load_safetensors(&mut net, bytes).in_file(&path)?;
-    Ok(Some(lfdpipe_algo::taco::ctc::Ctc {
+    lfdpipe_algo::nn::load_safetensors(&mut net, bytes).in_file(&path)?;
+    Ok(Some(lfdpipe_algo::taco::Ctc {
         net,
         state_dim: manifest.state_names.len(),
         epoch_nll: Vec::new(),

@@ -3,8 +3,8 @@
 //! DBSoC or an ablation on the training episodes, predict (v, ω) for every step of every
 //! episode carrying the LSTM state through it, and score both splits by MSE.
 
-use lfdpipe_algo::nn::dbsoc::stream::predict;
-use lfdpipe_algo::nn::dbsoc::train::{train, Episodes, TrainConfig};
+use lfdpipe_algo::nn::dbsoc::predict;
+use lfdpipe_algo::nn::dbsoc::{train, Episodes, TrainConfig};
 use lfdpipe_algo::nn::dbsoc::{Dbsoc, DbsocConfig};
 
 /// Episodes as per-step rows (see [`Episodes`]), owned.
@@ -105,7 +105,7 @@ pub fn run(
         return Err("no training episodes: every episode is held out".into());
     }
     let device = lfdpipe_algo::nn::cpu_autodiff();
-    let model = lfdpipe_algo::nn::seeded(&device, config.seed, || net.init(&device))?;
+    let model = lfdpipe_algo::nn::seeded(&device, config.seed, || net.init(&device)).map_err(|e| e.to_string())?;
     use burn::module::Module;
     let held_out = data.select(test);
     let every_row = vec![true; held_out.targets.len() / 2];
@@ -125,12 +125,13 @@ pub fn run(
         };
         epoch_test_mse.push(test_mse);
         progress(epoch, loss, test_mse);
-    })?;
+    })
+    .map_err(|e| e.to_string())?;
     if let Some(e) = failed {
         return Err(format!("scoring the test episodes during training: {e}"));
     }
     let model = trained.model.valid();
-    let predictions = predict(&model, &data.view())?;
+    let predictions = predict(&model, &data.view()).map_err(|e| e.to_string())?;
     let test_rows: Vec<bool> = data
         .lengths
         .iter()

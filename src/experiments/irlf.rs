@@ -117,15 +117,15 @@ fn demos_from(
 ) -> Result<Demos, String> {
     let initial = uniform_over(mdp.n_states(), states);
     let feature_expectations = if p.demos_per_state == 0 {
-        model_feature_expectations(mdp, expert, &initial, p.discount)?
+        model_feature_expectations(mdp, expert, &initial, p.discount).map_err(|e| e.to_string())?
     } else {
         let mut trajectories = Vec::new();
         for &s in states {
             for _ in 0..p.demos_per_state {
-                trajectories.push(sample_trajectory(mdp, expert, s, rng)?);
+                trajectories.push(sample_trajectory(mdp, expert, s, rng).map_err(|e| e.to_string())?);
             }
         }
-        empirical_feature_expectations(mdp, &trajectories, p.discount)?
+        empirical_feature_expectations(mdp, &trajectories, p.discount).map_err(|e| e.to_string())?
     };
     Ok(Demos {
         feature_expectations,
@@ -154,14 +154,15 @@ pub fn run(
             return Err(format!("{what} = {k} must be between 1 and the {n} states"));
         }
     }
-    let plan =
-        |w: &[f64]| -> Result<SoftPolicy, String> { soft_value_iteration(mdp, &mdp.reward(w)?, p.horizon, p.discount) };
-    let expert_d = plan(&scenario.w_success)?;
-    let expert_f = plan(&scenario.w_failure)?;
+    let plan = |w: &[f64]| -> Result<SoftPolicy, lfdpipe_algo::AlgoError> {
+        soft_value_iteration(mdp, &mdp.reward(w)?, p.horizon, p.discount)
+    };
+    let expert_d = plan(&scenario.w_success).map_err(|e| e.to_string())?;
+    let expert_f = plan(&scenario.w_failure).map_err(|e| e.to_string())?;
     // The thesis draws test states uniformly over the state space: use all of them.
     let test = vec![1.0 / n as f64; n];
     let score = |policy: &SoftPolicy| -> Result<(f64, f64), String> {
-        let mu = model_feature_expectations(mdp, policy, &test, p.discount)?;
+        let mu = model_feature_expectations(mdp, policy, &test, p.discount).map_err(|e| e.to_string())?;
         Ok((dot(&scenario.w_success, &mu), dot(&scenario.w_failure, &mu)))
     };
     let mut rows = Vec::new();
@@ -222,7 +223,8 @@ pub fn run(
                     lambda: it.lambda,
                 }),
                 Err(e) => failed = Some(e),
-            })?;
+            })
+            .map_err(|e| e.to_string())?;
             if let Some(e) = failed {
                 return Err(e);
             }

@@ -6,9 +6,9 @@
 //! initial cost's cost difference and the learning time come with it.
 
 use lfdpipe_algo::plan::{Pose, Robot};
-use lfdpipe_algo::rlt::features::dot;
-use lfdpipe_algo::rlt::learn::{tree_seed, Prepared};
+use lfdpipe_algo::rlt::dot;
 use lfdpipe_algo::rlt::{cost_difference, learn, Config, Demo, Method, PlannerConfig, Social, K};
+use lfdpipe_algo::rlt::{tree_seed, Prepared};
 use lfdpipe_sim::socialnav::{w_gt, Scenario};
 use rand::seq::SliceRandom;
 use rayon::prelude::*;
@@ -180,7 +180,9 @@ pub fn test_planners(
             if !which.contains(&i) {
                 return Ok(None);
             }
-            Prepared::new(s.method, &planner, &d.scene, Social::S1, None, tree_seed(seed, i, 0)).map(Some)
+            Prepared::new(s.method, &planner, &d.scene, Social::S1, None, tree_seed(seed, i, 0))
+                .map(Some)
+                .map_err(|e| e.to_string())
         })
         .collect()
 }
@@ -203,7 +205,9 @@ fn plan_tests(
                 .get(i)
                 .and_then(Option::as_ref)
                 .ok_or_else(|| format!("no test planner for demonstration {i}"))?;
-            let planned = planner.plan(cfg, &d.scene, Social::S1, None, tree_seed(seed, i, 0), w, 0.0)?;
+            let planned = planner
+                .plan(cfg, &d.scene, Social::S1, None, tree_seed(seed, i, 0), w, 0.0)
+                .map_err(|e| e.to_string())?;
             let q = cost_difference(&w_true, gt, &d.scene, &planned.path, &d.path);
             Ok((planned.path, q))
         })
@@ -256,7 +260,8 @@ pub fn run_split(
             inner.push(dot(&g, &it.gradient));
         }
         previous = Some(it.gradient);
-    })?;
+    })
+    .map_err(|e| e.to_string())?;
     let learn_seconds = clock() - started;
     let seed = eval_seed(p);
     let after = plan_tests(demos, &test, planners, &planner, &learned.weights, gt, seed)?;

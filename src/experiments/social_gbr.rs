@@ -3,13 +3,13 @@
 //! boosted ensemble per output (v, ω) fitted on the training frames, and the MSE of it and of the
 //! thesis' hard-coded controller on both splits.
 
-use lfdpipe_algo::gbr::regressor::mse;
+use lfdpipe_algo::gbr::mse;
 use lfdpipe_algo::gbr::{Features, GbrParams, Regressor};
-use lfdpipe_algo::social::hardcoded::HardCoded;
-use lfdpipe_algo::social::vector::{stacked, FEATURES};
 use lfdpipe_algo::social::Episode;
-use lfdpipe_table::gbr_features::GbrFeatures;
-use lfdpipe_table::predictions::Predictions;
+use lfdpipe_algo::social::HardCoded;
+use lfdpipe_algo::social::{stacked, FEATURES};
+use lfdpipe_table::GbrFeatures;
+use lfdpipe_table::Predictions;
 
 /// What the protocol is run with.
 #[derive(Debug, Clone, PartialEq)]
@@ -53,8 +53,8 @@ const SPLITS: [&str; 2] = ["train", "test"];
 /// Run the protocol on `episodes`; `params_json` is stored with the features (the stage's
 /// record of every setting).
 pub fn run(episodes: &[Episode], s: &GbrSettings, params_json: String) -> Result<GbrOutcome, String> {
-    s.params.validate()?;
-    s.hard_coded.validate()?;
+    s.params.validate().map_err(|e| e.to_string())?;
+    s.hard_coded.validate().map_err(|e| e.to_string())?;
     let test = super::social_split::test_episodes(episodes.len(), s.test_fraction, s.split_seed)?;
     let mut features = GbrFeatures {
         params_json,
@@ -73,7 +73,11 @@ pub fn run(episodes: &[Episode], s: &GbrSettings, params_json: String) -> Result
         }
         let split = SPLITS[*is_test as usize];
         let width = s.t * FEATURES * s.k;
-        for (i, row) in stacked(&e.people, s.k, s.t)?.chunks(width).enumerate() {
+        for (i, row) in stacked(&e.people, s.k, s.t)
+            .map_err(|e| e.to_string())?
+            .chunks(width)
+            .enumerate()
+        {
             let [v, w] = e.actions[i].map(f64::from);
             features.split.push(split.to_string());
             features.x.push(row.to_vec());
@@ -86,7 +90,7 @@ pub fn run(episodes: &[Episode], s: &GbrSettings, params_json: String) -> Result
             predictions.frame_index.push(i as i64);
             predictions.v.push(v);
             predictions.w.push(w);
-            let [hv, hw] = s.hard_coded.command(&e.people[i])?;
+            let [hv, hw] = s.hard_coded.command(&e.people[i]).map_err(|e| e.to_string())?;
             hard[0].push(hv as f64);
             hard[1].push(hw as f64);
         }
@@ -98,10 +102,11 @@ pub fn run(episodes: &[Episode], s: &GbrSettings, params_json: String) -> Result
     };
     let train_rows = rows_of("train");
     let pick = |values: &[f64], rows: &[usize]| -> Vec<f64> { rows.iter().map(|&i| values[i]).collect() };
-    let x_train = Features::from_rows(&train_rows.iter().map(|&i| &features.x[i][..]).collect::<Vec<_>>())?;
-    let v = Regressor::fit(&x_train, &pick(&features.y_v, &train_rows), &s.params)?;
-    let w = Regressor::fit(&x_train, &pick(&features.y_w, &train_rows), &s.params)?;
-    let x_all = Features::from_rows(&features.x)?;
+    let x_train = Features::from_rows(&train_rows.iter().map(|&i| &features.x[i][..]).collect::<Vec<_>>())
+        .map_err(|e| e.to_string())?;
+    let v = Regressor::fit(&x_train, &pick(&features.y_v, &train_rows), &s.params).map_err(|e| e.to_string())?;
+    let w = Regressor::fit(&x_train, &pick(&features.y_w, &train_rows), &s.params).map_err(|e| e.to_string())?;
+    let x_all = Features::from_rows(&features.x).map_err(|e| e.to_string())?;
     predictions.v_pred = v.predict(&x_all);
     predictions.w_pred = w.predict(&x_all);
     let mut scores = Vec::new();

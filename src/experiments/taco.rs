@@ -5,11 +5,11 @@
 //! elsewhere or has not stopped after 100 steps; a task succeeds only if every sub-task does.
 //! Also the alignment accuracy of decoded segmentations.
 
-use lfdpipe_algo::nn::policy::SubPolicy;
-use lfdpipe_algo::nn::sequence::Encoder;
 use lfdpipe_algo::nn::Device;
-use lfdpipe_algo::taco::ctc::{train_ctc, Ctc, CtcConfig};
-use lfdpipe_algo::taco::train::{align_demos, train, train_on_paths, Decode, Demo, Segmentation, TacoConfig};
+use lfdpipe_algo::nn::Encoder;
+use lfdpipe_algo::nn::SubPolicy;
+use lfdpipe_algo::taco::{align_demos, train, train_on_paths, Decode, Demo, Segmentation, TacoConfig};
+use lfdpipe_algo::taco::{train_ctc, Ctc, CtcConfig};
 use lfdpipe_sim::navworld::{collection_demo, Config, NavWorld, ACTION_DIM, LANDMARKS, STATE_DIM};
 use rand::Rng;
 
@@ -41,7 +41,7 @@ pub fn rollout(policies: &dyn SubPolicies, sketch: &[usize], seed: u64, episode:
     // The world and the STOP draws use separate streams, so a policy that stops differently
     // still meets the same landmarks and noise.
     let world_rng = lfdpipe_sim::episode_rng(seed ^ 0x005e_ed0f_7ac0, episode);
-    let mut world = NavWorld::reset(cfg, sketch, world_rng)?;
+    let mut world = NavWorld::reset(cfg, sketch, world_rng).map_err(|e| e.to_string())?;
     let mut state = world.state();
     let mut done = 0;
     for &landmark in sketch {
@@ -240,12 +240,12 @@ pub fn fit(
     let cfg = &settings.taco;
     let (policies, aligner, epoch_nll) = match method {
         Method::Taco => {
-            let t = train(demos, cfg, device)?;
+            let t = train(demos, cfg, device).map_err(|e| e.to_string())?;
             (t.policies, None, t.epoch_nll)
         }
         Method::GtBc => {
             let truth = truth.ok_or("gt-bc needs the ground-truth segmentation (a subtask_index column)")?;
-            let t = train_on_paths(demos, truth, cfg, device)?;
+            let t = train_on_paths(demos, truth, cfg, device).map_err(|e| e.to_string())?;
             (t.policies, None, t.epoch_nll)
         }
         Method::CtcBcMlp | Method::CtcBcGru => {
@@ -270,10 +270,11 @@ pub fn fit(
                     seed: cfg.seed,
                 },
                 device,
-            )?;
+            )
+            .map_err(|e| e.to_string())?;
             // The argmax alignment of the training set is the segmentation to clone.
-            let paths = positions(ctc.align(demos, Decode::Viterbi)?);
-            let t = train_on_paths(demos, &paths, cfg, device)?;
+            let paths = positions(ctc.align(demos, Decode::Viterbi).map_err(|e| e.to_string())?);
+            let t = train_on_paths(demos, &paths, cfg, device).map_err(|e| e.to_string())?;
             (t.policies, Some(ctc), t.epoch_nll)
         }
     };
@@ -294,6 +295,7 @@ impl Fitted {
             Some(ctc) => ctc.align(demos, how),
             None => align_demos(&self.policies, demos, self.state_dim, how),
         }
+        .map_err(|e| e.to_string())
     }
 }
 
@@ -401,9 +403,9 @@ pub fn claims(rows: &[EvalRow], close: f64) -> serde_json::Value {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use lfdpipe_algo::nn::mlp::Nonlinearity;
-    use lfdpipe_algo::nn::policy::{ActionSpace, SubPolicyConfig};
-    use lfdpipe_algo::taco::train::{align_demos, train, Decode, TacoConfig};
+    use lfdpipe_algo::nn::Nonlinearity;
+    use lfdpipe_algo::nn::{ActionSpace, SubPolicyConfig};
+    use lfdpipe_algo::taco::{align_demos, train, Decode, TacoConfig};
 
     /// The expert as sub-policies: heads for its landmark (read from the relative state) and
     /// STOPs once close.

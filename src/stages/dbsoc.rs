@@ -20,13 +20,13 @@ use super::params::Params;
 use crate::data::social as social_data;
 use crate::experiments::dbsoc::{run, Data, Mse};
 use crate::experiments::social_split::test_episodes;
-use lfdpipe_algo::nn::dbsoc::train::TrainConfig;
+use lfdpipe_algo::nn::dbsoc::TrainConfig;
 use lfdpipe_algo::nn::dbsoc::{DbsocConfig as NetConfig, Variant};
-use lfdpipe_algo::social::image::{ImageSpec, Renderer};
 use lfdpipe_algo::social::Episode;
+use lfdpipe_algo::social::{ImageSpec, Renderer};
 use lfdpipe_pipeline::{KindDoc, ParamDecl, ParamDefault as D, ParamType as T, StageResultExt};
 use lfdpipe_pipeline::{Stage, StageContext, StageError, StageSpec};
-use lfdpipe_table::metrics::Metrics;
+use lfdpipe_table::Metrics;
 
 pub struct Dbsoc;
 
@@ -91,7 +91,7 @@ impl DbsocConfig {
         let net = NetConfig {
             variant,
             image: [rows, cols],
-            vector: lfdpipe_algo::social::vector::FEATURES * people,
+            vector: lfdpipe_algo::social::FEATURES * people,
             conv_layers: 3,
             filters: p.usize("filters", 10)?,
             hidden: p.usizes("hidden", &[200, 100])?,
@@ -133,7 +133,7 @@ fn inputs(episodes: &[Episode], s: &DbsocConfig) -> Result<Data, String> {
             if s.net.variant.uses_image() {
                 data.inputs.extend(s.image.render(people));
             } else {
-                data.inputs.extend(lfdpipe_algo::social::vector::step(people, s.people));
+                data.inputs.extend(lfdpipe_algo::social::step(people, s.people));
             }
             data.targets.extend_from_slice(action);
         }
@@ -220,7 +220,7 @@ impl Stage for Dbsoc {
             shape("filters", s.net.filters.to_string()),
             shape("hidden", format!("{:?}", s.net.hidden)),
         ];
-        let bytes = lfdpipe_algo::nn::store::to_safetensors(&outcome.model, &meta)?;
+        let bytes = lfdpipe_algo::nn::to_safetensors(&outcome.model, &meta).stage_err()?;
         let path = out.join("model.safetensors");
         lfdpipe_fsx::write_atomic(&path, &bytes).in_file(&path)?;
 
@@ -261,8 +261,7 @@ impl Stage for Dbsoc {
             ("lfdpipe.table".to_string(), "\"predictions\"".to_string()),
             ("stage".to_string(), ctx.name.to_string()),
         ];
-        lfdpipe_table::parquet_io::write_parquet(&out.join("predictions.parquet"), schema, &[batch], &table_meta)
-            .stage_err()?;
+        lfdpipe_table::write_parquet(&out.join("predictions.parquet"), schema, &[batch], &table_meta).stage_err()?;
 
         let [train_mse, test_mse] = [mse_row(outcome.train), mse_row(outcome.test)];
         let pick = |k: usize| vec![train_mse[k], test_mse[k]];

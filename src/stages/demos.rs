@@ -91,7 +91,7 @@ impl Stage for Demos {
         let s = DemosConfig::from_params(ctx.params)?;
         let w = world(&s.world)?;
         let sc = scenario(&s.world, &s.scenario)?;
-        let mdp = mdp_of(&w)?;
+        let mdp = mdp_of(&w).stage_err()?;
         let mut frames = Frames {
             fps: 1.0,
             state_names: w.state_vars.iter().map(|(n, _)| n.to_string()).collect(),
@@ -104,12 +104,13 @@ impl Stage for Demos {
             (Label::Success, &sc.w_success, s.success),
             (Label::Failure, &sc.w_failure, s.failure),
         ] {
-            let expert = soft_value_iteration(&mdp, &mdp.reward(weights)?, s.horizon, s.discount)?;
+            let expert =
+                soft_value_iteration(&mdp, &mdp.reward(weights).stage_err()?, s.horizon, s.discount).stage_err()?;
             // One stream per label, so adding failures never changes the successes.
             let mut rng = lfdpipe_sim::episode_rng(s.seed, label as u64);
             for _ in 0..count {
                 let s0 = rng.random_range(0..w.n_states);
-                let trajectory = sample_trajectory(&mdp, &expert, s0, &mut rng)?;
+                let trajectory = sample_trajectory(&mdp, &expert, s0, &mut rng).stage_err()?;
                 let index = episodes.len() as i64;
                 let from = frames.len() as i64;
                 for (t, &(state, action)) in trajectory.iter().enumerate() {

@@ -11,8 +11,8 @@ use lfdpipe_algo::estimate::Discretizer;
 use lfdpipe_algo::mdp::{empirical_feature_expectations, initial_distribution};
 use lfdpipe_pipeline::{KindDoc, ParamDecl, ParamDefault as D, ParamType as T, StageResultExt};
 use lfdpipe_pipeline::{Stage, StageContext, StageError, StageSpec};
-use lfdpipe_table::mdp::{write_expectations, write_initial, Expectation, MdpInfo};
 use lfdpipe_table::{read_episodes, Frames, Label};
+use lfdpipe_table::{write_expectations, write_initial, Expectation, MdpInfo};
 
 pub struct FeatureExpectations;
 
@@ -57,7 +57,10 @@ pub fn discretizers(info: &MdpInfo) -> Result<(Discretizer, Discretizer), String
         Some(e) => e.clone(),
         None => vec![integer_bins(info.n_actions)],
     };
-    Ok((Discretizer::new(states)?, Discretizer::new(actions)?))
+    Ok((
+        Discretizer::new(states).map_err(|e| e.to_string())?,
+        Discretizer::new(actions).map_err(|e| e.to_string())?,
+    ))
 }
 
 impl Stage for FeatureExpectations {
@@ -147,9 +150,9 @@ impl Stage for FeatureExpectations {
             sets.push(Expectation {
                 dataset: label.as_str().into(),
                 kind: "empirical".into(),
-                values: empirical_feature_expectations(&mdp, ts, discount)?,
+                values: empirical_feature_expectations(&mdp, ts, discount).stage_err()?,
             });
-            let p0 = initial_distribution(info.n_states, ts)?;
+            let p0 = initial_distribution(info.n_states, ts).stage_err()?;
             initial.extend(
                 p0.iter()
                     .enumerate()

@@ -10,11 +10,11 @@
 use super::params::Params;
 use crate::experiments::social_gbr::{self, GbrSettings};
 use lfdpipe_algo::gbr::GbrParams;
-use lfdpipe_algo::social::hardcoded::HardCoded;
-use lfdpipe_algo::social::vector::{GBR_PEOPLE, GBR_STEPS};
+use lfdpipe_algo::social::HardCoded;
+use lfdpipe_algo::social::{GBR_PEOPLE, GBR_STEPS};
 use lfdpipe_pipeline::{KindDoc, ParamDecl, ParamDefault as D, ParamType as T, StageResultExt};
 use lfdpipe_pipeline::{Stage, StageContext, StageError, StageSpec};
-use lfdpipe_table::metrics::Metrics;
+use lfdpipe_table::Metrics;
 
 pub struct Gbr;
 
@@ -71,7 +71,7 @@ impl GbrConfig {
         if !(s.test_fraction > 0.0 && s.test_fraction < 1.0) {
             return Err("param `test_fraction` of the gbr stage must be in (0, 1), e.g. test_fraction = 0.2".into());
         }
-        s.params.validate()?;
+        s.params.validate().stage_err()?;
         Ok(GbrConfig { task, settings: s })
     }
 }
@@ -146,7 +146,7 @@ impl Stage for Gbr {
         std::fs::create_dir_all(out).in_file(out)?;
         for (name, model) in [("model_v.json", &outcome.v), ("model_w.json", &outcome.w)] {
             let path = out.join(name);
-            lfdpipe_fsx::write_atomic(&path, model.to_json()?.as_bytes()).in_file(&path)?;
+            lfdpipe_fsx::write_atomic(&path, model.to_json().stage_err()?.as_bytes()).in_file(&path)?;
         }
         outcome
             .predictions

@@ -3,9 +3,9 @@
 //! episodes.parquet) as `lfdpipe ingest --map`.
 
 use super::params::Params;
-use lfdpipe_ingest::export::IngestOptions;
-use lfdpipe_ingest::run::{expand_inputs, ingest_all};
-use lfdpipe_ingest::trajectory::{ingest_trajectories, map::TrajectoryMap};
+use lfdpipe_ingest::IngestOptions;
+use lfdpipe_ingest::{expand_inputs, ingest_all};
+use lfdpipe_ingest::{ingest_trajectories, TrajectoryMap};
 use lfdpipe_pipeline::{KindDoc, ParamDecl, ParamDefault as D, ParamType as T, StageResultExt};
 use lfdpipe_pipeline::{Stage, StageContext, StageError, StageSpec};
 use std::path::{Path, PathBuf};
@@ -161,10 +161,7 @@ impl Stage for Ingest {
                 i
             })
             .collect();
-        let total: u64 = inputs
-            .iter()
-            .map(|i| lfdpipe_formats::recording::size_of(&i.path))
-            .sum();
+        let total: u64 = inputs.iter().map(|i| lfdpipe_formats::size_of(&i.path)).sum();
         ctx.progress.set_total(total);
         let out = &ctx.outs[0];
         let jobs = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);

@@ -13,10 +13,10 @@ use lfdpipe_algo::irl::{learn, Config, Demos, Method};
 use lfdpipe_algo::mdp::{model_feature_expectations, Mdp, SoftPolicy};
 use lfdpipe_pipeline::{KindDoc, ParamDecl, ParamDefault as D, ParamType as T, StageResultExt};
 use lfdpipe_pipeline::{Stage, StageContext, StageError, StageSpec};
-use lfdpipe_table::mdp::{
+use lfdpipe_table::Metrics;
+use lfdpipe_table::{
     read_expectations, read_initial, write_expectations, write_policy, write_reward, write_weights, Expectation,
 };
-use lfdpipe_table::metrics::Metrics;
 
 pub struct Irl;
 
@@ -114,7 +114,7 @@ fn expectation_sets(
             sets.push(Expectation {
                 dataset: set.into(),
                 kind: "model".into(),
-                values: model_feature_expectations(mdp, policy, &demos.initial, discount)?,
+                values: model_feature_expectations(mdp, policy, &demos.initial, discount).map_err(|e| e.to_string())?,
             });
             sets.push(Expectation {
                 dataset: set.into(),
@@ -209,7 +209,7 @@ impl Stage for Irl {
         crate::memory::keep_freed_memory();
         let learned = learn(&mdp, &d, f.as_ref(), &cfg, |it, policy| {
             let values = truth.as_ref().map(|(sc, test)| {
-                let mu = model_feature_expectations(&mdp, policy, test, cfg.discount)?;
+                let mu = model_feature_expectations(&mdp, policy, test, cfg.discount).map_err(|e| e.to_string())?;
                 let dot = |w: &[f64]| w.iter().zip(&mu).map(|(a, b)| a * b).sum::<f64>();
                 Ok::<_, String>((dot(&sc.w_success), dot(&sc.w_failure)))
             });
@@ -222,7 +222,8 @@ impl Stage for Irl {
             };
             curve.push((it.iteration, it.grad_norm, it.lambda, values));
             ctx.progress.advance(1);
-        })?;
+        })
+        .stage_err()?;
         if let Some(e) = failed {
             return Err(e.into());
         }
@@ -240,7 +241,7 @@ impl Stage for Irl {
         write_reward(
             &out.join("reward.parquet"),
             info.n_actions,
-            &mdp.reward(&learned.weights)?,
+            &mdp.reward(&learned.weights).stage_err()?,
         )
         .stage_err()?;
         let pol = &learned.policy;

@@ -8,7 +8,7 @@ use crate::experiments::irlf::{self, claims, parse_method, Protocol, Row};
 use lfdpipe_pipeline::{KindDoc, ParamDecl, ParamDefault as D, ParamType as T, StageResultExt};
 use lfdpipe_pipeline::{Stage, StageContext, StageError, StageSpec};
 use lfdpipe_sim::{factory, gridworld};
-use lfdpipe_table::metrics::Metrics;
+use lfdpipe_table::Metrics;
 
 pub struct IrlfExperiment;
 
@@ -62,7 +62,7 @@ impl IrlfExperimentConfig {
                 return Err(format!("scenario `{s}`: the factory world has the one scenario `factory`").into());
             }
             if world == "irlf-gridworld" {
-                gridworld::scenario(s)?;
+                gridworld::scenario(s).stage_err()?;
             }
         }
         let methods = p
@@ -176,14 +176,14 @@ impl Stage for IrlfExperiment {
             "factory" => factory::world(),
             _ => gridworld::world(),
         };
-        let mdp = lfdpipe_sim::tabular::mdp_of(&world)?;
+        let mdp = lfdpipe_sim::tabular::mdp_of(&world).stage_err()?;
         let jobs = s.scenarios.len() * s.sizes.len() * s.methods.len() * s.protocol.runs;
         ctx.progress.set_total(jobs as u64);
         let mut rows = Vec::new();
         for name in &s.scenarios {
             let scenario = match s.world.as_str() {
                 "factory" => factory::scenario(),
-                _ => gridworld::scenario(name)?,
+                _ => gridworld::scenario(name).stage_err()?,
             };
             for &n in &s.sizes {
                 let protocol = Protocol {

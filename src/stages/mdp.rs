@@ -10,8 +10,8 @@ use crate::data::tabular::world;
 use lfdpipe_algo::estimate::{onehot_state_features, transitions_from_counts, Discretizer};
 use lfdpipe_pipeline::{KindDoc, ParamDecl, ParamDefault as D, ParamType as T, StageResultExt};
 use lfdpipe_pipeline::{Stage, StageContext, StageError, StageSpec};
-use lfdpipe_table::mdp::{write_features, write_initial, write_transitions, MdpInfo};
 use lfdpipe_table::Frames;
+use lfdpipe_table::{write_features, write_initial, write_transitions, MdpInfo};
 use std::path::Path;
 
 pub struct MdpStage;
@@ -136,7 +136,7 @@ impl Stage for MdpStage {
         match MdpConfig::from_params(ctx.params)? {
             MdpConfig::World(name) => {
                 let w = world(&name)?;
-                w.check()?;
+                w.check().stage_err()?;
                 let info = MdpInfo {
                     n_states: w.n_states,
                     n_actions: w.n_actions,
@@ -176,7 +176,8 @@ impl Stage for MdpStage {
                     names
                 };
                 let trajectories = trajectories(&frames, 0..frames.len(), &states, &actions).in_file(path)?;
-                let transitions = transitions_from_counts(states.size(), actions.size(), &trajectories, prior)?;
+                let transitions =
+                    transitions_from_counts(states.size(), actions.size(), &trajectories, prior).stage_err()?;
                 let (rows, feature_names) = onehot_state_features(&states, &names);
                 let features: Vec<_> = rows
                     .iter()

@@ -11,7 +11,7 @@ use crate::report::plot::{write_panels, Curve, Panel};
 use lfdpipe_pipeline::Located;
 use lfdpipe_pipeline::{KindDoc, ParamDecl, ParamDefault as D, ParamType as T, StageResultExt};
 use lfdpipe_pipeline::{Stage, StageContext, StageError, StageSpec};
-use lfdpipe_table::metrics::MetricsTable;
+use lfdpipe_table::MetricsTable;
 use std::collections::BTreeMap;
 
 pub struct Plot;
@@ -228,7 +228,7 @@ pub(super) fn check_figure_outs(outs: &[Located<String>]) -> Result<(), StageErr
 #[cfg(test)]
 mod tests {
     use super::*;
-    use lfdpipe_table::metrics::Metrics;
+    use lfdpipe_table::Metrics;
 
     #[test]
     fn by_makes_a_point_per_value_with_x_and_y_averaged_in_x_order() {

@@ -21,7 +21,7 @@ use lfdpipe_pipeline::{KindDoc, ParamDecl, ParamDefault as D, ParamType as T, St
 use lfdpipe_pipeline::{Stage, StageContext, StageError, StageSpec};
 use lfdpipe_sim::socialnav::Scenario;
 use lfdpipe_sim::synth::socialnav::UNICYCLE;
-use lfdpipe_table::metrics::Metrics;
+use lfdpipe_table::Metrics;
 
 pub struct Rlt;
 

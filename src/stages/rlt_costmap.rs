@@ -8,11 +8,11 @@
 use super::params::Params;
 use crate::data::rlt as rlt_data;
 use crate::report::costmap::{write_costmap, CostMap};
-use lfdpipe_algo::rlt::features::cost_grid;
+use lfdpipe_algo::rlt::cost_grid;
 use lfdpipe_algo::rlt::{feature_names, Social, K};
 use lfdpipe_pipeline::{KindDoc, ParamDecl, ParamDefault as D, ParamType as T, StageResultExt};
 use lfdpipe_pipeline::{Stage, StageContext, StageError, StageSpec};
-use lfdpipe_table::metrics::MetricsTable;
+use lfdpipe_table::MetricsTable;
 
 pub struct RltCostmap;
 

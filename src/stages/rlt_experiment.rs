@@ -12,7 +12,7 @@ use lfdpipe_algo::rlt::{feature_names, Method, Social, K};
 use lfdpipe_pipeline::{KindDoc, ParamDecl, ParamDefault as D, ParamType as T, StageResultExt};
 use lfdpipe_pipeline::{Stage, StageContext, StageError, StageSpec};
 use lfdpipe_sim::socialnav::{Scenario, World};
-use lfdpipe_table::metrics::Metrics;
+use lfdpipe_table::Metrics;
 
 pub struct RltExperiment;
 
@@ -135,7 +135,8 @@ impl RltExperimentConfig {
             .strings("scenarios", &["unknown-weights"])?
             .iter()
             .map(|s| Scenario::parse(s))
-            .collect::<Result<Vec<_>, _>>()?;
+            .collect::<Result<Vec<_>, _>>()
+            .stage_err()?;
         let default_methods: &[&str] = match robot {
             Robot::Holonomic => &["rlt", "rlt-nc", "mmp"],
             Robot::Unicycle { .. } => &["rlt", "rlt-nc"],
@@ -144,7 +145,8 @@ impl RltExperimentConfig {
             .strings("methods", default_methods)?
             .iter()
             .map(|m| Method::parse(m))
-            .collect::<Result<Vec<_>, _>>()?;
+            .collect::<Result<Vec<_>, _>>()
+            .stage_err()?;
         let vertices = p.usizes("rrt_vertices", &[1000])?;
         let resolutions = match p.raw("grid_resolutions") {
             None => vec![0.2],
@@ -281,7 +283,9 @@ impl Stage for RltExperiment {
         for &scenario in &s.scenarios {
             ctx.progress
                 .message(&format!("{}: ground-truth demonstrations", scenario.name()));
-            let demos = World::default().demonstrations(p.robot, scenario, s.demos, s.demo_vertices, p.seed)?;
+            let demos = World::default()
+                .demonstrations(p.robot, scenario, s.demos, s.demo_vertices, p.seed)
+                .stage_err()?;
             let protocol = Protocol { scenario, ..p.clone() };
             ctx.progress.message(scenario.name());
             let r = rlt::run(

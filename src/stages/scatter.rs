@@ -15,8 +15,8 @@ use arrow::array::{Array, AsArray};
 use arrow::datatypes::{DataType, Float64Type};
 use lfdpipe_pipeline::{KindDoc, ParamDecl, ParamDefault as D, ParamType as T, StageResultExt};
 use lfdpipe_pipeline::{Stage, StageContext, StageError, StageSpec};
-use lfdpipe_table::metrics::MetricsTable;
-use lfdpipe_table::parquet_io::read_parquet;
+use lfdpipe_table::read_parquet;
+use lfdpipe_table::MetricsTable;
 use std::path::{Path, PathBuf};
 
 pub struct Scatter;
@@ -210,7 +210,7 @@ impl Stage for Scatter {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use lfdpipe_table::metrics::Metrics;
+    use lfdpipe_table::Metrics;
 
     fn params(extra: &str) -> ScatterConfig {
         ScatterConfig::from_params(&toml::from_str(extra).unwrap()).unwrap()

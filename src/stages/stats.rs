@@ -5,8 +5,8 @@ use super::params::Params;
 use arrow::array::{ArrayRef, Float64Array, Int64Array, RecordBatch, StringArray};
 use lfdpipe_pipeline::{KindDoc, ParamDecl, ParamDefault as D, ParamType as T, StageResultExt};
 use lfdpipe_pipeline::{Stage, StageContext, StageError, StageSpec};
-use lfdpipe_table::stats::{to_lerobot_json, StatsAccumulator, QUANTILES};
 use lfdpipe_table::{read_parquet, tables, write_parquet};
+use lfdpipe_table::{to_lerobot_json, StatsAccumulator, QUANTILES};
 use std::path::PathBuf;
 use std::sync::Arc;
 
@@ -119,7 +119,7 @@ impl Stage for Stats {
                         .map(|c| spec.field(c.name, None).expect("declared column"))
                         .collect::<Vec<_>>(),
                 ));
-                let f64col = |get: &dyn Fn(&lfdpipe_table::stats::ElementStats) -> Option<f64>| -> ArrayRef {
+                let f64col = |get: &dyn Fn(&lfdpipe_table::ElementStats) -> Option<f64>| -> ArrayRef {
                     Arc::new(stats.iter().map(get).collect::<Float64Array>())
                 };
                 let mut columns: Vec<ArrayRef> = vec![

@@ -2,7 +2,8 @@
 //! out directory, as `lfdpipe synth`. Params: `world`, `episodes`, `seed`, `format`.
 
 use super::params::Params;
-use lfdpipe_formats::record::Format;
+use lfdpipe_formats::WriteFormat as Format;
+use lfdpipe_pipeline::StageResultExt;
 use lfdpipe_pipeline::{KindDoc, ParamDecl, ParamDefault as D, ParamType as T};
 use lfdpipe_pipeline::{Stage, StageContext, StageError, StageSpec};
 use lfdpipe_sim::synth::{self, SynthOptions};
@@ -101,7 +102,7 @@ impl Stage for Synth {
     fn run(&self, ctx: &StageContext) -> Result<(), StageError> {
         let opts = SynthConfig::from_params(ctx.params)?.options;
         ctx.progress.set_total(opts.episodes);
-        synth::synthesize(&opts, &ctx.outs[0], &|_, _| ctx.progress.advance(1))?;
+        synth::synthesize(&opts, &ctx.outs[0], &|_, _| ctx.progress.advance(1)).stage_err()?;
         Ok(())
     }
 }

@@ -10,13 +10,13 @@ use super::params::Params;
 use crate::data::taco::{self as taco_data, Dataset};
 use crate::data::taco_model::{self, nonlinearity, Manifest};
 use crate::experiments::taco::{fit, Fitted, Method, Settings};
-use lfdpipe_algo::nn::mlp::Nonlinearity;
-use lfdpipe_algo::nn::policy::{ActionSpace, SubPolicyConfig};
-use lfdpipe_algo::taco::train::{Decode, TacoConfig as TacoTrainConfig};
+use lfdpipe_algo::nn::Nonlinearity;
+use lfdpipe_algo::nn::{ActionSpace, SubPolicyConfig};
+use lfdpipe_algo::taco::{Decode, TacoConfig as TacoTrainConfig};
 use lfdpipe_pipeline::{KindDoc, ParamDecl, ParamDefault as D, ParamType as T, StageResultExt};
 use lfdpipe_pipeline::{Stage, StageContext, StageError, StageSpec};
-use lfdpipe_table::metrics::Metrics;
-use lfdpipe_table::segments::Segments;
+use lfdpipe_table::Metrics;
+use lfdpipe_table::Segments;
 
 pub struct Taco;
 
@@ -260,7 +260,7 @@ impl Stage for Taco {
         let aligner = match &fitted.aligner {
             Some(ctc) => {
                 use burn::module::Module;
-                Some(lfdpipe_algo::nn::store::to_safetensors(&ctc.net.clone().valid(), &[])?)
+                Some(lfdpipe_algo::nn::to_safetensors(&ctc.net.clone().valid(), &[]).stage_err()?)
             }
             None => None,
         };

@@ -5,7 +5,7 @@ use super::params::Params;
 use crate::experiments::taco::{claims, EvalRow};
 use lfdpipe_pipeline::{KindDoc, ParamDecl, ParamDefault as D, ParamType as T, StageResultExt};
 use lfdpipe_pipeline::{Stage, StageContext, StageError, StageSpec};
-use lfdpipe_table::metrics::MetricsTable;
+use lfdpipe_table::MetricsTable;
 
 pub struct TacoClaims;
 

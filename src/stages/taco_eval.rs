@@ -15,7 +15,7 @@ use crate::experiments::taco::{
 use lfdpipe_pipeline::{KindDoc, ParamDecl, ParamDefault as D, ParamType as T, StageResultExt};
 use lfdpipe_pipeline::{Stage, StageContext, StageError, StageSpec};
 use lfdpipe_sim::navworld::{subtask_name, LANDMARKS};
-use lfdpipe_table::metrics::Metrics;
+use lfdpipe_table::Metrics;
 
 pub struct TacoEval;
 
@@ -33,7 +33,7 @@ pub(super) struct TacoEvalConfig {
     rollouts: usize,
     zero_shot_length: usize,
     seed: u64,
-    decode: lfdpipe_algo::taco::train::Decode,
+    decode: lfdpipe_algo::taco::Decode,
 }
 
 impl TacoEvalConfig {

@@ -1,7 +1,7 @@
 //! A small, deterministic demonstration dataset (a point reaching a goal under a noisy
 //! proportional controller) used as the fixture of the demo pipeline and by table tests.
 
-use lfdpipe_table::frames::{Episode, Frames, Label};
+use lfdpipe_table::{Episode, Frames, Label};
 
 struct SplitMix(u64);
 

@@ -2,6 +2,8 @@
 //! indices (bins per element, mixed radix), transitions come from counts of observed steps,
 //! and features can be one-hot codes of the state bins.
 
+use crate::{AlgoError, Result};
+
 /// Bins per vector element; element i has `edges[i].len() + 1` bins, bin b holding values in
 /// \[edges\[b−1\], edges\[b\]). The index of a vector is `b_0 + n_0·(b_1 + n_1·(b_2 + …))`, first
 /// element fastest (the IRLF gridworld's convention).
@@ -12,21 +14,23 @@ pub struct Discretizer {
 }
 
 impl Discretizer {
-    pub fn new(edges: Vec<Vec<f64>>) -> Result<Discretizer, String> {
+    pub fn new(edges: Vec<Vec<f64>>) -> Result<Discretizer> {
         if edges.is_empty() {
-            return Err("a discretizer needs at least one element (a list of bin edges per element)".into());
+            return Err(AlgoError::config(
+                "a discretizer needs at least one element (a list of bin edges per element)",
+            ));
         }
         let mut size: usize = 1;
         for (i, e) in edges.iter().enumerate() {
             if e.iter().any(|x| !x.is_finite()) || e.windows(2).any(|w| w[0] >= w[1]) {
-                return Err(format!(
+                return Err(AlgoError::config(format!(
                     "bin edges of element {i} must be finite and strictly increasing, got {e:?}"
-                ));
+                )));
             }
             size = size
                 .checked_mul(e.len() + 1)
                 .filter(|&n| n <= u32::MAX as usize)
-                .ok_or("the bins give more than 2³² states; use fewer edges")?;
+                .ok_or_else(|| AlgoError::too_large("the bins give more than 2³² states; use fewer edges"))?;
         }
         Ok(Discretizer { edges, size })
     }
@@ -45,18 +49,18 @@ impl Discretizer {
     }
 
     /// The index of a vector.
-    pub fn index(&self, values: &[f64]) -> Result<usize, String> {
+    pub fn index(&self, values: &[f64]) -> Result<usize> {
         if values.len() != self.edges.len() {
-            return Err(format!(
+            return Err(AlgoError::input(format!(
                 "a vector of {} element(s), but the bins are for {}",
                 values.len(),
                 self.edges.len()
-            ));
+            )));
         }
         let mut index = 0;
         for (v, e) in values.iter().zip(&self.edges).rev() {
             if v.is_nan() {
-                return Err("NaN cannot be binned".into());
+                return Err(AlgoError::input("NaN cannot be binned"));
             }
             let bin = e.partition_point(|edge| *edge <= *v);
             index = index * (e.len() + 1) + bin;
@@ -86,18 +90,20 @@ pub fn transitions_from_counts(
     n_actions: usize,
     trajectories: &[Vec<(usize, usize)>],
     prior: f64,
-) -> Result<Vec<(usize, usize, usize, f64)>, String> {
+) -> Result<Vec<(usize, usize, usize, f64)>> {
     if !(prior.is_finite() && prior >= 0.0) {
-        return Err(format!("the self-transition prior must be ≥ 0, got {prior}"));
+        return Err(AlgoError::config(format!(
+            "the self-transition prior must be ≥ 0, got {prior}"
+        )));
     }
     let mut counts: std::collections::BTreeMap<(usize, usize, usize), f64> = Default::default();
     for t in trajectories {
         for w in t.windows(2) {
             let ((s, a), (n, _)) = (w[0], w[1]);
             if s >= n_states || n >= n_states || a >= n_actions {
-                return Err(format!(
+                return Err(AlgoError::input(format!(
                     "step ({s}, {a}) → {n} is outside {n_states} states × {n_actions} actions"
-                ));
+                )));
             }
             *counts.entry((s, a, n)).or_default() += 1.0;
         }

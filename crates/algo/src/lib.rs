@@ -1,9 +1,15 @@
 //! The learning algorithms of the thesis, pure: no files, no clocks, no global state. Inputs are
-//! validated and errors returned as messages naming the parameter; nothing here panics on bad
-//! input.
+//! validated and errors returned as an [`AlgoError`] whose variant says what went wrong (a
+//! setting out of range, data that does not fit, a search that found nothing, weights that do
+//! not fit, …) and whose message names the parameter; nothing here panics on bad input.
 //!
 //! Must never depend on another lfdpipe crate, on files, clocks or process-wide settings; burn
 //! only behind the default-on `nn` feature.
+//!
+//! The API is one namespace per algorithm family, below; each lists its items with `pub use` and
+//! keeps its parts private (`taco::train`, not `taco::train::train`), so what a caller may use
+//! is what the namespace's list says. Families share words (`irl::Method`, `rlt::Method`;
+//! `taco::Demo`, `rlt::Demo`), which is why they are not flattened into one.
 //!
 //! - [`mdp`]: finite MDPs, soft value iteration, forward passes, feature expectations.
 //! - [`irl`]: maximum causal entropy IRL and IRL from failure (thesis chapter 3, Algorithm 1).
@@ -14,6 +20,7 @@
 //! - [`gbr`]: gradient-boosted regression trees (forust-ml), the GBR baseline of chapter 5.
 //! - [`social`]: tracked people and the learners' inputs for social behaviour cloning (chapter 5).
 
+mod error;
 pub mod estimate;
 pub mod gbr;
 pub mod irl;
@@ -26,3 +33,8 @@ pub mod social;
 pub mod taco;
 #[cfg(test)]
 pub(crate) mod testing;
+
+pub use error::AlgoError;
+
+/// Results of the algorithms.
+pub type Result<T, E = AlgoError> = std::result::Result<T, E>;

@@ -7,9 +7,9 @@ use super::table_writer::TableWriter;
 use super::IngestError;
 use arrow::array::RecordBatch;
 use arrow::datatypes::DataType;
-use lfdpipe_formats::recording::{self, Format};
-use lfdpipe_formats::source::{Channel, Encoding, Event, ReadReport};
 use lfdpipe_formats::ReadError;
+use lfdpipe_formats::{self as formats, Format};
+use lfdpipe_formats::{Channel, Encoding, Event, ReadReport};
 use parquet::basic::{Compression, ZstdLevel};
 use parquet::file::metadata::KeyValue;
 use parquet::file::properties::{EnabledStatistics, WriterProperties, WriterPropertiesBuilder};
@@ -263,8 +263,8 @@ pub fn ingest_recording(
     opts: &IngestOptions,
     progress: &(dyn Fn(u64, u64) + Sync),
 ) -> Result<RecordingSummary, IngestError> {
-    let format = recording::detect(input)?;
-    let total_bytes: u64 = recording::files_of(input, format)?
+    let format = formats::detect(input)?;
+    let total_bytes: u64 = formats::files_of(input, format)?
         .iter()
         .filter_map(|f| fs::metadata(f).ok())
         .map(|m| m.len())
@@ -280,7 +280,7 @@ pub fn ingest_recording(
     let result = (|| {
         // Hash on another thread while decoding: the two read the same (cached) pages.
         let (digest, read) = rayon::join(
-            || recording::digest(input, format),
+            || formats::digest(input, format),
             || {
                 let job = RecordingJob {
                     input,
@@ -426,10 +426,10 @@ fn decode_tables(job: &RecordingJob, jobs: &SyncSender<Job>) -> Result<Tables, I
         Ok(())
     };
     let mut sink = |ev: Event<'_>| handle(ev).map_err(ReadError::from);
-    let report = recording::read(
+    let report = formats::read_recording(
         input,
         format,
-        lfdpipe_formats::source::ReadOptions { recover: opts.recover },
+        lfdpipe_formats::ReadOptions { recover: opts.recover },
         &mut sink,
     )?;
     progress(total_bytes, messages);

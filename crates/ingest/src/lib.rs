@@ -1,22 +1,33 @@
 //! lfdpipe-ingest: recordings decoded straight into Arrow.
 //!
-//! - [`decode`]: message bytes (ROS 1 wire format, CDR, JSON, protobuf) into Arrow columns;
-//! - [`export`] and [`run`]: one Parquet table per topic and an inventory, recordings in parallel;
-//! - [`trajectory`]: a map file's topics aligned onto one frame grid: frames and episodes.
+//! - [`Decoder`]: message bytes (ROS 1 wire format, CDR, JSON, protobuf) into Arrow columns;
+//! - [`ingest_all`] (over [`expand_inputs`]): one Parquet table per topic and an inventory,
+//!   recordings in parallel;
+//! - [`ingest_trajectories`]: a [`TrajectoryMap`]'s topics aligned onto one frame grid: frames and
+//!   episodes.
 //!
 //! Reading the recordings is `lfdpipe-formats`' job, the tables' schemas `lfdpipe-table`'s.
 //! Must never depend on the pipeline, the algorithms or burn, and never changes process-wide
 //! settings (the allocator's, the global thread pool's): its caller decides those.
 
-pub mod decode;
+mod decode;
 mod error;
-pub mod export;
+mod export;
 mod float_chunks;
-pub mod run;
+mod run;
 mod table_writer;
-pub mod trajectory;
+mod trajectory;
 
+pub use decode::columns::Col as DecodeColumn;
+pub use decode::plan::message as compile_message;
+pub use decode::{ChannelDecoder, Decoder, DefinitionSource};
 pub use error::IngestError;
+pub use export::{ingest_recording, topic_file_stem, IngestOptions, RecordingSummary, TopicSummary};
+pub use run::{expand_inputs, ingest_all, write_inventory, Input};
+pub use trajectory::map::{
+    Align, Clock, ExtraColumn, LabelSource, MapError, SketchSource, Split, TopicField, TrajectoryMap, VectorPart,
+};
+pub use trajectory::{ingest_trajectories, LabelCounts, Timings, TrajectorySummary};
 
 /// Results of ingest.
 pub type Result<T, E = IngestError> = std::result::Result<T, E>;

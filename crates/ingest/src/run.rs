@@ -43,7 +43,7 @@ pub fn expand_inputs(given: &[String]) -> Result<Vec<Input>, IngestError> {
                     source: std::io::Error::new(std::io::ErrorKind::NotFound, "no such file or directory"),
                 });
             }
-            if p.is_dir() && !lfdpipe_formats::source::ros2bag::is_bag_dir(&p) {
+            if p.is_dir() && !lfdpipe_formats::is_bag_dir(&p) {
                 out.extend(recordings_in(&p)?.into_iter().map(|r| Input {
                     display: r.display().to_string(),
                     path: r,
@@ -69,13 +69,13 @@ fn recordings_in(dir: &Path) -> Result<Vec<PathBuf>, IngestError> {
     for e in entries.flatten() {
         let p = e.path();
         if p.is_dir() {
-            if lfdpipe_formats::source::ros2bag::is_bag_dir(&p) {
+            if lfdpipe_formats::is_bag_dir(&p) {
                 found.push(p);
             } else {
                 found.extend(recordings_in(&p)?);
             }
         } else if p.extension().is_some_and(|x| x == "mcap" || x == "bag")
-            && !p.parent().is_some_and(lfdpipe_formats::source::ros2bag::is_bag_dir)
+            && !p.parent().is_some_and(lfdpipe_formats::is_bag_dir)
         {
             found.push(p);
         }

@@ -7,6 +7,7 @@
 //! Deterministic. Features: four one-hot blocks of 5 over |rx−4|, |ry−4|, |rx−ox|, |ry−oy|.
 
 use super::tabular::{Scenario, TabularWorld};
+use crate::{Result, SimError};
 
 pub const SIZE: usize = 5;
 pub const N_STATES: usize = SIZE * SIZE * SIZE * SIZE * 5;
@@ -106,16 +107,16 @@ pub const SCENARIOS: [&str; 3] = ["contrasting", "overlapping", "complementary"]
 
 /// (w^D*, w^F*) of a scenario: contrasting = (avoid_reach, obstacle2), overlapping =
 /// (avoid_reach, obstacle2_reach), complementary = (target, obstacle2).
-pub fn scenario(name: &str) -> Result<Scenario, String> {
+pub fn scenario(name: &str) -> Result<Scenario> {
     let (d, f, name) = match name {
         "contrasting" => ("avoid_reach", "obstacle2", "contrasting"),
         "overlapping" => ("avoid_reach", "obstacle2_reach", "overlapping"),
         "complementary" => ("target", "obstacle2", "complementary"),
         other => {
-            return Err(format!(
+            return Err(SimError::config(format!(
                 "unknown gridworld scenario `{other}`; the scenarios are {}",
                 SCENARIOS.join(", ")
-            ))
+            )))
         }
     };
     Ok(Scenario {
@@ -163,6 +164,7 @@ mod tests {
         assert_eq!((c.w_success[10], c.w_failure[10], c.w_failure[11]), (-10.0, 1.0, 0.0));
         assert!(scenario("nope")
             .unwrap_err()
+            .to_string()
             .contains("contrasting, overlapping, complementary"));
     }
 }

@@ -4,7 +4,17 @@
 //!
 //! [`synth`] is the one part that writes: a world's expert demonstrations as real recordings,
 //! through `lfdpipe-formats`' writers. Must never depend on Arrow, the tables or the pipeline.
+//!
+//! The API is one namespace per benchmark world ([`navworld`], [`socialnav`], [`tabular`],
+//! [`gridworld`], [`factory`], [`social`]) and one per world's recordings under [`synth`]: each
+//! world has its own `Config`, `Scenario` and topics, so the names stay short inside their world;
+//! parts within a world are private behind its `pub use` list.
+//!
+//! Errors are a [`SimError`], whose variant says what went wrong (an option out of range, a
+//! world that cannot be built, a recording that could not be written, an algorithm's
+//! [`AlgoError`](lfdpipe_algo::AlgoError)).
 
+mod error;
 pub mod factory;
 pub mod gridworld;
 pub mod navworld;
@@ -12,6 +22,11 @@ pub mod social;
 pub mod socialnav;
 pub mod synth;
 pub mod tabular;
+
+pub use error::SimError;
+
+/// Results of the worlds and of synth.
+pub type Result<T, E = SimError> = std::result::Result<T, E>;
 
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;

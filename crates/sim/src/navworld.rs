@@ -14,6 +14,7 @@
 //! sampler's rare tail draws use `ln`, which comes from the platform's libm too: the numbers are
 //! the same on every platform whose libm rounds `ln` the same, which the common ones do.
 
+use crate::{Result, SimError};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
@@ -137,15 +138,15 @@ fn norm(v: [f64; 2]) -> f64 {
 impl NavWorld {
     /// Starts an episode of `sketch` (landmark indices, visited in order): perturbs the
     /// landmarks and places the agent, drawing from `rng`.
-    pub fn reset(cfg: Config, sketch: &[usize], mut rng: ChaCha8Rng) -> Result<NavWorld, String> {
+    pub fn reset(cfg: Config, sketch: &[usize], mut rng: ChaCha8Rng) -> Result<NavWorld> {
         if sketch.is_empty() {
-            return Err("a Nav-World sketch needs at least one landmark".into());
+            return Err(SimError::world("a Nav-World sketch needs at least one landmark"));
         }
         if let Some(bad) = sketch.iter().find(|&&l| l >= LANDMARKS) {
-            return Err(format!(
+            return Err(SimError::world(format!(
                 "Nav-World has landmarks 0 to {}; the sketch names landmark {bad}",
                 LANDMARKS - 1
-            ));
+            )));
         }
         let mut landmarks = LANDMARK_MEANS;
         for l in landmarks.iter_mut() {
@@ -282,7 +283,7 @@ pub struct Demo {
 }
 
 /// The expert rolled out on `sketch` from the stream `rng`.
-pub fn expert_demo(cfg: Config, sketch: &[usize], rng: ChaCha8Rng) -> Result<Demo, String> {
+pub fn expert_demo(cfg: Config, sketch: &[usize], rng: ChaCha8Rng) -> Result<Demo> {
     let mut world = NavWorld::reset(cfg, sketch, rng)?;
     let landmarks = world.landmarks();
     let mut steps = Vec::new();
@@ -445,6 +446,7 @@ mod tests {
     fn bad_sketches_are_refused() {
         assert!(NavWorld::reset(Config::EVALUATION, &[], episode_rng(0, 0)).is_err());
         let e = NavWorld::reset(Config::EVALUATION, &[0, 4], episode_rng(0, 0)).unwrap_err();
-        assert!(e.contains("landmark 4"), "{e}");
+        assert!(e.to_string().contains("landmark 4"), "{e}");
+        assert!(matches!(e, crate::SimError::World(_)), "{e:?}");
     }
 }

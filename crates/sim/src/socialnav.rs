@@ -7,9 +7,10 @@
 //! people, each person (x, y, θ; redrawn while within `keep_clear` of the start or goal), each
 //! obstacle (x, y, r; redrawn while it covers a person, the start or the goal).
 
+use crate::{Result, SimError};
 use lfdpipe_algo::plan::{Disc, ObstacleMap, Pose, Rect, Robot};
-use lfdpipe_algo::rlt::learn::tree_seed;
-use lfdpipe_algo::rlt::planner::{plan_fresh, PlannerConfig};
+use lfdpipe_algo::rlt::tree_seed;
+use lfdpipe_algo::rlt::{plan_fresh, PlannerConfig};
 use lfdpipe_algo::rlt::{Demo, Person, Scene, Social, K};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
@@ -65,13 +66,13 @@ impl Scenario {
         }
     }
 
-    pub fn parse(s: &str) -> Result<Scenario, String> {
+    pub fn parse(s: &str) -> Result<Scenario> {
         match s {
             "unknown-weights" | "1" => Ok(Scenario::UnknownWeights),
             "unknown-weights-and-features" | "2" => Ok(Scenario::UnknownWeightsAndFeatures),
-            other => Err(format!(
+            other => Err(SimError::config(format!(
                 "unknown scenario `{other}`; the scenarios are unknown-weights, unknown-weights-and-features"
-            )),
+            ))),
         }
     }
 
@@ -98,7 +99,7 @@ pub fn w_gt(social: Social) -> [f64; K] {
 
 impl World {
     /// One random scene.
-    pub fn scene(&self, rng: &mut ChaCha8Rng) -> Result<Scene, String> {
+    pub fn scene(&self, rng: &mut ChaCha8Rng) -> Result<Scene> {
         let r = &self.room;
         let margin = 0.5;
         let start = Pose::new(
@@ -153,7 +154,7 @@ impl World {
         n: usize,
         vertices: usize,
         seed: u64,
-    ) -> Result<Vec<Demo>, String> {
+    ) -> Result<Vec<Demo>> {
         let social = scenario.ground_truth_social();
         let w = w_gt(social);
         let mut cfg = PlannerConfig::new(robot);
@@ -162,8 +163,12 @@ impl World {
             .into_par_iter()
             .map(|k| {
                 let scene = self.scene(&mut super::episode_rng(seed, k as u64))?;
-                let planned = plan_fresh(&cfg, &scene, social, None, tree_seed(seed, k, usize::MAX), &w, 0.0)
-                    .map_err(|e| format!("ground-truth demonstration {k}: {e}"))?;
+                let planned = plan_fresh(&cfg, &scene, social, None, tree_seed(seed, k, usize::MAX), &w, 0.0).map_err(
+                    |source| SimError::GroundTruth {
+                        episode: k as u64,
+                        source,
+                    },
+                )?;
                 Ok(Demo {
                     scene,
                     path: planned.path,

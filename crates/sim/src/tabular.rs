@@ -1,6 +1,7 @@
 //! A world as a tabular MDP, before it becomes an `algo::mdp::Mdp`: transitions as
 //! `(s, a, s', p)` and state features, with the ground-truth reward weights of its scenarios.
 
+use crate::{Result, SimError};
 use lfdpipe_algo::mdp::{Features, Mdp, Transition};
 
 /// A finite world: its transition model and state features.
@@ -43,28 +44,37 @@ impl TabularWorld {
     }
 
     /// Check the model: indices in range, each (s, a) a distribution.
-    pub fn check(&self) -> Result<(), String> {
+    pub fn check(&self) -> Result<()> {
         let mut sums = vec![0.0; self.n_states * self.n_actions];
         for &(s, a, n, p) in &self.transitions {
             if s >= self.n_states || n >= self.n_states || a >= self.n_actions {
-                return Err(format!("{}: transition ({s}, {a}, {n}) out of range", self.name));
+                return Err(SimError::world(format!(
+                    "{}: transition ({s}, {a}, {n}) out of range",
+                    self.name
+                )));
             }
             if !(p.is_finite() && p >= 0.0) {
-                return Err(format!("{}: transition ({s}, {a}, {n}) has probability {p}", self.name));
+                return Err(SimError::world(format!(
+                    "{}: transition ({s}, {a}, {n}) has probability {p}",
+                    self.name
+                )));
             }
             sums[s * self.n_actions + a] += p;
         }
         if let Some(r) = sums.iter().position(|x| (x - 1.0).abs() > 1e-9) {
-            return Err(format!(
+            return Err(SimError::world(format!(
                 "{}: the outcomes of state {} action {} sum to {}, not 1",
                 self.name,
                 r / self.n_actions,
                 r % self.n_actions,
                 sums[r]
-            ));
+            )));
         }
         if self.features.len() != self.n_states * self.n_features() {
-            return Err(format!("{}: feature table has the wrong size", self.name));
+            return Err(SimError::world(format!(
+                "{}: feature table has the wrong size",
+                self.name
+            )));
         }
         Ok(())
     }
@@ -80,7 +90,7 @@ pub struct Scenario {
 }
 
 /// The MDP of a tabular world.
-pub fn mdp_of(world: &TabularWorld) -> Result<Mdp, String> {
+pub fn mdp_of(world: &TabularWorld) -> Result<Mdp> {
     let transitions = world
         .transitions
         .iter()
@@ -89,5 +99,5 @@ pub fn mdp_of(world: &TabularWorld) -> Result<Mdp, String> {
         k: world.n_features(),
         values: world.features.clone(),
     };
-    Mdp::new(world.n_states, world.n_actions, transitions, features)
+    Ok(Mdp::new(world.n_states, world.n_actions, transitions, features)?)
 }

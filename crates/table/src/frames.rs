@@ -400,8 +400,3 @@ pub fn read_episodes(path: &Path) -> Result<Vec<Episode>, TableError> {
     }
     Ok(out)
 }
-
-/// Schema of a frames table, for callers that add optional columns themselves.
-pub fn frames_schema(state_names: &[String], action_names: &[String]) -> Schema {
-    tables::frames_schema(state_names, action_names)
-}

@@ -1,6 +1,8 @@
 //! The dense feature matrix GBR trains on. forust reads features a column at a time (it bins
 //! and histograms each feature separately), so rows are stored column-major.
 
+use crate::{AlgoError, Result};
+
 /// `rows` × `cols` finite values, column-major.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Features {
@@ -12,25 +14,25 @@ pub struct Features {
 impl Features {
     /// The matrix whose row `i` is `rows[i]`; all rows must have the same, non-zero length and
     /// hold finite values (forust would read NaN as "missing", which our features never are).
-    pub fn from_rows<R: AsRef<[f32]>>(rows: &[R]) -> Result<Features, String> {
+    pub fn from_rows<R: AsRef<[f32]>>(rows: &[R]) -> Result<Features> {
         let cols = rows.first().map_or(0, |r| r.as_ref().len());
         if rows.is_empty() || cols == 0 {
-            return Err("GBR features: no rows, or rows without features".into());
+            return Err(AlgoError::input("GBR features: no rows, or rows without features"));
         }
         let mut values = vec![0.0; rows.len() * cols];
         for (i, row) in rows.iter().enumerate() {
             let row = row.as_ref();
             if row.len() != cols {
-                return Err(format!(
+                return Err(AlgoError::input(format!(
                     "GBR features: row {i} has {} features, row 0 has {cols}",
                     row.len()
-                ));
+                )));
             }
             for (j, &x) in row.iter().enumerate() {
                 if !x.is_finite() {
-                    return Err(format!(
+                    return Err(AlgoError::input(format!(
                         "GBR features: row {i}, feature {j} is {x}, not a finite number"
-                    ));
+                    )));
                 }
                 values[j * rows.len() + i] = x as f64;
             }
@@ -78,9 +80,11 @@ mod tests {
         assert!(Features::from_rows::<Vec<f32>>(&[]).is_err());
         assert!(Features::from_rows(&[vec![1.0f32], vec![1.0, 2.0]])
             .unwrap_err()
+            .to_string()
             .contains("row 1"));
         assert!(Features::from_rows(&[vec![f32::NAN]])
             .unwrap_err()
+            .to_string()
             .contains("feature 0"));
     }
 }

@@ -7,8 +7,9 @@
 
 mod features;
 mod params;
-pub mod regressor;
+pub(crate) mod regressor;
 
 pub use features::Features;
 pub use params::GbrParams;
+pub use regressor::mse;
 pub use regressor::Regressor;

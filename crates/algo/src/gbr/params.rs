@@ -1,5 +1,7 @@
 //! GBR hyperparameters, validated before anything is fitted so a bad value is reported by name.
 
+use crate::{AlgoError, Result};
+
 /// The hyperparameters of one boosted ensemble.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct GbrParams {
@@ -40,33 +42,40 @@ impl Default for GbrParams {
 
 impl GbrParams {
     /// Every value in range, or a message naming the first that is not.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<()> {
         if self.iterations == 0 {
-            return Err("GBR param `iterations` must be at least 1, e.g. iterations = 100".into());
+            return Err(AlgoError::config(
+                "GBR param `iterations` must be at least 1, e.g. iterations = 100",
+            ));
         }
         if !(self.learning_rate > 0.0 && self.learning_rate <= 1.0) {
-            return Err(format!(
+            return Err(AlgoError::config(format!(
                 "GBR param `learning_rate` = {} must be in (0, 1], e.g. learning_rate = 0.1",
                 self.learning_rate
-            ));
+            )));
         }
         if self.max_depth == 0 || self.max_depth > 30 {
-            return Err(format!(
+            return Err(AlgoError::config(format!(
                 "GBR param `max_depth` = {} must be between 1 (a stump) and 30",
                 self.max_depth
-            ));
+            )));
         }
         if self.min_leaf_size == 0 {
-            return Err("GBR param `min_leaf_size` must be at least 1, e.g. min_leaf_size = 20".into());
-        }
-        if !(self.subsample > 0.0 && self.subsample <= 1.0) {
-            return Err(format!(
-                "GBR param `subsample` = {} must be in (0, 1]; 1 grows every tree on all rows",
-                self.subsample
+            return Err(AlgoError::config(
+                "GBR param `min_leaf_size` must be at least 1, e.g. min_leaf_size = 20",
             ));
         }
+        if !(self.subsample > 0.0 && self.subsample <= 1.0) {
+            return Err(AlgoError::config(format!(
+                "GBR param `subsample` = {} must be in (0, 1]; 1 grows every tree on all rows",
+                self.subsample
+            )));
+        }
         if !(self.l2 >= 0.0 && self.l2.is_finite()) {
-            return Err(format!("GBR param `l2` = {} must be a finite number ≥ 0", self.l2));
+            return Err(AlgoError::config(format!(
+                "GBR param `l2` = {} must be a finite number ≥ 0",
+                self.l2
+            )));
         }
         Ok(())
     }
@@ -108,7 +117,7 @@ mod tests {
         ];
         for (p, name) in cases {
             let e = p.validate().unwrap_err();
-            assert!(e.contains(&format!("`{name}`")), "{e}");
+            assert!(e.to_string().contains(&format!("`{name}`")), "{e}");
         }
     }
 }

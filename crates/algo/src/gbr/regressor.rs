@@ -3,6 +3,7 @@
 //! loads it as it is.
 
 use super::{Features, GbrParams};
+use crate::{AlgoError, Result};
 use forust_ml::objective::ObjectiveType;
 use forust_ml::sampler::SampleMethod;
 use forust_ml::{GradientBooster, Matrix};
@@ -25,13 +26,20 @@ impl std::fmt::Debug for Regressor {
 impl Regressor {
     /// Fit `params.iterations` trees to `y` (one target per row of `x`). The fit starts from the
     /// mean of `y` (forust's `initialize_base_score`), as scikit-learn and LightGBM do.
-    pub fn fit(x: &Features, y: &[f64], params: &GbrParams) -> Result<Regressor, String> {
+    pub fn fit(x: &Features, y: &[f64], params: &GbrParams) -> Result<Regressor> {
         params.validate()?;
         if y.len() != x.rows() {
-            return Err(format!("GBR: {} targets for {} feature rows", y.len(), x.rows()));
+            return Err(AlgoError::input(format!(
+                "GBR: {} targets for {} feature rows",
+                y.len(),
+                x.rows()
+            )));
         }
         if let Some(i) = y.iter().position(|v| !v.is_finite()) {
-            return Err(format!("GBR: target {i} is {}, not a finite number", y[i]));
+            return Err(AlgoError::input(format!(
+                "GBR: target {i} is {}, not a finite number",
+                y[i]
+            )));
         }
         let sample_method = if params.subsample < 1.0 {
             SampleMethod::Random
@@ -57,7 +65,10 @@ impl Regressor {
         let weights = vec![1.0; x.rows()];
         booster
             .fit(&matrix, y, &weights, None)
-            .map_err(|e| format!("GBR fit (forust): {e}"))?;
+            .map_err(|source| AlgoError::Gbr {
+                context: "GBR fit (forust)",
+                source,
+            })?;
         Ok(Regressor { booster })
     }
 
@@ -73,15 +84,21 @@ impl Regressor {
     }
 
     /// The model in forust's JSON format (`GradientBooster::json_dump`).
-    pub fn to_json(&self) -> Result<String, String> {
-        self.booster.json_dump().map_err(|e| format!("GBR model to JSON: {e}"))
+    pub fn to_json(&self) -> Result<String> {
+        self.booster.json_dump().map_err(|source| AlgoError::Gbr {
+            context: "GBR model to JSON",
+            source,
+        })
     }
 
     /// A model written by [`Regressor::to_json`] (or by forust itself).
-    pub fn from_json(json: &str) -> Result<Regressor, String> {
+    pub fn from_json(json: &str) -> Result<Regressor> {
         GradientBooster::from_json(json)
             .map(|booster| Regressor { booster })
-            .map_err(|e| format!("GBR model from JSON: {e}"))
+            .map_err(|source| AlgoError::Gbr {
+                context: "GBR model from JSON",
+                source,
+            })
     }
 }
 
@@ -215,15 +232,20 @@ mod tests {
         let x = one_d(&[0.0, 1.0]);
         assert!(Regressor::fit(&x, &[1.0], &stump_params())
             .unwrap_err()
+            .to_string()
             .contains("2 feature rows"));
         assert!(Regressor::fit(&x, &[1.0, f64::NAN], &stump_params())
             .unwrap_err()
+            .to_string()
             .contains("target 1"));
         let bad = GbrParams {
             max_depth: 0,
             ..stump_params()
         };
-        assert!(Regressor::fit(&x, &[1.0, 2.0], &bad).unwrap_err().contains("max_depth"));
+        assert!(Regressor::fit(&x, &[1.0, 2.0], &bad)
+            .unwrap_err()
+            .to_string()
+            .contains("max_depth"));
         assert!(Regressor::from_json("{").is_err());
     }
 }

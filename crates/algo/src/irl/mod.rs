@@ -14,6 +14,7 @@
 //! IRL is the same without F (w^F = 0).
 
 use super::mdp::{model_feature_expectations_many, soft_value_iteration_into, Mdp, SoftPolicy};
+use crate::{AlgoError, Result};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -72,50 +73,56 @@ impl Config {
         }
     }
 
-    fn check(&self) -> Result<(), String> {
+    fn check(&self) -> Result<()> {
         let positive = |x: f64| x.is_finite() && x > 0.0;
         if !positive(self.learning_rate) {
-            return Err(format!(
+            return Err(AlgoError::config(format!(
                 "learning_rate {} must be finite and > 0 (thesis: 0.08)",
                 self.learning_rate
-            ));
+            )));
         }
         if self.iterations == 0 {
-            return Err("iterations must be at least 1".into());
+            return Err(AlgoError::config("iterations must be at least 1"));
         }
         if self.horizon == 0 {
-            return Err("horizon must be at least 1".into());
+            return Err(AlgoError::config("horizon must be at least 1"));
         }
         if !(0.0..=1.0).contains(&self.discount) {
-            return Err(format!("discount {} must be in [0, 1]", self.discount));
+            return Err(AlgoError::config(format!(
+                "discount {} must be in [0, 1]",
+                self.discount
+            )));
         }
         if !(self.init_scale.is_finite() && self.init_scale >= 0.0) {
-            return Err(format!("init_scale {} must be finite and ≥ 0", self.init_scale));
+            return Err(AlgoError::config(format!(
+                "init_scale {} must be finite and ≥ 0",
+                self.init_scale
+            )));
         }
         if !(self.tolerance.is_finite() && self.tolerance >= 0.0) {
-            return Err(format!(
+            return Err(AlgoError::config(format!(
                 "tolerance {} must be finite and ≥ 0 (0 = never stop early)",
                 self.tolerance
-            ));
+            )));
         }
         if self.method != Method::Irl && !positive(self.lambda) {
-            return Err(format!(
+            return Err(AlgoError::config(format!(
                 "lambda {} must be finite and > 0 for IRLF (thesis λ_0: 5)",
                 self.lambda
-            ));
+            )));
         }
         if self.method == Method::IrlfAnnealed {
             if !(self.lambda_decay > 0.0 && self.lambda_decay <= 1.0) {
-                return Err(format!(
+                return Err(AlgoError::config(format!(
                     "lambda_decay {} must be in (0, 1] (thesis: 0.96)",
                     self.lambda_decay
-                ));
+                )));
             }
             if !positive(self.lambda_min) {
-                return Err(format!(
+                return Err(AlgoError::config(format!(
                     "lambda_min {} must be finite and > 0 (thesis: 1/0.7)",
                     self.lambda_min
-                ));
+                )));
             }
         }
         Ok(())
@@ -165,7 +172,7 @@ pub fn learn(
     f: Option<&Demos>,
     cfg: &Config,
     on_iteration: impl FnMut(&Iteration, &SoftPolicy),
-) -> Result<Learned, String> {
+) -> Result<Learned> {
     learn_with_line_13_sign(mdp, d, f, cfg, 1.0, on_iteration)
 }
 
@@ -178,7 +185,7 @@ pub(crate) fn learn_with_line_13_sign(
     cfg: &Config,
     sign: f64,
     mut on_iteration: impl FnMut(&Iteration, &SoftPolicy),
-) -> Result<Learned, String> {
+) -> Result<Learned> {
     cfg.check()?;
     let k = mdp.n_features();
     check_demos(mdp, d, "D")?;
@@ -188,7 +195,11 @@ pub(crate) fn learn_with_line_13_sign(
             check_demos(mdp, f, "F")?;
             Some(f)
         }
-        (_, None) => return Err("IRLF needs failed demonstrations: pass Some(F demos), or use Method::Irl".into()),
+        (_, None) => {
+            return Err(AlgoError::input(
+                "IRLF needs failed demonstrations: pass Some(F demos), or use Method::Irl",
+            ))
+        }
     };
     let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
     let mut w_d: Vec<f64> = (0..k)
@@ -208,11 +219,16 @@ pub(crate) fn learn_with_line_13_sign(
     let mut policy = SoftPolicy::default();
     for i in 0..cfg.iterations {
         let w: Vec<f64> = w_d.iter().zip(&w_f).map(|(a, b)| a + b).collect();
-        let reward = mdp
-            .compact_reward(&w)
-            .map_err(|e| format!("iteration {i}: the weights diverged ({e}); lower learning_rate"))?;
-        soft_value_iteration_into(mdp, &reward, cfg.horizon, cfg.discount, &mut policy)
-            .map_err(|e| format!("iteration {i}: {e} (the weights may have diverged; lower learning_rate)"))?;
+        let reward = mdp.compact_reward(&w).map_err(|e| AlgoError::Diverged {
+            iteration: i,
+            source: Box::new(e),
+        })?;
+        soft_value_iteration_into(mdp, &reward, cfg.horizon, cfg.discount, &mut policy).map_err(|e| {
+            AlgoError::InIteration {
+                iteration: i,
+                source: Box::new(e),
+            }
+        })?;
         drop(reward);
         let initials: Vec<&[f64]> = std::iter::once(&d.initial[..])
             .chain(f.map(|f| &f.initial[..]))
@@ -256,7 +272,7 @@ pub(crate) fn learn_with_line_13_sign(
     // The last iteration applied no update, so w_d, w_f are the weights of its policy.
     // Every iteration that plans records itself.
     if history.is_empty() {
-        return Err("no iteration ran".into());
+        return Err(AlgoError::internal("no iteration ran"));
     }
     let weights = w_d.iter().zip(&w_f).map(|(a, b)| a + b).collect();
     Ok(Learned {
@@ -268,16 +284,18 @@ pub(crate) fn learn_with_line_13_sign(
     })
 }
 
-fn check_demos(mdp: &Mdp, demos: &Demos, name: &str) -> Result<(), String> {
+fn check_demos(mdp: &Mdp, demos: &Demos, name: &str) -> Result<()> {
     let k = mdp.n_features();
     if demos.feature_expectations.len() != k {
-        return Err(format!(
+        return Err(AlgoError::input(format!(
             "{name} demos: {} feature expectations given, the MDP has {k} features",
             demos.feature_expectations.len()
-        ));
+        )));
     }
     if let Some(i) = demos.feature_expectations.iter().position(|x| !x.is_finite()) {
-        return Err(format!("{name} demos: feature expectation {i} is not finite"));
+        return Err(AlgoError::input(format!(
+            "{name} demos: feature expectation {i} is not finite"
+        )));
     }
     mdp.check_distribution(&demos.initial, &format!("{name} demos' initial distribution"))
 }

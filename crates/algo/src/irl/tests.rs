@@ -208,31 +208,37 @@ fn bad_configuration_and_demos_are_errors() {
     let err = |cfg: Config| run(&cfg, &d, Some(&d)).expect_err("bad config");
     assert!(run(&config(Method::Irlf), &d, None)
         .expect_err("no F")
+        .to_string()
         .contains("failed demonstrations"));
     assert!(err(Config {
         learning_rate: -1.0,
         ..config(Method::Irl)
     })
+    .to_string()
     .contains("learning_rate"));
     assert!(err(Config {
         iterations: 0,
         ..config(Method::Irl)
     })
+    .to_string()
     .contains("iterations"));
     assert!(err(Config {
         lambda: 0.0,
         ..config(Method::Irlf)
     })
+    .to_string()
     .contains("lambda"));
     assert!(err(Config {
         lambda_decay: 1.5,
         ..config(Method::IrlfAnnealed)
     })
+    .to_string()
     .contains("lambda_decay"));
     assert!(err(Config {
         discount: f64::NAN,
         ..config(Method::Irl)
     })
+    .to_string()
     .contains("discount"));
     let short = Demos {
         feature_expectations: vec![0.0; 2],
@@ -240,6 +246,7 @@ fn bad_configuration_and_demos_are_errors() {
     };
     assert!(run(&config(Method::Irl), &short, None)
         .expect_err("k")
+        .to_string()
         .contains("3 features"));
     let unnormalised = Demos {
         feature_expectations: d.feature_expectations.clone(),
@@ -247,6 +254,7 @@ fn bad_configuration_and_demos_are_errors() {
     };
     assert!(run(&config(Method::Irlf), &d, Some(&unnormalised))
         .expect_err("P_F")
+        .to_string()
         .contains("F demos"));
     // A learning rate that blows the weights up is reported, not a NaN policy.
     let wild = Config {
@@ -254,5 +262,8 @@ fn bad_configuration_and_demos_are_errors() {
         iterations: 10,
         ..config(Method::Irl)
     };
-    assert!(run(&wild, &d, None).expect_err("diverged").contains("learning_rate"));
+    assert!(run(&wild, &d, None)
+        .expect_err("diverged")
+        .to_string()
+        .contains("learning_rate"));
 }

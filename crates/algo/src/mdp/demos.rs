@@ -2,6 +2,7 @@
 //! initial state distribution, and sampled trajectories (for simulated demonstrators).
 
 use super::{Mdp, SoftPolicy};
+use crate::{AlgoError, Result};
 use rand::Rng;
 
 /// μ̃ = (1/N) Σ_τ Σ_t γ^t φ(s_t, a_t) (thesis eq 2.7 with γ = 1); trajectories are (s, a) pairs.
@@ -9,10 +10,12 @@ pub fn empirical_feature_expectations(
     mdp: &Mdp,
     trajectories: &[Vec<(usize, usize)>],
     discount: f64,
-) -> Result<Vec<f64>, String> {
+) -> Result<Vec<f64>> {
     super::soft::check_discount(discount)?;
     if trajectories.is_empty() {
-        return Err("empirical feature expectations: no trajectories given".into());
+        return Err(AlgoError::input(
+            "empirical feature expectations: no trajectories given",
+        ));
     }
     let mut mu = vec![0.0; mdp.n_features()];
     for (i, tau) in trajectories.iter().enumerate() {
@@ -31,9 +34,9 @@ pub fn empirical_feature_expectations(
 }
 
 /// P(s_1 = s) = N_1(s)/N, the normalised counts of first states.
-pub fn initial_distribution(n_states: usize, trajectories: &[Vec<(usize, usize)>]) -> Result<Vec<f64>, String> {
+pub fn initial_distribution(n_states: usize, trajectories: &[Vec<(usize, usize)>]) -> Result<Vec<f64>> {
     if trajectories.is_empty() {
-        return Err("initial distribution: no trajectories given".into());
+        return Err(AlgoError::input("initial distribution: no trajectories given"));
     }
     let mut p = vec![0.0; n_states];
     for (i, tau) in trajectories.iter().enumerate() {
@@ -45,36 +48,31 @@ pub fn initial_distribution(n_states: usize, trajectories: &[Vec<(usize, usize)>
     Ok(p)
 }
 
-fn check_trajectory(n_states: usize, n_actions: Option<usize>, i: usize, tau: &[(usize, usize)]) -> Result<(), String> {
+fn check_trajectory(n_states: usize, n_actions: Option<usize>, i: usize, tau: &[(usize, usize)]) -> Result<()> {
     if tau.is_empty() {
-        return Err(format!(
+        return Err(AlgoError::input(format!(
             "trajectory {i} is empty; every demonstration needs at least one (state, action)"
-        ));
+        )));
     }
     for (t, &(s, a)) in tau.iter().enumerate() {
         if s >= n_states || n_actions.is_some_and(|na| a >= na) {
-            return Err(format!(
+            return Err(AlgoError::input(format!(
                 "trajectory {i} step {t}: (state {s}, action {a}) is out of range ({n_states} states{})",
                 n_actions.map(|na| format!(", {na} actions")).unwrap_or_default()
-            ));
+            )));
         }
     }
     Ok(())
 }
 
 /// A trajectory of `policy.horizon()` (s, a) steps from s0: a_t ~ π_t(·|s_t), s_{t+1} ~ T(s_t, a_t, ·).
-pub fn sample_trajectory(
-    mdp: &Mdp,
-    policy: &SoftPolicy,
-    s0: usize,
-    rng: &mut impl Rng,
-) -> Result<Vec<(usize, usize)>, String> {
+pub fn sample_trajectory(mdp: &Mdp, policy: &SoftPolicy, s0: usize, rng: &mut impl Rng) -> Result<Vec<(usize, usize)>> {
     super::soft::check_policy(mdp, policy)?;
     if s0 >= mdp.n_states() {
-        return Err(format!(
+        return Err(AlgoError::input(format!(
             "s0 = {s0} is out of range: the MDP has {} states",
             mdp.n_states()
-        ));
+        )));
     }
     let mut out = Vec::with_capacity(policy.horizon());
     let mut s = s0;

@@ -7,10 +7,11 @@
 use super::blocks::{Entries, RowToState, Tiles};
 use super::soft::{check_discount, check_policy, SoftPolicy, STATE_BLOCK};
 use super::Mdp;
+use crate::Result;
 use rayon::prelude::*;
 
 /// Σ_t γ^t D_t(s,a), indexed s·n_actions + a, from the initial distribution `initial`.
-pub fn visitation(mdp: &Mdp, policy: &SoftPolicy, initial: &[f64], discount: f64) -> Result<Vec<f64>, String> {
+pub fn visitation(mdp: &Mdp, policy: &SoftPolicy, initial: &[f64], discount: f64) -> Result<Vec<f64>> {
     check(mdp, policy, &[initial], discount)?;
     Ok(forward(mdp, policy, &[initial], discount, true)
         .pop()
@@ -18,12 +19,7 @@ pub fn visitation(mdp: &Mdp, policy: &SoftPolicy, initial: &[f64], discount: f64
 }
 
 /// μ^π|_P = Σ_t γ^t Σ_{s,a} D_t(s,a)·φ(s,a) (thesis eq 2.8; γ = 1 for the thesis).
-pub fn model_feature_expectations(
-    mdp: &Mdp,
-    policy: &SoftPolicy,
-    initial: &[f64],
-    discount: f64,
-) -> Result<Vec<f64>, String> {
+pub fn model_feature_expectations(mdp: &Mdp, policy: &SoftPolicy, initial: &[f64], discount: f64) -> Result<Vec<f64>> {
     Ok(model_feature_expectations_many(mdp, policy, &[initial], discount)?
         .pop()
         .expect("one in, one out"))
@@ -35,7 +31,7 @@ pub fn model_feature_expectations_many(
     policy: &SoftPolicy,
     initials: &[&[f64]],
     discount: f64,
-) -> Result<Vec<Vec<f64>>, String> {
+) -> Result<Vec<Vec<f64>>> {
     check(mdp, policy, initials, discount)?;
     // With φ(s) the action sum Σ_a D_t(s,a) = d_t(s) is all that is needed: S entries instead
     // of S·A per distribution.
@@ -45,7 +41,7 @@ pub fn model_feature_expectations_many(
     Ok(visits.par_iter().map(|v| mdp.features.weighted_sum(v)).collect())
 }
 
-fn check(mdp: &Mdp, policy: &SoftPolicy, initials: &[&[f64]], discount: f64) -> Result<(), String> {
+fn check(mdp: &Mdp, policy: &SoftPolicy, initials: &[&[f64]], discount: f64) -> Result<()> {
     check_policy(mdp, policy)?;
     check_discount(discount)?;
     for (j, p) in initials.iter().enumerate() {

@@ -5,6 +5,7 @@
 //! probabilities stay `f64` because the backups sum many of them and the rows must sum to 1.
 
 use super::blocks::Tiles;
+use crate::{AlgoError, Result};
 use rayon::prelude::*;
 
 /// One entry of the transition function T(s, a, next) = p.
@@ -91,23 +92,26 @@ impl Mdp {
         n_actions: usize,
         transitions: impl IntoIterator<Item = Transition>,
         features: Features,
-    ) -> Result<Mdp, String> {
+    ) -> Result<Mdp> {
         if n_states == 0 || n_actions == 0 {
-            return Err(format!(
+            return Err(AlgoError::input(format!(
                 "Mdp: n_states ({n_states}) and n_actions ({n_actions}) must both be at least 1"
-            ));
+            )));
         }
         if n_states > u32::MAX as usize {
-            return Err(format!("Mdp: n_states {n_states} exceeds the supported {}", u32::MAX));
+            return Err(AlgoError::too_large(format!(
+                "Mdp: n_states {n_states} exceeds the supported {}",
+                u32::MAX
+            )));
         }
-        let n_rows = n_states
-            .checked_mul(n_actions)
-            .ok_or_else(|| format!("Mdp: n_states·n_actions ({n_states}·{n_actions}) overflows"))?;
+        let n_rows = n_states.checked_mul(n_actions).ok_or_else(|| {
+            AlgoError::too_large(format!("Mdp: n_states·n_actions ({n_states}·{n_actions}) overflows"))
+        })?;
         if n_rows > u32::MAX as usize {
-            return Err(format!(
+            return Err(AlgoError::too_large(format!(
                 "Mdp: {n_rows} state-action pairs exceed the supported {}",
                 u32::MAX
-            ));
+            )));
         }
         let (ptr, next, prob) = build_rows(n_states, n_actions, n_rows, transitions)?;
         let features = build_features(n_states, n_rows, features)?;
@@ -182,7 +186,7 @@ impl Mdp {
 
     /// r(s, a) = wᵀφ(s, a), indexed s·n_actions + a. Non-finite weights are an error (a −∞
     /// reward is meant to be built by the caller, not to come out of a diverged weight).
-    pub fn reward(&self, w: &[f64]) -> Result<Vec<f64>, String> {
+    pub fn reward(&self, w: &[f64]) -> Result<Vec<f64>> {
         if self.features.per_state {
             let per_state = self.compact_reward(w)?;
             Ok(per_state
@@ -206,7 +210,7 @@ impl Mdp {
     /// where the features are state features (every action of a state has the same reward), as
     /// [`Self::reward`] otherwise. At the thesis' size 6.7 MB instead of 60 MB, read once per
     /// backup.
-    pub fn compact_reward(&self, w: &[f64]) -> Result<Vec<f64>, String> {
+    pub fn compact_reward(&self, w: &[f64]) -> Result<Vec<f64>> {
         if self.features.per_state {
             self.check_weights(w, "w")?;
             Ok((0..self.n_states)
@@ -218,35 +222,38 @@ impl Mdp {
         }
     }
 
-    pub(crate) fn check_weights(&self, w: &[f64], name: &str) -> Result<(), String> {
+    pub(crate) fn check_weights(&self, w: &[f64], name: &str) -> Result<()> {
         if w.len() != self.features.k {
-            return Err(format!(
+            return Err(AlgoError::input(format!(
                 "{name}: {} weights given, the MDP has {} features; pass one weight per feature",
                 w.len(),
                 self.features.k
-            ));
+            )));
         }
         if let Some(i) = w.iter().position(|x| !x.is_finite()) {
-            return Err(format!("{name}[{i}] = {} is not finite", w[i]));
+            return Err(AlgoError::input(format!("{name}[{i}] = {} is not finite", w[i])));
         }
         Ok(())
     }
 
     /// Checks a distribution over states: length n_states, entries ≥ 0 and finite, sum 1.
-    pub(crate) fn check_distribution(&self, p: &[f64], name: &str) -> Result<(), String> {
+    pub(crate) fn check_distribution(&self, p: &[f64], name: &str) -> Result<()> {
         if p.len() != self.n_states {
-            return Err(format!(
+            return Err(AlgoError::input(format!(
                 "{name}: {} entries given, the MDP has {} states; pass one probability per state",
                 p.len(),
                 self.n_states
-            ));
+            )));
         }
         if let Some(i) = p.iter().position(|x| !x.is_finite() || *x < 0.0) {
-            return Err(format!("{name}[{i}] = {} must be finite and ≥ 0", p[i]));
+            return Err(AlgoError::input(format!(
+                "{name}[{i}] = {} must be finite and ≥ 0",
+                p[i]
+            )));
         }
         let sum: f64 = p.iter().sum();
         if (sum - 1.0).abs() > ROW_SUM_TOLERANCE {
-            return Err(format!("{name} sums to {sum}, not 1; normalise it"));
+            return Err(AlgoError::input(format!("{name} sums to {sum}, not 1; normalise it")));
         }
         Ok(())
     }
@@ -259,7 +266,7 @@ fn build_rows(
     n_actions: usize,
     n_rows: usize,
     transitions: impl IntoIterator<Item = Transition>,
-) -> Result<Rows, String> {
+) -> Result<Rows> {
     // One buffered copy (16 bytes an entry) and in-place compaction: the thesis-sized MDP has
     // ~34 M entries, so per-row vectors or a second copy would cost more than the result.
     let mut rows: Vec<u32> = Vec::new();
@@ -269,16 +276,16 @@ fn build_rows(
     let mut in_order = true;
     for t in transitions {
         if t.s >= n_states || t.a >= n_actions || t.next >= n_states {
-            return Err(format!(
+            return Err(AlgoError::input(format!(
                 "transition (s={}, a={}, next={}) is out of range: the MDP has {n_states} states and {n_actions} actions",
                 t.s, t.a, t.next
-            ));
+            )));
         }
         if !t.p.is_finite() || t.p < 0.0 {
-            return Err(format!(
+            return Err(AlgoError::input(format!(
                 "transition (s={}, a={}, next={}) has probability {}; probabilities must be finite and ≥ 0",
                 t.s, t.a, t.next, t.p
-            ));
+            )));
         }
         if t.p == 0.0 {
             continue;
@@ -337,14 +344,14 @@ fn build_rows(
         }
         let (s, a) = (r / n_actions, r % n_actions);
         if w == start {
-            return Err(format!(
+            return Err(AlgoError::input(format!(
                 "state {s} action {a} has no transitions; every (s, a) needs successors summing to 1 (add a self-loop for an absorbing state)"
-            ));
+            )));
         }
         if (sum - 1.0).abs() > ROW_SUM_TOLERANCE {
-            return Err(format!(
+            return Err(AlgoError::input(format!(
                 "transitions of state {s} action {a} sum to {sum}, not 1 (tolerance {ROW_SUM_TOLERANCE})"
-            ));
+            )));
         }
         ptr.push(w);
     }
@@ -355,7 +362,7 @@ fn build_rows(
     Ok((ptr, next, prob))
 }
 
-fn build_features(n_states: usize, n_rows: usize, features: Features) -> Result<FeatureRows, String> {
+fn build_features(n_states: usize, n_rows: usize, features: Features) -> Result<FeatureRows> {
     let (per_state, k) = match &features {
         Features::StateDense { k, .. } | Features::StateSparse { k, .. } => (true, *k),
         Features::StateActionDense { k, .. } | Features::StateActionSparse { k, .. } => (false, *k),
@@ -363,7 +370,10 @@ fn build_features(n_states: usize, n_rows: usize, features: Features) -> Result<
     let rows = if per_state { n_states } else { n_rows };
     let what = if per_state { "states" } else { "state-action pairs" };
     if k > u32::MAX as usize {
-        return Err(format!("features: k = {k} exceeds the supported {}", u32::MAX));
+        return Err(AlgoError::too_large(format!(
+            "features: k = {k} exceeds the supported {}",
+            u32::MAX
+        )));
     }
     let mut out = FeatureRows {
         per_state,
@@ -376,11 +386,11 @@ fn build_features(n_states: usize, n_rows: usize, features: Features) -> Result<
     match features {
         Features::StateDense { values, .. } | Features::StateActionDense { values, .. } => {
             if values.len() != rows * k {
-                return Err(format!(
+                return Err(AlgoError::input(format!(
                     "features: dense values have {} entries, expected {rows} {what} × {k} features = {}",
                     values.len(),
                     rows * k
-                ));
+                )));
             }
             for r in 0..rows {
                 for (i, &v) in values[r * k..(r + 1) * k].iter().enumerate() {
@@ -391,15 +401,18 @@ fn build_features(n_states: usize, n_rows: usize, features: Features) -> Result<
         }
         Features::StateSparse { rows: given, .. } | Features::StateActionSparse { rows: given, .. } => {
             if given.len() != rows {
-                return Err(format!(
+                return Err(AlgoError::input(format!(
                     "features: {} sparse rows given, expected one per {what} ({rows})",
                     given.len()
-                ));
+                )));
             }
             for (r, mut row) in given.into_iter().enumerate() {
                 row.sort_unstable_by_key(|e| e.0);
                 if let Some(w) = row.windows(2).find(|w| w[0].0 == w[1].0) {
-                    return Err(format!("features: row {r} lists feature {} twice", w[0].0));
+                    return Err(AlgoError::input(format!(
+                        "features: row {r} lists feature {} twice",
+                        w[0].0
+                    )));
                 }
                 for (i, v) in row {
                     push_feature(&mut out, r, i, v)?;
@@ -411,14 +424,17 @@ fn build_features(n_states: usize, n_rows: usize, features: Features) -> Result<
     Ok(out)
 }
 
-fn push_feature(out: &mut FeatureRows, r: usize, i: u32, v: f64) -> Result<(), String> {
+fn push_feature(out: &mut FeatureRows, r: usize, i: u32, v: f64) -> Result<()> {
     if i as usize >= out.k {
-        return Err(format!("features: row {r} has feature index {i}, but k = {}", out.k));
+        return Err(AlgoError::input(format!(
+            "features: row {r} has feature index {i}, but k = {}",
+            out.k
+        )));
     }
     if !v.is_finite() {
-        return Err(format!(
+        return Err(AlgoError::input(format!(
             "features: row {r} feature {i} is {v}; feature values must be finite"
-        ));
+        )));
     }
     if v != 0.0 {
         out.idx.push(i);
@@ -477,13 +493,25 @@ mod tests {
 
     #[test]
     fn errors_name_the_problem() {
-        let err = |r: Result<Mdp, String>| r.expect_err("should fail");
-        assert!(err(Mdp::new(2, 1, [t(0, 0, 2, 1.0), t(1, 0, 1, 1.0)], feats(2))).contains("out of range"));
-        assert!(err(Mdp::new(2, 1, [t(0, 1, 0, 1.0), t(1, 0, 1, 1.0)], feats(2))).contains("out of range"));
-        assert!(err(Mdp::new(2, 1, [t(0, 0, 0, 0.9), t(1, 0, 1, 1.0)], feats(2))).contains("state 0 action 0 sum"));
-        assert!(err(Mdp::new(2, 1, [t(0, 0, 0, f64::NAN), t(1, 0, 1, 1.0)], feats(2))).contains("NaN"));
-        assert!(err(Mdp::new(2, 1, [t(0, 0, 0, -0.5), t(1, 0, 1, 1.0)], feats(2))).contains("≥ 0"));
-        assert!(err(Mdp::new(2, 1, [t(0, 0, 0, 1.0)], feats(2))).contains("state 1 action 0 has no transitions"));
+        let err = |r: Result<Mdp>| r.expect_err("should fail");
+        assert!(err(Mdp::new(2, 1, [t(0, 0, 2, 1.0), t(1, 0, 1, 1.0)], feats(2)))
+            .to_string()
+            .contains("out of range"));
+        assert!(err(Mdp::new(2, 1, [t(0, 1, 0, 1.0), t(1, 0, 1, 1.0)], feats(2)))
+            .to_string()
+            .contains("out of range"));
+        assert!(err(Mdp::new(2, 1, [t(0, 0, 0, 0.9), t(1, 0, 1, 1.0)], feats(2)))
+            .to_string()
+            .contains("state 0 action 0 sum"));
+        assert!(err(Mdp::new(2, 1, [t(0, 0, 0, f64::NAN), t(1, 0, 1, 1.0)], feats(2)))
+            .to_string()
+            .contains("NaN"));
+        assert!(err(Mdp::new(2, 1, [t(0, 0, 0, -0.5), t(1, 0, 1, 1.0)], feats(2)))
+            .to_string()
+            .contains("≥ 0"));
+        assert!(err(Mdp::new(2, 1, [t(0, 0, 0, 1.0)], feats(2)))
+            .to_string()
+            .contains("state 1 action 0 has no transitions"));
         let ok = [t(0, 0, 0, 1.0), t(1, 0, 1, 1.0)];
         assert!(err(Mdp::new(
             2,
@@ -494,18 +522,21 @@ mod tests {
                 values: vec![0.0; 3]
             }
         ))
+        .to_string()
         .contains("dense"));
         let bad_index = Features::StateSparse {
             k: 2,
             rows: vec![vec![(2, 1.0)], vec![]],
         };
-        assert!(err(Mdp::new(2, 1, ok, bad_index)).contains("feature index 2"));
+        assert!(err(Mdp::new(2, 1, ok, bad_index))
+            .to_string()
+            .contains("feature index 2"));
         let nan = Features::StateSparse {
             k: 2,
             rows: vec![vec![(0, f64::NAN)], vec![]],
         };
-        assert!(err(Mdp::new(2, 1, ok, nan)).contains("finite"));
-        assert!(err(Mdp::new(0, 1, [], feats(0))).contains("at least 1"));
+        assert!(err(Mdp::new(2, 1, ok, nan)).to_string().contains("finite"));
+        assert!(err(Mdp::new(0, 1, [], feats(0))).to_string().contains("at least 1"));
     }
 
     #[test]
@@ -518,7 +549,7 @@ mod tests {
         let m = Mdp::new(2, 2, ok, f).expect("valid");
         assert_eq!(m.reward(&[10.0, 1.0]).expect("ok"), vec![2.0, 0.0, 11.0, 0.0]);
         assert_eq!(m.features_of(1, 0).collect::<Vec<_>>(), vec![(0, 1.0), (1, 1.0)]);
-        assert!(m.reward(&[1.0]).expect_err("short").contains("2 features"));
+        assert!(m.reward(&[1.0]).expect_err("short").to_string().contains("2 features"));
         let s = Mdp::new(
             2,
             2,

@@ -3,6 +3,7 @@
 use super::blocks::Tiles;
 use super::softmax::{soft_max_shared_shift, soft_max_states, MAX_SHARED_SPREAD};
 use super::Mdp;
+use crate::{AlgoError, Result};
 use rayon::prelude::*;
 
 /// States per parallel task: large enough that the scratch buffer and task overhead vanish,
@@ -84,7 +85,7 @@ impl SoftPolicy {
 /// arises. A state whose actions are all −∞ has V_t = −∞ and gets
 /// the uniform policy (any choice is infinitely bad there; uniform keeps the forward pass a
 /// proper distribution). NaN and +∞ rewards are errors.
-pub fn soft_value_iteration(mdp: &Mdp, reward: &[f64], horizon: usize, discount: f64) -> Result<SoftPolicy, String> {
+pub fn soft_value_iteration(mdp: &Mdp, reward: &[f64], horizon: usize, discount: f64) -> Result<SoftPolicy> {
     let mut policy = SoftPolicy::default();
     soft_value_iteration_into(mdp, reward, horizon, discount, &mut policy)?;
     Ok(policy)
@@ -99,21 +100,21 @@ pub fn soft_value_iteration_into(
     horizon: usize,
     discount: f64,
     policy: &mut SoftPolicy,
-) -> Result<(), String> {
+) -> Result<()> {
     let mut probs = std::mem::take(&mut policy.probs);
     let mut v_next = std::mem::take(&mut policy.values0);
     *policy = SoftPolicy::default();
     let (n, na) = (mdp.n_states(), mdp.n_actions());
     let per_state = reward.len() == n && na > 1;
     if !per_state && reward.len() != n * na {
-        return Err(format!(
+        return Err(AlgoError::input(format!(
             "reward: {} entries given, expected n_states·n_actions = {}·{} = {} (or n_states, one \
              per state for all its actions)",
             reward.len(),
             n,
             na,
             n * na
-        ));
+        )));
     }
     if let Some(i) = reward.iter().position(|r| r.is_nan() || *r == f64::INFINITY) {
         let at = if per_state {
@@ -121,10 +122,10 @@ pub fn soft_value_iteration_into(
         } else {
             format!("state {}, action {}", i / na, i % na)
         };
-        return Err(format!(
+        return Err(AlgoError::input(format!(
             "reward[{i}] ({at}) is {}; rewards must be finite or −∞",
             reward[i]
-        ));
+        )));
     }
     let reward = Rewards {
         values: reward,
@@ -132,13 +133,13 @@ pub fn soft_value_iteration_into(
         na,
     };
     if horizon == 0 {
-        return Err("horizon must be at least 1".into());
+        return Err(AlgoError::config("horizon must be at least 1"));
     }
     check_discount(discount)?;
     let len = n
         .checked_mul(na)
         .and_then(|l| l.checked_mul(horizon))
-        .ok_or("horizon × n_states × n_actions overflows")?;
+        .ok_or_else(|| AlgoError::too_large("horizon × n_states × n_actions overflows"))?;
     // Every entry is written below (each step fills all its states), so reused memory needs
     // no clearing; V_h = 0.
     probs.resize(len, 0.0);
@@ -346,24 +347,24 @@ fn shared_shift(v: &[f64], discount: f64) -> Option<f64> {
     (discount * (hi - lo) <= MAX_SHARED_SPREAD).then_some(hi)
 }
 
-pub(crate) fn check_discount(discount: f64) -> Result<(), String> {
+pub(crate) fn check_discount(discount: f64) -> Result<()> {
     if !(0.0..=1.0).contains(&discount) {
-        return Err(format!(
+        return Err(AlgoError::config(format!(
             "discount {discount} must be in [0, 1] (1 = the thesis' undiscounted horizon)"
-        ));
+        )));
     }
     Ok(())
 }
 
-pub(crate) fn check_policy(mdp: &Mdp, policy: &SoftPolicy) -> Result<(), String> {
+pub(crate) fn check_policy(mdp: &Mdp, policy: &SoftPolicy) -> Result<()> {
     if policy.n_states != mdp.n_states() || policy.n_actions != mdp.n_actions() {
-        return Err(format!(
+        return Err(AlgoError::input(format!(
             "policy is for {} states × {} actions but the MDP has {} × {}; plan it on this MDP",
             policy.n_states,
             policy.n_actions,
             mdp.n_states(),
             mdp.n_actions()
-        ));
+        )));
     }
     Ok(())
 }

@@ -213,6 +213,7 @@ fn minus_infinity_rewards_forbid_actions_without_nan() {
     reward[0] = f64::NAN;
     assert!(soft_value_iteration(&mdp, &reward, 3, 1.0)
         .expect_err("NaN")
+        .to_string()
         .contains("reward[0]"));
     reward[0] = f64::INFINITY;
     assert!(soft_value_iteration(&mdp, &reward, 3, 1.0).is_err());
@@ -224,23 +225,29 @@ fn bad_arguments_are_errors() {
     let r = mdp.reward(&[0.0, 0.0]).expect("r");
     assert!(soft_value_iteration(&mdp, &r[1..], 3, 1.0)
         .expect_err("short")
+        .to_string()
         .contains("reward"));
     assert!(soft_value_iteration(&mdp, &r, 0, 1.0)
         .expect_err("h")
+        .to_string()
         .contains("horizon"));
     assert!(soft_value_iteration(&mdp, &r, 3, 1.5)
         .expect_err("γ")
+        .to_string()
         .contains("discount"));
     let policy = soft_value_iteration(&mdp, &r, 3, 1.0).expect("plan");
     assert!(visitation(&mdp, &policy, &[0.5, 0.5], 1.0)
         .expect_err("len")
+        .to_string()
         .contains("3 states"));
     assert!(visitation(&mdp, &policy, &[0.5, 0.6, 0.0], 1.0)
         .expect_err("sum")
+        .to_string()
         .contains("sums to"));
     let other = random_mdp(16, 4, 2, 2, 2, true);
     assert!(visitation(&other, &policy, &[0.25; 4], 1.0)
         .expect_err("mdp")
+        .to_string()
         .contains("plan it on this MDP"));
 }
 
@@ -258,9 +265,11 @@ fn empirical_expectations_and_initial_distribution() {
     assert!(empirical_feature_expectations(&mdp, &[], 1.0).is_err());
     assert!(empirical_feature_expectations(&mdp, &[vec![(0, 2)]], 1.0)
         .expect_err("a")
+        .to_string()
         .contains("trajectory 0 step 0"));
     assert!(initial_distribution(3, &[vec![]])
         .expect_err("empty")
+        .to_string()
         .contains("trajectory 0 is empty"));
     assert!(initial_distribution(3, &[vec![(3, 0)]]).is_err());
 }
@@ -417,8 +426,11 @@ fn a_per_state_reward_plans_as_the_same_reward_per_pair() {
         }
     }
     let err = soft_value_iteration(&plain, &per_pair[..n + 1], h, 1.0).unwrap_err();
-    assert!(err.contains("900") && err.contains("n_states"), "{err}");
+    assert!(
+        err.to_string().contains("900") && err.to_string().contains("n_states"),
+        "{err}"
+    );
     per_state[7] = f64::NAN;
     let err = soft_value_iteration(&plain, &per_state, h, 1.0).unwrap_err();
-    assert!(err.contains("reward[7] (state 7)"), "{err}");
+    assert!(err.to_string().contains("reward[7] (state 7)"), "{err}");
 }

@@ -20,6 +20,7 @@ use rand_chacha::ChaCha8Rng;
 use super::mlp::check_rate;
 use super::policy::{ActionRows, SubPolicy};
 use crate::taco::align::Posteriors;
+use crate::{AlgoError, Result};
 
 /// Per-row weights, each ≥ 0.
 #[derive(Debug, Clone, PartialEq)]
@@ -51,9 +52,13 @@ impl<'a> Rows<'a> {
         actions: ActionRows<'a>,
         stop: &[bool],
         weight: &[f32],
-    ) -> Result<Self, String> {
+    ) -> Result<Self> {
         if stop.len() != weight.len() {
-            return Err(format!("{} STOP labels but {} weights", stop.len(), weight.len()));
+            return Err(AlgoError::input(format!(
+                "{} STOP labels but {} weights",
+                stop.len(),
+                weight.len()
+            )));
         }
         let weights = Weights {
             action: weight.to_vec(),
@@ -84,24 +89,24 @@ impl<'a> Rows<'a> {
         self.weights.action.is_empty()
     }
 
-    fn check(&self, policy: &SubPolicy) -> Result<(), String> {
+    fn check(&self, policy: &SubPolicy) -> Result<()> {
         let n = self.len();
         if n == 0 {
-            return Err("behavioural cloning needs at least one row".into());
+            return Err(AlgoError::input("behavioural cloning needs at least one row"));
         }
         if self.state_dim == 0 || self.states.len() != n * self.state_dim {
-            return Err(format!(
+            return Err(AlgoError::input(format!(
                 "states have {} values, expected rows × state_dim = {n} × {}",
                 self.states.len(),
                 self.state_dim
-            ));
+            )));
         }
         if self.states.iter().any(|x| !x.is_finite()) {
-            return Err("states must be finite".into());
+            return Err(AlgoError::input("states must be finite"));
         }
         for (name, w) in [("stop weights", &self.weights.stop), ("go weights", &self.weights.go)] {
             if w.len() != n {
-                return Err(format!("{name}: {} values, expected {n}", w.len()));
+                return Err(AlgoError::input(format!("{name}: {} values, expected {n}", w.len())));
             }
         }
         for (name, w) in [
@@ -110,7 +115,7 @@ impl<'a> Rows<'a> {
             ("go weights", &self.weights.go),
         ] {
             if w.iter().any(|x| !(x.is_finite() && *x >= 0.0)) {
-                return Err(format!("{name} must be finite and ≥ 0"));
+                return Err(AlgoError::input(format!("{name} must be finite and ≥ 0")));
             }
         }
         self.actions.check(policy.action_space(), n)
@@ -122,16 +127,16 @@ impl<'a> Rows<'a> {
 /// same sums of the switch (l → l+1 at t) and stay posteriors. With these held fixed, the
 /// weighted loss of [`batch_loss`] has the gradient of −log p(τ, a | s) (up to the batch mean),
 /// because d log p / d log π_{b_l}(· | s_t) is exactly that posterior.
-pub fn posterior_weights(post: &Posteriors, sketch: &[usize], sub_task: usize) -> Result<Weights, String> {
+pub fn posterior_weights(post: &Posteriors, sketch: &[usize], sub_task: usize) -> Result<Weights> {
     let l_max = sketch.len();
     if l_max == 0 || !post.pi.len().is_multiple_of(l_max) {
-        return Err(format!(
+        return Err(AlgoError::input(format!(
             "{} posteriors are not rows of {l_max} sketch positions",
             post.pi.len()
-        ));
+        )));
     }
     if post.stop.len() != post.pi.len() || post.go.len() != post.pi.len() {
-        return Err("posteriors pi, stop and go differ in length".into());
+        return Err(AlgoError::input("posteriors pi, stop and go differ in length"));
     }
     let sum = |v: &[f64]| -> Vec<f32> {
         v.chunks(l_max)
@@ -173,7 +178,7 @@ pub fn dropout_at(initial: f64, epoch: usize, epochs: usize) -> f64 {
 }
 
 /// The weighted loss of one batch (indices into `rows`), a `[1]` tensor.
-pub fn batch_loss(policy: &SubPolicy, rows: &Rows, index: &[usize], device: &Device) -> Result<Tensor<1>, String> {
+pub fn batch_loss(policy: &SubPolicy, rows: &Rows, index: &[usize], device: &Device) -> Result<Tensor<1>> {
     let d = rows.state_dim;
     let b = index.len();
     let states: Vec<f32> = index
@@ -201,25 +206,28 @@ pub struct Trained {
 
 /// Trains `policy` on `rows` with Adam on `device` (an autodiff device, e.g.
 /// [`cpu_autodiff`](super::cpu_autodiff)); the policy must live on that device.
-pub fn train(policy: SubPolicy, rows: &Rows, config: &TrainConfig, device: &Device) -> Result<Trained, String> {
+pub fn train(policy: SubPolicy, rows: &Rows, config: &TrainConfig, device: &Device) -> Result<Trained> {
     rows.check(&policy)?;
     if config.epochs == 0 || config.batch_size == 0 {
-        return Err(format!(
+        return Err(AlgoError::config(format!(
             "epochs and batch_size must be positive, got {} and {}",
             config.epochs, config.batch_size
-        ));
+        )));
     }
     if !(config.learning_rate.is_finite() && config.learning_rate > 0.0) {
-        return Err(format!("learning_rate must be positive, got {}", config.learning_rate));
+        return Err(AlgoError::config(format!(
+            "learning_rate must be positive, got {}",
+            config.learning_rate
+        )));
     }
     check_rate(config.stop_dropout)?;
     if !device.is_autodiff() {
-        return Err("training needs an autodiff device (cpu_autodiff)".into());
+        return Err(AlgoError::config("training needs an autodiff device (cpu_autodiff)"));
     }
     super::seeded(device, config.seed, || train_seeded(policy, rows, config, device))
 }
 
-fn train_seeded(policy: SubPolicy, rows: &Rows, config: &TrainConfig, device: &Device) -> Result<Trained, String> {
+fn train_seeded(policy: SubPolicy, rows: &Rows, config: &TrainConfig, device: &Device) -> Result<Trained> {
     let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
     let mut optimizer = AdamConfig::new().init();
     let mut policy = policy;
@@ -403,6 +411,7 @@ mod tests {
         };
         assert!(train(policy.clone(), &rows, &cfg, &device)
             .unwrap_err()
+            .to_string()
             .contains("actions"));
         let actions = [0.0f32; 4];
         let rows = Rows::from_labels(
@@ -415,6 +424,7 @@ mod tests {
         .unwrap();
         assert!(train(policy.clone(), &rows, &cfg, &crate::nn::cpu())
             .unwrap_err()
+            .to_string()
             .contains("autodiff"));
         assert!(train(
             policy.clone(),

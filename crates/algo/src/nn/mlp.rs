@@ -1,6 +1,7 @@
 //! A multilayer perceptron: `input → hidden… → output`, a nonlinearity (and dropout, when its
 //! rate is above 0) after each hidden layer, a linear output layer.
 
+use crate::{AlgoError, Result};
 use burn::module::Module;
 use burn::nn::activation::{Activation, ActivationConfig};
 use burn::nn::{Dropout, DropoutConfig, Linear, LinearConfig};
@@ -31,23 +32,23 @@ pub struct Mlp {
 }
 
 /// Checks a dropout rate: finite and in [0, 1).
-pub(crate) fn check_rate(rate: f64) -> Result<(), String> {
+pub(crate) fn check_rate(rate: f64) -> Result<()> {
     if rate.is_finite() && (0.0..1.0).contains(&rate) {
         Ok(())
     } else {
-        Err(format!("dropout rate must be in [0, 1), got {rate}"))
+        Err(AlgoError::config(format!("dropout rate must be in [0, 1), got {rate}")))
     }
 }
 
 impl MlpConfig {
     /// The network with freshly initialised weights (burn's default initialiser, drawn from
     /// the device's random stream).
-    pub fn init(&self, device: &Device) -> Result<Mlp, String> {
+    pub fn init(&self, device: &Device) -> Result<Mlp> {
         if self.input == 0 || self.output == 0 || self.hidden.contains(&0) {
-            return Err(format!(
+            return Err(AlgoError::config(format!(
                 "MLP layer sizes must be positive, got input {}, hidden {:?}, output {}",
                 self.input, self.hidden, self.output
-            ));
+            )));
         }
         check_rate(self.dropout)?;
         let mut sizes = Vec::with_capacity(self.hidden.len() + 2);
@@ -91,7 +92,7 @@ impl Mlp {
 
     /// Changes the dropout rate (e.g. per epoch). Dropout acts only on autodiff devices and in
     /// training mode, so evaluation on [`cpu`](super::cpu) or after `valid()` is deterministic.
-    pub fn set_dropout(&mut self, rate: f64) -> Result<(), String> {
+    pub fn set_dropout(&mut self, rate: f64) -> Result<()> {
         check_rate(rate)?;
         self.dropout.prob = rate;
         Ok(())

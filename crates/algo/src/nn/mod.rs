@@ -17,12 +17,16 @@
 
 pub mod bc;
 pub mod dbsoc;
-pub mod mlp;
-pub mod policy;
-pub mod sequence;
-pub mod store;
+pub(crate) mod mlp;
+pub(crate) mod policy;
+pub(crate) mod sequence;
+pub(crate) mod store;
 
 pub use burn::tensor::Device;
+pub use mlp::Nonlinearity;
+pub use policy::{ActionSpace, SubPolicy, SubPolicyConfig};
+pub use sequence::{Encoder, SequenceClassifierConfig};
+pub use store::{load_policies, load_safetensors, to_safetensors, PolicySet};
 
 /// Runs `f` (which seeds a device and draws from it: weight initialisation, dropout masks)
 /// while no other seeded work runs in this process. burn's random stream is one per process,

@@ -14,6 +14,7 @@ use burn::tensor::activation::{log_softmax, softmax};
 use burn::tensor::{Device, Int, Tensor, TensorData};
 
 use super::mlp::{check_rate, Mlp, MlpConfig, Nonlinearity};
+use crate::{AlgoError, Result};
 
 const LOG_SQRT_2PI: f64 = 0.918_938_533_204_672_7;
 
@@ -74,41 +75,46 @@ pub enum ActionRows<'a> {
 impl ActionRows<'_> {
     /// Checks the rows against the action space: the kind, `rows × dim` values, finite values
     /// or indices below `n`.
-    pub fn check(&self, space: ActionSpace, rows: usize) -> Result<(), String> {
+    pub fn check(&self, space: ActionSpace, rows: usize) -> Result<()> {
         match (*self, space) {
             (ActionRows::Continuous(a), ActionSpace::Continuous { dim, .. }) => {
                 if a.len() != rows * dim {
-                    return Err(format!(
+                    return Err(AlgoError::input(format!(
                         "actions have {} values, expected rows × dim = {}",
                         a.len(),
                         rows * dim
-                    ));
+                    )));
                 }
                 if a.iter().any(|x| !x.is_finite()) {
-                    return Err("actions must be finite".into());
+                    return Err(AlgoError::input("actions must be finite"));
                 }
             }
             (ActionRows::Discrete(a), ActionSpace::Discrete { n }) => {
                 if a.len() != rows {
-                    return Err(format!("actions have {} values, expected {rows}", a.len()));
+                    return Err(AlgoError::input(format!(
+                        "actions have {} values, expected {rows}",
+                        a.len()
+                    )));
                 }
                 if let Some(bad) = a.iter().find(|&&x| x >= n) {
-                    return Err(format!("action index {bad} out of range for {n} actions"));
+                    return Err(AlgoError::input(format!(
+                        "action index {bad} out of range for {n} actions"
+                    )));
                 }
             }
-            _ => return Err("actions do not match the sub-policy's action space".into()),
+            _ => return Err(AlgoError::input("actions do not match the sub-policy's action space")),
         }
         Ok(())
     }
 
     /// The tensor batch of the rows at `index`; an error if the kind does not match `space`
     /// or an index is past the rows.
-    pub fn select(&self, space: ActionSpace, index: &[usize], device: &Device) -> Result<Actions, String> {
+    pub fn select(&self, space: ActionSpace, index: &[usize], device: &Device) -> Result<Actions> {
         let past = |rows: usize| {
             index
                 .iter()
                 .find(|&&i| i >= rows)
-                .map(|i| format!("row {i} of {rows} actions"))
+                .map(|i| AlgoError::input(format!("row {i} of {rows} actions")))
         };
         match (*self, space) {
             (ActionRows::Continuous(a), ActionSpace::Continuous { dim, .. }) => {
@@ -134,7 +140,7 @@ impl ActionRows<'_> {
                     device,
                 )))
             }
-            _ => Err("actions do not match the sub-policy's action space".into()),
+            _ => Err(AlgoError::input("actions do not match the sub-policy's action space")),
         }
     }
 }
@@ -151,18 +157,20 @@ pub struct StepLogProbs {
 }
 
 impl SubPolicyConfig {
-    pub fn init(&self, device: &Device) -> Result<SubPolicy, String> {
+    pub fn init(&self, device: &Device) -> Result<SubPolicy> {
         match self.action {
             ActionSpace::Continuous { dim, scale } => {
                 if dim == 0 || !(scale.is_finite() && scale > 0.0) {
-                    return Err(format!(
+                    return Err(AlgoError::config(format!(
                         "continuous actions need dim > 0 and a positive finite scale, got dim {dim}, scale {scale}"
-                    ));
+                    )));
                 }
             }
             ActionSpace::Discrete { n } => {
                 if n < 2 {
-                    return Err(format!("discrete actions need at least 2 choices, got {n}"));
+                    return Err(AlgoError::config(format!(
+                        "discrete actions need at least 2 choices, got {n}"
+                    )));
                 }
             }
         }
@@ -200,7 +208,7 @@ impl SubPolicy {
         self.stop.dropout()
     }
 
-    pub fn set_stop_dropout(&mut self, rate: f64) -> Result<(), String> {
+    pub fn set_stop_dropout(&mut self, rate: f64) -> Result<()> {
         self.stop.set_dropout(rate)
     }
 
@@ -216,19 +224,22 @@ impl SubPolicy {
 
     /// Each network runs once over all N states `[N, d]`; the actions must match the action
     /// space (`[N, dim]` continuous, `[N]` indices below n).
-    pub fn log_probs(&self, states: Tensor<2>, actions: &Actions) -> Result<StepLogProbs, String> {
+    pub fn log_probs(&self, states: Tensor<2>, actions: &Actions) -> Result<StepLogProbs> {
         let n = states.dims()[0];
         let rows = match actions {
             Actions::Continuous(a) => a.dims()[0],
             Actions::Discrete(a) => a.dims()[0],
         };
         if rows != n {
-            return Err(format!("{n} states but {rows} actions"));
+            return Err(AlgoError::input(format!("{n} states but {rows} actions")));
         }
         let action = match (actions, self.space) {
             (Actions::Continuous(a), ActionSpace::Continuous { dim, scale }) => {
                 if a.dims()[1] != dim {
-                    return Err(format!("actions have {} columns, expected {dim}", a.dims()[1]));
+                    return Err(AlgoError::input(format!(
+                        "actions have {} columns, expected {dim}",
+                        a.dims()[1]
+                    )));
                 }
                 let z = (a.clone() - self.action.forward(states.clone())).div_scalar(scale);
                 let constant = dim as f64 * (scale.ln() + LOG_SQRT_2PI);
@@ -241,7 +252,12 @@ impl SubPolicy {
             (Actions::Discrete(a), ActionSpace::Discrete { .. }) => log_softmax(self.action.forward(states.clone()), 1)
                 .gather(1, a.clone().reshape([n, 1]))
                 .reshape([n]),
-            _ => return Err(format!("actions do not match the action space {:?}", self.space)),
+            _ => {
+                return Err(AlgoError::input(format!(
+                    "actions do not match the action space {:?}",
+                    self.space
+                )))
+            }
         };
         let stop = self.stop_log_probs(states);
         Ok(StepLogProbs {
@@ -254,12 +270,12 @@ impl SubPolicy {
     /// Evaluation of `n` states (row-major `states`, `n × d`) without gradients or dropout:
     /// the action network's output per state (the mean, or the categorical probabilities) and
     /// P(STOP) per state.
-    pub fn predict(&self, states: &[f32], state_dim: usize) -> Result<(Vec<f32>, Vec<f32>), String> {
+    pub fn predict(&self, states: &[f32], state_dim: usize) -> Result<(Vec<f32>, Vec<f32>)> {
         if state_dim == 0 || !states.len().is_multiple_of(state_dim) {
-            return Err(format!(
+            return Err(AlgoError::input(format!(
                 "{} state values are not rows of state_dim {state_dim}",
                 states.len()
-            ));
+            )));
         }
         let model = self.valid();
         let device = model.devices().into_iter().next().unwrap_or_else(super::cpu);

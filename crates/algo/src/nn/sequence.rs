@@ -17,6 +17,7 @@ use burn::tensor::activation::log_softmax;
 use burn::tensor::{Device, Int, Tensor, TensorData};
 
 use super::mlp::{Mlp, MlpConfig, Nonlinearity};
+use crate::{AlgoError, Result};
 
 #[derive(Debug, Clone, PartialEq)]
 pub enum Encoder {
@@ -58,26 +59,28 @@ impl Sequences {
         self.lengths.iter().sum()
     }
 
-    fn check(&self, input: usize) -> Result<(), String> {
+    fn check(&self, input: usize) -> Result<()> {
         if self.dim != input {
-            return Err(format!(
+            return Err(AlgoError::input(format!(
                 "sequences have {} features per step, the network takes {input}",
                 self.dim
-            ));
+            )));
         }
         if self.lengths.is_empty() || self.lengths.contains(&0) {
-            return Err("a batch needs at least one sequence and no empty ones".into());
+            return Err(AlgoError::input(
+                "a batch needs at least one sequence and no empty ones",
+            ));
         }
         if self.values.len() != self.steps() * self.dim {
-            return Err(format!(
+            return Err(AlgoError::input(format!(
                 "{} values are not Σ lengths × dim = {} × {}",
                 self.values.len(),
                 self.steps(),
                 self.dim
-            ));
+            )));
         }
         if self.values.iter().any(|v| !v.is_finite()) {
-            return Err("sequence values must be finite".into());
+            return Err(AlgoError::input("sequence values must be finite"));
         }
         Ok(())
     }
@@ -116,12 +119,12 @@ impl Sequences {
 }
 
 impl SequenceClassifierConfig {
-    pub fn init(&self, device: &Device) -> Result<SequenceClassifier, String> {
+    pub fn init(&self, device: &Device) -> Result<SequenceClassifier> {
         if self.input == 0 || self.classes < 2 {
-            return Err(format!(
+            return Err(AlgoError::config(format!(
                 "a sequence classifier needs inputs and at least 2 classes, got input {}, classes {}",
                 self.input, self.classes
-            ));
+            )));
         }
         Ok(match &self.encoder {
             Encoder::Mlp { hidden, nonlinearity } => SequenceClassifier {
@@ -142,7 +145,7 @@ impl SequenceClassifierConfig {
             },
             Encoder::BiGru { hidden } => {
                 if *hidden == 0 {
-                    return Err("the GRU needs at least one hidden unit".into());
+                    return Err(AlgoError::config("the GRU needs at least one hidden unit"));
                 }
                 let gru = || GruConfig::new(self.input, *hidden, true).init(device);
                 SequenceClassifier {
@@ -160,7 +163,7 @@ impl SequenceClassifierConfig {
 impl SequenceClassifier {
     /// Log-probabilities over the classes for every step, `[Σ lengths, K]`, in the order of
     /// `batch.values`.
-    pub fn log_probs(&self, batch: &Sequences, device: &Device) -> Result<Tensor<2>, String> {
+    pub fn log_probs(&self, batch: &Sequences, device: &Device) -> Result<Tensor<2>> {
         batch.check(self.input)?;
         let logits = match (&self.mlp, &self.forward_gru, &self.backward_gru, &self.head) {
             (Some(mlp), ..) => {
@@ -178,7 +181,7 @@ impl SequenceClassifier {
                 };
                 head.forward(Tensor::cat(vec![along(fwd, false), along(bwd, true)], 1))
             }
-            _ => return Err("a sequence classifier with a partial GRU encoder".into()),
+            _ => return Err(AlgoError::internal("a sequence classifier with a partial GRU encoder")),
         };
         Ok(log_softmax(logits, 1))
     }

@@ -6,6 +6,7 @@ use burn::module::Module;
 use burn::store::{ModuleSnapshot, SafetensorsStore};
 
 use super::policy::{SubPolicy, SubPolicyConfig};
+use crate::{AlgoError, Result};
 
 /// One sub-policy per sub-task, saved together.
 #[derive(Module, Debug)]
@@ -14,36 +15,44 @@ pub struct PolicySet {
 }
 
 /// `module`'s tensors and `metadata` (string pairs in the file header) as SafeTensors bytes.
-pub fn to_safetensors<M: Module>(module: &M, metadata: &[(String, String)]) -> Result<Vec<u8>, String> {
+pub fn to_safetensors<M: Module>(module: &M, metadata: &[(String, String)]) -> Result<Vec<u8>> {
     let mut store = SafetensorsStore::from_bytes(None);
     for (k, v) in metadata {
         store = store.metadata(k.clone(), v.clone());
     }
-    module
-        .save_into(&mut store)
-        .map_err(|e| format!("saving the weights: {e}"))?;
-    let bytes = store.get_bytes().map_err(|e| format!("saving the weights: {e}"))?;
-    with_sorted_metadata(&bytes).map_err(|e| format!("saving the weights: {e}"))
+    let saving = |source| AlgoError::Store {
+        context: "saving the weights",
+        source,
+    };
+    module.save_into(&mut store).map_err(saving)?;
+    let bytes = store.get_bytes().map_err(saving)?;
+    with_sorted_metadata(&bytes)
 }
 
 /// `bytes` with the header's `__metadata__` entries in key order. The `safetensors` crate
 /// writes them from a `HashMap`, whose order changes from one map to the next (and from one
 /// process to the next), so the same weights gave different bytes, and a cached stage's output
-/// would differ between runs. The tensor entries and the data are kept as they are.
-fn with_sorted_metadata(bytes: &[u8]) -> Result<Vec<u8>, String> {
+/// would differ between runs. The tensor entries and the data are kept as they are. Its errors
+/// say that the weights were being saved.
+fn with_sorted_metadata(bytes: &[u8]) -> Result<Vec<u8>> {
     type Object = serde_json::Map<String, serde_json::Value>;
-    let short = || "the SafeTensors header is cut short".to_string();
+    let short = || AlgoError::weights("saving the weights: the SafeTensors header is cut short");
     let len_bytes: [u8; 8] = bytes.get(..8).and_then(|b| b.try_into().ok()).ok_or_else(short)?;
     let len = usize::try_from(u64::from_le_bytes(len_bytes)).map_err(|_| short())?;
     let header = bytes.get(8..8 + len).ok_or_else(short)?;
-    let mut entries: Object =
-        serde_json::from_slice(header).map_err(|e| format!("the SafeTensors header is not JSON: {e}"))?;
+    let mut entries: Object = serde_json::from_slice(header).map_err(|source| AlgoError::Json {
+        context: "saving the weights: the SafeTensors header is not JSON",
+        source,
+    })?;
     if let Some(serde_json::Value::Object(metadata)) = entries.get_mut("__metadata__") {
         let mut pairs: Vec<(String, serde_json::Value)> = std::mem::take(metadata).into_iter().collect();
         pairs.sort_by(|a, b| a.0.cmp(&b.0));
         metadata.extend(pairs);
     }
-    let mut header = serde_json::to_vec(&entries).map_err(|e| e.to_string())?;
+    let mut header = serde_json::to_vec(&entries).map_err(|source| AlgoError::Json {
+        context: "saving the weights",
+        source,
+    })?;
     // The data starts 8-aligned, as the format asks: pad the header with spaces.
     header.resize(header.len().div_ceil(8) * 8, b' ');
     let mut out = Vec::with_capacity(8 + header.len() + bytes.len() - 8 - len);
@@ -54,23 +63,24 @@ fn with_sorted_metadata(bytes: &[u8]) -> Result<Vec<u8>, String> {
 }
 
 /// Load SafeTensors bytes into `module`, which must have exactly the saved shapes and names.
-pub fn load_safetensors<M: Module>(module: &mut M, bytes: Vec<u8>) -> Result<(), String> {
+pub fn load_safetensors<M: Module>(module: &mut M, bytes: Vec<u8>) -> Result<()> {
     let mut store = SafetensorsStore::from_bytes(Some(bytes));
-    let result = module
-        .load_from(&mut store)
-        .map_err(|e| format!("the weights do not fit the model: {e}"))?;
+    let result = module.load_from(&mut store).map_err(|source| AlgoError::Store {
+        context: "the weights do not fit the model",
+        source,
+    })?;
     if !result.errors.is_empty() || !result.missing.is_empty() {
-        return Err(format!(
+        return Err(AlgoError::weights(format!(
             "the weights do not fit the model: {} tensors missing, errors: {:?}",
             result.missing.len(),
             result.errors
-        ));
+        )));
     }
     Ok(())
 }
 
 /// `n` sub-policies of shape `cfg` with the weights in `bytes`.
-pub fn load_policies(bytes: Vec<u8>, cfg: &SubPolicyConfig, n: usize) -> Result<Vec<SubPolicy>, String> {
+pub fn load_policies(bytes: Vec<u8>, cfg: &SubPolicyConfig, n: usize) -> Result<Vec<SubPolicy>> {
     let device = super::cpu();
     // The initial weights are overwritten, but drawing them takes numbers from the one random
     // stream, so it takes its turn like any seeded work (see `seeded`).

@@ -3,6 +3,7 @@
 
 use super::obstacles::Rect;
 use super::pose::Pose;
+use crate::{AlgoError, Result};
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
 
@@ -18,16 +19,18 @@ pub struct Grid {
 
 impl Grid {
     /// The grid covering a rectangle at a resolution.
-    pub fn over(bounds: &Rect, resolution: f64) -> Result<Grid, String> {
+    pub fn over(bounds: &Rect, resolution: f64) -> Result<Grid> {
         if !(resolution > 0.0 && resolution.is_finite()) {
-            return Err(format!("grid resolution must be > 0 (got {resolution})"));
+            return Err(AlgoError::config(format!(
+                "grid resolution must be > 0 (got {resolution})"
+            )));
         }
         let nx = (bounds.width() / resolution).floor() as usize + 1;
         let ny = (bounds.height() / resolution).floor() as usize + 1;
         if nx.saturating_mul(ny) > 50_000_000 {
-            return Err(format!(
+            return Err(AlgoError::too_large(format!(
                 "grid of {nx}×{ny} nodes at resolution {resolution} is too large"
-            ));
+            )));
         }
         Ok(Grid {
             x0: bounds.x0,
@@ -40,10 +43,6 @@ impl Grid {
 
     pub fn len(&self) -> usize {
         self.nx * self.ny
-    }
-
-    pub fn is_empty(&self) -> bool {
-        self.len() == 0
     }
 
     pub fn pose(&self, node: usize) -> Pose {
@@ -107,15 +106,15 @@ pub fn astar(
     free: impl Fn(usize) -> bool,
     mut edge_cost: impl FnMut(usize, usize) -> f64,
     heuristic_per_metre: f64,
-) -> Result<Option<(Vec<usize>, f64)>, String> {
+) -> Result<Option<(Vec<usize>, f64)>> {
     let n = grid.len();
     if start >= n || goal >= n {
-        return Err(format!(
+        return Err(AlgoError::input(format!(
             "A*: start {start} or goal {goal} outside the grid of {n} nodes"
-        ));
+        )));
     }
     if !(heuristic_per_metre >= 0.0 && heuristic_per_metre.is_finite()) {
-        return Err("A*: the heuristic scale must be ≥ 0".into());
+        return Err(AlgoError::config("A*: the heuristic scale must be ≥ 0"));
     }
     if !free(start) || !free(goal) {
         return Ok(None);
@@ -150,9 +149,9 @@ pub fn astar(
             }
             let c = edge_cost(node, m);
             if c.is_nan() || c < 0.0 {
-                return Err(format!(
+                return Err(AlgoError::input(format!(
                     "A*: edge cost {c} between nodes {node} and {m} is negative or NaN"
-                ));
+                )));
             }
             let cand = g[node] + c;
             if cand < g[m] {

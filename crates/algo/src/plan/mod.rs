@@ -9,12 +9,12 @@
 //! - [`rrt_star`]: the sampling phase (`Grower`), the cost-dependent wiring (`Tree`), RRT*.
 //! - [`astar`]: A* on a grid.
 
-pub mod astar;
-pub mod neighbours;
+pub(crate) mod astar;
+pub(crate) mod neighbours;
 mod obstacles;
-pub mod pose;
-pub mod posq;
-pub mod rrt_star;
+pub(crate) mod pose;
+pub(crate) mod posq;
+pub(crate) mod rrt_star;
 mod steer;
 
 #[cfg(test)]

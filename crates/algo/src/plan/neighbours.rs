@@ -3,6 +3,7 @@
 //! (see `Robot::embed`).
 
 use super::pose::{Pose, Robot};
+use crate::{AlgoError, Result};
 use kiddo::{MutableKdTree, SquaredEuclidean};
 
 enum Tree {
@@ -25,23 +26,15 @@ impl Neighbours {
         Neighbours { robot, tree, len: 0 }
     }
 
-    pub fn len(&self) -> usize {
-        self.len
-    }
-
-    pub fn is_empty(&self) -> bool {
-        self.len == 0
-    }
-
     /// Adds a pose; its index is the number of poses added before it.
-    pub fn add(&mut self, p: &Pose) -> Result<(), String> {
+    pub fn add(&mut self, p: &Pose) -> Result<()> {
         let e = self.robot.embed(p);
-        let item = u32::try_from(self.len).map_err(|_| "more than 2^32 vertices".to_string())?;
+        let item = u32::try_from(self.len).map_err(|_| AlgoError::too_large("more than 2^32 vertices"))?;
         let added = match &mut self.tree {
             Tree::Planar(t) => t.add(&[e[0], e[1]], item),
             Tree::Posed(t) => t.add(&e, item),
         };
-        added.map_err(|e| format!("k-d tree: {e:?}"))?;
+        added?;
         self.len += 1;
         Ok(())
     }

@@ -4,6 +4,7 @@
 //! here that is a handful of closed-form distances.
 
 use super::pose::Pose;
+use crate::{AlgoError, Result};
 
 /// An axis-aligned rectangle [x0, x1] × [y0, y1].
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -54,20 +55,22 @@ pub struct ObstacleMap {
 }
 
 impl ObstacleMap {
-    pub fn new(bounds: Rect, discs: Vec<Disc>, boxes: Vec<Rect>, clearance: f64) -> Result<ObstacleMap, String> {
+    pub fn new(bounds: Rect, discs: Vec<Disc>, boxes: Vec<Rect>, clearance: f64) -> Result<ObstacleMap> {
         let finite = [bounds.x0, bounds.y0, bounds.x1, bounds.y1, clearance]
             .iter()
             .all(|v| v.is_finite());
         if !finite || bounds.width() <= 2.0 * clearance || bounds.height() <= 2.0 * clearance || clearance < 0.0 {
-            return Err(format!(
+            return Err(AlgoError::input(format!(
                 "obstacle map: the room {bounds:?} must be finite and wider than twice the clearance {clearance} ≥ 0"
-            ));
+            )));
         }
         if discs.iter().any(|d| !(d.r > 0.0 && d.x.is_finite() && d.y.is_finite())) {
-            return Err("obstacle map: every disc needs a finite centre and a radius > 0".into());
+            return Err(AlgoError::input(
+                "obstacle map: every disc needs a finite centre and a radius > 0",
+            ));
         }
         if boxes.iter().any(|b| !(b.x1 >= b.x0 && b.y1 >= b.y0)) {
-            return Err("obstacle map: every box needs x1 ≥ x0 and y1 ≥ y0".into());
+            return Err(AlgoError::input("obstacle map: every box needs x1 ≥ x0 and y1 ≥ y0"));
         }
         Ok(ObstacleMap {
             bounds,
@@ -78,7 +81,7 @@ impl ObstacleMap {
     }
 
     /// An empty room.
-    pub fn empty(bounds: Rect) -> Result<ObstacleMap, String> {
+    pub fn empty(bounds: Rect) -> Result<ObstacleMap> {
         ObstacleMap::new(bounds, Vec::new(), Vec::new(), 0.0)
     }
 

@@ -8,6 +8,7 @@
 //! a circle), so every step of the path satisfies the kinematics to rounding.
 
 use super::pose::{wrap_angle, Pose};
+use crate::{AlgoError, Result};
 use std::f64::consts::PI;
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -43,15 +44,15 @@ impl Default for PosqParams {
 }
 
 impl PosqParams {
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<()> {
         let stable = self.k_alpha + 5.0 / 3.0 * self.k_beta - 2.0 / PI * self.k_rho;
         if !(stable > 0.0 && self.k_rho > 0.0 && self.k_v > 0.0 && self.k_beta < 0.0) {
-            return Err(format!(
+            return Err(AlgoError::config(format!(
                 "POSQ gains need K_ρ > 0, K_v > 0, K_β < 0 and K_α + 5/3·K_β − 2/π·K_ρ > 0 (got {stable:.3})"
-            ));
+            )));
         }
         if !(self.dt > 0.0 && self.rho_tolerance > 0.0 && self.phi_tolerance > 0.0 && self.max_steps > 0) {
-            return Err("POSQ needs dt, both tolerances and max_steps > 0".into());
+            return Err(AlgoError::config("POSQ needs dt, both tolerances and max_steps > 0"));
         }
         Ok(())
     }
@@ -70,11 +71,6 @@ impl PosqParams {
         let omega = self.k_alpha * alpha + self.k_beta * beta;
         ((v, omega), false)
     }
-}
-
-/// One exact unicycle step with constant (v, ω) for `dt`.
-pub fn unicycle_step(p: &Pose, v: f64, omega: f64, dt: f64) -> Pose {
-    step_from(p, p.theta.sin_cos(), v, omega, dt).0
 }
 
 /// The step, given (sin θ, cos θ) of the pose it starts from; returns them for the pose it

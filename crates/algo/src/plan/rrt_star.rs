@@ -23,6 +23,7 @@ use super::neighbours::Neighbours;
 use super::obstacles::ObstacleMap;
 use super::pose::{Pose, Robot};
 use super::steer::Steer;
+use crate::{AlgoError, Result};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::f64::consts::PI;
@@ -54,11 +55,11 @@ pub struct Params {
 }
 
 impl Params {
-    fn validate(&self) -> Result<(), String> {
+    fn validate(&self) -> Result<()> {
         if self.vertices == 0 || !(self.eta > 0.0 && self.gamma > 0.0) || !(0.0..1.0).contains(&self.goal_bias) {
-            return Err(format!(
+            return Err(AlgoError::config(format!(
                 "RRT* needs vertices ≥ 1, η > 0, γ > 0 and a goal bias in [0, 1) (got {self:?})"
-            ));
+            )));
         }
         Ok(())
     }
@@ -111,14 +112,14 @@ pub struct Grower<'a, S> {
 }
 
 impl<'a, E, S: FnMut(&[Pose]) -> E> Grower<'a, S> {
-    pub fn new(problem: &'a Problem<'a>, params: Params, summarise: S) -> Result<Grower<'a, S>, String> {
+    pub fn new(problem: &'a Problem<'a>, params: Params, summarise: S) -> Result<Grower<'a, S>> {
         params.validate()?;
         problem.steer.validate()?;
         if !problem.map.is_free(problem.start.x, problem.start.y) {
-            return Err(format!("the start {:?} is not free", problem.start));
+            return Err(AlgoError::input(format!("the start {:?} is not free", problem.start)));
         }
         if !(problem.goal_radius > 0.0 && problem.goal_radius.is_finite()) {
-            return Err("the goal radius must be > 0".into());
+            return Err(AlgoError::config("the goal radius must be > 0"));
         }
         let mut index = Neighbours::new(problem.robot);
         index.add(&problem.start)?;
@@ -173,11 +174,14 @@ impl<'a, E, S: FnMut(&[Pose]) -> E> Grower<'a, S> {
     }
 
     /// The next new vertex, or None once the tree has its vertices (or ran out of attempts).
-    pub fn next_extension(&mut self) -> Result<Option<Extension<E>>, String> {
+    pub fn next_extension(&mut self) -> Result<Option<Extension<E>>> {
         while self.poses.len() <= self.params.vertices && self.attempts_left > 0 {
             self.attempts_left -= 1;
             let Some(rand) = self.sample_free() else { continue };
-            let nearest = self.index.nearest(&rand).ok_or("empty tree")?;
+            let nearest = self
+                .index
+                .nearest(&rand)
+                .ok_or_else(|| AlgoError::internal("empty tree"))?;
             let new = self.towards(&self.poses[nearest], &rand);
             // A sample on top of a vertex (the goal, sampled again) would add a zero-length
             // edge; it adds nothing to the tree either.
@@ -272,22 +276,20 @@ impl Tree {
         self.poses.len()
     }
 
-    pub fn is_empty(&self) -> bool {
-        self.poses.is_empty()
-    }
-
     /// Adds extension number `ext` (it must be the next one) and rewires around it.
-    pub fn wire<E>(&mut self, ext: usize, e: &Extension<E>, cost: &impl Fn(&E) -> f64) -> Result<(), String> {
+    pub fn wire<E>(&mut self, ext: usize, e: &Extension<E>, cost: &impl Fn(&E) -> f64) -> Result<()> {
         let v = self.len();
         if ext + 1 != v {
-            return Err(format!("extension {ext} wired out of order (tree has {v} vertices)"));
+            return Err(AlgoError::input(format!(
+                "extension {ext} wired out of order (tree has {v} vertices)"
+            )));
         }
-        let edge_cost = |summary: &E| -> Result<f64, String> {
+        let edge_cost = |summary: &E| -> Result<f64> {
             let c = cost(summary);
             if c > 0.0 && c.is_finite() {
                 Ok(c)
             } else {
-                Err(format!("edge cost {c} is not positive and finite"))
+                Err(AlgoError::input(format!("edge cost {c} is not positive and finite")))
             }
         };
         let mut best = (e.nearest.vertex, EdgeRef::Nearest { ext });
@@ -348,14 +350,14 @@ impl Tree {
 
     /// The dense path from the start to `v`: each tree edge steered again (steering is
     /// deterministic, so this is the path whose summary was cached).
-    pub fn dense_path(&self, steer: &Steer, v: usize) -> Result<Vec<Pose>, String> {
+    pub fn dense_path(&self, steer: &Steer, v: usize) -> Result<Vec<Pose>> {
         let vertices = self.path_to(v);
         let mut out = vec![self.poses[vertices[0].0]];
         for w in vertices.windows(2) {
             let (a, b) = (self.poses[w[0].0], self.poses[w[1].0]);
             let path = steer
                 .path(&a, &b)
-                .ok_or_else(|| format!("tree edge {:?} → {:?} no longer steers", a, b))?;
+                .ok_or_else(|| AlgoError::internal(format!("tree edge {:?} → {:?} no longer steers", a, b)))?;
             out.extend_from_slice(&path[1..]);
         }
         Ok(out)
@@ -367,7 +369,7 @@ pub fn sample_extensions<E>(
     problem: &Problem,
     params: Params,
     summarise: impl FnMut(&[Pose]) -> E,
-) -> Result<Vec<Extension<E>>, String> {
+) -> Result<Vec<Extension<E>>> {
     let mut grower = Grower::new(problem, params, summarise)?;
     let mut out = Vec::with_capacity(params.vertices);
     while let Some(e) = grower.next_extension()? {
@@ -377,7 +379,7 @@ pub fn sample_extensions<E>(
 }
 
 /// Alg 3 (planCachedRRT*): the wiring of cached extensions under a cost function.
-pub fn plan_cached<E>(start: Pose, extensions: &[Extension<E>], cost: impl Fn(&E) -> f64) -> Result<Tree, String> {
+pub fn plan_cached<E>(start: Pose, extensions: &[Extension<E>], cost: impl Fn(&E) -> f64) -> Result<Tree> {
     let mut tree = Tree::new(start);
     for (i, e) in extensions.iter().enumerate() {
         tree.wire(i, e, &cost)?;
@@ -392,7 +394,7 @@ pub fn rrt_star<E>(
     params: Params,
     summarise: impl FnMut(&[Pose]) -> E,
     cost: impl Fn(&E) -> f64,
-) -> Result<(Tree, Vec<Extension<E>>), String> {
+) -> Result<(Tree, Vec<Extension<E>>)> {
     let mut grower = Grower::new(problem, params, summarise)?;
     let mut tree = Tree::new(problem.start);
     let mut extensions = Vec::with_capacity(params.vertices);

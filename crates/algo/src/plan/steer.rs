@@ -3,6 +3,7 @@
 
 use super::pose::{Pose, Robot};
 use super::posq::{posq_steer, PosqParams};
+use crate::{AlgoError, Result};
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Steer {
@@ -22,11 +23,11 @@ impl Steer {
         }
     }
 
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<()> {
         match self {
-            Steer::Straight { step } if !(*step > 0.0 && step.is_finite()) => {
-                Err(format!("straight-line steering needs a step > 0 (got {step})"))
-            }
+            Steer::Straight { step } if !(*step > 0.0 && step.is_finite()) => Err(AlgoError::config(format!(
+                "straight-line steering needs a step > 0 (got {step})"
+            ))),
             Steer::Straight { .. } => Ok(()),
             Steer::Posq(p) => p.validate(),
         }

@@ -156,6 +156,7 @@ impl<'a> FeatureMap<'a> {
 }
 
 /// The feature densities at (x, y).
+#[cfg(test)]
 pub fn point_features(scene: &Scene, social: Social, x: f64, y: f64) -> [f64; K] {
     FeatureMap::new(scene, social).point(x, y)
 }

@@ -19,6 +19,7 @@ use super::features::{path_features, Scene, Social, K};
 use super::margin::Margin;
 use super::planner::{plan_fresh, Cache, GridPlanner, Planned, PlannerConfig};
 use crate::plan::Pose;
+use crate::{AlgoError, Result};
 use rayon::prelude::*;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -37,12 +38,14 @@ impl Method {
         }
     }
 
-    pub fn parse(s: &str) -> Result<Method, String> {
+    pub fn parse(s: &str) -> Result<Method> {
         match s {
             "rlt" => Ok(Method::Rlt),
             "rlt-nc" => Ok(Method::RltNc),
             "mmp" => Ok(Method::Mmp),
-            other => Err(format!("unknown method `{other}`; the methods are rlt, rlt-nc, mmp")),
+            other => Err(AlgoError::config(format!(
+                "unknown method `{other}`; the methods are rlt, rlt-nc, mmp"
+            ))),
         }
     }
 }
@@ -89,7 +92,7 @@ impl Config {
         }
     }
 
-    fn validate(&self) -> Result<(), String> {
+    fn validate(&self) -> Result<()> {
         let ok = self.iterations > 0
             && self.lambda > 0.0
             && self.delta > 0.0
@@ -97,9 +100,9 @@ impl Config {
             && self.margin_radius > 0.0
             && self.initial.iter().all(|w| *w >= 0.0 && w.is_finite());
         if !ok {
-            return Err(format!(
+            return Err(AlgoError::config(format!(
                 "RLT config needs iterations ≥ 1, λ > 0, δ > 0, μ ≥ 0, r > 0 and finite initial weights ≥ 0 (got {self:?})"
-            ));
+            )));
         }
         Ok(())
     }
@@ -142,7 +145,7 @@ impl Prepared {
         social: Social,
         margin: Option<&Margin>,
         seed: u64,
-    ) -> Result<Prepared, String> {
+    ) -> Result<Prepared> {
         Ok(match method {
             Method::Rlt => Prepared::Cached(Cache::build(cfg, scene, social, margin, seed)?),
             Method::RltNc => Prepared::Fresh,
@@ -161,7 +164,7 @@ impl Prepared {
         seed: u64,
         w: &[f64; K],
         mu: f64,
-    ) -> Result<Planned, String> {
+    ) -> Result<Planned> {
         match self {
             Prepared::Cached(c) => c.plan(cfg, scene, w, mu),
             Prepared::Fresh => plan_fresh(cfg, scene, social, margin, seed, w, mu),
@@ -177,13 +180,15 @@ pub fn learn(
     social: Social,
     cfg: &Config,
     mut on_iteration: impl FnMut(&Iteration),
-) -> Result<Learned, String> {
+) -> Result<Learned> {
     cfg.validate()?;
     if demos.is_empty() {
-        return Err("RLT needs at least one demonstration".into());
+        return Err(AlgoError::input("RLT needs at least one demonstration"));
     }
     if demos.iter().any(|d| d.path.len() < 2) {
-        return Err("every demonstration needs a path of at least two poses".into());
+        return Err(AlgoError::input(
+            "every demonstration needs a path of at least two poses",
+        ));
     }
     let p = &cfg.planner;
     // Lines 4–8 of Alg 4: the demonstrations' feature sums, margins and (RLT*) caches.
@@ -203,7 +208,7 @@ pub fn learn(
             )?;
             Ok((margin, f_demo, planner))
         })
-        .collect::<Result<_, String>>()?;
+        .collect::<Result<_>>()?;
     let mut w = cfg.initial;
     let mut history = Vec::with_capacity(cfg.iterations);
     let scale = cfg.lambda / demos.len() as f64;
@@ -218,7 +223,7 @@ pub fn learn(
                     .plan(p, &d.scene, social, Some(margin), seed, &w, cfg.margin_scale)?
                     .features)
             })
-            .collect::<Result<_, String>>()?;
+            .collect::<Result<_>>()?;
         let mut gradient = w;
         for ((_, f_demo, _), f_plan) in prepared.iter().zip(&planned) {
             for k in 0..K {

@@ -10,6 +10,7 @@
 //! the read-off error (≤ half a cell diagonal) is small against r.
 
 use crate::plan::{Pose, Rect};
+use crate::{AlgoError, Result};
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct Margin {
@@ -35,9 +36,11 @@ fn segment_distance(px: f64, py: f64, a: &Pose, b: &Pose) -> f64 {
 
 impl Margin {
     /// The margin of a demonstration over a room; `radius` = r, `cell` = the grid's cell size.
-    pub fn new(demo: &[Pose], room: &Rect, radius: f64, cell: f64) -> Result<Margin, String> {
+    pub fn new(demo: &[Pose], room: &Rect, radius: f64, cell: f64) -> Result<Margin> {
         if demo.is_empty() || !(radius > 0.0 && cell > 0.0) {
-            return Err("margin: needs a non-empty demonstration, radius > 0 and cell > 0".into());
+            return Err(AlgoError::config(
+                "margin: needs a non-empty demonstration, radius > 0 and cell > 0",
+            ));
         }
         // Thin the demonstration to segments of ~cell: the distance to the thinned polyline
         // differs by at most the chord error, far below a cell.

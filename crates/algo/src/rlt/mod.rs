@@ -8,16 +8,19 @@
 //! - [`planner`]: the planners per scene (cached RRT*, fresh RRT*, grid A*).
 //! - [`mod@learn`]: RLT*, RLT*-NC and MMP (Alg 4, eq 4.11).
 
-pub mod features;
-pub mod learn;
+pub(crate) mod features;
+pub(crate) mod learn;
 mod margin;
-pub mod planner;
+pub(crate) mod planner;
 
 #[cfg(test)]
 mod tests;
 
+pub use features::{cost_grid, dot};
 pub use features::{feature_names, path_features, Person, Scene, Social, K};
 pub use learn::{learn, Config, Demo, Iteration, Learned, Method};
+pub use learn::{tree_seed, Prepared};
+pub use planner::plan_fresh;
 pub use planner::{Cache, Planned, PlannerConfig};
 
 /// The cost difference of eq 4.15, Q = w_gtᵀ(F_gt(ρ) − F_gt(ρ_i)): how much more the planned

@@ -9,6 +9,7 @@ use crate::plan::rrt_star::{
     default_gamma, edge_summary, plan_cached, rrt_star, sample_extensions, Extension, Params, Problem, Tree,
 };
 use crate::plan::{Pose, Robot, Steer};
+use crate::{AlgoError, Result};
 
 /// What the sampling phase keeps of a steered edge: its feature sums and its margin loss.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -105,13 +106,13 @@ fn summariser<'a>(
     }
 }
 
-fn best_path(cfg: &PlannerConfig, scene: &Scene, tree: &Tree, exts: &[Extension<EdgeSums>]) -> Result<Planned, String> {
+fn best_path(cfg: &PlannerConfig, scene: &Scene, tree: &Tree, exts: &[Extension<EdgeSums>]) -> Result<Planned> {
     let goal = tree.best_in_goal(&scene.goal, cfg.goal_radius).ok_or_else(|| {
-        format!(
+        AlgoError::no_path(format!(
             "RRT* with {} vertices did not reach the goal region (radius {} m): raise the vertices or the goal radius",
             tree.len() - 1,
             cfg.goal_radius
-        )
+        ))
     })?;
     let mut features = [0.0; K];
     for (_, edge) in tree.path_to(goal) {
@@ -139,7 +140,7 @@ impl Cache {
         social: Social,
         margin: Option<&Margin>,
         seed: u64,
-    ) -> Result<Cache, String> {
+    ) -> Result<Cache> {
         let extensions = sample_extensions(
             &cfg.problem(scene),
             cfg.params(scene, seed),
@@ -166,7 +167,7 @@ impl Cache {
     }
 
     /// Thesis Alg 3: wiring only, under the cost (w, μ).
-    pub fn plan(&self, cfg: &PlannerConfig, scene: &Scene, w: &[f64; K], mu: f64) -> Result<Planned, String> {
+    pub fn plan(&self, cfg: &PlannerConfig, scene: &Scene, w: &[f64; K], mu: f64) -> Result<Planned> {
         let tree = plan_cached(scene.start, &self.extensions, |e: &EdgeSums| {
             augmented_cost(w, mu, e, cfg.cost_floor)
         })?;
@@ -183,7 +184,7 @@ pub fn plan_fresh(
     seed: u64,
     w: &[f64; K],
     mu: f64,
-) -> Result<Planned, String> {
+) -> Result<Planned> {
     let (tree, exts) = rrt_star(
         &cfg.problem(scene),
         cfg.params(scene, seed),
@@ -204,14 +205,11 @@ pub struct GridPlanner {
 }
 
 impl GridPlanner {
-    pub fn new(
-        cfg: &PlannerConfig,
-        scene: &Scene,
-        social: Social,
-        margin: Option<&Margin>,
-    ) -> Result<GridPlanner, String> {
+    pub fn new(cfg: &PlannerConfig, scene: &Scene, social: Social, margin: Option<&Margin>) -> Result<GridPlanner> {
         if cfg.robot != Robot::Holonomic {
-            return Err("MMP plans on a grid, which has no motion constraints: it needs robot = holonomic".into());
+            return Err(AlgoError::config(
+                "MMP plans on a grid, which has no motion constraints: it needs robot = holonomic",
+            ));
         }
         let grid = Grid::over(&scene.map.bounds, cfg.grid_resolution)?;
         let poses: Vec<Pose> = (0..grid.len()).map(|v| grid.pose(v)).collect();
@@ -243,7 +241,7 @@ impl GridPlanner {
         })
     }
 
-    pub fn plan(&self, cfg: &PlannerConfig, scene: &Scene, w: &[f64; K], mu: f64) -> Result<Planned, String> {
+    pub fn plan(&self, cfg: &PlannerConfig, scene: &Scene, w: &[f64; K], mu: f64) -> Result<Planned> {
         let density: Vec<f64> = self
             .features
             .iter()
@@ -256,12 +254,12 @@ impl GridPlanner {
             .fold(f64::INFINITY, f64::min);
         let (s, g) = match (self.nearest_free(&scene.start), self.nearest_free(&scene.goal)) {
             (Some(s), Some(g)) => (s, g),
-            _ => return Err("MMP: the grid has no free node".into()),
+            _ => return Err(AlgoError::no_path("MMP: the grid has no free node")),
         };
         let grid = &self.grid;
         let edge = |a: usize, b: usize| grid.pose(a).planar_distance(&grid.pose(b)) * density[b];
         let (nodes, _) = astar(grid, s, g, |v| self.free[v], edge, lower_bound.max(0.0))?
-            .ok_or("MMP: A* found no path from the start to the goal on the grid")?;
+            .ok_or_else(|| AlgoError::no_path("MMP: A* found no path from the start to the goal on the grid"))?;
         let mut features = [0.0; K];
         for w2 in nodes.windows(2) {
             let len = grid.pose(w2[0]).planar_distance(&grid.pose(w2[1]));

@@ -6,6 +6,7 @@
 //! `v = clamp(k_ρ (ρ − ρ*), ±v_max)`, `ω = clamp(k_φ (φ − φ*), ±ω_max)`; no one tracked → (0, 0).
 
 use super::Person;
+use crate::{AlgoError, Result};
 
 /// Set-points, gains and limits of the hard-coded controller.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -36,7 +37,7 @@ impl Default for HardCoded {
 
 impl HardCoded {
     /// Checks the parameters; the error names the one that is wrong.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<()> {
         for (name, x) in [
             ("distance", self.distance),
             ("k_rho", self.k_rho),
@@ -45,22 +46,22 @@ impl HardCoded {
             ("w_max", self.w_max),
         ] {
             if !(x.is_finite() && x > 0.0) {
-                return Err(format!(
+                return Err(AlgoError::config(format!(
                     "hard-coded controller: `{name}` must be a positive number, got {x}"
-                ));
+                )));
             }
         }
         if !self.bearing.is_finite() {
-            return Err(format!(
+            return Err(AlgoError::config(format!(
                 "hard-coded controller: `bearing` must be finite, got {}",
                 self.bearing
-            ));
+            )));
         }
         Ok(())
     }
 
     /// The command (v, ω) for one perception step. People with a non-finite ρ or φ are ignored.
-    pub fn command(&self, people: &[Person]) -> Result<[f32; 2], String> {
+    pub fn command(&self, people: &[Person]) -> Result<[f32; 2]> {
         self.validate()?;
         let nearest = people
             .iter()
@@ -122,11 +123,11 @@ mod tests {
             k_rho: f32::NAN,
             ..HardCoded::default()
         };
-        assert!(c.command(&[]).unwrap_err().contains("k_rho"));
+        assert!(c.command(&[]).unwrap_err().to_string().contains("k_rho"));
         let c = HardCoded {
             distance: 0.0,
             ..HardCoded::default()
         };
-        assert!(c.validate().unwrap_err().contains("distance"));
+        assert!(c.validate().unwrap_err().to_string().contains("distance"));
     }
 }

@@ -30,6 +30,7 @@
 //! - **Values**: a person paints 1, a primary 2; where marks overlap the larger value stays.
 
 use super::Person;
+use crate::{AlgoError, Result};
 
 /// Where and how finely the image is drawn (m, m/s·s).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -74,20 +75,20 @@ pub struct Renderer {
 }
 
 /// `span / cell` as a whole number, or an error naming the params.
-fn whole(span: f32, cell: f32, what: &str) -> Result<usize, String> {
+fn whole(span: f32, cell: f32, what: &str) -> Result<usize> {
     let n = span as f64 / cell as f64;
     let r = n.round();
     if r < 1.0 || (n - r).abs() > 1e-3 {
-        return Err(format!(
+        return Err(AlgoError::config(format!(
             "image: {what} / cell = {n} must be a whole number ≥ 1 (choose `cell` to divide the range)"
-        ));
+        )));
     }
     Ok(r as usize)
 }
 
 impl Renderer {
     /// Checks the spec; errors name the param.
-    pub fn new(spec: ImageSpec) -> Result<Renderer, String> {
+    pub fn new(spec: ImageSpec) -> Result<Renderer> {
         for (name, x) in [
             ("x_min", spec.x_min),
             ("x_max", spec.x_max),
@@ -97,30 +98,40 @@ impl Renderer {
             ("velocity_scale", spec.velocity_scale),
         ] {
             if !x.is_finite() {
-                return Err(format!("image: `{name}` must be a finite number, got {x}"));
+                return Err(AlgoError::config(format!(
+                    "image: `{name}` must be a finite number, got {x}"
+                )));
             }
         }
         if spec.cell <= 0.0 {
-            return Err(format!("image: `cell` must be positive, got {}", spec.cell));
+            return Err(AlgoError::config(format!(
+                "image: `cell` must be positive, got {}",
+                spec.cell
+            )));
         }
         if spec.x_max <= spec.x_min {
-            return Err(format!(
+            return Err(AlgoError::config(format!(
                 "image: `x_max` ({}) must be greater than `x_min` ({})",
                 spec.x_max, spec.x_min
-            ));
+            )));
         }
         if spec.y_max <= 0.0 {
-            return Err(format!("image: `y_max` must be positive, got {}", spec.y_max));
+            return Err(AlgoError::config(format!(
+                "image: `y_max` must be positive, got {}",
+                spec.y_max
+            )));
         }
         if spec.person_radius < 0.0 || spec.velocity_scale < 0.0 {
-            return Err("image: `person_radius` and `velocity_scale` must be ≥ 0".into());
+            return Err(AlgoError::config(
+                "image: `person_radius` and `velocity_scale` must be ≥ 0",
+            ));
         }
         let rows = whole(spec.x_max - spec.x_min, spec.cell, "(x_max − x_min)")?;
         let cols = whole(2.0 * spec.y_max, spec.cell, "2·y_max")?;
         if rows.saturating_mul(cols) > MAX_CELLS {
-            return Err(format!(
+            return Err(AlgoError::too_large(format!(
                 "image: {rows} × {cols} cells is more than {MAX_CELLS}; use a larger `cell` or a smaller range"
-            ));
+            )));
         }
         Ok(Renderer { spec, rows, cols })
     }

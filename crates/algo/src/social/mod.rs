@@ -10,9 +10,12 @@
 //! - [`vector`]: the fixed-length vector of eq 5.1 (K people with validity bits) and its
 //!   stacking over T steps, the baselines' input.
 
-pub mod hardcoded;
-pub mod image;
-pub mod vector;
+pub(crate) mod hardcoded;
+pub(crate) mod image;
+pub(crate) mod vector;
+pub use hardcoded::HardCoded;
+pub use image::{ImageSpec, Renderer};
+pub use vector::{stacked, step, FEATURES, GBR_PEOPLE, GBR_STEPS};
 
 /// One tracked person in the robot frame (x forward, y left).
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -16,6 +16,7 @@
 //!   nobody was there, which the tracker never said).
 
 use super::Person;
+use crate::{AlgoError, Result};
 
 /// Numbers per person: ρ, φ, ρ̇, φ̇, primary, valid.
 pub const FEATURES: usize = 6;
@@ -38,13 +39,13 @@ pub fn kept(people: &[Person], k: usize) -> Vec<Person> {
 }
 
 /// Writes the `FEATURES · k` numbers of one step into `out` (which must be that long).
-pub fn write_step(people: &[Person], k: usize, out: &mut [f32]) -> Result<(), String> {
+pub fn write_step(people: &[Person], k: usize, out: &mut [f32]) -> Result<()> {
     if out.len() != FEATURES * k {
-        return Err(format!(
+        return Err(AlgoError::input(format!(
             "vector: the output holds {} numbers, not {FEATURES}·K = {}",
             out.len(),
             FEATURES * k
-        ));
+        )));
     }
     out.iter_mut().for_each(|x| *x = 0.0);
     for (slot, p) in out.chunks_exact_mut(FEATURES).zip(kept(people, k)) {
@@ -71,11 +72,11 @@ pub fn step(people: &[Person], k: usize) -> Vec<f32> {
 /// One row per frame of an episode: the stacked vectors of the `t` most recent steps (oldest
 /// first, the first frame repeated before the start), `t · FEATURES · k` numbers per row, rows
 /// concatenated (row-major `[frames, t·6·k]`).
-pub fn stacked(episode: &[Vec<Person>], k: usize, t: usize) -> Result<Vec<f32>, String> {
+pub fn stacked(episode: &[Vec<Person>], k: usize, t: usize) -> Result<Vec<f32>> {
     if k == 0 || t == 0 {
-        return Err(format!(
+        return Err(AlgoError::config(format!(
             "vector: K (people) and T (steps) must be ≥ 1; got K = {k}, T = {t}"
-        ));
+        )));
     }
     let width = FEATURES * k;
     let steps: Vec<Vec<f32>> = episode.iter().map(|p| step(p, k)).collect();
@@ -122,7 +123,10 @@ mod tests {
         let mut bad = p(0.1, false);
         bad.phi = f32::NAN;
         assert_eq!(step(&[bad, p(1.0, false)], 1), step(&[p(1.0, false)], 1));
-        assert!(write_step(&[], 2, &mut [0.0; 5]).unwrap_err().contains("12"));
+        assert!(write_step(&[], 2, &mut [0.0; 5])
+            .unwrap_err()
+            .to_string()
+            .contains("12"));
     }
 
     #[test]
@@ -139,6 +143,6 @@ mod tests {
         let rows = stacked(&episode, GBR_PEOPLE, GBR_STEPS).unwrap();
         assert_eq!(rows.len(), 3 * 120);
         assert_eq!(&rows[0..24], &rows[4 * 24..5 * 24]);
-        assert!(stacked(&episode, 0, 5).unwrap_err().contains("K"));
+        assert!(stacked(&episode, 0, 5).unwrap_err().to_string().contains("K"));
     }
 }

@@ -19,6 +19,8 @@
 //! is the posterior weight of that term (forward–backward); training with those weights as
 //! fixed coefficients of the per-step log-likelihoods gives the exact gradient.
 
+use crate::{AlgoError, Result};
+
 /// One demonstration's inputs, each `T × L` row-major (row t, column l = sketch position):
 /// `log_pi[t][l] = log π_{b_l}(a_t | s_t)` (a log-density for continuous actions: may be > 0), `log_stop[t][l] = log π_{b_l}(STOP | s_t)`,
 /// `log_go[t][l] = log(1 − π_{b_l}(STOP | s_t))`.
@@ -51,10 +53,12 @@ pub struct Alignment {
 }
 
 impl Inputs {
-    fn check(&self) -> Result<(), String> {
+    fn check(&self) -> Result<()> {
         let n = self.steps * self.positions;
         if self.positions == 0 || self.steps == 0 {
-            return Err("an alignment needs at least one step and one sub-task".into());
+            return Err(AlgoError::input(
+                "an alignment needs at least one step and one sub-task",
+            ));
         }
         for (name, v) in [
             ("log_pi", &self.log_pi),
@@ -62,19 +66,23 @@ impl Inputs {
             ("log_go", &self.log_go),
         ] {
             if v.len() != n {
-                return Err(format!(
+                return Err(AlgoError::input(format!(
                     "{name} has {} values, expected steps × positions = {n}",
                     v.len()
-                ));
+                )));
             }
         }
         // Continuous actions have densities, whose logs may be positive; STOP is a probability.
         if self.log_pi.iter().any(|x| x.is_nan() || *x == f64::INFINITY) {
-            return Err("log_pi must hold log-likelihoods (finite or −∞, not NaN)".into());
+            return Err(AlgoError::input(
+                "log_pi must hold log-likelihoods (finite or −∞, not NaN)",
+            ));
         }
         for (name, v) in [("log_stop", &self.log_stop), ("log_go", &self.log_go)] {
             if v.iter().any(|x| x.is_nan() || *x > 1e-9) {
-                return Err(format!("{name} must hold log-probabilities (≤ 0, not NaN)"));
+                return Err(AlgoError::input(format!(
+                    "{name} must hold log-probabilities (≤ 0, not NaN)"
+                )));
             }
         }
         Ok(())
@@ -92,7 +100,7 @@ impl Inputs {
 }
 
 /// The forward recursion with per-step normalisation and the end mask.
-pub fn forward(x: &Inputs) -> Result<Alignment, String> {
+pub fn forward(x: &Inputs) -> Result<Alignment> {
     x.check()?;
     let (t_max, l_max) = (x.steps, x.positions);
     let mut alpha = vec![0.0; t_max * l_max];
@@ -141,7 +149,7 @@ pub fn forward(x: &Inputs) -> Result<Alignment, String> {
 }
 
 /// Forward–backward: the alignment and d log p / d (each log-probability input).
-pub fn posteriors(x: &Inputs) -> Result<(Alignment, Posteriors), String> {
+pub fn posteriors(x: &Inputs) -> Result<(Alignment, Posteriors)> {
     let a = forward(x)?;
     let (t_max, l_max) = (x.steps, x.positions);
     let n = t_max * l_max;
@@ -222,7 +230,7 @@ pub fn decode_filtered(a: &Alignment, positions: usize) -> Vec<usize> {
 }
 
 /// The most likely path (Viterbi), or None when no path is possible.
-pub fn viterbi(x: &Inputs) -> Result<Option<Vec<usize>>, String> {
+pub fn viterbi(x: &Inputs) -> Result<Option<Vec<usize>>> {
     x.check()?;
     let (t_max, l_max) = (x.steps, x.positions);
     if t_max < l_max {
@@ -285,18 +293,18 @@ pub struct Segmentation {
 
 /// Decode one demonstration; an error when no alignment is possible (fewer steps than
 /// sub-tasks, or zero-probability terms everywhere).
-pub fn decode(x: &Inputs, how: Decode) -> Result<Segmentation, String> {
+pub fn decode(x: &Inputs, how: Decode) -> Result<Segmentation> {
     let l_max = x.positions;
     let (positions, table) = match how {
         Decode::Filtered => {
             let a = forward(x)?;
             if a.log_likelihood == f64::NEG_INFINITY {
-                return Err(NO_ALIGNMENT.into());
+                return Err(AlgoError::NoAlignment);
             }
             (decode_filtered(&a, l_max), a.alpha)
         }
         Decode::Viterbi => {
-            let path = viterbi(x)?.ok_or(NO_ALIGNMENT)?;
+            let path = viterbi(x)?.ok_or(AlgoError::NoAlignment)?;
             (path, posteriors(x)?.1.pi)
         }
     };
@@ -308,24 +316,21 @@ pub fn decode(x: &Inputs, how: Decode) -> Result<Segmentation, String> {
     Ok(Segmentation { positions, probability })
 }
 
-const NO_ALIGNMENT: &str =
-    "no alignment with the sketch is possible (fewer steps than sub-tasks, or every path has zero probability)";
-
 /// The posteriors of one known path (per-step sketch positions): weight 1 on each term the path
 /// uses, 0 elsewhere. Behavioural cloning on a fixed segmentation (GT-BC, CTC-BC) is TACO's loss
 /// with these in place of the alignment posteriors: the action term of the path's position at
 /// every step, and at every later step either a continue (same position) or, where the path
 /// advances, the previous sub-task's STOP at the state where the next one starts (eq 6.10).
-pub fn path_posteriors(path: &[usize], positions: usize) -> Result<Posteriors, String> {
+pub fn path_posteriors(path: &[usize], positions: usize) -> Result<Posteriors> {
     let valid = !path.is_empty()
         && path[0] == 0
         && path.last() == Some(&(positions.max(1) - 1))
         && path.windows(2).all(|w| w[1] == w[0] || w[1] == w[0] + 1);
     if positions == 0 || !valid {
-        return Err(format!(
+        return Err(AlgoError::input(format!(
             "a segmentation must start at sketch position 0, end at {} and advance by at most one per step",
             positions.max(1) - 1
-        ));
+        )));
     }
     let n = path.len() * positions;
     let mut post = Posteriors {
@@ -518,7 +523,7 @@ mod tests {
         assert_eq!(viterbi(&x).unwrap(), None);
         let mut bad = random(3, 2, &mut seed);
         bad.log_stop[0] = 0.5;
-        assert!(forward(&bad).unwrap_err().contains("log-probabilities"));
+        assert!(forward(&bad).unwrap_err().to_string().contains("log-probabilities"));
         bad.log_stop[0] = -0.5;
         bad.log_pi[0] = 3.0; // a density above 1 is a valid likelihood
         assert!(forward(&bad).is_ok());
@@ -526,7 +531,7 @@ mod tests {
         assert!(forward(&bad).is_err());
         bad.log_pi[0] = -0.5;
         bad.log_pi.pop();
-        assert!(forward(&bad).unwrap_err().contains("expected"));
+        assert!(forward(&bad).unwrap_err().to_string().contains("expected"));
         // A zero-probability action everywhere in the last sub-task: no path.
         let mut zero = random(4, 2, &mut seed);
         for t in 0..4 {

@@ -11,6 +11,7 @@ use super::align::{decode, posteriors, Decode, Inputs, Segmentation};
 use super::train::Demo;
 use crate::nn::policy::to_vec;
 use crate::nn::sequence::{Encoder, SequenceClassifier, SequenceClassifierConfig, Sequences};
+use crate::{AlgoError, Result};
 use burn::optim::{AdamConfig, GradientsParams};
 use burn::tensor::{Device, Tensor, TensorData};
 
@@ -33,17 +34,16 @@ pub struct Ctc {
     pub epoch_nll: Vec<f64>,
 }
 
-/// concat(state, action) per step of each demonstration, end to end.
-fn sequences(demos: &[&Demo], state_dim: usize) -> Result<Sequences, String> {
+/// concat(state, action) per step of each demonstration, end to end. An error names the
+/// demonstration at fault by its position in `demos` plus `first` (the index of `demos[0]`).
+fn sequences(demos: &[&Demo], first: usize, state_dim: usize) -> Result<Sequences> {
     let mut values = Vec::new();
     let mut lengths = Vec::with_capacity(demos.len());
     let mut dim = None;
     for (i, demo) in demos.iter().enumerate() {
-        let (steps, a) = demo.shape(state_dim).map_err(|e| format!("demonstration {i}: {e}"))?;
+        let (steps, a) = demo.shape(state_dim).map_err(|e| e.in_demonstration(first + i))?;
         if *dim.get_or_insert(state_dim + a) != state_dim + a {
-            return Err(format!(
-                "demonstration {i}: its actions differ in width from the others"
-            ));
+            return Err(AlgoError::input("its actions differ in width from the others").in_demonstration(first + i));
         }
         for t in 0..steps {
             values.extend_from_slice(&demo.states[t * state_dim..(t + 1) * state_dim]);
@@ -77,19 +77,23 @@ fn inputs_of(log_y: &[f32], classes: usize, sketch: &[usize]) -> Inputs {
     }
 }
 
-fn check(demos: &[Demo], cfg: &CtcConfig) -> Result<(), String> {
+fn check(demos: &[Demo], cfg: &CtcConfig) -> Result<()> {
     if demos.is_empty() || cfg.epochs == 0 || cfg.batch == 0 {
-        return Err("the CTC aligner needs demonstrations, epochs ≥ 1 and batch ≥ 1".into());
+        return Err(AlgoError::config(
+            "the CTC aligner needs demonstrations, epochs ≥ 1 and batch ≥ 1",
+        ));
     }
     if !(cfg.learning_rate.is_finite() && cfg.learning_rate > 0.0) {
-        return Err(format!("learning_rate must be positive, got {}", cfg.learning_rate));
+        return Err(AlgoError::config(format!(
+            "learning_rate must be positive, got {}",
+            cfg.learning_rate
+        )));
     }
     for (i, demo) in demos.iter().enumerate() {
         if demo.sketch.is_empty() || demo.sketch.iter().any(|&b| b >= cfg.n_subtasks) {
-            return Err(format!(
-                "demonstration {i}: its sketch must name sub-tasks 0..{}",
-                cfg.n_subtasks
-            ));
+            return Err(
+                AlgoError::input(format!("its sketch must name sub-tasks 0..{}", cfg.n_subtasks)).in_demonstration(i),
+            );
         }
     }
     Ok(())
@@ -97,15 +101,15 @@ fn check(demos: &[Demo], cfg: &CtcConfig) -> Result<(), String> {
 
 /// Train the aligner on `device` (autodiff) with Adam, `batch` demonstrations per step in a
 /// seeded random order.
-pub fn train_ctc(demos: &[Demo], cfg: &CtcConfig, device: &Device) -> Result<Ctc, String> {
+pub fn train_ctc(demos: &[Demo], cfg: &CtcConfig, device: &Device) -> Result<Ctc> {
     check(demos, cfg)?;
     crate::nn::seeded(device, cfg.seed, || train_seeded(demos, cfg, device))
 }
 
-fn train_seeded(demos: &[Demo], cfg: &CtcConfig, device: &Device) -> Result<Ctc, String> {
+fn train_seeded(demos: &[Demo], cfg: &CtcConfig, device: &Device) -> Result<Ctc> {
     use rand::seq::SliceRandom;
     use rand::SeedableRng;
-    let input = sequences(&[&demos[0]], cfg.state_dim)?.dim;
+    let input = sequences(&[&demos[0]], 0, cfg.state_dim)?.dim;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(cfg.seed);
     let mut net = SequenceClassifierConfig {
         input,
@@ -122,7 +126,8 @@ fn train_seeded(demos: &[Demo], cfg: &CtcConfig, device: &Device) -> Result<Ctc,
         let mut nll = 0.0;
         for chunk in order.chunks(cfg.batch) {
             let batch: Vec<&Demo> = chunk.iter().map(|&i| &demos[i]).collect();
-            let seqs = sequences(&batch, cfg.state_dim)?;
+            // Errors name the demonstration by its place in the batch.
+            let seqs = sequences(&batch, 0, cfg.state_dim)?;
             let log_y = net.log_probs(&seqs, device)?;
             let values = to_vec(log_y.clone());
             // w_t(k) = Σ_{l: b_l = k} γ_t(l): d log p / d log y_t(k).
@@ -156,18 +161,17 @@ fn train_seeded(demos: &[Demo], cfg: &CtcConfig, device: &Device) -> Result<Ctc,
 
 impl Ctc {
     /// Each demonstration's per-step sketch position under the trained aligner.
-    pub fn align(&self, demos: &[Demo], how: Decode) -> Result<Vec<Segmentation>, String> {
+    pub fn align(&self, demos: &[Demo], how: Decode) -> Result<Vec<Segmentation>> {
         use burn::module::Module;
         let device = crate::nn::cpu();
         let net = self.net.valid();
         let mut out = Vec::with_capacity(demos.len());
         for (i, demo) in demos.iter().enumerate() {
-            let seqs = sequences(&[demo], self.state_dim)
-                .map_err(|e| e.replace("demonstration 0", &format!("demonstration {i}")))?;
+            let seqs = sequences(&[demo], i, self.state_dim)?;
             let values = to_vec(net.log_probs(&seqs, &device)?);
             let classes = values.len() / seqs.steps();
             let inputs = inputs_of(&values, classes, &demo.sketch);
-            out.push(decode(&inputs, how).map_err(|e| format!("demonstration {i}: {e}"))?);
+            out.push(decode(&inputs, how).map_err(|e| e.in_demonstration(i))?);
         }
         Ok(out)
     }
@@ -256,6 +260,33 @@ mod tests {
             seed: 0,
         };
         let err = train_ctc(&train, &cfg, &crate::nn::cpu_autodiff()).err().unwrap();
-        assert!(err.contains("demonstration 0"), "{err}");
+        assert!(err.to_string().contains("demonstration 0"), "{err}");
+        assert!(matches!(err, AlgoError::InDemonstration { index: 0, .. }), "{err:?}");
+    }
+
+    #[test]
+    fn aligning_names_the_demonstration_at_fault() {
+        let (train, _) = demos(2);
+        let cfg = CtcConfig {
+            n_subtasks: 2,
+            state_dim: 1,
+            encoder: Encoder::Mlp {
+                hidden: vec![2],
+                nonlinearity: Nonlinearity::Tanh,
+            },
+            epochs: 1,
+            batch: 2,
+            learning_rate: 0.01,
+            seed: 0,
+        };
+        let ctc = train_ctc(&train, &cfg, &crate::nn::cpu_autodiff()).unwrap();
+        let (mut test, _) = demos(3);
+        test[2].actions.pop();
+        let err = ctc.align(&test, Decode::Viterbi).err().unwrap();
+        assert_eq!(
+            err.to_string(),
+            "demonstration 2: states and actions do not have the same number of steps"
+        );
+        assert!(matches!(err, AlgoError::InDemonstration { index: 2, .. }), "{err:?}");
     }
 }

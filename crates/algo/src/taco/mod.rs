@@ -5,8 +5,11 @@
 //! - [`train`]: TACO training, and behavioural cloning on fixed segmentations (GT-BC, CTC-BC).
 //! - [`ctc`]: CTC-BC's gapless CTC aligner (MLP or bidirectional GRU).
 
-pub mod align;
+pub(crate) mod align;
 #[cfg(feature = "nn")]
-pub mod ctc;
+pub(crate) mod ctc;
 #[cfg(feature = "nn")]
-pub mod train;
+pub(crate) mod train;
+pub use align::path_posteriors;
+pub use ctc::{train_ctc, Ctc, CtcConfig};
+pub use train::{align_demos, train, train_on_paths, Decode, Demo, Segmentation, TacoConfig};

@@ -12,6 +12,7 @@ use super::align::{decode, path_posteriors, posteriors, Inputs};
 pub use super::align::{Decode, Segmentation};
 use crate::nn::bc::{dropout_at, posterior_weights, Weights};
 use crate::nn::policy::{to_vec, Actions, StepLogProbs, SubPolicy, SubPolicyConfig};
+use crate::{AlgoError, Result};
 use burn::optim::{AdamConfig, GradientsParams};
 use burn::tensor::{Device, Tensor, TensorData};
 
@@ -27,10 +28,12 @@ pub struct Demo {
 impl Demo {
     /// (steps, action width) for states of `state_dim`; an error when the states are not whole
     /// rows or the actions do not split into as many rows.
-    pub fn shape(&self, state_dim: usize) -> Result<(usize, usize), String> {
+    pub fn shape(&self, state_dim: usize) -> Result<(usize, usize)> {
         let steps = self.states.len() / state_dim.max(1);
         if steps == 0 || self.states.len() != steps * state_dim || !self.actions.len().is_multiple_of(steps) {
-            return Err("states and actions do not have the same number of steps".into());
+            return Err(AlgoError::input(
+                "states and actions do not have the same number of steps",
+            ));
         }
         Ok((steps, self.actions.len() / steps))
     }
@@ -64,7 +67,7 @@ fn scores_of(lp: &StepLogProbs) -> Scores {
 }
 
 /// Every sub-policy's per-step log-probabilities over all steps of `demos`, as f64 rows.
-fn score_all(policies: &[SubPolicy], states: &Tensor<2>, actions: &Actions) -> Result<Vec<Scores>, String> {
+fn score_all(policies: &[SubPolicy], states: &Tensor<2>, actions: &Actions) -> Result<Vec<Scores>> {
     policies
         .iter()
         .map(|p| Ok(scores_of(&p.log_probs(states.clone(), actions)?)))
@@ -93,29 +96,30 @@ fn inputs_of(demo: &Demo, offset: usize, steps: usize, scores: &[Scores]) -> Inp
     x
 }
 
-fn check(demos: &[Demo], cfg: &TacoConfig) -> Result<(usize, usize), String> {
+fn check(demos: &[Demo], cfg: &TacoConfig) -> Result<(usize, usize)> {
     let d = cfg.policy.state_dim;
     let a = match cfg.policy.action {
         crate::nn::policy::ActionSpace::Continuous { dim, .. } => dim,
         crate::nn::policy::ActionSpace::Discrete { .. } => {
-            return Err("this TACO trainer takes continuous actions".into())
+            return Err(AlgoError::config("this TACO trainer takes continuous actions"))
         }
     };
     if demos.is_empty() || cfg.epochs == 0 || cfg.n_subtasks == 0 {
-        return Err("TACO needs demonstrations, epochs ≥ 1 and at least one sub-task".into());
+        return Err(AlgoError::config(
+            "TACO needs demonstrations, epochs ≥ 1 and at least one sub-task",
+        ));
     }
     for (i, demo) in demos.iter().enumerate() {
-        let (_, width) = demo.shape(d).map_err(|e| format!("demonstration {i}: {e}"))?;
+        let (_, width) = demo.shape(d).map_err(|e| e.in_demonstration(i))?;
         if width != a {
-            return Err(format!(
-                "demonstration {i}: actions of width {width}, the sub-policies take {a}"
-            ));
+            return Err(
+                AlgoError::input(format!("actions of width {width}, the sub-policies take {a}")).in_demonstration(i),
+            );
         }
         if demo.sketch.is_empty() || demo.sketch.iter().any(|&b| b >= cfg.n_subtasks) {
-            return Err(format!(
-                "demonstration {i}: its sketch must name sub-tasks 0..{}",
-                cfg.n_subtasks
-            ));
+            return Err(
+                AlgoError::input(format!("its sketch must name sub-tasks 0..{}", cfg.n_subtasks)).in_demonstration(i),
+            );
         }
     }
     Ok((d, a))
@@ -132,7 +136,7 @@ enum Targets<'a> {
 
 /// Train one sub-policy per sub-task with TACO's objective on `device` (autodiff): each epoch
 /// visits the demonstrations in a seeded random order, `batch` at a time.
-pub fn train(demos: &[Demo], cfg: &TacoConfig, device: &Device) -> Result<Taco, String> {
+pub fn train(demos: &[Demo], cfg: &TacoConfig, device: &Device) -> Result<Taco> {
     fit(demos, Targets::Alignment, cfg, device)
 }
 
@@ -140,32 +144,31 @@ pub fn train(demos: &[Demo], cfg: &TacoConfig, device: &Device) -> Result<Taco, 
 /// demonstration i's sketch position at step t): the action at every step, continue while the
 /// position stays, STOP of the finished sub-task at the first state of the next one. Same
 /// batching, optimiser and dropout schedule as [`train`].
-pub fn train_on_paths(demos: &[Demo], paths: &[Vec<usize>], cfg: &TacoConfig, device: &Device) -> Result<Taco, String> {
+pub fn train_on_paths(demos: &[Demo], paths: &[Vec<usize>], cfg: &TacoConfig, device: &Device) -> Result<Taco> {
     if paths.len() != demos.len() {
-        return Err(format!(
+        return Err(AlgoError::input(format!(
             "{} segmentations for {} demonstrations",
             paths.len(),
             demos.len()
-        ));
+        )));
     }
     let d = cfg.policy.state_dim.max(1);
     for (i, (demo, path)) in demos.iter().zip(paths).enumerate() {
         let steps = demo.states.len() / d;
         if path.len() != steps {
-            return Err(format!(
-                "demonstration {i}: {steps} steps but a segmentation of {}",
-                path.len()
-            ));
+            return Err(
+                AlgoError::input(format!("{steps} steps but a segmentation of {}", path.len())).in_demonstration(i),
+            );
         }
-        path_posteriors(path, demo.sketch.len()).map_err(|e| format!("demonstration {i}: {e}"))?;
+        path_posteriors(path, demo.sketch.len()).map_err(|e| e.in_demonstration(i))?;
     }
     fit(demos, Targets::Paths(paths), cfg, device)
 }
 
-fn fit(demos: &[Demo], targets: Targets, cfg: &TacoConfig, device: &Device) -> Result<Taco, String> {
+fn fit(demos: &[Demo], targets: Targets, cfg: &TacoConfig, device: &Device) -> Result<Taco> {
     let (d, a) = check(demos, cfg)?;
     if cfg.batch == 0 {
-        return Err("batch must be at least one demonstration".into());
+        return Err(AlgoError::config("batch must be at least one demonstration"));
     }
     crate::nn::seeded(device, cfg.seed, || fit_seeded(demos, targets, (d, a), cfg, device))
 }
@@ -176,7 +179,7 @@ fn fit_seeded(
     (d, a): (usize, usize),
     cfg: &TacoConfig,
     device: &Device,
-) -> Result<Taco, String> {
+) -> Result<Taco> {
     use rand::seq::SliceRandom;
     use rand::SeedableRng;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(cfg.seed);
@@ -222,7 +225,7 @@ fn step(
     (d, a): (usize, usize),
     cfg: &TacoConfig,
     device: &Device,
-) -> Result<f64, String> {
+) -> Result<f64> {
     let states: Vec<f32> = batch.iter().flat_map(|&i| demos[i].states.iter().copied()).collect();
     let actions: Vec<f32> = batch.iter().flat_map(|&i| demos[i].actions.iter().copied()).collect();
     let n = states.len() / d;
@@ -297,25 +300,20 @@ fn step(
 }
 
 /// Each demonstration's segmentation under the sub-policies (TACO's alignment of it).
-pub fn align_demos(
-    policies: &[SubPolicy],
-    demos: &[Demo],
-    state_dim: usize,
-    how: Decode,
-) -> Result<Vec<Segmentation>, String> {
+pub fn align_demos(policies: &[SubPolicy], demos: &[Demo], state_dim: usize, how: Decode) -> Result<Vec<Segmentation>> {
     let device = crate::nn::cpu();
     use burn::module::Module;
     let valid: Vec<SubPolicy> = policies.iter().map(|p| p.valid()).collect();
     let mut out = Vec::with_capacity(demos.len());
     for (i, demo) in demos.iter().enumerate() {
-        let (t, a) = demo.shape(state_dim).map_err(|e| format!("demonstration {i}: {e}"))?;
+        let (t, a) = demo.shape(state_dim).map_err(|e| e.in_demonstration(i))?;
         let s = Tensor::<2>::from_data(TensorData::new(demo.states.clone(), [t, state_dim]), &device);
         let acts = Actions::Continuous(Tensor::<2>::from_data(
             TensorData::new(demo.actions.clone(), [t, a]),
             &device,
         ));
         let scores = score_all(&valid, &s, &acts)?;
-        out.push(decode(&inputs_of(demo, 0, t, &scores), how).map_err(|e| format!("demonstration {i}: {e}"))?);
+        out.push(decode(&inputs_of(demo, 0, t, &scores), how).map_err(|e| e.in_demonstration(i))?);
     }
     Ok(out)
 }

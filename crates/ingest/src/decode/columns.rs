@@ -2,15 +2,18 @@
 //! are appended straight from the wire; `truncate` rolls back a message that failed halfway,
 //! so a bad message never leaves the columns out of step.
 
-use super::wire::{Cursor, Result};
 use arrow::array::{
     ArrayRef, BinaryArray, BooleanArray, DurationNanosecondArray, FixedSizeBinaryArray, FixedSizeListArray, ListArray,
     PrimitiveArray, StringArray, StructArray, TimestampNanosecondArray,
 };
 use arrow::buffer::{Buffer, OffsetBuffer, ScalarBuffer};
 use arrow::datatypes::{DataType, Field, Fields, TimeUnit};
-use lfdpipe_formats::msg::Prim;
+use lfdpipe_formats::Prim;
+use lfdpipe_formats::WireCursor as Cursor;
 use std::sync::Arc;
+
+/// The wire cursor's errors are messages; the decoder adds the field's path and the message.
+type Result<T> = std::result::Result<T, String>;
 
 /// A builder of one column, holding its values and how they are laid out on the wire.
 #[derive(Debug, Clone)]

@@ -5,16 +5,15 @@ pub mod columns;
 mod json;
 pub mod plan;
 mod protobuf;
-pub use lfdpipe_formats::wire;
 
 use arrow::array::{ArrayRef, RecordBatch, TimestampNanosecondArray};
 use arrow::buffer::ScalarBuffer;
 use arrow::datatypes::{DataType, Field, Schema, SchemaRef, TimeUnit};
 use columns::Col;
-use lfdpipe_formats::msg::{parse_bundle, standard_definition, Dialect, Registry};
-use lfdpipe_formats::source::{Channel, Encoding};
+use lfdpipe_formats::WireCursor as Cursor;
+use lfdpipe_formats::{parse_bundle, standard_definition, Dialect, Registry};
+use lfdpipe_formats::{Channel, Encoding};
 use std::sync::Arc;
-use wire::Cursor;
 
 /// Where a channel's definition came from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

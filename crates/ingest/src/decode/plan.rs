@@ -3,7 +3,7 @@
 //! times → Timestamp/Duration in ns).
 
 use super::columns::Col;
-use lfdpipe_formats::msg::{ArrayKind, FieldDef, Prim, Registry, TypeRef};
+use lfdpipe_formats::{ArrayKind, FieldDef, Prim, Registry, TypeRef};
 
 /// Nesting deeper than this is a recursive definition.
 const MAX_DEPTH: usize = 64;

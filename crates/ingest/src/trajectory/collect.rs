@@ -7,9 +7,9 @@ use crate::decode::ChannelDecoder;
 use crate::IngestError;
 use arrow::array::{Array, ArrayRef, AsArray, RecordBatch, UInt32Array};
 use arrow::datatypes::{DataType, Int64Type};
-use lfdpipe_formats::recording::{self, Format};
-use lfdpipe_formats::source::{Encoding, Event, ReadOptions, ReadReport};
 use lfdpipe_formats::ReadError;
+use lfdpipe_formats::{self as formats, Format};
+use lfdpipe_formats::{Encoding, Event, ReadOptions, ReadReport};
 use std::collections::HashMap;
 use std::path::Path;
 
@@ -20,7 +20,6 @@ const BATCH_ROWS: usize = 16 * 1024;
 #[derive(Debug, Clone)]
 pub struct TopicSamples {
     pub topic: String,
-    pub type_name: String,
     pub times: Vec<i64>,
     /// One array per requested path, `times.len()` long, in the order of `paths`.
     pub values: Vec<ArrayRef>,
@@ -222,7 +221,7 @@ pub fn collect(
         Ok(())
     };
     let mut sink = |ev: Event<'_>| handle(ev).map_err(ReadError::from);
-    let report = recording::read(input, format, ReadOptions { recover }, &mut sink)?;
+    let report = formats::read_recording(input, format, ReadOptions { recover }, &mut sink)?;
     let mut topics = HashMap::new();
     for mut p in pending {
         let topic_paths = paths[&p.topic].clone();
@@ -241,7 +240,6 @@ pub fn collect(
             .collect::<Result<Vec<_>, _>>()?;
         let mut samples = TopicSamples {
             topic: p.topic.clone(),
-            type_name: p.type_name,
             times: p.times,
             values,
             paths: topic_paths,

@@ -18,7 +18,7 @@ use crate::IngestError;
 use arrow::array::{Array, ArrayRef};
 use arrow::datatypes::{DataType, Field};
 use frames::{RecordingFrames, TopicStats};
-use lfdpipe_formats::recording;
+use lfdpipe_formats as formats;
 use lfdpipe_table::{self as table, Episode, Frames, Label};
 use map::{LabelSource, TrajectoryMap};
 use rayon::prelude::*;
@@ -141,11 +141,11 @@ fn one_recording(
     recover: bool,
     progress: &(dyn Fn(u64) + Sync),
 ) -> Result<RecordingResult, IngestError> {
-    let format = recording::detect(&input.path)?;
+    let format = formats::detect(&input.path)?;
     let paths = collect::requested_paths(map);
     let started = std::time::Instant::now();
     let (digest, collected) = rayon::join(
-        || recording::digest(&input.path, format),
+        || formats::digest(&input.path, format),
         || collect::collect(&input.path, format, &paths, map.clock, recover, progress),
     );
     let (digest, collected) = (digest?, collected?);
@@ -243,7 +243,7 @@ pub fn ingest_trajectories(
         LabelSource::File(f) => LabelFile::read(f)?,
         _ => LabelFile::default(),
     };
-    let sizes: Vec<u64> = inputs.iter().map(|i| recording::size_of(&i.path)).collect();
+    let sizes: Vec<u64> = inputs.iter().map(|i| formats::size_of(&i.path)).collect();
     let done: Vec<std::sync::atomic::AtomicU64> = inputs.iter().map(|_| Default::default()).collect();
     let report = |k: usize, bytes: u64| {
         use std::sync::atomic::Ordering::Relaxed;
@@ -427,7 +427,7 @@ mod tests {
         let (field, people) = assemble_column("observation.people", vec![people_f64()]).unwrap();
         let want = declared_type("observation.people").unwrap();
         assert!(
-            lfdpipe_table::spec::same_shape(&want, field.data_type()),
+            lfdpipe_table::same_shape(&want, field.data_type()),
             "{:?}",
             field.data_type()
         );

@@ -22,8 +22,13 @@
 //! order; trigonometry comes from the platform's libm (the common ones agree bit for bit on these
 //! functions; a platform whose libm rounds differently would give slightly different numbers).
 
-pub mod follow;
-pub mod group;
+pub(crate) mod follow;
+pub(crate) mod group;
+
+/// Episodes whose samples add up to about the thesis' sample counts (43512 following, 27311 in
+/// the group).
+pub use follow::DEFAULT_EPISODES as FOLLOW_EPISODES;
+pub use group::DEFAULT_EPISODES as GROUP_EPISODES;
 mod perception;
 
 use lfdpipe_algo::social::Person;

@@ -2,7 +2,7 @@
 //! the map file that turns them into trajectories (`lfdpipe ingest DIR/* --map DIR/map.toml`).
 //!
 //! A [`World`] turns (seed, episode) into timed messages and knows its map file; the recording
-//! writers ([`lfdpipe_formats::record`]) turn messages into files. Adding a world: one module here and one
+//! writers ([`lfdpipe_formats::create_writer`]) turn messages into files. Adding a world: one module here and one
 //! line in [`worlds`].
 
 pub mod navworld;
@@ -10,7 +10,8 @@ pub mod social;
 pub mod socialnav;
 pub mod tabular;
 
-use lfdpipe_formats::record::{self, Format, Value};
+use crate::{Result, SimError};
+use lfdpipe_formats::{RecordError, Value, WriteFormat as Format, Written};
 use std::collections::HashSet;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -19,7 +20,7 @@ use std::time::Instant;
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct TopicDecl {
     pub topic: &'static str,
-    /// `pkg/Type`, one of [`lfdpipe_formats::record::types`].
+    /// `pkg/Type`, one of the types the writers bundle.
     pub type_name: &'static str,
 }
 
@@ -68,10 +69,10 @@ pub fn worlds() -> Vec<&'static dyn World> {
 }
 
 /// The world called `name`, or an error that lists the worlds.
-pub fn world(name: &str) -> Result<&'static dyn World, String> {
+pub fn world(name: &str) -> Result<&'static dyn World> {
     worlds().into_iter().find(|w| w.name() == name).ok_or_else(|| {
         let names: Vec<&str> = worlds().iter().map(|w| w.name()).collect();
-        format!("unknown world `{name}`; the worlds are {}", names.join(", "))
+        SimError::config(format!("unknown world `{name}`; the worlds are {}", names.join(", ")))
     })
 }
 
@@ -104,13 +105,13 @@ pub struct SynthSummary {
 }
 
 /// Checks the options before anything is written; errors name the option and what it takes.
-pub fn check(opts: &SynthOptions) -> Result<&'static dyn World, String> {
+pub fn check(opts: &SynthOptions) -> Result<&'static dyn World> {
     let w = world(&opts.world)?;
     if opts.episodes == 0 || opts.episodes > MAX_EPISODES {
-        return Err(format!(
+        return Err(SimError::config(format!(
             "episodes must be from 1 to {MAX_EPISODES}; got {}",
             opts.episodes
-        ));
+        )));
     }
     Ok(w)
 }
@@ -149,7 +150,7 @@ fn stale(dir: &Path, world: &str, keep: &HashSet<String>) -> Vec<String> {
 
 /// Writes `opts.episodes` recordings and `map.toml` into `out`; `progress(done, total)` is
 /// called after each episode.
-pub fn synthesize(opts: &SynthOptions, out: &Path, progress: &dyn Fn(u64, u64)) -> Result<SynthSummary, String> {
+pub fn synthesize(opts: &SynthOptions, out: &Path, progress: &dyn Fn(u64, u64)) -> Result<SynthSummary> {
     let started = Instant::now();
     let w = check(opts)?;
     let names: HashSet<String> = (0..opts.episodes)
@@ -157,19 +158,21 @@ pub fn synthesize(opts: &SynthOptions, out: &Path, progress: &dyn Fn(u64, u64)) 
         .collect();
     let old = stale(out, w.name(), &names);
     if !old.is_empty() {
-        return Err(format!(
-            "{} already holds recordings of an earlier run that this one would not replace ({}{}); remove them or choose an empty --out",
-            out.display(),
-            old.iter().take(3).cloned().collect::<Vec<_>>().join(", "),
-            if old.len() > 3 { ", …" } else { "" }
-        ));
+        return Err(SimError::StaleRecordings {
+            dir: out.to_path_buf(),
+            stale: old,
+        });
     }
-    std::fs::create_dir_all(out).map_err(|e| format!("cannot create {}: {e}", out.display()))?;
+    std::fs::create_dir_all(out).map_err(|source| SimError::Io {
+        doing: "create",
+        path: out.to_path_buf(),
+        source,
+    })?;
     let mut recordings = Vec::new();
     let (mut messages, mut bytes) = (0, 0);
     for k in 0..opts.episodes {
         let episode = w.episode(opts.seed, k);
-        let written = write_episode(&episode, opts.format, out, &stem(w.name(), k)).map_err(|e| e.to_string())?;
+        let written = write_episode(&episode, opts.format, out, &stem(w.name(), k))?;
         messages += written.messages;
         bytes += written.bytes;
         recordings.push(written.path);
@@ -177,7 +180,11 @@ pub fn synthesize(opts: &SynthOptions, out: &Path, progress: &dyn Fn(u64, u64)) 
     }
     let map = out.join("map.toml");
     let text = w.map_toml();
-    lfdpipe_fsx::write_atomic(&map, text.as_bytes()).map_err(|e| format!("cannot write {}: {e}", map.display()))?;
+    lfdpipe_fsx::write_atomic(&map, text.as_bytes()).map_err(|source| SimError::Io {
+        doing: "write",
+        path: map.clone(),
+        source,
+    })?;
     bytes += text.len() as u64;
     Ok(SynthSummary {
         world: w.name().to_string(),
@@ -192,13 +199,8 @@ pub fn synthesize(opts: &SynthOptions, out: &Path, progress: &dyn Fn(u64, u64)) 
 }
 
 /// One episode → one recording named `stem` in `dir`.
-pub fn write_episode(
-    episode: &Episode,
-    format: Format,
-    dir: &Path,
-    stem: &str,
-) -> Result<record::Written, record::RecordError> {
-    let mut w = record::create(format, dir, stem)?;
+pub fn write_episode(episode: &Episode, format: Format, dir: &Path, stem: &str) -> Result<Written, RecordError> {
+    let mut w = lfdpipe_formats::create_writer(format, dir, stem)?;
     let ids = episode
         .topics
         .iter()
@@ -206,7 +208,7 @@ pub fn write_episode(
         .collect::<Result<Vec<u32>, _>>()?;
     for m in &episode.messages {
         let id = ids.get(m.topic).ok_or_else(|| {
-            record::RecordError::at(
+            RecordError::at(
                 &dir.join(stem),
                 format!("a message names topic {}, which the world did not declare", m.topic),
             )
@@ -238,8 +240,13 @@ mod tests {
             seed: 0,
             format: Format::Mcap,
         };
-        assert!(check(&opts("nope", 1)).err().unwrap().contains("navworld"));
-        assert!(check(&opts("navworld", 0)).err().unwrap().contains("episodes"));
+        assert!(check(&opts("nope", 1)).err().unwrap().to_string().contains("navworld"));
+        assert!(check(&opts("navworld", 0))
+            .err()
+            .unwrap()
+            .to_string()
+            .contains("episodes"));
+        assert!(matches!(check(&opts("nope", 1)), Err(SimError::Config(_))));
         assert!(check(&opts("navworld", 1)).is_ok());
     }
 }

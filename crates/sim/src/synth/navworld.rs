@@ -15,7 +15,7 @@
 
 use super::{Episode, Stamped, TopicDecl, World};
 use crate::navworld::{collection_demo, subtask_name, Demo};
-use lfdpipe_formats::record::Value;
+use lfdpipe_formats::Value;
 
 pub struct NavWorldSynth;
 

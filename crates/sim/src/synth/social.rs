@@ -18,7 +18,7 @@ use super::navworld::{episode_start_ns, header, step_time_ns};
 use super::{Episode, Stamped, TopicDecl, World};
 use crate::episode_rng;
 use crate::social::{follow, group, Demo};
-use lfdpipe_formats::record::Value;
+use lfdpipe_formats::Value;
 
 const PEOPLE: usize = 0;
 const CMD_VEL: usize = 1;

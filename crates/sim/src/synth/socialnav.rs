@@ -21,11 +21,12 @@ use super::navworld::{episode_start_ns, header, step_time_ns, FPS};
 use super::{Episode, Stamped, TopicDecl, World};
 use crate::episode_rng;
 use crate::socialnav::{w_gt, Scenario, World as SocialWorld};
+use crate::{Result, SimError};
 use lfdpipe_algo::plan::{Pose, Robot};
-use lfdpipe_algo::rlt::learn::tree_seed;
-use lfdpipe_algo::rlt::planner::{plan_fresh, PlannerConfig};
+use lfdpipe_algo::rlt::tree_seed;
+use lfdpipe_algo::rlt::{plan_fresh, PlannerConfig};
 use lfdpipe_algo::rlt::{Demo, Scene};
-use lfdpipe_formats::record::Value;
+use lfdpipe_formats::Value;
 
 /// A (robot, scenario) of the social-navigation world, as a synth world.
 pub struct SocialNavSynth {
@@ -142,7 +143,7 @@ label = { topic = "/socialnav/outcome", field = "data" }
 /// The ground-truth demonstration of episode `k`: scene k of `seed` planned by RRT* with
 /// `vertices` vertices under w_gt — the same as `sim::socialnav::World::demonstrations`
 /// gives for k (a test holds the two together).
-pub fn demonstration(robot: Robot, scenario: Scenario, vertices: usize, seed: u64, k: u64) -> Result<Demo, String> {
+pub fn demonstration(robot: Robot, scenario: Scenario, vertices: usize, seed: u64, k: u64) -> Result<Demo> {
     let scene = SocialWorld::default().scene(&mut episode_rng(seed, k))?;
     let social = scenario.ground_truth_social();
     let mut cfg = PlannerConfig::new(robot);
@@ -156,7 +157,7 @@ pub fn demonstration(robot: Robot, scenario: Scenario, vertices: usize, seed: u6
         &w_gt(social),
         0.0,
     )
-    .map_err(|e| format!("ground-truth demonstration {k}: {e}"))?;
+    .map_err(|source| SimError::GroundTruth { episode: k, source })?;
     Ok(Demo {
         scene,
         path: planned.path,
@@ -177,7 +178,7 @@ fn pose_msg(x: f64, y: f64, theta: f64) -> Value {
 
 /// The heading a yaw quaternion (rotation about z only) stands for.
 pub fn yaw_of(z: f64, w: f64) -> f64 {
-    lfdpipe_algo::plan::pose::wrap_angle(2.0 * z.atan2(w))
+    lfdpipe_algo::plan::wrap_angle(2.0 * z.atan2(w))
 }
 
 /// The scene's messages at step `seq`, time `t`: people, goal, obstacles.
@@ -225,7 +226,7 @@ pub fn messages(scene: &Scene, path: &[Pose], success: bool, t0: i64) -> Vec<Sta
             Some(q) => (
                 (q.x - p.x) / dt,
                 (q.y - p.y) / dt,
-                lfdpipe_algo::plan::pose::wrap_angle(q.theta - p.theta) / dt,
+                lfdpipe_algo::plan::wrap_angle(q.theta - p.theta) / dt,
             ),
             None => (0.0, 0.0, 0.0),
         };

@@ -13,16 +13,21 @@
 use super::{Episode, Stamped, TopicDecl, World};
 use crate::tabular::mdp_of;
 use crate::tabular::{Scenario, TabularWorld};
+use crate::Result;
 use crate::{factory, gridworld};
 use lfdpipe_algo::mdp::{sample_trajectory, soft_value_iteration, Mdp, SoftPolicy};
-use lfdpipe_formats::record::Value;
+use lfdpipe_formats::Value;
 use rand::Rng;
+use std::sync::Mutex;
 use std::sync::OnceLock;
 
 pub const HORIZON: usize = 15;
 pub const DISCOUNT: f64 = 0.9;
 const EPOCH_S: i64 = super::navworld::EPOCH_S;
 const SPACING_S: i64 = super::navworld::EPISODE_SPACING_S;
+
+/// A world, its MDP, and its successful and failed experts' policies.
+type Experts = (TabularWorld, Mdp, SoftPolicy, SoftPolicy);
 
 /// A tabular world with one scenario, as a synth world.
 pub struct TabularSynth {
@@ -32,7 +37,10 @@ pub struct TabularSynth {
     scenario: fn() -> Scenario,
     state_type: &'static str,
     /// The world's MDP and its two experts, built on first use.
-    experts: OnceLock<Result<(TabularWorld, Mdp, SoftPolicy, SoftPolicy), String>>,
+    experts: OnceLock<Experts>,
+    /// Held while the experts are built, so that they are built once (an error is not kept:
+    /// the next call builds again and gives it again).
+    building: Mutex<()>,
 }
 
 fn grid(name: &'static str) -> Scenario {
@@ -46,6 +54,7 @@ pub static GRID_CONTRASTING: TabularSynth = TabularSynth {
     scenario: || grid("contrasting"),
     state_type: "lfdpipe_msgs/GridState",
     experts: OnceLock::new(),
+    building: Mutex::new(()),
 };
 
 pub static GRID_OVERLAPPING: TabularSynth = TabularSynth {
@@ -55,6 +64,7 @@ pub static GRID_OVERLAPPING: TabularSynth = TabularSynth {
     scenario: || grid("overlapping"),
     state_type: "lfdpipe_msgs/GridState",
     experts: OnceLock::new(),
+    building: Mutex::new(()),
 };
 
 pub static GRID_COMPLEMENTARY: TabularSynth = TabularSynth {
@@ -64,6 +74,7 @@ pub static GRID_COMPLEMENTARY: TabularSynth = TabularSynth {
     scenario: || grid("complementary"),
     state_type: "lfdpipe_msgs/GridState",
     experts: OnceLock::new(),
+    building: Mutex::new(()),
 };
 
 pub static FACTORY: TabularSynth = TabularSynth {
@@ -73,6 +84,7 @@ pub static FACTORY: TabularSynth = TabularSynth {
     scenario: factory::scenario,
     state_type: "lfdpipe_msgs/FactoryState",
     experts: OnceLock::new(),
+    building: Mutex::new(()),
 };
 
 const STATE: usize = 0;
@@ -80,22 +92,24 @@ const ACTION: usize = 1;
 const OUTCOME: usize = 2;
 
 impl TabularSynth {
-    fn experts(&self) -> Result<&(TabularWorld, Mdp, SoftPolicy, SoftPolicy), String> {
-        self.experts
-            .get_or_init(|| {
-                let w = (self.world)();
-                let sc = (self.scenario)();
-                let mdp = mdp_of(&w)?;
-                let plan = |weights: &[f64]| soft_value_iteration(&mdp, &mdp.reward(weights)?, HORIZON, DISCOUNT);
-                let (d, f) = (plan(&sc.w_success)?, plan(&sc.w_failure)?);
-                Ok((w, mdp, d, f))
-            })
-            .as_ref()
-            .map_err(|e| e.clone())
+    fn experts(&self) -> Result<&Experts> {
+        if let Some(built) = self.experts.get() {
+            return Ok(built);
+        }
+        let _one_at_a_time = self.building.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
+        if let Some(built) = self.experts.get() {
+            return Ok(built);
+        }
+        let w = (self.world)();
+        let sc = (self.scenario)();
+        let mdp = mdp_of(&w)?;
+        let plan = |weights: &[f64]| soft_value_iteration(&mdp, &mdp.reward(weights)?, HORIZON, DISCOUNT);
+        let (d, f) = (plan(&sc.w_success)?, plan(&sc.w_failure)?);
+        Ok(self.experts.get_or_init(|| (w, mdp, d, f)))
     }
 
     /// The (state, action) steps of episode `k` and whether it is a success.
-    pub fn demonstration(&self, seed: u64, k: u64) -> Result<(Vec<(usize, usize)>, bool), String> {
+    pub fn demonstration(&self, seed: u64, k: u64) -> Result<(Vec<(usize, usize)>, bool)> {
         let (w, mdp, d, f) = self.experts()?;
         let success = k.is_multiple_of(2);
         let mut rng = crate::episode_rng(seed, k);

@@ -18,10 +18,13 @@
 
 mod lstm;
 mod pool;
-pub mod stream;
+pub(crate) mod stream;
 #[cfg(test)]
 mod tests_learning;
-pub mod train;
+pub(crate) mod train;
+
+pub use stream::{predict, Predictor};
+pub use train::{train, Episodes, TrainConfig};
 
 use burn::module::Module;
 use burn::nn::conv::{Conv2d, Conv2dConfig};
@@ -29,6 +32,7 @@ use burn::nn::{Linear, LinearConfig, PaddingConfig2d};
 use burn::tensor::activation::relu;
 use burn::tensor::{Device, Tensor};
 
+use crate::{AlgoError, Result};
 use lstm::{LstmLayer, State};
 
 /// Which network: DBSoC or one of its ablations.
@@ -43,14 +47,14 @@ pub enum Variant {
 }
 
 impl Variant {
-    pub fn parse(name: &str) -> Result<Self, String> {
+    pub fn parse(name: &str) -> Result<Self> {
         match name {
             "dbsoc" => Ok(Variant::Dbsoc),
             "lstm" => Ok(Variant::Lstm),
             "conv" => Ok(Variant::Conv),
-            other => Err(format!(
+            other => Err(AlgoError::config(format!(
                 "variant must be \"dbsoc\", \"lstm\" or \"conv\", got {other:?}"
-            )),
+            ))),
         }
     }
 
@@ -115,36 +119,39 @@ impl DbsocConfig {
         self.filters * shrink(self.image[0]) * shrink(self.image[1])
     }
 
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<()> {
         if self.variant.uses_image() {
             let min = 1usize << self.conv_layers.min(16);
             if self.conv_layers == 0 || self.conv_layers > 16 {
-                return Err(format!("conv_layers must be in 1..=16, got {}", self.conv_layers));
+                return Err(AlgoError::config(format!(
+                    "conv_layers must be in 1..=16, got {}",
+                    self.conv_layers
+                )));
             }
             if self.filters == 0 {
-                return Err("filters must be positive".into());
+                return Err(AlgoError::config("filters must be positive"));
             }
             if self.image[0] < min || self.image[1] < min {
-                return Err(format!(
+                return Err(AlgoError::config(format!(
                     "image must be at least {min} × {min} pixels for {} pooling layers, got {} × {}",
                     self.conv_layers, self.image[0], self.image[1]
-                ));
+                )));
             }
         } else if self.vector == 0 {
-            return Err("vector (features per step) must be positive".into());
+            return Err(AlgoError::config("vector (features per step) must be positive"));
         }
         if self.variant.has_memory() && (self.hidden.is_empty() || self.hidden.contains(&0)) {
-            return Err(format!(
+            return Err(AlgoError::config(format!(
                 "hidden (LSTM sizes) must be positive and not empty, got {:?}",
                 self.hidden
-            ));
+            )));
         }
         Ok(())
     }
 
     /// The network with freshly initialised weights from the device's random stream (use
     /// [`super::seeded`] to make them reproducible).
-    pub fn init(&self, device: &Device) -> Result<Dbsoc, String> {
+    pub fn init(&self, device: &Device) -> Result<Dbsoc> {
         self.validate()?;
         let convs = if self.variant.uses_image() {
             (0..self.conv_layers)
@@ -288,14 +295,14 @@ mod tests {
     fn bad_shapes_are_refused_naming_the_parameter() {
         let device = cpu();
         let mut cfg = DbsocConfig::thesis(Variant::Dbsoc, [4, 32]);
-        assert!(cfg.init(&device).unwrap_err().contains("image"));
+        assert!(cfg.init(&device).unwrap_err().to_string().contains("image"));
         cfg.image = [8, 8];
         cfg.hidden = vec![200, 0];
-        assert!(cfg.init(&device).unwrap_err().contains("hidden"));
+        assert!(cfg.init(&device).unwrap_err().to_string().contains("hidden"));
         cfg.variant = Variant::Conv;
         assert!(cfg.validate().is_ok(), "the CONV variant has no LSTM sizes to check");
         cfg.filters = 0;
-        assert!(cfg.init(&device).unwrap_err().contains("filters"));
-        assert!(Variant::parse("cnn").unwrap_err().contains("variant"));
+        assert!(cfg.init(&device).unwrap_err().to_string().contains("filters"));
+        assert!(Variant::parse("cnn").unwrap_err().to_string().contains("variant"));
     }
 }

@@ -10,6 +10,7 @@ use super::lstm::State;
 use super::train::{batch, lanes, Episodes};
 use super::Dbsoc;
 use crate::nn::policy::to_vec;
+use crate::{AlgoError, Result};
 
 /// Steps per forward call in [`predict`]: long enough that per-call overhead is small, short
 /// enough that the CNN's activations of `lanes × PREDICT_CHUNK` images stay small.
@@ -19,7 +20,7 @@ const PREDICT_LANES: usize = 16;
 
 /// (v, ω) for every step of every episode, `Σ lengths × 2` in the order of `data.inputs`
 /// (`data.targets` is ignored and may be empty). Runs on the CPU without gradients.
-pub fn predict(model: &Dbsoc, data: &Episodes) -> Result<Vec<f32>, String> {
+pub fn predict(model: &Dbsoc, data: &Episodes) -> Result<Vec<f32>> {
     data.check(model, false)?;
     let model = model.valid();
     let device = crate::nn::cpu();
@@ -74,13 +75,16 @@ impl Predictor {
     }
 
     /// (v, ω) for the next frame (`input_len` values: the image row-major or the vector).
-    pub fn step(&mut self, frame: &[f32]) -> Result<[f32; 2], String> {
+    pub fn step(&mut self, frame: &[f32]) -> Result<[f32; 2]> {
         let d = self.model.input_len();
         if frame.len() != d {
-            return Err(format!("a frame has {} values, the network takes {d}", frame.len()));
+            return Err(AlgoError::input(format!(
+                "a frame has {} values, the network takes {d}",
+                frame.len()
+            )));
         }
         if frame.iter().any(|x| !x.is_finite()) {
-            return Err("frame values must be finite".into());
+            return Err(AlgoError::input("frame values must be finite"));
         }
         let x = Tensor::<3>::from_data(TensorData::new(frame.to_vec(), [1, 1, d]), &crate::nn::cpu());
         let state = std::mem::take(&mut self.state);

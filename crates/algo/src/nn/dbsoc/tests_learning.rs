@@ -171,7 +171,7 @@ fn streaming_one_frame_at_a_time_predicts_what_whole_episodes_predict() {
         for (k, (a, b)) in whole.iter().zip(&streamed).enumerate() {
             assert!((a - b).abs() < 1e-4, "{variant:?} value {k}: {a} vs {b}");
         }
-        assert!(robot.step(&[0.0; 3]).unwrap_err().contains("values"));
+        assert!(robot.step(&[0.0; 3]).unwrap_err().to_string().contains("values"));
     }
 }
 
@@ -213,10 +213,10 @@ fn training_refuses_bad_data_and_settings() {
         ..quick(1, 1)
     };
     let err = train(model.clone(), &episodes, &bad, &device, &mut |_, _, _| {}).unwrap_err();
-    assert!(err.contains("chunk"), "{err}");
+    assert!(err.to_string().contains("chunk"), "{err}");
     episodes.input_len = 4;
     let err = train(model.clone(), &episodes, &quick(1, 1), &device, &mut |_, _, _| {}).unwrap_err();
-    assert!(err.contains("input values"), "{err}");
+    assert!(err.to_string().contains("input values"), "{err}");
     let err = train(
         model,
         &data.episodes(Variant::Dbsoc),
@@ -225,7 +225,7 @@ fn training_refuses_bad_data_and_settings() {
         &mut |_, _, _| {},
     )
     .unwrap_err();
-    assert!(err.contains("autodiff"), "{err}");
+    assert!(err.to_string().contains("autodiff"), "{err}");
 }
 
 #[test]

@@ -18,6 +18,7 @@ use rand_chacha::ChaCha8Rng;
 
 use super::lstm::State;
 use super::Dbsoc;
+use crate::{AlgoError, Result};
 
 /// Episodes laid end to end: `inputs` is `Σ lengths × input_len`, `targets` `Σ lengths × 2`
 /// ((v, ω) per step), both row-major.
@@ -46,37 +47,37 @@ impl Episodes<'_> {
             .collect()
     }
 
-    pub(crate) fn check(&self, model: &Dbsoc, with_targets: bool) -> Result<(), String> {
+    pub(crate) fn check(&self, model: &Dbsoc, with_targets: bool) -> Result<()> {
         if self.input_len != model.input_len() {
-            return Err(format!(
+            return Err(AlgoError::input(format!(
                 "episodes have {} input values per step, the network takes {}",
                 self.input_len,
                 model.input_len()
-            ));
+            )));
         }
         if self.lengths.is_empty() || self.lengths.contains(&0) {
-            return Err("at least one episode is needed, and no empty ones".into());
+            return Err(AlgoError::input("at least one episode is needed, and no empty ones"));
         }
         let n = self.steps();
         if self.inputs.len() != n * self.input_len {
-            return Err(format!(
+            return Err(AlgoError::input(format!(
                 "{} input values are not Σ lengths × input_len = {n} × {}",
                 self.inputs.len(),
                 self.input_len
-            ));
+            )));
         }
         if self.inputs.iter().any(|x| !x.is_finite()) {
-            return Err("inputs must be finite".into());
+            return Err(AlgoError::input("inputs must be finite"));
         }
         if with_targets {
             if self.targets.len() != 2 * n {
-                return Err(format!(
+                return Err(AlgoError::input(format!(
                     "{} target values are not 2 per step for {n} steps",
                     self.targets.len()
-                ));
+                )));
             }
             if self.targets.iter().any(|x| !x.is_finite()) {
-                return Err("targets (v, ω) must be finite".into());
+                return Err(AlgoError::input("targets (v, ω) must be finite"));
             }
         }
         Ok(())
@@ -98,21 +99,27 @@ pub struct TrainConfig {
 }
 
 impl TrainConfig {
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<()> {
         for (name, v) in [
             ("epochs", self.epochs),
             ("batch_size", self.batch_size),
             ("chunk", self.chunk),
         ] {
             if v == 0 {
-                return Err(format!("{name} must be positive"));
+                return Err(AlgoError::config(format!("{name} must be positive")));
             }
         }
         if !(self.learning_rate.is_finite() && self.learning_rate > 0.0) {
-            return Err(format!("learning_rate must be positive, got {}", self.learning_rate));
+            return Err(AlgoError::config(format!(
+                "learning_rate must be positive, got {}",
+                self.learning_rate
+            )));
         }
         if !(self.weight_decay.is_finite() && self.weight_decay >= 0.0) {
-            return Err(format!("weight_decay must be 0 or positive, got {}", self.weight_decay));
+            return Err(AlgoError::config(format!(
+                "weight_decay must be 0 or positive, got {}",
+                self.weight_decay
+            )));
         }
         Ok(())
     }
@@ -205,11 +212,11 @@ pub fn train(
     config: &TrainConfig,
     device: &Device,
     progress: &mut dyn FnMut(usize, f64, &Dbsoc),
-) -> Result<Trained, String> {
+) -> Result<Trained> {
     config.validate()?;
     data.check(&model, true)?;
     if !device.is_autodiff() {
-        return Err("training needs an autodiff device (cpu_autodiff)".into());
+        return Err(AlgoError::config("training needs an autodiff device (cpu_autodiff)"));
     }
     crate::nn::seeded(device, config.seed, || {
         let optimizer = if config.weight_decay > 0.0 {
@@ -228,7 +235,7 @@ fn train_seeded(
     device: &Device,
     progress: &mut dyn FnMut(usize, f64, &Dbsoc),
     mut optimizer: ModuleOptimizer,
-) -> Result<Trained, String> {
+) -> Result<Trained> {
     let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
     let mut model = model;
     let starts = data.starts();

@@ -41,12 +41,12 @@ fn shapes_and_bad_specs() {
         f(&mut s);
         Renderer::new(s).unwrap_err()
     };
-    assert!(bad(|s| s.cell = 0.0).contains("`cell`"));
-    assert!(bad(|s| s.cell = 0.07).contains("whole number"));
-    assert!(bad(|s| s.x_max = -2.0).contains("`x_max`"));
-    assert!(bad(|s| s.y_max = f32::NAN).contains("`y_max`"));
-    assert!(bad(|s| s.person_radius = -1.0).contains("person_radius"));
-    assert!(bad(|s| s.cell = 0.001).contains("more than"));
+    assert!(bad(|s| s.cell = 0.0).to_string().contains("`cell`"));
+    assert!(bad(|s| s.cell = 0.07).to_string().contains("whole number"));
+    assert!(bad(|s| s.x_max = -2.0).to_string().contains("`x_max`"));
+    assert!(bad(|s| s.y_max = f32::NAN).to_string().contains("`y_max`"));
+    assert!(bad(|s| s.person_radius = -1.0).to_string().contains("person_radius"));
+    assert!(bad(|s| s.cell = 0.001).to_string().contains("more than"));
 }
 
 #[test]
