@@ -61,7 +61,7 @@ fn mean(rows: &[&Row], f: impl Fn(&Row) -> f64) -> f64 {
     rows.iter().map(|r| f(r)).sum::<f64>() / rows.len().max(1) as f64
 }
 
-fn main() -> Result<(), String> {
+fn main() -> Result<(), Box<dyn std::error::Error>> {
     let vertices = env("LFDPIPE_BENCH_VERTICES", 3000);
     let demo_vertices = env("LFDPIPE_BENCH_DEMO_VERTICES", 6000);
     let mut p = Protocol::unicycle(vertices);
@@ -72,7 +72,7 @@ fn main() -> Result<(), String> {
         p.settings = methods
             .split(',')
             .map(|m| {
-                let method = Method::parse(m.trim()).map_err(|e| e.to_string())?;
+                let method = Method::parse(m.trim())?;
                 // MMP's budget is its grid resolution (m).
                 let budget = match method {
                     Method::Mmp => std::env::var("LFDPIPE_BENCH_GRID")
@@ -83,7 +83,7 @@ fn main() -> Result<(), String> {
                 };
                 Ok(Setting { method, budget })
             })
-            .collect::<Result<_, String>>()?;
+            .collect::<Result<_, lfdpipe_algo::AlgoError>>()?;
     }
     p.iterations = env("LFDPIPE_BENCH_ITERATIONS", p.iterations);
     p.splits = env("LFDPIPE_BENCH_SPLITS", 1);
@@ -97,9 +97,7 @@ fn main() -> Result<(), String> {
         rayon::current_num_threads()
     );
     let started = Instant::now();
-    let demos = World::default()
-        .demonstrations(p.robot, Scenario::UnknownWeights, 20, demo_vertices, 7)
-        .map_err(|e| e.to_string())?;
+    let demos = World::default().demonstrations(p.robot, Scenario::UnknownWeights, 20, demo_vertices, 7)?;
     println!(
         "ground truth: 20 demonstrations in {:.1} s",
         started.elapsed().as_secs_f64()

@@ -3,6 +3,7 @@
 //! DBSoC or an ablation on the training episodes, predict (v, ω) for every step of every
 //! episode carrying the LSTM state through it, and score both splits by MSE.
 
+use super::error::{ExperimentError, Result};
 use lfdpipe_algo::nn::dbsoc::predict;
 use lfdpipe_algo::nn::dbsoc::{train, Episodes, TrainConfig};
 use lfdpipe_algo::nn::dbsoc::{Dbsoc, DbsocConfig};
@@ -95,17 +96,23 @@ pub fn run(
     net: &DbsocConfig,
     config: &TrainConfig,
     progress: &mut dyn FnMut(usize, f64, Option<f64>),
-) -> Result<Outcome, String> {
+) -> Result<Outcome> {
     if test.len() != data.lengths.len() {
-        return Err(format!("{} test flags for {} episodes", test.len(), data.lengths.len()));
+        return Err(ExperimentError::input(format!(
+            "{} test flags for {} episodes",
+            test.len(),
+            data.lengths.len()
+        )));
     }
     let train_flags: Vec<bool> = test.iter().map(|t| !t).collect();
     let training = data.select(&train_flags);
     if training.lengths.is_empty() {
-        return Err("no training episodes: every episode is held out".into());
+        return Err(ExperimentError::input(
+            "no training episodes: every episode is held out",
+        ));
     }
     let device = lfdpipe_algo::nn::cpu_autodiff();
-    let model = lfdpipe_algo::nn::seeded(&device, config.seed, || net.init(&device)).map_err(|e| e.to_string())?;
+    let model = lfdpipe_algo::nn::seeded(&device, config.seed, || net.init(&device))?;
     use burn::module::Module;
     let held_out = data.select(test);
     let every_row = vec![true; held_out.targets.len() / 2];
@@ -125,13 +132,14 @@ pub fn run(
         };
         epoch_test_mse.push(test_mse);
         progress(epoch, loss, test_mse);
-    })
-    .map_err(|e| e.to_string())?;
+    })?;
     if let Some(e) = failed {
-        return Err(format!("scoring the test episodes during training: {e}"));
+        return Err(ExperimentError::input(format!(
+            "scoring the test episodes during training: {e}"
+        )));
     }
     let model = trained.model.valid();
-    let predictions = predict(&model, &data.view()).map_err(|e| e.to_string())?;
+    let predictions = predict(&model, &data.view())?;
     let test_rows: Vec<bool> = data
         .lengths
         .iter()

@@ -5,6 +5,7 @@
 //! states: V_D,test = w^D*ᵀ μ^π|test and V_F,test = w^F*ᵀ μ^π|test (higher V_D and lower V_F
 //! are better).
 
+use super::error::{ExperimentError, Result};
 use lfdpipe_algo::irl::{learn, Config, Demos, Method};
 use lfdpipe_algo::mdp::{
     empirical_feature_expectations, model_feature_expectations, sample_trajectory, soft_value_iteration, Mdp,
@@ -69,14 +70,14 @@ pub fn method_name(m: Method) -> &'static str {
     }
 }
 
-pub fn parse_method(s: &str) -> Result<Method, String> {
+pub fn parse_method(s: &str) -> Result<Method> {
     match s {
         "irl" => Ok(Method::Irl),
         "irlf" => Ok(Method::Irlf),
         "irlf-annealed" => Ok(Method::IrlfAnnealed),
-        other => Err(format!(
+        other => Err(ExperimentError::config(format!(
             "unknown method `{other}`; the methods are irl, irlf, irlf-annealed"
-        )),
+        ))),
     }
 }
 
@@ -114,18 +115,18 @@ fn demos_from(
     states: &[usize],
     p: &Protocol,
     rng: &mut rand_chacha::ChaCha8Rng,
-) -> Result<Demos, String> {
+) -> Result<Demos> {
     let initial = uniform_over(mdp.n_states(), states);
     let feature_expectations = if p.demos_per_state == 0 {
-        model_feature_expectations(mdp, expert, &initial, p.discount).map_err(|e| e.to_string())?
+        model_feature_expectations(mdp, expert, &initial, p.discount)?
     } else {
         let mut trajectories = Vec::new();
         for &s in states {
             for _ in 0..p.demos_per_state {
-                trajectories.push(sample_trajectory(mdp, expert, s, rng).map_err(|e| e.to_string())?);
+                trajectories.push(sample_trajectory(mdp, expert, s, rng)?);
             }
         }
-        empirical_feature_expectations(mdp, &trajectories, p.discount).map_err(|e| e.to_string())?
+        empirical_feature_expectations(mdp, &trajectories, p.discount)?
     };
     Ok(Demos {
         feature_expectations,
@@ -141,9 +142,9 @@ pub fn run(
     methods: &[Method],
     p: &Protocol,
     progress: &(dyn Fn(usize) + Sync),
-) -> Result<Vec<Row>, String> {
+) -> Result<Vec<Row>> {
     if p.runs == 0 || p.iterations == 0 {
-        return Err("runs and iterations must be at least 1".into());
+        return Err(ExperimentError::config("runs and iterations must be at least 1"));
     }
     let n = mdp.n_states();
     for (what, k) in [
@@ -151,18 +152,20 @@ pub fn run(
         ("train_states_f", p.train_states_f),
     ] {
         if k == 0 || k > n {
-            return Err(format!("{what} = {k} must be between 1 and the {n} states"));
+            return Err(ExperimentError::config(format!(
+                "{what} = {k} must be between 1 and the {n} states"
+            )));
         }
     }
     let plan = |w: &[f64]| -> Result<SoftPolicy, lfdpipe_algo::AlgoError> {
         soft_value_iteration(mdp, &mdp.reward(w)?, p.horizon, p.discount)
     };
-    let expert_d = plan(&scenario.w_success).map_err(|e| e.to_string())?;
-    let expert_f = plan(&scenario.w_failure).map_err(|e| e.to_string())?;
+    let expert_d = plan(&scenario.w_success)?;
+    let expert_f = plan(&scenario.w_failure)?;
     // The thesis draws test states uniformly over the state space: use all of them.
     let test = vec![1.0 / n as f64; n];
-    let score = |policy: &SoftPolicy| -> Result<(f64, f64), String> {
-        let mu = model_feature_expectations(mdp, policy, &test, p.discount).map_err(|e| e.to_string())?;
+    let score = |policy: &SoftPolicy| -> Result<(f64, f64)> {
+        let mu = model_feature_expectations(mdp, policy, &test, p.discount)?;
         Ok((dot(&scenario.w_success, &mu), dot(&scenario.w_failure, &mu)))
     };
     let mut rows = Vec::new();
@@ -182,7 +185,7 @@ pub fn run(
     }
     let jobs: Vec<(usize, Method)> = (0..p.runs).flat_map(|r| methods.iter().map(move |&m| (r, m))).collect();
     let done = std::sync::atomic::AtomicUsize::new(0);
-    let results: Vec<Result<Vec<Row>, String>> = jobs
+    let results: Vec<Result<Vec<Row>>> = jobs
         .par_iter()
         .map(|&(r, method)| {
             // Every method of a run sees the same training states and demonstrations.
@@ -223,8 +226,7 @@ pub fn run(
                     lambda: it.lambda,
                 }),
                 Err(e) => failed = Some(e),
-            })
-            .map_err(|e| e.to_string())?;
+            })?;
             if let Some(e) = failed {
                 return Err(e);
             }

@@ -2,8 +2,11 @@
 //! of results. Pure, like both: no files; stages write what these return.
 
 pub mod dbsoc;
+mod error;
 pub mod irlf;
 pub mod rlt;
 pub mod social_gbr;
 pub mod social_split;
 pub mod taco;
+
+pub use error::{ExperimentError, Result};

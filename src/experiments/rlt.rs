@@ -5,6 +5,7 @@
 //! between the paths it plans there and the demonstrations, under the ground truth; the
 //! initial cost's cost difference and the learning time come with it.
 
+use super::error::{ExperimentError, Result};
 use lfdpipe_algo::plan::{Pose, Robot};
 use lfdpipe_algo::rlt::dot;
 use lfdpipe_algo::rlt::{cost_difference, learn, Config, Demo, Method, PlannerConfig, Social, K};
@@ -70,17 +71,17 @@ impl Protocol {
     }
 
     /// The planner a setting plans with.
-    pub fn planner(&self, s: &Setting) -> Result<PlannerConfig, String> {
+    pub fn planner(&self, s: &Setting) -> Result<PlannerConfig> {
         let mut p = PlannerConfig::new(self.robot);
         match s.method {
             Method::Mmp => p.grid_resolution = s.budget,
             Method::Rlt | Method::RltNc => {
                 if !(s.budget >= 1.0 && s.budget.fract() == 0.0) {
-                    return Err(format!(
+                    return Err(ExperimentError::config(format!(
                         "{}: the budget is a vertex count (got {})",
                         s.method.name(),
                         s.budget
-                    ));
+                    )));
                 }
                 p.vertices = s.budget as usize;
             }
@@ -165,12 +166,7 @@ fn eval_seed(p: &Protocol) -> u64 {
 
 /// Test-time planners for the demonstrations in `which` (None elsewhere), prepared once per
 /// demonstration without a margin, so that splits can share them.
-pub fn test_planners(
-    demos: &[Demo],
-    p: &Protocol,
-    s: &Setting,
-    which: &[usize],
-) -> Result<Vec<Option<Prepared>>, String> {
+pub fn test_planners(demos: &[Demo], p: &Protocol, s: &Setting, which: &[usize]) -> Result<Vec<Option<Prepared>>> {
     let planner = p.planner(s)?;
     let seed = eval_seed(p);
     demos
@@ -182,7 +178,7 @@ pub fn test_planners(
             }
             Prepared::new(s.method, &planner, &d.scene, Social::S1, None, tree_seed(seed, i, 0))
                 .map(Some)
-                .map_err(|e| e.to_string())
+                .map_err(ExperimentError::from)
         })
         .collect()
 }
@@ -196,7 +192,7 @@ fn plan_tests(
     w: &[f64; K],
     gt: Social,
     seed: u64,
-) -> Result<Vec<(Vec<Pose>, f64)>, String> {
+) -> Result<Vec<(Vec<Pose>, f64)>> {
     let w_true = w_gt(gt);
     test.par_iter()
         .map(|&i| {
@@ -204,10 +200,8 @@ fn plan_tests(
             let planner = planners
                 .get(i)
                 .and_then(Option::as_ref)
-                .ok_or_else(|| format!("no test planner for demonstration {i}"))?;
-            let planned = planner
-                .plan(cfg, &d.scene, Social::S1, None, tree_seed(seed, i, 0), w, 0.0)
-                .map_err(|e| e.to_string())?;
+                .ok_or_else(|| ExperimentError::input(format!("no test planner for demonstration {i}")))?;
+            let planned = planner.plan(cfg, &d.scene, Social::S1, None, tree_seed(seed, i, 0), w, 0.0)?;
             let q = cost_difference(&w_true, gt, &d.scene, &planned.path, &d.path);
             Ok((planned.path, q))
         })
@@ -233,13 +227,13 @@ pub fn run_split(
     split: usize,
     planners: &[Option<Prepared>],
     clock: Clock<'_>,
-) -> Result<SplitOutcome, String> {
+) -> Result<SplitOutcome> {
     if p.train == 0 || p.train >= demos.len() {
-        return Err(format!(
+        return Err(ExperimentError::config(format!(
             "RLT protocol: needs 1 ≤ train < {} demonstrations (got train {})",
             demos.len(),
             p.train
-        ));
+        )));
     }
     let gt = p.scenario.ground_truth_social();
     let planner = p.planner(s)?;
@@ -260,8 +254,7 @@ pub fn run_split(
             inner.push(dot(&g, &it.gradient));
         }
         previous = Some(it.gradient);
-    })
-    .map_err(|e| e.to_string())?;
+    })?;
     let learn_seconds = clock() - started;
     let seed = eval_seed(p);
     let after = plan_tests(demos, &test, planners, &planner, &learned.weights, gt, seed)?;
@@ -309,19 +302,14 @@ pub fn run_split(
 /// Runs the protocol on ground-truth demonstrations (from `World::demonstrations` with the
 /// protocol's robot and scenario). `progress` is told each finished (setting, split); `clock`
 /// times the learning ([`run_split`]).
-pub fn run(
-    demos: &[Demo],
-    p: &Protocol,
-    progress: &(dyn Fn(&Row) + Sync),
-    clock: Clock<'_>,
-) -> Result<Results, String> {
+pub fn run(demos: &[Demo], p: &Protocol, progress: &(dyn Fn(&Row) + Sync), clock: Clock<'_>) -> Result<Results> {
     if p.train == 0 || p.train >= demos.len() || p.splits == 0 {
-        return Err(format!(
+        return Err(ExperimentError::config(format!(
             "RLT protocol: needs 1 ≤ train < {} demonstrations and splits ≥ 1 (got train {}, splits {})",
             demos.len(),
             p.train,
             p.splits
-        ));
+        )));
     }
     let mut out = Results::default();
     let all: Vec<usize> = (0..demos.len()).collect();

@@ -3,6 +3,7 @@
 //! boosted ensemble per output (v, ω) fitted on the training frames, and the MSE of it and of the
 //! thesis' hard-coded controller on both splits.
 
+use super::error::{ExperimentError, Result};
 use lfdpipe_algo::gbr::mse;
 use lfdpipe_algo::gbr::{Features, GbrParams, Regressor};
 use lfdpipe_algo::social::Episode;
@@ -52,9 +53,9 @@ const SPLITS: [&str; 2] = ["train", "test"];
 
 /// Run the protocol on `episodes`; `params_json` is stored with the features (the stage's
 /// record of every setting).
-pub fn run(episodes: &[Episode], s: &GbrSettings, params_json: String) -> Result<GbrOutcome, String> {
-    s.params.validate().map_err(|e| e.to_string())?;
-    s.hard_coded.validate().map_err(|e| e.to_string())?;
+pub fn run(episodes: &[Episode], s: &GbrSettings, params_json: String) -> Result<GbrOutcome> {
+    s.params.validate()?;
+    s.hard_coded.validate()?;
     let test = super::social_split::test_episodes(episodes.len(), s.test_fraction, s.split_seed)?;
     let mut features = GbrFeatures {
         params_json,
@@ -65,19 +66,15 @@ pub fn run(episodes: &[Episode], s: &GbrSettings, params_json: String) -> Result
     for (e, is_test) in episodes.iter().zip(&test) {
         let n = e.people.len();
         if e.actions.len() != n {
-            return Err(format!(
+            return Err(ExperimentError::input(format!(
                 "episode {}: {n} perception steps but {} actions",
                 e.episode_index,
                 e.actions.len()
-            ));
+            )));
         }
         let split = SPLITS[*is_test as usize];
         let width = s.t * FEATURES * s.k;
-        for (i, row) in stacked(&e.people, s.k, s.t)
-            .map_err(|e| e.to_string())?
-            .chunks(width)
-            .enumerate()
-        {
+        for (i, row) in stacked(&e.people, s.k, s.t)?.chunks(width).enumerate() {
             let [v, w] = e.actions[i].map(f64::from);
             features.split.push(split.to_string());
             features.x.push(row.to_vec());
@@ -90,7 +87,7 @@ pub fn run(episodes: &[Episode], s: &GbrSettings, params_json: String) -> Result
             predictions.frame_index.push(i as i64);
             predictions.v.push(v);
             predictions.w.push(w);
-            let [hv, hw] = s.hard_coded.command(&e.people[i]).map_err(|e| e.to_string())?;
+            let [hv, hw] = s.hard_coded.command(&e.people[i])?;
             hard[0].push(hv as f64);
             hard[1].push(hw as f64);
         }
@@ -102,11 +99,10 @@ pub fn run(episodes: &[Episode], s: &GbrSettings, params_json: String) -> Result
     };
     let train_rows = rows_of("train");
     let pick = |values: &[f64], rows: &[usize]| -> Vec<f64> { rows.iter().map(|&i| values[i]).collect() };
-    let x_train = Features::from_rows(&train_rows.iter().map(|&i| &features.x[i][..]).collect::<Vec<_>>())
-        .map_err(|e| e.to_string())?;
-    let v = Regressor::fit(&x_train, &pick(&features.y_v, &train_rows), &s.params).map_err(|e| e.to_string())?;
-    let w = Regressor::fit(&x_train, &pick(&features.y_w, &train_rows), &s.params).map_err(|e| e.to_string())?;
-    let x_all = Features::from_rows(&features.x).map_err(|e| e.to_string())?;
+    let x_train = Features::from_rows(&train_rows.iter().map(|&i| &features.x[i][..]).collect::<Vec<_>>())?;
+    let v = Regressor::fit(&x_train, &pick(&features.y_v, &train_rows), &s.params)?;
+    let w = Regressor::fit(&x_train, &pick(&features.y_w, &train_rows), &s.params)?;
+    let x_all = Features::from_rows(&features.x)?;
     predictions.v_pred = v.predict(&x_all);
     predictions.w_pred = w.predict(&x_all);
     let mut scores = Vec::new();
@@ -241,9 +237,13 @@ mod tests {
     fn refuses_inconsistent_episodes() {
         let mut eps = episodes(4, 10);
         eps[2].actions.pop();
-        assert!(run(&eps, &settings(), "{}".into()).unwrap_err().contains("episode 2"));
+        assert!(run(&eps, &settings(), "{}".into())
+            .unwrap_err()
+            .to_string()
+            .contains("episode 2"));
         assert!(run(&episodes(1, 10), &settings(), "{}".into())
             .unwrap_err()
+            .to_string()
             .contains("2 episodes"));
     }
 }

@@ -5,6 +5,7 @@
 //! elsewhere or has not stopped after 100 steps; a task succeeds only if every sub-task does.
 //! Also the alignment accuracy of decoded segmentations.
 
+use super::error::{ExperimentError, Result};
 use lfdpipe_algo::nn::Device;
 use lfdpipe_algo::nn::Encoder;
 use lfdpipe_algo::nn::SubPolicy;
@@ -35,13 +36,13 @@ impl Outcome {
 /// Roll the sub-policies out on `sketch` (landmark indices) from the evaluation stream
 /// (seed, episode). The STOP of the active sub-policy is asked at each state before it acts
 /// (as in the alignment model, eq 6.10): on STOP, the next sub-policy acts from that state.
-pub fn rollout(policies: &dyn SubPolicies, sketch: &[usize], seed: u64, episode: u64) -> Result<Outcome, String> {
+pub fn rollout(policies: &dyn SubPolicies, sketch: &[usize], seed: u64, episode: u64) -> Result<Outcome> {
     let cfg = Config::EVALUATION;
     let mut rng = lfdpipe_sim::episode_rng(seed, episode);
     // The world and the STOP draws use separate streams, so a policy that stops differently
     // still meets the same landmarks and noise.
     let world_rng = lfdpipe_sim::episode_rng(seed ^ 0x005e_ed0f_7ac0, episode);
-    let mut world = NavWorld::reset(cfg, sketch, world_rng).map_err(|e| e.to_string())?;
+    let mut world = NavWorld::reset(cfg, sketch, world_rng)?;
     let mut state = world.state();
     let mut done = 0;
     for &landmark in sketch {
@@ -77,12 +78,7 @@ pub struct Accuracy {
     pub rollouts: usize,
 }
 
-pub fn evaluate(
-    policies: &dyn SubPolicies,
-    sketches: &[Vec<usize>],
-    episodes: usize,
-    seed: u64,
-) -> Result<Accuracy, String> {
+pub fn evaluate(policies: &dyn SubPolicies, sketches: &[Vec<usize>], episodes: usize, seed: u64) -> Result<Accuracy> {
     use rayon::prelude::*;
     let jobs: Vec<(usize, usize)> = (0..sketches.len())
         .flat_map(|s| (0..episodes).map(move |e| (s, e)))
@@ -142,25 +138,25 @@ pub fn navworld_demos(seed: u64, range: std::ops::Range<u64>) -> (Vec<Demo>, Vec
 }
 
 /// The share of steps whose decoded sub-task equals the ground truth.
-pub fn alignment_accuracy(decoded: &[usize], truth: &[usize]) -> Result<f64, String> {
+pub fn alignment_accuracy(decoded: &[usize], truth: &[usize]) -> Result<f64> {
     if decoded.len() != truth.len() || truth.is_empty() {
-        return Err(format!(
+        return Err(ExperimentError::input(format!(
             "decoded and ground-truth segmentations differ in length ({} vs {})",
             decoded.len(),
             truth.len()
-        ));
+        )));
     }
     Ok(decoded.iter().zip(truth).filter(|(a, b)| a == b).count() as f64 / truth.len() as f64)
 }
 
 /// The share of steps, pooled over demonstrations, whose decoded sub-task is the ground truth.
-pub fn pooled_alignment_accuracy(decoded: &[Vec<usize>], truth: &[Vec<usize>]) -> Result<f64, String> {
+pub fn pooled_alignment_accuracy(decoded: &[Vec<usize>], truth: &[Vec<usize>]) -> Result<f64> {
     if decoded.len() != truth.len() {
-        return Err(format!(
+        return Err(ExperimentError::input(format!(
             "{} decoded segmentations for {} demonstrations",
             decoded.len(),
             truth.len()
-        ));
+        )));
     }
     let mut hits = 0.0;
     let mut steps = 0;
@@ -201,10 +197,10 @@ impl Method {
         }
     }
 
-    pub fn parse(name: &str) -> Result<Method, String> {
+    pub fn parse(name: &str) -> Result<Method> {
         Method::ALL.into_iter().find(|m| m.name() == name).ok_or_else(|| {
             let known: Vec<&str> = Method::ALL.iter().map(|m| m.name()).collect();
-            format!("unknown method `{name}`; the methods are {}", known.join(", "))
+            ExperimentError::config(format!("unknown method `{name}`; the methods are {}", known.join(", ")))
         })
     }
 }
@@ -236,16 +232,18 @@ pub fn fit(
     truth: Option<&[Vec<usize>]>,
     settings: &Settings,
     device: &Device,
-) -> Result<Fitted, String> {
+) -> Result<Fitted> {
     let cfg = &settings.taco;
     let (policies, aligner, epoch_nll) = match method {
         Method::Taco => {
-            let t = train(demos, cfg, device).map_err(|e| e.to_string())?;
+            let t = train(demos, cfg, device)?;
             (t.policies, None, t.epoch_nll)
         }
         Method::GtBc => {
-            let truth = truth.ok_or("gt-bc needs the ground-truth segmentation (a subtask_index column)")?;
-            let t = train_on_paths(demos, truth, cfg, device).map_err(|e| e.to_string())?;
+            let truth = truth.ok_or_else(|| {
+                ExperimentError::input("gt-bc needs the ground-truth segmentation (a subtask_index column)")
+            })?;
+            let t = train_on_paths(demos, truth, cfg, device)?;
             (t.policies, None, t.epoch_nll)
         }
         Method::CtcBcMlp | Method::CtcBcGru => {
@@ -270,11 +268,10 @@ pub fn fit(
                     seed: cfg.seed,
                 },
                 device,
-            )
-            .map_err(|e| e.to_string())?;
+            )?;
             // The argmax alignment of the training set is the segmentation to clone.
-            let paths = positions(ctc.align(demos, Decode::Viterbi).map_err(|e| e.to_string())?);
-            let t = train_on_paths(demos, &paths, cfg, device).map_err(|e| e.to_string())?;
+            let paths = positions(ctc.align(demos, Decode::Viterbi)?);
+            let t = train_on_paths(demos, &paths, cfg, device)?;
             (t.policies, Some(ctc), t.epoch_nll)
         }
     };
@@ -290,12 +287,11 @@ pub fn fit(
 impl Fitted {
     /// The method's segmentation of `demos`: CTC-BC's by its aligner, the others' by TACO's
     /// alignment under their sub-policies (how the thesis scores GT-BC's alignment).
-    pub fn align(&self, demos: &[Demo], how: Decode) -> Result<Vec<Segmentation>, String> {
+    pub fn align(&self, demos: &[Demo], how: Decode) -> Result<Vec<Segmentation>> {
         match &self.aligner {
-            Some(ctc) => ctc.align(demos, how),
-            None => align_demos(&self.policies, demos, self.state_dim, how),
+            Some(ctc) => Ok(ctc.align(demos, how)?),
+            None => Ok(align_demos(&self.policies, demos, self.state_dim, how)?),
         }
-        .map_err(|e| e.to_string())
     }
 }
 
@@ -305,13 +301,13 @@ pub struct Learned {
 }
 
 impl Learned {
-    pub fn new(policies: &[SubPolicy]) -> Result<Learned, String> {
+    pub fn new(policies: &[SubPolicy]) -> Result<Learned> {
         use burn::module::Module;
         if policies.len() != LANDMARKS {
-            return Err(format!(
+            return Err(ExperimentError::input(format!(
                 "Nav-World needs {LANDMARKS} sub-policies, one per landmark, got {}",
                 policies.len()
-            ));
+            )));
         }
         Ok(Learned {
             policies: policies.iter().map(|p| p.valid()).collect(),
@@ -509,7 +505,10 @@ mod tests {
         }
         assert!(fit(Method::GtBc, &train_set, None, &quick_settings(), &device).is_err());
         assert_eq!(Method::parse("ctc-bc-gru").unwrap(), Method::CtcBcGru);
-        assert!(Method::parse("ctc").unwrap_err().contains("taco, ctc-bc-mlp"));
+        assert!(Method::parse("ctc")
+            .unwrap_err()
+            .to_string()
+            .contains("taco, ctc-bc-mlp"));
     }
 
     #[test]

@@ -23,7 +23,8 @@ mod taco;
 mod taco_claims;
 mod taco_eval;
 
-use lfdpipe_pipeline::Registry;
+use crate::experiments::ExperimentError;
+use lfdpipe_pipeline::{Registry, StageError};
 
 /// Every built-in stage kind.
 pub fn registry() -> Registry {
@@ -48,6 +49,13 @@ pub fn registry() -> Registry {
     r.register(Box::new(taco_claims::TacoClaims));
     r.register(Box::new(taco_eval::TacoEval));
     r
+}
+
+/// A stage that runs an experiment fails with the experiment's error as its cause, shown as it.
+impl From<ExperimentError> for StageError {
+    fn from(e: ExperimentError) -> Self {
+        StageError::caused_by(e)
+    }
 }
 
 #[cfg(test)]

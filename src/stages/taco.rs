@@ -155,7 +155,7 @@ impl TacoConfig {
 }
 
 /// The segments rows of `data`'s first demonstrations under `fitted`.
-fn segments(fitted: &Fitted, data: &Dataset, n: usize, decode: Decode) -> Result<Segments, String> {
+fn segments(fitted: &Fitted, data: &Dataset, n: usize, decode: Decode) -> Result<Segments, StageError> {
     let decoded = fitted.align(&data.demos[..n], decode)?;
     let mut out = Segments::default();
     for (i, seg) in decoded.iter().enumerate() {

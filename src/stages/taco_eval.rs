@@ -57,7 +57,7 @@ impl TacoEvalConfig {
 }
 
 /// The model's sub-policies in landmark order (sub-policy of `landmark_k` at index k).
-fn by_landmark(manifest: &taco_model::Manifest, fitted: &Fitted) -> Result<Learned, String> {
+fn by_landmark(manifest: &taco_model::Manifest, fitted: &Fitted) -> Result<Learned, StageError> {
     let ordered = (0..LANDMARKS)
         .map(|l| {
             let name = subtask_name(l);
@@ -69,7 +69,7 @@ fn by_landmark(manifest: &taco_model::Manifest, fitted: &Fitted) -> Result<Learn
                 .ok_or_else(|| format!("the model has no sub-policy `{name}`; Nav-World needs landmark_0..landmark_3"))
         })
         .collect::<Result<Vec<_>, String>>()?;
-    Learned::new(&ordered)
+    Ok(Learned::new(&ordered)?)
 }
 
 /// `sketches` repeated to about `rollouts` rollouts: each sketch `ceil(rollouts / len)` times.
