@@ -9,6 +9,7 @@ mod dbsoc_stages;
 mod gbr_peers;
 mod ingest_damage;
 mod ingest_peers;
+mod ingest_undecodable;
 mod irl_data_path;
 mod irlf_stages;
 mod pipeline_cache;

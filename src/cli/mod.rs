@@ -181,6 +181,27 @@ enum Command {
     },
 }
 
+/// `ingest --undecodable`: what to do with a topic that cannot be decoded.
+#[derive(Clone, Copy, ValueEnum)]
+enum UndecodableArg {
+    /// Stop with an error naming the topic.
+    Fail,
+    /// Leave it out; the inventory lists it with its count and the reason.
+    Skip,
+    /// Keep its messages undecoded (times, sequence, payload bytes).
+    Raw,
+}
+
+impl From<UndecodableArg> for lfdpipe_ingest::Undecodable {
+    fn from(u: UndecodableArg) -> Self {
+        match u {
+            UndecodableArg::Fail => lfdpipe_ingest::Undecodable::Fail,
+            UndecodableArg::Skip => lfdpipe_ingest::Undecodable::Skip,
+            UndecodableArg::Raw => lfdpipe_ingest::Undecodable::Raw,
+        }
+    }
+}
+
 /// `synth --format`: the recording formats of [`lfdpipe_formats::WriteFormat`].
 #[derive(Clone, Copy, ValueEnum)]
 enum SynthFormat {
@@ -223,6 +244,11 @@ struct IngestArgs {
     /// Keep every complete message of a damaged recording; report what was skipped.
     #[arg(long)]
     recover: bool,
+    /// A topic that cannot be decoded (unknown encoding, no usable definition): `fail` stops
+    /// naming it, `skip` leaves it out (listed in inventory.parquet with its count and why),
+    /// `raw` keeps its messages' times, sequence and bytes. A topic with no messages never fails.
+    #[arg(long, value_enum, default_value_t = UndecodableArg::Fail, value_name = "WHAT")]
+    undecodable: UndecodableArg,
     /// Write trajectories (frames.parquet, episodes.parquet) as this map file says.
     #[arg(long, value_name = "MAP.toml")]
     map: Option<PathBuf>,
@@ -394,16 +420,22 @@ fn ingest(args: IngestArgs, quiet: bool) -> Result<i32> {
         topics,
         jobs,
         recover,
+        undecodable,
         map,
         raw,
         json,
     } = args;
+    let undecodable = undecodable.into();
     let inputs = lfdpipe_ingest::expand_inputs(&inputs)?;
     let show_bar = !json && !quiet && std::io::stderr().is_terminal();
     if let Some(map) = map {
         let map = lfdpipe_ingest::TrajectoryMap::read(&map)?;
         if raw {
-            let opts = lfdpipe_ingest::IngestOptions { topics, recover };
+            let opts = lfdpipe_ingest::IngestOptions {
+                topics,
+                recover,
+                undecodable,
+            };
             crate::memory::keep_freed_memory();
             let summaries = lfdpipe_ingest::ingest_all(&inputs, &out, &opts, jobs, &|_, _| {})?;
             print::ingest(&summaries, &out, false, true);
@@ -416,7 +448,11 @@ fn ingest(args: IngestArgs, quiet: bool) -> Result<i32> {
         print::trajectories(&summary, json, quiet);
         return Ok(0);
     }
-    let opts = lfdpipe_ingest::IngestOptions { topics, recover };
+    let opts = lfdpipe_ingest::IngestOptions {
+        topics,
+        recover,
+        undecodable,
+    };
     let total: u64 = inputs.iter().map(|i| lfdpipe_formats::size_of(&i.path)).sum();
     let bar = print::byte_bar(total, show_bar);
     crate::memory::keep_freed_memory();

@@ -356,6 +356,7 @@ pub fn ingest(summaries: &[RecordingSummary], out: &Path, as_json: bool, quiet: 
                         "topic": t.topic, "type": t.type_name, "encoding": t.encoding, "count": t.count,
                         "first_log_time": time_json(t.first_log_time), "last_log_time": time_json(t.last_log_time),
                         "path": t.path, "definition": t.definition, "decode_errors": t.decode_errors,
+                        "kept": t.kept.name(), "reason": t.reason,
                     })).collect::<Vec<_>>(),
                 })
             })
@@ -377,15 +378,18 @@ pub fn ingest(summaries: &[RecordingSummary], out: &Path, as_json: bool, quiet: 
     for s in summaries {
         println!("{} ({}): {} messages", s.recording, s.format, s.report.messages);
         for t in &s.topics {
-            let bundled = if t.definition == "bundled" {
-                " (bundled definition)"
-            } else {
-                ""
+            let note = match (t.kept, t.definition) {
+                (lfdpipe_ingest::Kept::Raw, _) => " (raw: payload bytes)",
+                (_, "bundled") => " (bundled definition)",
+                _ => "",
             };
-            println!(
-                "  {:<28} {:<36} {:>8}  → {}{}",
-                t.topic, t.type_name, t.count, t.path, bundled
-            );
+            match &t.path {
+                Some(path) => println!("  {:<28} {:<36} {:>8}  → {path}{note}", t.topic, t.type_name, t.count),
+                None => println!(
+                    "  {:<28} {:<36} {:>8}  skipped ({} message(s) not written)",
+                    t.topic, t.type_name, t.count, t.decode_errors
+                ),
+            }
         }
     }
     println!("inventory: {}", out.join("inventory.parquet").display());

@@ -16,6 +16,7 @@ pub struct Ingest;
 const PARAMS: &[ParamDecl] = &[
     ParamDecl::new("topics", T::TextList, D::Described("every topic"), "only these topics, e.g. [\"/odom\"]"),
     ParamDecl::new("recover", T::Bool, D::Value("false"), "keep every complete message of a damaged recording and report what was skipped"),
+    ParamDecl::new("undecodable", T::Text, D::Value("\"fail\""), "a topic that cannot be decoded: \"fail\" stops naming it, \"skip\" leaves it out (listed in the inventory with its count and why), \"raw\" keeps its messages' times, sequence and bytes"),
     ParamDecl::new("map", T::Other("string or table"), D::Unset, "a map file (relative to the pipeline, inside deps) or an inline map table: write trajectories instead (README \"Trajectories\")"),
     ParamDecl::new("raw", T::Bool, D::Value("false"), "with `map`: also write the per-topic tables and the inventory"),
 ];
@@ -60,6 +61,14 @@ impl IngestConfig {
                 ("recover", toml::Value::Boolean(b)) => opts.recover = *b,
                 ("topics", _) => return Err("param `topics` must be a list of topic names, e.g. [\"/odom\"]".into()),
                 ("recover", _) => return Err("param `recover` must be true or false".into()),
+                ("undecodable", v) => {
+                    opts.undecodable = v.as_str().and_then(lfdpipe_ingest::Undecodable::parse).ok_or_else(|| {
+                        format!(
+                            "param `undecodable` must be one of {}, e.g. undecodable = \"skip\"",
+                            lfdpipe_ingest::Undecodable::NAMES.join(", ")
+                        )
+                    })?;
+                }
                 // `map` below; no other param gets past `Params::new`.
                 _ => {}
             }

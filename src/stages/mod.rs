@@ -118,6 +118,7 @@ mod tests {
             "ingest" => &[
                 "",
                 "topics = [\"/odom\"]\nrecover = true",
+                "undecodable = \"raw\"",
                 "map = \"map.toml\"\nraw = true",
             ],
             "irl" => &[

@@ -36,6 +36,18 @@ pub enum IngestError {
     /// The Parquet writer thread ended before the decoder did (its own error comes first).
     #[error("the Parquet writer {0}")]
     Writer(&'static str),
+    /// A topic that has messages cannot be decoded, and `--undecodable fail` (the default) is in
+    /// force. `others` are the other undecodable topics seen so far. (`cause` is shown in the
+    /// message, not as a source, so that printers of error chains show it once.)
+    #[error(
+        "{cause}\n  to ingest the rest, pass --undecodable skip (leaves such topics out and lists them in \
+         inventory.parquet) or --undecodable raw (keeps their messages' bytes){}",
+        also(others)
+    )]
+    Undecodable {
+        cause: Box<IngestError>,
+        others: Vec<String>,
+    },
     #[error("cannot start the worker threads: {0}")]
     Threads(#[from] rayon::ThreadPoolBuildError),
 }
@@ -56,5 +68,14 @@ impl From<IngestError> for ReadError {
             IngestError::Read(read) => read,
             other => ReadError::sink(other),
         }
+    }
+}
+
+/// The other undecodable topics, for the refusal's message.
+fn also(others: &[String]) -> String {
+    if others.is_empty() {
+        String::new()
+    } else {
+        format!("; also undecodable: {}", others.join(", "))
     }
 }

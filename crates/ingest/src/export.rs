@@ -3,13 +3,14 @@
 //! whole recording has been read, so a failure never leaves half a recording behind.
 
 use super::decode::{ChannelDecoder, DefinitionSource};
+use super::raw::RawDecoder;
 use super::table_writer::TableWriter;
 use super::IngestError;
 use arrow::array::RecordBatch;
 use arrow::datatypes::DataType;
 use lfdpipe_formats::ReadError;
 use lfdpipe_formats::{self as formats, Format};
-use lfdpipe_formats::{Channel, Encoding, Event, ReadReport};
+use lfdpipe_formats::{Channel, Encoding, Event, Message, ReadReport};
 use parquet::basic::{Compression, ZstdLevel};
 use parquet::file::metadata::KeyValue;
 use parquet::file::properties::{EnabledStatistics, WriterProperties, WriterPropertiesBuilder};
@@ -34,6 +35,55 @@ pub struct IngestOptions {
     /// Only these topics (all when empty).
     pub topics: Vec<String>,
     pub recover: bool,
+    /// What to do with a topic that cannot be decoded.
+    pub undecodable: Undecodable,
+}
+
+/// What to do with a topic lfdpipe cannot decode (an unknown encoding, no usable definition).
+/// Whatever the choice, a topic with no messages never fails a recording.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub enum Undecodable {
+    /// Stop with an error naming the topic (the default; `--recover` skips instead).
+    #[default]
+    Fail,
+    /// Leave the topic out; the inventory lists it with its count and the reason.
+    Skip,
+    /// Keep its messages undecoded: times, sequence and payload bytes.
+    Raw,
+}
+
+impl Undecodable {
+    pub const NAMES: [&'static str; 3] = ["fail", "skip", "raw"];
+
+    pub fn parse(s: &str) -> Option<Undecodable> {
+        match s {
+            "fail" => Some(Undecodable::Fail),
+            "skip" => Some(Undecodable::Skip),
+            "raw" => Some(Undecodable::Raw),
+            _ => None,
+        }
+    }
+}
+
+/// How a topic ended up in the tables.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Kept {
+    /// Decoded into columns shaped like the message.
+    Decoded,
+    /// Kept as payload bytes (`--undecodable raw`).
+    Raw,
+    /// Left out (`--undecodable skip`, `--recover`, or an undecodable topic with no messages).
+    Skipped,
+}
+
+impl Kept {
+    pub fn name(self) -> &'static str {
+        match self {
+            Kept::Decoded => "decoded",
+            Kept::Raw => "raw",
+            Kept::Skipped => "skipped",
+        }
+    }
 }
 
 /// One topic of one recording, as written.
@@ -45,11 +95,15 @@ pub struct TopicSummary {
     pub count: u64,
     pub first_log_time: Option<i64>,
     pub last_log_time: Option<i64>,
-    /// The table, relative to the output directory.
-    pub path: String,
+    /// The table, relative to the output directory (`None`: the topic was skipped).
+    pub path: Option<String>,
     pub definition: &'static str,
-    /// Messages skipped under `recover` because they did not decode.
+    /// Messages not written: skipped under `recover` because they did not decode, or all of a
+    /// skipped topic's.
     pub decode_errors: u64,
+    pub kept: Kept,
+    /// Why the topic was kept raw or skipped.
+    pub reason: Option<String>,
 }
 
 #[derive(Debug, Clone)]
@@ -66,7 +120,7 @@ pub struct RecordingSummary {
 
 struct TopicTable {
     summary: TopicSummary,
-    decoder: ChannelDecoder,
+    decoder: TopicDecoder,
     tmp_path: PathBuf,
     /// Whether the writer thread has this table's file open.
     opened: bool,
@@ -155,6 +209,36 @@ fn blob_settings(props: WriterPropertiesBuilder, col: ColumnPath) -> WriterPrope
         .set_column_compression(col, Compression::LZ4_RAW)
 }
 
+/// A table's rows being built: decoded, or kept as bytes.
+enum TopicDecoder {
+    Decoded(ChannelDecoder),
+    Raw(RawDecoder),
+}
+
+impl TopicDecoder {
+    fn decode(&mut self, m: &Message<'_>) -> Result<(), String> {
+        match self {
+            TopicDecoder::Decoded(d) => d.decode(m.log_time, m.publish_time, m.data),
+            TopicDecoder::Raw(r) => {
+                r.push(m.log_time, m.publish_time, m.sequence, m.data);
+                Ok(())
+            }
+        }
+    }
+    fn rows(&self) -> usize {
+        match self {
+            TopicDecoder::Decoded(d) => d.rows(),
+            TopicDecoder::Raw(r) => r.rows(),
+        }
+    }
+    fn take_batch(&mut self) -> Result<RecordBatch, String> {
+        match self {
+            TopicDecoder::Decoded(d) => d.take_batch(),
+            TopicDecoder::Raw(r) => r.take_batch(),
+        }
+    }
+}
+
 /// Work for the writer thread: a batch for a topic's table (the first one opens the file).
 struct Job {
     table: usize,
@@ -179,6 +263,7 @@ impl TopicTable {
                 KeyValue::new("type".into(), self.summary.type_name.clone()),
                 KeyValue::new("encoding".into(), self.summary.encoding.clone()),
                 KeyValue::new("definition".into(), self.summary.definition.to_string()),
+                KeyValue::new("kept".into(), self.summary.kept.name().to_string()),
             ]
         };
         self.opened = true;
@@ -349,6 +434,38 @@ fn read_tables(job: &RecordingJob) -> Result<Tables, IngestError> {
     })
 }
 
+/// Where a channel's messages go.
+#[derive(Debug, Clone, Copy)]
+enum Slot {
+    /// Not asked for (`--topics`).
+    Filtered,
+    /// Into table i.
+    Table(usize),
+    /// Counted only: left-out topic i.
+    Skipped(usize),
+    /// Undecodable under `--undecodable fail`: its first message stops the read, but a topic
+    /// with no messages never fails the recording.
+    Refused(usize),
+}
+
+/// A topic with no table: skipped, or refused until it turns out to have messages.
+struct LeftOut {
+    summary: TopicSummary,
+    /// Why it cannot be decoded (taken by the refusal that stops the read).
+    error: Option<IngestError>,
+}
+
+/// The tables of one recording as they are being decoded.
+#[derive(Default)]
+struct Topics {
+    tables: Vec<TopicTable>,
+    left_out: Vec<LeftOut>,
+    by_key: HashMap<(String, String), Slot>,
+    stems: HashMap<String, usize>,
+    /// Problems skipped under `recover` or `--undecodable skip`, in words.
+    skipped: Vec<String>,
+}
+
 fn decode_tables(job: &RecordingJob, jobs: &SyncSender<Job>) -> Result<Tables, IngestError> {
     let RecordingJob {
         input,
@@ -359,27 +476,13 @@ fn decode_tables(job: &RecordingJob, jobs: &SyncSender<Job>) -> Result<Tables, I
         total_bytes,
         progress,
     } = *job;
-    let mut tables: Vec<TopicTable> = Vec::new();
-    // Channel id → table index (None: filtered out or undecodable and skipped).
-    let mut by_channel: FxHashMap<u32, Option<usize>> = FxHashMap::default();
-    let mut by_key: HashMap<(String, String), usize> = HashMap::new();
-    let mut stems: HashMap<String, usize> = HashMap::new();
-    let mut skipped = Vec::new();
+    let mut topics = Topics::default();
+    let mut by_channel: FxHashMap<u32, Slot> = FxHashMap::default();
     let mut messages = 0u64;
     let mut handle = |ev: Event<'_>| -> Result<(), IngestError> {
         match ev {
             Event::Channel(ch) => {
-                let slot = open_table(
-                    ch,
-                    input,
-                    name,
-                    tmp_dir,
-                    opts,
-                    &mut tables,
-                    &mut by_key,
-                    &mut stems,
-                    &mut skipped,
-                )?;
+                let slot = topics.open(ch, input, name, tmp_dir, opts)?;
                 by_channel.insert(ch.id, slot);
             }
             Event::Message(m) => {
@@ -387,39 +490,11 @@ fn decode_tables(job: &RecordingJob, jobs: &SyncSender<Job>) -> Result<Tables, I
                 if messages.is_multiple_of(4096) {
                     progress(m.offset.min(total_bytes), messages);
                 }
-                let Some(Some(i)) = by_channel.get(&m.channel).copied() else {
-                    return Ok(());
-                };
-                let t = &mut tables[i];
-                match t.decoder.decode(m.log_time, m.publish_time, m.data) {
-                    Ok(()) => {
-                        let s = &mut t.summary;
-                        s.count += 1;
-                        s.first_log_time = Some(s.first_log_time.map_or(m.log_time, |f| f.min(m.log_time)));
-                        s.last_log_time = Some(s.last_log_time.map_or(m.log_time, |l| l.max(m.log_time)));
-                        t.pending_bytes += m.data.len();
-                        if t.decoder.rows() >= BATCH_ROWS || t.pending_bytes >= BATCH_BYTES {
-                            t.flush(i, jobs)?;
-                        }
-                    }
-                    Err(what) => {
-                        let err = ReadError::Decode {
-                            path: input.to_path_buf(),
-                            topic: t.summary.topic.clone(),
-                            type_name: t.summary.type_name.clone(),
-                            offset: m.offset,
-                            what,
-                        };
-                        if !opts.recover {
-                            return Err(err.into());
-                        }
-                        if t.summary.decode_errors == 0 {
-                            skipped.push(format!(
-                                "{err}; skipped (further errors on this topic are only counted)"
-                            ));
-                        }
-                        t.summary.decode_errors += 1;
-                    }
+                match by_channel.get(&m.channel).copied() {
+                    None | Some(Slot::Filtered) => {}
+                    Some(Slot::Table(i)) => topics.decode(i, &m, input, opts, jobs)?,
+                    Some(Slot::Skipped(i)) => topics.left_out[i].summary.decode_errors += 1,
+                    Some(Slot::Refused(i)) => return Err(topics.refusal(i)),
                 }
             }
         }
@@ -434,33 +509,189 @@ fn decode_tables(job: &RecordingJob, jobs: &SyncSender<Job>) -> Result<Tables, I
     )?;
     progress(total_bytes, messages);
     let mut summaries = Vec::new();
-    for (i, mut t) in tables.into_iter().enumerate() {
+    for (i, mut t) in topics.tables.into_iter().enumerate() {
         t.flush(i, jobs)?;
         summaries.push(t.summary);
     }
-    Ok((report, summaries, skipped))
+    // Refused topics that never had a message are listed as skipped; they fail nothing.
+    summaries.extend(topics.left_out.into_iter().map(|l| l.summary));
+    Ok((report, summaries, topics.skipped))
 }
 
-#[allow(clippy::too_many_arguments)]
-fn open_table(
-    ch: &Channel,
-    input: &Path,
-    name: &str,
-    tmp_dir: &Path,
-    opts: &IngestOptions,
-    tables: &mut Vec<TopicTable>,
-    by_key: &mut HashMap<(String, String), usize>,
-    stems: &mut HashMap<String, usize>,
-    skipped: &mut Vec<String>,
-) -> Result<Option<usize>, IngestError> {
-    if !opts.topics.is_empty() && !opts.topics.iter().any(|t| t == &ch.topic) {
-        return Ok(None);
+impl Topics {
+    /// Decodes message `m` into table `i`.
+    fn decode(
+        &mut self,
+        i: usize,
+        m: &Message<'_>,
+        input: &Path,
+        opts: &IngestOptions,
+        jobs: &SyncSender<Job>,
+    ) -> Result<(), IngestError> {
+        let t = &mut self.tables[i];
+        match t.decoder.decode(m) {
+            Ok(()) => {
+                let s = &mut t.summary;
+                s.count += 1;
+                s.first_log_time = Some(s.first_log_time.map_or(m.log_time, |f| f.min(m.log_time)));
+                s.last_log_time = Some(s.last_log_time.map_or(m.log_time, |l| l.max(m.log_time)));
+                t.pending_bytes += m.data.len();
+                if t.decoder.rows() >= BATCH_ROWS || t.pending_bytes >= BATCH_BYTES {
+                    t.flush(i, jobs)?;
+                }
+            }
+            Err(what) => {
+                let err = ReadError::Decode {
+                    path: input.to_path_buf(),
+                    topic: t.summary.topic.clone(),
+                    type_name: t.summary.type_name.clone(),
+                    offset: m.offset,
+                    what,
+                };
+                if !opts.recover {
+                    return Err(err.into());
+                }
+                if t.summary.decode_errors == 0 {
+                    self.skipped.push(format!(
+                        "{err}; skipped (further errors on this topic are only counted)"
+                    ));
+                }
+                t.summary.decode_errors += 1;
+            }
+        }
+        Ok(())
     }
-    let key = (ch.topic.clone(), ch.type_name.clone());
-    if let Some(&i) = by_key.get(&key) {
-        return Ok(Some(i));
+
+    /// The error for the first message of refused topic `i`, naming the other undecodable
+    /// topics seen so far and what to pass instead.
+    fn refusal(&mut self, i: usize) -> IngestError {
+        let others: Vec<String> = (self.left_out.iter().enumerate())
+            .filter(|(k, _)| *k != i)
+            .map(|(_, l)| l.summary.topic.clone())
+            .collect();
+        let l = &mut self.left_out[i];
+        let error =
+            (l.error.take()).unwrap_or_else(|| IngestError::Input(l.summary.reason.clone().unwrap_or_default()));
+        IngestError::Undecodable {
+            cause: Box::new(error),
+            others,
+        }
     }
-    let decoder = match ch.encoding {
+
+    /// Opens the table for channel `ch` (or finds it: a topic and type seen before share one).
+    fn open(
+        &mut self,
+        ch: &Channel,
+        input: &Path,
+        name: &str,
+        tmp_dir: &Path,
+        opts: &IngestOptions,
+    ) -> Result<Slot, IngestError> {
+        if !opts.topics.is_empty() && !opts.topics.iter().any(|t| t == &ch.topic) {
+            return Ok(Slot::Filtered);
+        }
+        let key = (ch.topic.clone(), ch.type_name.clone());
+        if let Some(&slot) = self.by_key.get(&key) {
+            return Ok(slot);
+        }
+        let slot = match channel_decoder(ch, input) {
+            Ok(d) => self.add_table(ch, name, tmp_dir, TopicDecoder::Decoded(d), None),
+            Err(e) if opts.undecodable == Undecodable::Raw => self.add_table(
+                ch,
+                name,
+                tmp_dir,
+                TopicDecoder::Raw(RawDecoder::default()),
+                Some(e.to_string()),
+            ),
+            Err(e) => {
+                let skip = opts.recover || opts.undecodable == Undecodable::Skip;
+                if skip {
+                    self.skipped.push(format!("{e}; topic skipped"));
+                }
+                self.left_out.push(LeftOut {
+                    summary: TopicSummary {
+                        path: None,
+                        kept: Kept::Skipped,
+                        reason: Some(if skip {
+                            e.to_string()
+                        } else {
+                            format!("no messages; {e}")
+                        }),
+                        ..topic_summary(ch, "recording")
+                    },
+                    error: Some(e),
+                });
+                let i = self.left_out.len() - 1;
+                if skip {
+                    Slot::Skipped(i)
+                } else {
+                    Slot::Refused(i)
+                }
+            }
+        };
+        self.by_key.insert(key, slot);
+        Ok(slot)
+    }
+
+    fn add_table(
+        &mut self,
+        ch: &Channel,
+        name: &str,
+        tmp_dir: &Path,
+        decoder: TopicDecoder,
+        reason: Option<String>,
+    ) -> Slot {
+        // Two types on one topic get two tables.
+        let mut stem = topic_file_stem(&ch.topic);
+        let n = self.stems.entry(stem.clone()).or_insert(0);
+        *n += 1;
+        if *n > 1 {
+            stem = format!("{stem}.{n}");
+        }
+        let file = format!("{stem}.parquet");
+        let (definition, kept) = match &decoder {
+            TopicDecoder::Decoded(d) => match d.definition() {
+                DefinitionSource::Recording => ("recording", Kept::Decoded),
+                DefinitionSource::Bundled => ("bundled", Kept::Decoded),
+            },
+            TopicDecoder::Raw(_) => ("none", Kept::Raw),
+        };
+        self.tables.push(TopicTable {
+            summary: TopicSummary {
+                path: Some(format!("{name}/{file}")),
+                kept,
+                reason,
+                ..topic_summary(ch, definition)
+            },
+            decoder,
+            tmp_path: tmp_dir.join(&file),
+            opened: false,
+            pending_bytes: 0,
+        });
+        Slot::Table(self.tables.len() - 1)
+    }
+}
+
+/// A summary of a topic with nothing written yet.
+fn topic_summary(ch: &Channel, definition: &'static str) -> TopicSummary {
+    TopicSummary {
+        topic: ch.topic.clone(),
+        type_name: ch.type_name.clone(),
+        encoding: encoding_name(&ch.encoding),
+        count: 0,
+        first_log_time: None,
+        last_log_time: None,
+        path: None,
+        definition,
+        decode_errors: 0,
+        kept: Kept::Decoded,
+        reason: None,
+    }
+}
+
+/// The decoder for `ch`'s messages, or why there is none (names the file and topic).
+fn channel_decoder(ch: &Channel, input: &Path) -> Result<ChannelDecoder, IngestError> {
+    match ch.encoding {
         Encoding::Ros1 | Encoding::Cdr | Encoding::Json | Encoding::Protobuf => ChannelDecoder::for_channel(ch)
             .map_err(|what| {
                 IngestError::Read(ReadError::Definition {
@@ -475,44 +706,5 @@ fn open_table(
             topic: ch.topic.clone(),
             encoding: encoding_name(e),
         })),
-    };
-    let decoder = match decoder {
-        Ok(d) => d,
-        Err(e) if opts.recover => {
-            skipped.push(format!("{e}; topic skipped"));
-            return Ok(None);
-        }
-        Err(e) => return Err(e),
-    };
-    // Two types on one topic get two tables.
-    let mut stem = topic_file_stem(&ch.topic);
-    let n = stems.entry(stem.clone()).or_insert(0);
-    *n += 1;
-    if *n > 1 {
-        stem = format!("{stem}.{n}");
     }
-    let file = format!("{stem}.parquet");
-    let definition = match decoder.definition() {
-        DefinitionSource::Recording => "recording",
-        DefinitionSource::Bundled => "bundled",
-    };
-    tables.push(TopicTable {
-        summary: TopicSummary {
-            topic: ch.topic.clone(),
-            type_name: ch.type_name.clone(),
-            encoding: encoding_name(&ch.encoding),
-            count: 0,
-            first_log_time: None,
-            last_log_time: None,
-            path: format!("{name}/{file}"),
-            definition,
-            decode_errors: 0,
-        },
-        decoder,
-        tmp_path: tmp_dir.join(&file),
-        opened: false,
-        pending_bytes: 0,
-    });
-    by_key.insert(key, tables.len() - 1);
-    Ok(Some(tables.len() - 1))
 }

@@ -14,6 +14,7 @@ mod decode;
 mod error;
 mod export;
 mod float_chunks;
+mod raw;
 mod run;
 mod table_writer;
 mod trajectory;
@@ -22,7 +23,7 @@ pub use decode::columns::Col as DecodeColumn;
 pub use decode::plan::message as compile_message;
 pub use decode::{ChannelDecoder, Decoder, DefinitionSource};
 pub use error::IngestError;
-pub use export::{ingest_recording, topic_file_stem, IngestOptions, RecordingSummary, TopicSummary};
+pub use export::{ingest_recording, topic_file_stem, IngestOptions, Kept, RecordingSummary, TopicSummary, Undecodable};
 pub use run::{expand_inputs, ingest_all, write_inventory, Input};
 pub use trajectory::map::{
     Align, Clock, ExtraColumn, LabelSource, MapError, SketchSource, Split, TopicField, TrajectoryMap, VectorPart,

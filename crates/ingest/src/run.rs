@@ -180,9 +180,11 @@ pub fn write_inventory(path: &Path, summaries: &[RecordingSummary]) -> Result<()
                 .map(|(_, t)| t.last_log_time)
                 .collect::<TimestampNanosecondArray>(),
         ),
-        strs(&|(_, t)| t.path.clone()),
+        Arc::new(rows.iter().map(|(_, t)| t.path.clone()).collect::<StringArray>()),
         strs(&|(_, t)| t.definition.to_string()),
         Arc::new(rows.iter().map(|(_, t)| t.decode_errors as i64).collect::<Int64Array>()),
+        strs(&|(_, t)| t.kept.name().to_string()),
+        Arc::new(rows.iter().map(|(_, t)| t.reason.clone()).collect::<StringArray>()),
     ];
     let batch = RecordBatch::try_new(schema.clone(), columns).map_err(|source| IngestError::Arrow {
         what: format!("{}: the inventory's columns", path.display()),

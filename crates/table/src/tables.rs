@@ -285,27 +285,37 @@ pub fn inventory() -> TableSpec {
                 DataType::Utf8,
                 "Message encoding: ros1, cdr, json, protobuf.",
             ),
-            col("count", DataType::Int64, "Messages written."),
+            col("count", DataType::Int64, "Messages written to the topic's table."),
             optional(
                 "first_log_time",
                 timestamp_ns(),
                 "Earliest log time (null when there are no messages).",
             ),
             optional("last_log_time", timestamp_ns(), "Latest log time."),
-            col(
+            optional(
                 "path",
                 DataType::Utf8,
-                "The topic's table, relative to the inventory's directory.",
+                "The topic's table, relative to the inventory's directory (null: the topic was skipped).",
             ),
             col(
                 "definition",
                 DataType::Utf8,
-                "Where the message definition came from: recording | bundled.",
+                "Where the message definition came from: recording | bundled | none (kept raw).",
             ),
             col(
                 "skipped",
                 DataType::Int64,
-                "Messages skipped under --recover because they did not decode.",
+                "Messages not written: those that did not decode under --recover, or all of a skipped topic's.",
+            ),
+            col(
+                "kept",
+                DataType::Utf8,
+                "How the topic is in the tables: decoded | raw (payload bytes, --undecodable raw) | skipped.",
+            ),
+            optional(
+                "reason",
+                DataType::Utf8,
+                "Why the topic is raw or skipped: what could not be decoded (null when decoded).",
             ),
         ],
         extra: Extra::None,
