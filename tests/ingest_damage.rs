@@ -36,16 +36,21 @@ fn prefixes_never_panic(name: &str, format: Format, total: u64, step: usize) {
     let mut k = 0;
     while k <= bytes.len() {
         std::fs::write(&cut, &bytes[..k]).unwrap();
+        let recovered = count(&cut, format, true);
         match count(&cut, format, false) {
             Ok(n) => assert_eq!(
                 n, total,
                 "{name}: a prefix of {k} bytes read without error must be whole"
             ),
-            Err(ReadError::Truncated { complete, .. }) => assert!(complete <= total),
+            Err(ReadError::Truncated { complete, .. }) => {
+                assert!(complete <= total);
+                // The error's count is what --recover keeps.
+                assert_eq!(Some(complete), recovered.as_ref().ok().copied(), "{name}: prefix {k}");
+            }
             Err(ReadError::NotARecording { .. }) => assert!(k < 16, "{name}: {k} bytes"),
             Err(e) => panic!("{name}: prefix {k}: unexpected error {e}"),
         }
-        if let Ok(n) = count(&cut, format, true) {
+        if let Ok(n) = recovered {
             assert!(
                 n >= last,
                 "{name}: recover kept {n} messages from {k} bytes but {last} from fewer"
@@ -224,4 +229,138 @@ fn inputs_found_by_fuzzing_are_errors_not_crashes() {
         }
     }
     assert!(n >= 4, "fixtures/damaged holds the inputs fuzzing found");
+}
+
+/// Cut in the middle, each fixture's strict error says how many complete messages there are
+/// before the cut, and `--recover` keeps exactly that many (a plain bag said 0 and kept 1,178:
+/// the error did not count the whole records of the cut chunk).
+#[test]
+fn the_strict_errors_count_is_what_recover_keeps() {
+    let dir = tempfile::tempdir().unwrap();
+    let fixtures = [
+        "ros1_plain.bag",
+        "ros1_lz4.bag",
+        "ros1_bz2.bag",
+        "ros1_zstd.mcap",
+        "ros1_lz4.mcap",
+        "ros2_zstd.mcap",
+        "ros2_lz4.mcap",
+        "ros2_unchunked.mcap",
+    ];
+    let mut counted = Vec::new();
+    for name in fixtures {
+        let bytes = std::fs::read(fixture(name)).unwrap();
+        let cut = dir.path().join(name);
+        std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
+        let out = dir.path().join("out");
+        let run = common::ingest(&cut, &out, &[]);
+        assert_eq!(run.status.code(), Some(2), "{name}");
+        let e = String::from_utf8_lossy(&run.stderr);
+        let said: u64 = e
+            .split(" complete message(s)")
+            .next()
+            .and_then(|s| s.rsplit(' ').next())
+            .and_then(|n| n.parse().ok())
+            .unwrap_or_else(|| panic!("{name}: {e}"));
+        let run = common::ingest(&cut, &out, &["--recover", "--json"]);
+        assert!(run.status.success(), "{name}: {}", String::from_utf8_lossy(&run.stderr));
+        let v: serde_json::Value = serde_json::from_slice(&run.stdout).unwrap();
+        assert_eq!(v["recordings"][0]["messages"].as_u64(), Some(said), "{name}: {e}\n{v}");
+        counted.push((name, said));
+    }
+    // Every fixture but bz2's (whose one block is cut) keeps something before its middle.
+    for (name, said) in counted {
+        assert!(said > 0 || name == "ros1_bz2.bag", "{name}: {said}");
+    }
+}
+
+/// A `#ROSRECORD V1.2` bag (ROS before 2010) is refused with exit 2 naming its version, by
+/// ingest and inspect alike; it was "unknown file format".
+#[test]
+fn a_version_1_2_bag_is_named_and_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let bag = dir.path().join("old.bag");
+    let mut bytes = b"#ROSRECORD V1.2\n".to_vec();
+    bytes.extend(b"\x17\x00\x00\x00topic=/chatter\x00type=std_msgs/String");
+    std::fs::write(&bag, &bytes).unwrap();
+    for run in [
+        common::ingest(&bag, &dir.path().join("out"), &[]),
+        common::ingest(&bag, &dir.path().join("out"), &["--recover"]),
+        Command::new(common::bin()).arg("inspect").arg(&bag).output().unwrap(),
+    ] {
+        assert_eq!(run.status.code(), Some(2));
+        let e = String::from_utf8_lossy(&run.stderr);
+        assert!(
+            e.contains("old.bag") && e.contains("format version 1.2") && e.contains("does not support"),
+            "{e}"
+        );
+    }
+}
+
+/// The value of header field `name` in a ROS 1 record header.
+fn header_field<'a>(mut header: &'a [u8], name: &str) -> Option<&'a [u8]> {
+    while header.len() >= 4 {
+        let n = u32::from_le_bytes(header[..4].try_into().unwrap()) as usize;
+        let field = &header[4..4 + n];
+        if let Some(v) = field.strip_prefix(format!("{name}=").as_bytes()) {
+            return Some(v);
+        }
+        header = &header[4 + n..];
+    }
+    None
+}
+
+/// A fixture bag without its chunks: the bag header, then the index section (connections and
+/// chunk infos), which the header says starts right there, and still promises every chunk.
+fn bag_without_chunks(name: &str) -> Vec<u8> {
+    let bytes = std::fs::read(fixture(name)).unwrap();
+    let mut at = b"#ROSBAG V2.0\n".len();
+    let (mut first_chunk, mut index_pos) = (None, 0);
+    while at < bytes.len() {
+        let u32_at = |i: usize| u32::from_le_bytes(bytes[i..i + 4].try_into().unwrap()) as usize;
+        let hlen = u32_at(at);
+        let header = &bytes[at + 4..at + 4 + hlen];
+        match header_field(header, "op") {
+            Some([0x03]) => {
+                index_pos = u64::from_le_bytes(header_field(header, "index_pos").unwrap().try_into().unwrap()) as usize;
+                assert!(u32::from_le_bytes(header_field(header, "chunk_count").unwrap().try_into().unwrap()) > 0);
+            }
+            Some([0x05]) => {
+                first_chunk.get_or_insert(at);
+            }
+            _ => {}
+        }
+        at += 8 + hlen + u32_at(at + 4 + hlen);
+    }
+    let first_chunk = first_chunk.unwrap();
+    let mut out = [&bytes[..first_chunk], &bytes[index_pos..]].concat();
+    let key = b"index_pos=";
+    let k = out.windows(key.len()).position(|w| w == key).unwrap() + key.len();
+    out[k..k + 8].copy_from_slice(&(first_chunk as u64).to_le_bytes());
+    out
+}
+
+/// A bag whose header promises chunks that it does not hold exited 0 with nothing said
+/// (rosbags calls its index damaged): it is refused naming the mismatch, and under `--recover`
+/// read for what is there with a warning.
+#[test]
+fn a_bag_missing_the_chunks_its_header_promises_is_refused_or_warned_about() {
+    let dir = tempfile::tempdir().unwrap();
+    let bag = dir.path().join("hollow.bag");
+    std::fs::write(&bag, bag_without_chunks("ros1_lz4.bag")).unwrap();
+    let out = dir.path().join("out");
+    let run = common::ingest(&bag, &out, &[]);
+    assert_eq!(run.status.code(), Some(2));
+    let e = String::from_utf8_lossy(&run.stderr);
+    assert!(
+        e.contains("hollow.bag") && e.contains("chunk(s), but the file holds none") && e.contains("--recover"),
+        "{e}"
+    );
+    let run = common::ingest(&bag, &out, &["--recover"]);
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    let e = String::from_utf8_lossy(&run.stderr);
+    assert!(e.contains("warning:") && e.contains("the file holds none"), "{e}");
+    let run = common::ingest(&bag, &out, &["--recover", "--json"]);
+    let v: serde_json::Value = serde_json::from_slice(&run.stdout).unwrap();
+    assert_eq!(v["recordings"][0]["messages"], 0, "{v}");
 }

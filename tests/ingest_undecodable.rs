@@ -140,24 +140,13 @@ fn raw_keeps_every_conformance_message_as_the_suite_records_it() {
     }
 }
 
-fn ingest_cli(input: &Path, out: &Path, extra: &[&str]) -> std::process::Output {
-    Command::new(common::bin())
-        .arg("ingest")
-        .arg(input)
-        .arg("--out")
-        .arg(out)
-        .args(extra)
-        .output()
-        .unwrap()
-}
-
 #[test]
 fn an_undecodable_topic_with_messages_fails_naming_it_and_the_flag_and_writes_nothing() {
     let Some(dir) = conformance() else { return };
     let input = dir.join("TenMessages/TenMessages-ch-chx-mx-st-sum.mcap");
     let out = tempfile::tempdir().unwrap();
     std::fs::write(out.path().join("keep.txt"), "a user's file").unwrap();
-    let run = ingest_cli(&input, out.path(), &[]);
+    let run = common::ingest(&input, out.path(), &[]);
     let err = String::from_utf8_lossy(&run.stderr);
     assert_eq!(run.status.code(), Some(2), "{err}");
     for needle in ["example", "`a`", "--undecodable skip", "--undecodable raw"] {
@@ -180,7 +169,7 @@ fn skip_lists_the_topic_in_the_inventory_with_its_count_and_the_reason() {
     let input = dir.join("TenMessages/TenMessages-ch-chx-mx-st-sum.mcap");
     let want = expected_messages(&input).len();
     let out = tempfile::tempdir().unwrap();
-    let run = ingest_cli(&input, out.path(), &["--undecodable", "skip"]);
+    let run = common::ingest(&input, out.path(), &["--undecodable", "skip"]);
     assert_eq!(run.status.code(), Some(0), "{}", String::from_utf8_lossy(&run.stderr));
     let inv = lfdpipe_table::read_validated(
         &out.path().join("inventory.parquet"),
@@ -227,7 +216,7 @@ with open(sys.argv[1], "wb") as f:
         .unwrap();
     assert!(made.status.success(), "{}", String::from_utf8_lossy(&made.stderr));
     let out = dir.path().join("tables");
-    let run = ingest_cli(&input, &out, &["--json"]);
+    let run = common::ingest(&input, &out, &["--json"]);
     assert_eq!(run.status.code(), Some(0), "{}", String::from_utf8_lossy(&run.stderr));
     let v: Value = serde_json::from_slice(&run.stdout).unwrap();
     let topics = v["recordings"][0]["topics"].as_array().unwrap();

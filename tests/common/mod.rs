@@ -119,3 +119,15 @@ pub fn peers_available(modules: &str) -> bool {
     );
     ok
 }
+
+/// `lfdpipe ingest INPUT --out OUT EXTRA…`, run to the end.
+pub fn ingest(input: &Path, out: &Path, extra: &[&str]) -> Output {
+    Command::new(bin())
+        .arg("ingest")
+        .arg(input)
+        .arg("--out")
+        .arg(out)
+        .args(extra)
+        .output()
+        .unwrap()
+}

@@ -4,7 +4,7 @@
     python3 tests/peers/check_ingest.py --self-test [RECORDING_PATH ...]
 
 RECORDING_PATH is decoded by tests/peers/dump_recording.py (rosbags, mcap, mcap-ros1-support,
-mcap-ros2-support). OUT_DIR is what lfdpipe wrote:
+mcap-ros2-support; `--reader` picks as there). OUT_DIR is what lfdpipe wrote:
 
 - `OUT_DIR/inventory.parquet`: one row per (recording, topic) with `recording` (the path as
   given), `recording_blake3`, `topic`, `type`, `encoding`, `count`, `first_log_time`,
@@ -20,6 +20,13 @@ into the JSON conventions of dump_recording.py (timestamps and durations -> int 
 hex, NaN/inf -> "nan"/"inf"/"-inf") and compared with the dump message by message, field by
 field, in log time order. The inventory's counts, time ranges, types and encodings are checked
 too. Exits 1 with the first differences (topic, message index, field path, ours vs theirs).
+
+A ROS 2 bag folder's metadata.yaml counts (per topic and in all) must be the inventory's too.
+`--batch JSON` checks many recordings in one process (see `run_batch`), and can confirm that
+rosbags refuses the ones lfdpipe must refuse.
+
+A message type without fields is a null column (Parquet has no struct without fields), whose
+values stand for `{}`; rosbags' placeholder member of such types is no field.
 
 `--self-test` builds, with pyarrow, the output lfdpipe should write for each recording
 (default: every fixture in fixtures/recordings), checks that it passes, and checks that a set
@@ -112,6 +119,8 @@ def check_type(kind: tuple, t: pa.DataType, path: str, errs: list[str]):
         else:
             check_type(kind[1], t.value_type, path + "[]", errs)
     elif tag == "msg":
+        if not kind[2] and (pa.types.is_null(t) or (pa.types.is_struct(t) and t.num_fields == 0)):
+            return  # a type without fields: Parquet has no empty struct, so a null column
         if not pa.types.is_struct(t):
             bad("struct")
             return
@@ -140,6 +149,8 @@ def kind_to_arrow(kind: tuple) -> pa.DataType:
     if tag == "seq":
         return pa.list_(kind_to_arrow(kind[1]))
     if tag == "msg":
+        if not kind[2]:
+            return pa.null()
         return pa.struct([pa.field(n, kind_to_arrow(k)) for n, k in kind[2]])
     raise ValueError(kind)
 
@@ -154,6 +165,8 @@ def json_to_py(kind: tuple, v):
     if tag in ("array", "seq"):
         return [json_to_py(kind[1], x) for x in v]
     if tag == "msg":
+        if not kind[2]:
+            return None
         return {n: json_to_py(k, v[n]) for n, k in kind[2]}
     return v
 
@@ -180,10 +193,15 @@ def _without_temporal(t: pa.DataType) -> pa.DataType:
 
 
 def column_values(col: pa.ChunkedArray) -> list:
-    return col.cast(_without_temporal(col.type)).to_pylist()
+    plain = _without_temporal(col.type)
+    # Cast only where a type changes: pyarrow's cast of a fixed_size_list<null> loses its
+    # values (an index error), and a type without times needs none.
+    return (col if plain == col.type else col.cast(plain)).to_pylist()
 
 
 def arrow_to_json(t: pa.DataType, v):
+    if pa.types.is_null(t):
+        return {}  # a message type without fields (see check_type)
     if v is None:
         return None
     if pa.types.is_struct(t):
@@ -419,12 +437,86 @@ def _check_topic(row: dict, info, want: list[dict], out_dir: Path, rep: Report):
     rep.check(not diffs, f"{tag}: {len(want)} messages equal field by field", diffs)
 
 
-def dump(recording: str):
-    rec = dr.Recording(recording)
+def dump(recording: str, reader: str = "auto"):
+    rec = dr.Recording(recording, reader)
     try:
         return rec.topics, list(rec.messages())
     finally:
         rec.close()
+
+
+def check_metadata_counts(recording: str, out_dir: Path, rep: Report):
+    """A ROS 2 bag folder's metadata.yaml counts (per topic and in all) against the inventory."""
+    meta = Path(recording) / "metadata.yaml"
+    if not meta.is_file():
+        return
+    from ruamel.yaml import YAML  # rosbags' own YAML reader
+
+    info = YAML(typ="safe").load(meta.read_text())["rosbag2_bagfile_information"]
+    inv = pq.read_table(Path(out_dir) / "inventory.parquet")
+    rows, _ = _inventory_rows(inv, recording, Path(out_dir))
+    ours: dict[str, int] = {}
+    for r in rows:
+        ours[r["topic"]] = ours.get(r["topic"], 0) + r["count"]
+    for t in info.get("topics_with_message_count") or []:
+        name, n = t["topic_metadata"]["name"], t["message_count"]
+        rep.check(ours.get(name) == n, f"{name}: metadata.yaml counts {n} messages",
+                  [f"ours {ours.get(name)}"])
+    if "message_count" in info:
+        rep.check(sum(ours.values()) == info["message_count"],
+                  f"metadata.yaml counts {info['message_count']} messages in all",
+                  [f"ours {sum(ours.values())}"])
+
+
+def rosbags_refuses(recording: str) -> tuple[bool, str]:
+    """Whether rosbags (AnyReader and its deserializers) fails to read the recording, and why."""
+    try:
+        topics, messages = dump(recording, "rosbags")
+    except Exception as e:  # noqa: BLE001 - any failure is rosbags refusing
+        return True, f"{type(e).__name__}: {e}"
+    return False, f"rosbags reads it: {len(messages)} messages on {len(topics)} topics"
+
+
+def run_batch(batch_file: str) -> int:
+    """Check many recordings in one process (each entry of the JSON list is
+    {"recording", "out", "reader"} to compare, with metadata.yaml's counts for a bag folder,
+    and optionally "reference", a path to decode instead of the recording (a bag's storage file,
+    where the reader cannot read the folder), or {"recording", "unreadable": true} to confirm
+    that rosbags cannot read it). Prints one line per recording and the failures' details;
+    exits 1 if any failed."""
+    import json
+
+    entries = json.loads(Path(batch_file).read_text())
+    failed = []
+    for e in entries:
+        recording = e["recording"]
+        if e.get("unreadable"):
+            refused, why = rosbags_refuses(recording)
+            why = why.splitlines()[0][:160] if why else why
+            print(("ok   " if refused else "FAIL ") + f"{recording}: rosbags cannot read it ({why})")
+            if not refused:
+                failed.append(recording)
+            continue
+        rep = Report(quiet=True)
+        try:
+            theirs = dump(e.get("reference", recording), e.get("reader", "auto"))
+        except Exception as ex:  # noqa: BLE001
+            rep.check(False, f"the reference reading fails: {type(ex).__name__}: {ex}")
+        else:
+            try:
+                check_output(recording, Path(e["out"]), rep, theirs)
+                check_metadata_counts(recording, Path(e["out"]), rep)
+            except Exception as ex:  # noqa: BLE001 - an output the checks cannot read fails them
+                rep.check(False, f"the check fails: {type(ex).__name__}: {ex}")
+        if rep.failures:
+            failed.append(recording)
+            print(f"FAIL {recording}:")
+            for f in rep.failures[:MAX_REPORTED]:
+                print("       " + f)
+        else:
+            print(f"ok   {recording}: {len(theirs[1])} messages on {len(theirs[0])} topics agree")
+    print(f"check_ingest: {len(entries) - len(failed)} of {len(entries)} recordings agree")
+    return 1 if failed else 0
 
 
 # ---------------------------------------------------------------------------------------------
@@ -610,8 +702,13 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--self-test", action="store_true")
     ap.add_argument("-v", "--verbose", action="store_true", help="print passing checks too")
+    ap.add_argument("--reader", choices=["auto", "rosbags", "mcap"], default="auto",
+                    help="the reference reader (dump_recording.py's --reader)")
+    ap.add_argument("--batch", metavar="JSON", help="check the recordings a JSON list names")
     ap.add_argument("paths", nargs="*", help="RECORDING_PATH OUT_DIR, or recordings to self-test")
     args = ap.parse_args(argv)
+    if args.batch:
+        return run_batch(args.batch)
     if args.self_test:
         recs = args.paths or default_recordings()
         if not recs:
@@ -621,10 +718,11 @@ def main(argv=None) -> int:
         ap.error("expected RECORDING_PATH OUT_DIR")
     recording, out_dir = args.paths
     rep = Report(verbose=args.verbose)
-    theirs = dump(recording)
+    theirs = dump(recording, args.reader)
     print(f"{recording}: {len(theirs[1])} messages on {len(theirs[0])} topics "
           f"(decoded by the independent tools)")
     check_output(recording, Path(out_dir), rep, theirs)
+    check_metadata_counts(recording, Path(out_dir), rep)
     if rep.failures:
         print(f"check_ingest: {len(rep.failures)} check(s) failed for {recording}")
         return 1

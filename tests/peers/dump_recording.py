@@ -2,8 +2,9 @@
 
     python3 tests/peers/dump_recording.py RECORDING_PATH [--reader auto|rosbags|mcap|cross]
 
-RECORDING_PATH is a ROS 1 bag (`*.bag`), a ROS 2 bag folder (with `metadata.yaml`) or an MCAP
-file (`*.mcap`). Bags are read with rosbags' AnyReader, using the definitions the bag carries
+RECORDING_PATH is a ROS 1 bag (`*.bag`), a ROS 2 bag folder (with `metadata.yaml`), a ROS 2
+bag's SQLite storage file alone (`*.db3`) or an MCAP file (`*.mcap`). Bags are read with
+rosbags' AnyReader, using the definitions the bag carries
 (or rosbags' bundled Noetic / Humble definitions when it carries none); MCAP files are read
 with `mcap`'s reader and the decoder factories of mcap-ros1-support (genpy) and
 mcap-ros2-support. `--reader rosbags` reads a ROS 2 `.mcap` file with rosbags instead, and
@@ -105,9 +106,15 @@ def kinds_rosbags(typestore, typename: str, ros: int) -> tuple:
         if short_type(name) in TIME_TYPES:
             return TIME_TYPES[short_type(name)]
         _, fields = typestore.fielddefs[name]
-        return ("msg", name, tuple((fname, node(desc)) for fname, desc in fields))
+        # rosbags gives a type without fields the placeholder member that CDR serializes for it
+        # (one uint8); it is no field of the type, and lfdpipe has no column for it.
+        return ("msg", name, tuple((fname, node(desc)) for fname, desc in fields
+                                   if fname != PLACEHOLDER))
 
     return msg(typename)
+
+
+PLACEHOLDER = "structure_needs_at_least_one_member"
 
 
 def _parse_array_suffix(t: str) -> tuple[str, str | None]:
@@ -282,6 +289,8 @@ class Recording:
                 self.tool, self.source = "rosbags", p
         elif p.suffix == ".bag":
             self.format, self.tool, self.source = "ros1bag", "rosbags", p
+        elif p.suffix == ".db3":
+            self.format, self.tool, self.source = "ros2bag", "rosbags", p
         elif p.suffix == ".mcap":
             self.format, self.source = "mcap", p
             self.tool = "rosbags" if reader == "rosbags" else "mcap"

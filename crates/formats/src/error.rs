@@ -40,7 +40,7 @@ pub enum ReadError {
         topic: String,
         encoding: String,
     },
-    #[error("{path}: not a recording lfdpipe can read ({what}); expected an MCAP file (.mcap), a ROS 1 bag (.bag) or a ROS 2 bag folder (metadata.yaml + .db3/.mcap)")]
+    #[error("{path}: not a recording lfdpipe can read ({what}); expected an MCAP file (.mcap), a ROS 1 bag (.bag), a ROS 2 bag folder (metadata.yaml + .db3/.mcap) or a .db3 storage file")]
     NotARecording { path: PathBuf, what: String },
     #[error("{0}")]
     Other(String),

@@ -1,6 +1,7 @@
 //! `lfdpipe inspect RECORDING`: topics, types, message counts and time range, without decoding.
-//! An MCAP file's summary section answers at once; other recordings (and MCAP files without
-//! a summary, or cut short) are scanned.
+//! An MCAP file's summary section answers at once where it can alone (it has statistics and
+//! repeats the channels and their schemas); other recordings, and MCAP files whose summary
+//! cannot answer (none, cut short, channels or schemas left out of it), are scanned.
 
 use super::recording::{self, Format};
 use super::source::{Event, ReadOptions};
@@ -44,6 +45,8 @@ fn encoding_str(e: &super::source::Encoding) -> String {
     }
 }
 
+/// One entry per channel of the summary, if the summary can answer alone (see
+/// [`read_summary`](super::source::mcap::read_summary)); per-topic times are not in it.
 fn from_mcap_summary(path: &Path) -> Option<(Vec<TopicInfo>, i64, i64)> {
     let summary = super::source::mcap::read_summary(path)?;
     let topics = summary
@@ -63,6 +66,26 @@ fn from_mcap_summary(path: &Path) -> Option<(Vec<TopicInfo>, i64, i64)> {
         summary.message_start_time as i64,
         summary.message_end_time as i64,
     ))
+}
+
+/// Channels that share a topic and type as one topic (MCAP may declare a topic once per file
+/// or more), sorted by topic and type.
+fn merge(channels: impl IntoIterator<Item = TopicInfo>) -> Vec<TopicInfo> {
+    let mut merged: BTreeMap<(String, String), TopicInfo> = BTreeMap::new();
+    for t in channels {
+        let e = merged
+            .entry((t.topic.clone(), t.type_name.clone()))
+            .or_insert(TopicInfo {
+                count: 0,
+                first_log_time: None,
+                last_log_time: None,
+                ..t.clone()
+            });
+        e.count += t.count;
+        e.first_log_time = [e.first_log_time, t.first_log_time].into_iter().flatten().min();
+        e.last_log_time = [e.last_log_time, t.last_log_time].into_iter().flatten().max();
+    }
+    merged.into_values().collect()
 }
 
 pub fn inspect_recording(path: &Path) -> Result<RecordingInfo, ReadError> {
@@ -85,13 +108,12 @@ pub fn inspect_recording(path: &Path) -> Result<RecordingInfo, ReadError> {
     };
     if format == Format::Mcap {
         if let Some((topics, start, end)) = from_mcap_summary(path) {
-            info.messages = topics.iter().map(|t| t.count).sum();
+            info.topics = merge(topics);
+            info.messages = info.topics.iter().map(|t| t.count).sum();
             if info.messages > 0 {
                 info.first_log_time = Some(start);
                 info.last_log_time = Some(end);
             }
-            info.topics = topics;
-            info.topics.sort_by(|a, b| a.topic.cmp(&b.topic));
             info.from_index = true;
             return Ok(info);
         }
@@ -121,22 +143,7 @@ pub fn inspect_recording(path: &Path) -> Result<RecordingInfo, ReadError> {
     };
     let report = recording::read(path, format, ReadOptions { recover: true }, &mut sink)?;
     info.problems = report.skipped;
-    // Merge channels that share a topic and type (MCAP may declare a topic once per file).
-    let mut merged: BTreeMap<(String, String), TopicInfo> = BTreeMap::new();
-    for t in channels.into_values() {
-        let e = merged
-            .entry((t.topic.clone(), t.type_name.clone()))
-            .or_insert(TopicInfo {
-                count: 0,
-                first_log_time: None,
-                last_log_time: None,
-                ..t.clone()
-            });
-        e.count += t.count;
-        e.first_log_time = [e.first_log_time, t.first_log_time].into_iter().flatten().min();
-        e.last_log_time = [e.last_log_time, t.last_log_time].into_iter().flatten().max();
-    }
-    info.topics = merged.into_values().collect();
+    info.topics = merge(channels.into_values());
     info.messages = info.topics.iter().map(|t| t.count).sum();
     info.first_log_time = info.topics.iter().filter_map(|t| t.first_log_time).min();
     info.last_log_time = info.topics.iter().filter_map(|t| t.last_log_time).max();

@@ -23,8 +23,6 @@ impl Format {
     }
 }
 
-const ROS1_MAGIC: &[u8] = b"#ROSBAG V2.0\n";
-
 /// What kind of recording `path` is, from its content (not its name).
 pub fn detect(path: &Path) -> Result<Format, ReadError> {
     if path.is_dir() {
@@ -36,7 +34,7 @@ pub fn detect(path: &Path) -> Result<Format, ReadError> {
             what: "a directory without metadata.yaml".into(),
         });
     }
-    let mut head = [0u8; 16];
+    let mut head = [0u8; 32];
     let n = File::open(path)
         .and_then(|mut f| f.read(&mut head))
         .map_err(|e| ReadError::Io {
@@ -46,13 +44,14 @@ pub fn detect(path: &Path) -> Result<Format, ReadError> {
     let head = &head[..n];
     if source::mcap::sniff(head) {
         Ok(Format::Mcap)
-    } else if head.starts_with(ROS1_MAGIC) {
-        Ok(Format::Ros1Bag)
-    } else if head.starts_with(b"#ROSBAG") {
-        Err(ReadError::NotARecording {
+    } else if let Some(bag) = source::ros1bag::sniff(head) {
+        bag.map(|()| Format::Ros1Bag).map_err(|what| ReadError::NotARecording {
             path: path.to_path_buf(),
-            what: "a ROS bag of a format version other than 2.0".into(),
+            what,
         })
+    } else if source::ros2bag::sniff_db3(head) || source::ros2bag::is_compressed_storage(path, head) {
+        // A ROS 2 bag's storage file given alone (without its folder's metadata.yaml).
+        Ok(Format::Ros2Bag)
     } else {
         Err(ReadError::NotARecording {
             path: path.to_path_buf(),
@@ -73,6 +72,8 @@ pub fn read(path: &Path, format: Format, opts: ReadOptions, sink: &mut Sink) -> 
 /// The files that make up a recording (one, or a bag folder's storage files), for digests.
 pub fn files_of(path: &Path, format: Format) -> Result<Vec<PathBuf>, ReadError> {
     match format {
+        // A storage file given alone is the recording.
+        Format::Ros2Bag if path.is_file() => Ok(vec![path.to_path_buf()]),
         Format::Ros2Bag => {
             let mut files = vec![path.join("metadata.yaml")];
             files.extend(source::ros2bag::storage_files(path)?);

@@ -127,16 +127,6 @@ struct TopicTable {
     pending_bytes: usize,
 }
 
-fn encoding_name(e: &Encoding) -> String {
-    match e {
-        Encoding::Ros1 => "ros1".into(),
-        Encoding::Cdr => "cdr".into(),
-        Encoding::Json => "json".into(),
-        Encoding::Protobuf => "protobuf".into(),
-        Encoding::Other(s) => s.clone(),
-    }
-}
-
 /// A file name for a topic: `/robot/odom` → `robot__odom`.
 pub fn topic_file_stem(topic: &str) -> String {
     let t = topic.trim_start_matches('/');
@@ -212,7 +202,8 @@ fn blob_settings(props: WriterPropertiesBuilder, col: ColumnPath) -> WriterPrope
 /// A table's rows being built: decoded, or kept as bytes.
 enum TopicDecoder {
     Decoded(ChannelDecoder),
-    Raw(RawDecoder),
+    /// Boxed: four builders, and far fewer raw tables than decoded ones.
+    Raw(Box<RawDecoder>),
 }
 
 impl TopicDecoder {
@@ -600,7 +591,7 @@ impl Topics {
                 ch,
                 name,
                 tmp_dir,
-                TopicDecoder::Raw(RawDecoder::default()),
+                TopicDecoder::Raw(Box::default()),
                 Some(e.to_string()),
             ),
             Err(e) => {
@@ -677,7 +668,7 @@ fn topic_summary(ch: &Channel, definition: &'static str) -> TopicSummary {
     TopicSummary {
         topic: ch.topic.clone(),
         type_name: ch.type_name.clone(),
-        encoding: encoding_name(&ch.encoding),
+        encoding: ch.encoding.name().to_string(),
         count: 0,
         first_log_time: None,
         last_log_time: None,
@@ -704,7 +695,7 @@ fn channel_decoder(ch: &Channel, input: &Path) -> Result<ChannelDecoder, IngestE
         ref e => Err(IngestError::Read(ReadError::UnknownEncoding {
             path: input.to_path_buf(),
             topic: ch.topic.clone(),
-            encoding: encoding_name(e),
+            encoding: e.name().to_string(),
         })),
     }
 }

@@ -130,6 +130,43 @@ const DEFS: &[(&str, &str)] = &[
          UVCoordinate[] uv_coordinates\nstring text\nstring mesh_resource\nMeshFile mesh_file\nbool mesh_use_embedded_materials",
     ),
     ("visualization_msgs/MarkerArray", "Marker[] markers"),
+    // rcl_interfaces: what every node publishes (/rosout, /parameter_events), in almost every
+    // .db3 bag before Iron, which stored no definitions. Log, ParameterEvent, Parameter and
+    // ParameterValue are alike from Foxy to Jazzy; ParameterDescriptor as from Galactic on.
+    // Constants are left out (they are no fields): ParameterType holds nothing else.
+    (
+        "rcl_interfaces/Log",
+        "builtin_interfaces/Time stamp\nuint8 level\nstring name\nstring msg\nstring file\nstring function\nuint32 line",
+    ),
+    (
+        "rcl_interfaces/ParameterEvent",
+        "builtin_interfaces/Time stamp\nstring node\nParameter[] new_parameters\nParameter[] changed_parameters\n\
+         Parameter[] deleted_parameters",
+    ),
+    ("rcl_interfaces/Parameter", "string name\nParameterValue value"),
+    (
+        "rcl_interfaces/ParameterValue",
+        "uint8 type\nbool bool_value\nint64 integer_value\nfloat64 double_value\nstring string_value\n\
+         byte[] byte_array_value\nbool[] bool_array_value\nint64[] integer_array_value\nfloat64[] double_array_value\n\
+         string[] string_array_value",
+    ),
+    ("rcl_interfaces/ParameterType", ""),
+    (
+        "rcl_interfaces/ParameterDescriptor",
+        "string name\nuint8 type\nstring description\nstring additional_constraints\nbool read_only\n\
+         bool dynamic_typing\nFloatingPointRange[<=1] floating_point_range\nIntegerRange[<=1] integer_range",
+    ),
+    ("rcl_interfaces/FloatingPointRange", "float64 from_value\nfloat64 to_value\nfloat64 step"),
+    ("rcl_interfaces/IntegerRange", "int64 from_value\nint64 to_value\nuint64 step"),
+    (
+        "rcl_interfaces/ParameterEventDescriptors",
+        "ParameterDescriptor[] new_parameters\nParameterDescriptor[] changed_parameters\n\
+         ParameterDescriptor[] deleted_parameters",
+    ),
+    ("rcl_interfaces/SetParametersResult", "bool successful\nstring reason"),
+    ("rcl_interfaces/ListParametersResult", "string[] names\nstring[] prefixes"),
+    // rosgraph_msgs
+    ("rosgraph_msgs/Clock", "builtin_interfaces/Time clock"),
 ];
 
 fn lookup(name: &str) -> Option<&'static str> {
@@ -191,6 +228,23 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn the_rcl_interfaces_of_rosout_and_parameter_events_are_bundled() {
+        let text = standard_definition("rcl_interfaces/msg/ParameterEvent").unwrap();
+        let reg = parse_bundle(Dialect::Ros2, "rcl_interfaces/msg/ParameterEvent", &text).unwrap();
+        let value = reg.get("rcl_interfaces/ParameterValue").unwrap();
+        let names: Vec<&str> = value.fields.iter().map(|f| f.name.as_str()).collect();
+        assert_eq!(names[..3], ["type", "bool_value", "integer_value"]);
+        assert!(value.fields.iter().any(|f| f.name == "byte_array_value" && f.bytes));
+        let log = parse_bundle(
+            Dialect::Ros2,
+            "rcl_interfaces/msg/Log",
+            &standard_definition("rcl_interfaces/msg/Log").unwrap(),
+        )
+        .unwrap();
+        assert_eq!(log.get("rcl_interfaces/Log").unwrap().fields.len(), 7);
     }
 
     #[test]

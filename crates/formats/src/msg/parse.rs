@@ -198,6 +198,15 @@ fn parse_one(dialect: Dialect, msg: &str, lines: &[(usize, &str)]) -> Result<Msg
         if line.is_empty() || line.starts_with('#') {
             continue;
         }
+        if line == "---" {
+            // What rosbag2 stores for a service's event topics (`pkg/srv/Name_Event`): the
+            // `.srv` text, not the event message's definition.
+            return Err(err(
+                "a service or action definition (`---` between request and response), not a message's; \
+                 lfdpipe decodes messages only"
+                    .into(),
+            ));
+        }
         let (type_text, rest) = split_ws(line).ok_or_else(|| err("expected `TYPE NAME`".into()))?;
         let rest = rest.trim_start();
         // A constant: NAME=VALUE (a string constant's value runs to the end of the line).
@@ -355,5 +364,13 @@ Other o
         ] {
             assert!(parse_bundle(Dialect::Ros1, "a/B", bad).is_err(), "{bad}");
         }
+        let e = parse_bundle(Dialect::Ros2, "a/srv/B_Event", "int64 a\n---\nint64 sum").unwrap_err();
+        assert!(e.contains("service"), "{e}");
+    }
+
+    #[test]
+    fn an_empty_definition_is_a_type_without_fields() {
+        let reg = parse_bundle(Dialect::Ros2, "test_msgs/msg/Empty", "").unwrap();
+        assert!(reg.get("test_msgs/Empty").unwrap().fields.is_empty());
     }
 }

@@ -19,6 +19,20 @@ pub enum Encoding {
     Other(String),
 }
 
+impl Encoding {
+    /// The encoding's name as recordings spell it: `ros1`, `cdr`, `json`, `protobuf`, or the
+    /// recording's own word for one lfdpipe does not read.
+    pub fn name(&self) -> &str {
+        match self {
+            Encoding::Ros1 => "ros1",
+            Encoding::Cdr => "cdr",
+            Encoding::Json => "json",
+            Encoding::Protobuf => "protobuf",
+            Encoding::Other(s) => s,
+        }
+    }
+}
+
 /// A topic of a recording, with the definition its messages are decoded with.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Channel {
@@ -43,6 +57,9 @@ pub struct Message<'a> {
     /// Nanoseconds since the Unix epoch.
     pub log_time: i64,
     pub publish_time: i64,
+    /// MCAP's per-channel sequence number, as the writer set it; `None` where the format has
+    /// none (ROS 1 bags and `.db3` storage keep no sequence outside the message's own fields).
+    pub sequence: Option<u32>,
     pub data: &'a [u8],
     /// Byte offset in the file of the record holding the message (for error messages).
     pub offset: u64,

@@ -15,6 +15,10 @@ use std::sync::Arc;
 /// The wire cursor's errors are messages; the decoder adds the field's path and the message.
 type Result<T> = std::result::Result<T, String>;
 
+/// Values that take no bytes on the wire (arrays of field-less messages) kept per column and
+/// batch: see `Col::fill`.
+const MAX_EMPTY_VALUES: usize = 1 << 24;
+
 /// A builder of one column, holding its values and how they are laid out on the wire.
 #[derive(Debug, Clone)]
 pub enum Col {
@@ -242,12 +246,23 @@ impl Col {
                 *len += 1;
             }
             Col::List { offsets, child } => {
-                let n = c.length(child.min_wire_bytes())?;
-                child.decode_many(c, n)?;
+                let min = child.min_wire_bytes(c.is_cdr());
+                if min == 0 {
+                    // Elements that take no bytes: the length alone says how many.
+                    let n = c.u32()? as usize;
+                    child.fill(n)?;
+                } else {
+                    let n = c.length(min)?;
+                    child.decode_many(c, n)?;
+                }
                 offsets.push(offset(child.len())?);
             }
             Col::Fixed { n, child, rows } => {
-                child.decode_many(c, *n)?;
+                if child.min_wire_bytes(c.is_cdr()) == 0 {
+                    child.fill(*n)?;
+                } else {
+                    child.decode_many(c, *n)?;
+                }
                 *rows += 1;
             }
         }
@@ -275,8 +290,10 @@ impl Col {
         }
     }
 
-    /// The fewest bytes one value can take on the wire (bounds array lengths).
-    fn min_wire_bytes(&self) -> usize {
+    /// The fewest bytes one value can take on the wire (bounds array lengths). 0 for values
+    /// that take none: field-less messages in ROS 1 (CDR gives them a placeholder byte),
+    /// zero-length fixed arrays, and messages made only of those.
+    fn min_wire_bytes(&self, cdr: bool) -> usize {
         match self {
             Col::Bool(_) | Col::I8(_) | Col::U8(_) => 1,
             Col::I16(_) | Col::U16(_) => 2,
@@ -286,10 +303,47 @@ impl Col {
             Col::FixedBytes { n, .. } => *n,
             Col::Struct { children, .. } => children
                 .iter()
-                .fold(0usize, |a, c| a.saturating_add(c.min_wire_bytes()))
-                .max(1),
-            Col::Empty { .. } => 1,
-            Col::Fixed { n, child, .. } => n.saturating_mul(child.min_wire_bytes()),
+                .fold(0usize, |a, c| a.saturating_add(c.min_wire_bytes(cdr))),
+            Col::Empty { .. } => usize::from(cdr),
+            Col::Fixed { n, child, .. } => n.saturating_mul(child.min_wire_bytes(cdr)),
+        }
+    }
+
+    /// Append `n` values that take no bytes on the wire (see `min_wire_bytes`), without a loop
+    /// per value: an array length read from the message, or fixed arrays of fixed arrays, could
+    /// otherwise ask for billions of them and hang the decoder. A batch holds at most
+    /// `MAX_EMPTY_VALUES` of them per column (no real message comes near it), so that neither
+    /// memory nor the Parquet writer's work grows past that.
+    fn fill(&mut self, n: usize) -> Result<()> {
+        if n == 0 {
+            return Ok(());
+        }
+        let grow = |len: &mut usize| -> Result<()> {
+            match len.checked_add(n).filter(|&l| l <= MAX_EMPTY_VALUES) {
+                Some(l) => {
+                    *len = l;
+                    Ok(())
+                }
+                None => Err(format!(
+                    "{n} more values of a field-less message would pass the {MAX_EMPTY_VALUES} that lfdpipe keeps per batch"
+                )),
+            }
+        };
+        match self {
+            Col::Empty { len } => grow(len),
+            Col::FixedBytes { n: 0, rows, .. } => grow(rows),
+            Col::Struct { children, len, .. } => {
+                grow(len)?;
+                for ch in children.iter_mut() {
+                    ch.fill(n)?;
+                }
+                Ok(())
+            }
+            Col::Fixed { n: k, child, rows } => {
+                grow(rows)?;
+                child.fill(n.checked_mul(*k).ok_or("array too large")?)
+            }
+            _ => Err("internal: values that take bytes cannot be filled in".into()),
         }
     }
 
@@ -317,10 +371,8 @@ impl Col {
             Col::FixedBytes { n, .. } => DataType::FixedSizeBinary(*n as i32),
             Col::Struct { names, children, .. } => DataType::Struct(struct_fields(names, children)),
             Col::Empty { .. } => DataType::Null,
-            Col::List { child, .. } => DataType::List(Arc::new(Field::new("item", child.data_type(), false))),
-            Col::Fixed { n, child, .. } => {
-                DataType::FixedSizeList(Arc::new(Field::new("item", child.data_type(), false)), *n as i32)
-            }
+            Col::List { child, .. } => DataType::List(item(child)),
+            Col::Fixed { n, child, .. } => DataType::FixedSizeList(item(child), *n as i32),
         }
     }
 
@@ -385,12 +437,12 @@ impl Col {
             }
             Col::Empty { len } => Arc::new(arrow::array::NullArray::new(std::mem::take(len))),
             Col::List { offsets, child } => {
-                let field = Arc::new(Field::new("item", child.data_type(), false));
+                let field = item(child);
                 let o = OffsetBuffer::new(ScalarBuffer::from(take_offsets(offsets)));
                 Arc::new(ListArray::new(field, o, child.finish(), None))
             }
             Col::Fixed { n, child, rows } => {
-                let field = Arc::new(Field::new("item", child.data_type(), false));
+                let field = item(child);
                 let len = std::mem::take(rows);
                 Arc::new(
                     FixedSizeListArray::try_new_with_length(field, *n as i32, child.finish(), None, len)
@@ -418,6 +470,16 @@ fn take_offsets(offsets: &mut Vec<i32>) -> Vec<i32> {
 fn take_bytes(offsets: &mut Vec<i32>, data: &mut Vec<u8>) -> (OffsetBuffer<i32>, Buffer) {
     let o = OffsetBuffer::new(ScalarBuffer::from(take_offsets(offsets)));
     (o, Buffer::from_vec(take_reserving(data)))
+}
+
+/// The element field of an array: not nullable, but for field-less messages, whose column is
+/// Arrow's Null type (Parquet has no struct without fields) and so all nulls.
+fn item(child: &Col) -> Arc<Field> {
+    Arc::new(Field::new(
+        "item",
+        child.data_type(),
+        matches!(child, Col::Empty { .. }),
+    ))
 }
 
 fn struct_fields(names: &[String], children: &[Col]) -> Fields {

@@ -119,9 +119,20 @@ fn registry_for(ch: &Channel) -> Result<(Registry, Dialect, bool, DefinitionSour
             ));
         }
     }
+    if text.trim().is_empty() && matches!(ch.schema_encoding.as_str(), "ros1msg" | "ros2msg") {
+        // A definition that is there and empty: a message type without fields (`std_msgs/Empty`,
+        // `test_msgs/Empty`), whose messages are rows with no columns of their own.
+        return Ok((
+            parse_bundle(dialect, &ch.type_name, "")?,
+            dialect,
+            cdr,
+            DefinitionSource::Recording,
+        ));
+    }
     if text.trim().is_empty() {
         Err(format!(
-            "the recording carries no definition of `{}` and it is not one of the bundled standard types",
+            "the recording carries no definition of `{}` (ROS 2 bags store them from Iron on) and it is not one of \
+             the bundled standard types",
             ch.type_name
         ))
     } else {
@@ -129,6 +140,22 @@ fn registry_for(ch: &Channel) -> Result<(Registry, Dialect, bool, DefinitionSour
             "definitions in `{}` are not supported (ros1msg and ros2msg are), and `{}` is not a bundled standard type",
             ch.schema_encoding, ch.type_name
         ))
+    }
+}
+
+/// The zstd frame magic, as a compressed payload begins.
+const ZSTD_MAGIC: [u8; 4] = [0x28, 0xb5, 0x2f, 0xfd];
+
+/// `e`, saying so when the payload is a zstd frame (a bag compressed per message whose
+/// metadata.yaml was lost, or a storage file read without it).
+fn compressed_hint(e: String, data: &[u8]) -> String {
+    if data.starts_with(&ZSTD_MAGIC) {
+        format!(
+            "{e}; the payload is zstd-compressed (rosbag2's compression_mode MESSAGE): read the bag folder \
+             whose metadata.yaml says so, not its storage file alone"
+        )
+    } else {
+        e
     }
 }
 
@@ -181,7 +208,7 @@ impl Decoder {
     pub fn decode(&mut self, log_time: i64, publish_time: i64, data: &[u8]) -> Result<(), String> {
         let n = self.rows();
         let result = (|| {
-            let mut c = Cursor::new(data, self.cdr)?;
+            let mut c = Cursor::new(data, self.cdr).map_err(|e| compressed_hint(e, data))?;
             for (name, col) in self.names.iter().zip(self.cols.iter_mut()) {
                 col.decode(&mut c).map_err(|e| format!("field `{name}`: {e}"))?;
             }
@@ -320,13 +347,10 @@ mod tests {
 
     #[test]
     fn definitions_found_by_fuzzing_are_refused_cleanly() {
-        // Sizes past Arrow's i32, and arrays of field-less messages (a hang in ROS 1).
+        // Sizes past Arrow's i32.
         for (def, why) in [
             ("uint8[3000000000] big", "larger than"),
             ("int32[2147483648] big", "larger than"),
-            ("E[4] e\n===\nMSG: p/E\n", "no fields"),
-            ("E[] e\n===\nMSG: p/E\n", "no fields"),
-            ("W[16777216] w\n===\nMSG: p/W\nE e\n===\nMSG: p/E\n", "no fields"),
         ] {
             for enc in [Encoding::Ros1, Encoding::Cdr] {
                 let e = Decoder::for_channel(&channel(enc, "p/M", def))
@@ -335,6 +359,90 @@ mod tests {
                 assert!(e.contains(why), "{def}: {e}");
             }
         }
+    }
+
+    /// Rows, and the lengths of the first field's values, of one decoded batch.
+    fn lengths(b: &RecordBatch) -> (usize, Vec<usize>) {
+        let col = b.column(2);
+        let per_row = match col.data_type() {
+            DataType::List(_) => {
+                let l = col.as_list::<i32>();
+                (0..l.len()).map(|i| l.value_length(i) as usize).collect()
+            }
+            DataType::FixedSizeList(_, n) => vec![*n as usize; col.len()],
+            _ => vec![1; col.len()],
+        };
+        (b.num_rows(), per_row)
+    }
+
+    #[test]
+    fn field_less_messages_and_arrays_of_them_decode_to_rows() {
+        let defs = "E[] e\nE[3] f\nuint8 tail\n===\nMSG: p/E\n";
+        // CDR: one placeholder byte per empty message.
+        let mut d = Decoder::for_channel(&channel(Encoding::Cdr, "p/M", defs)).unwrap();
+        let mut m = vec![0, 1, 0, 0];
+        m.extend(2u32.to_le_bytes());
+        m.extend([0, 0, 0, 0, 0, 7]);
+        d.decode(0, 0, &m).unwrap();
+        // ROS 1: none.
+        let mut r = Decoder::for_channel(&channel(Encoding::Ros1, "p/M", defs)).unwrap();
+        let mut m1 = Vec::new();
+        m1.extend(2u32.to_le_bytes());
+        m1.push(7);
+        r.decode(0, 0, &m1).unwrap();
+        for b in [d.take_batch().unwrap(), r.take_batch().unwrap()] {
+            assert_eq!(lengths(&b), (1, vec![2]));
+            assert_eq!(b.column_by_name("f").unwrap().as_fixed_size_list().values().len(), 3);
+            assert_eq!(
+                b.column_by_name("tail")
+                    .unwrap()
+                    .as_primitive::<arrow::datatypes::UInt8Type>()
+                    .value(0),
+                7
+            );
+        }
+        // A root type without fields: rows of log and publish times alone.
+        for enc in [Encoding::Ros1, Encoding::Cdr] {
+            let mut e = Decoder::for_channel(&channel(enc.clone(), "p/Empty", "")).unwrap();
+            let msg: &[u8] = if enc == Encoding::Cdr {
+                &[0, 1, 0, 0, 0, 0, 0, 0]
+            } else {
+                &[]
+            };
+            e.decode(1, 2, msg).unwrap();
+            e.decode(3, 4, msg).unwrap();
+            let b = e.take_batch().unwrap();
+            assert_eq!((b.num_rows(), b.num_columns()), (2, 2), "{enc:?}");
+        }
+    }
+
+    #[test]
+    fn values_that_take_no_bytes_cannot_hang_the_decoder() {
+        // In ROS 1 a field-less message takes no bytes, so neither a length field nor fixed
+        // arrays of fixed arrays are bounded by the message's size (fuzzing's DEC-5).
+        let hostile = [
+            ("E[] e\n===\nMSG: p/E\n", u32::MAX.to_le_bytes().to_vec()),
+            (
+                "O[16777216] o\n===\nMSG: p/O\nW[16777216] w\n===\nMSG: p/W\nint32[0] z\n",
+                vec![],
+            ),
+            ("W[16777216] w\n===\nMSG: p/W\nE e\n===\nMSG: p/E\n", vec![]),
+        ];
+        let start = std::time::Instant::now();
+        for (def, msg) in hostile {
+            let mut d = Decoder::for_channel(&channel(Encoding::Ros1, "p/M", def)).unwrap();
+            // The first message may fit the per-batch cap; at most a few more do.
+            let ok = (0..4).filter(|_| d.decode(0, 0, &msg).is_ok()).count();
+            assert!(ok <= 1, "{def}: {ok}");
+            let e = d.decode(0, 0, &msg).unwrap_err();
+            assert!(e.contains("field-less") || e.contains("too large"), "{def}: {e}");
+            assert_eq!(d.take_batch().unwrap().num_rows(), ok);
+        }
+        assert!(
+            start.elapsed() < std::time::Duration::from_secs(5),
+            "{:?}",
+            start.elapsed()
+        );
     }
 
     #[test]

@@ -55,11 +55,11 @@ fn field(f: &FieldDef, reg: &Registry, depth: usize) -> Result<Col, String> {
             },
         });
     }
+    // Arrays of field-less messages are decoded too: their elements take one placeholder byte
+    // each in CDR and none in ROS 1, where a length field could ask for billions of them; the
+    // column builders append such elements without a loop per element and cap them per batch
+    // (`Col::fill`), which is what keeps such a definition from hanging the decoder.
     let inner = scalar(&f.ty, reg, depth)?;
-    if f.array != ArrayKind::Scalar && takes_no_bytes(&inner) {
-        // Elements that take no bytes (ROS 1) would let a length field drive an endless loop.
-        return Err("arrays of a message with no fields (or only field-less ones) are not supported".into());
-    }
     Ok(match f.array {
         ArrayKind::Scalar => inner,
         ArrayKind::Fixed(n) => Col::Fixed {
@@ -72,18 +72,6 @@ fn field(f: &FieldDef, reg: &Registry, depth: usize) -> Result<Col, String> {
             child: Box::new(inner),
         },
     })
-}
-
-/// Whether a value can take no bytes on the ROS 1 wire (field-less messages, zero-length
-/// arrays, and messages made only of those): an array of it would loop without reading.
-fn takes_no_bytes(col: &Col) -> bool {
-    match col {
-        Col::Empty { .. } => true,
-        Col::Struct { children, .. } => children.iter().all(takes_no_bytes),
-        Col::Fixed { n, child, .. } => *n == 0 || takes_no_bytes(child),
-        Col::FixedBytes { n, .. } => *n == 0,
-        _ => false,
-    }
 }
 
 /// The builder of a whole message type.

@@ -23,8 +23,11 @@ use std::io::{self, BufRead, BufReader, Read, Seek, SeekFrom};
 use std::path::Path;
 
 const MAGIC: &[u8] = b"#ROSBAG V2.0\n";
-/// What every bag version's first line starts with (1.2 bags differ only after it).
-const MAGIC_STEM: &[u8] = b"#ROSBAG V";
+/// What the first line of every bag version starts with: `#ROSRECORD V1.1` and `V1.2` (ROS
+/// before 2010, C Turtle), `#ROSBAG V1.3` and `V2.0`.
+const MAGIC_STEMS: [&[u8]; 2] = [b"#ROSBAG V", b"#ROSRECORD V"];
+/// Enough of the file's start to hold any version line.
+const VERSION_LINE_MAX: usize = 32;
 /// `header_len + data_len` of the bag header record, as ROS writes it (`FILE_HEADER_LENGTH`).
 const BAG_HEADER_SPAN: usize = 4096;
 /// No real record header comes near this (they hold a few numbers and a topic name); a larger
@@ -207,6 +210,24 @@ fn parse_connection(fields: Fields<'_>, data: &[u8]) -> Result<Channel, String> 
     })
 }
 
+/// What the start of a file says of it as a ROS bag: `None` when it is not one (as far as
+/// `head` goes), `Some(Ok(()))` for a bag of version 2.0 (or a file cut inside that first
+/// line), and for a bag of another version `Some(Err(why))`, naming the version.
+pub fn sniff(head: &[u8]) -> Option<Result<(), String>> {
+    if head.starts_with(MAGIC) || (!head.is_empty() && MAGIC.starts_with(head)) {
+        return Some(Ok(()));
+    }
+    let version = MAGIC_STEMS.iter().find_map(|stem| head.strip_prefix(*stem))?;
+    let line = version.split(|&b| b == b'\n').next().unwrap_or_default();
+    Some(Err(format!(
+        "a ROS bag of format version {} (`{}`), which lfdpipe does not support: it reads \
+         version 2.0, the format of every ROS 1 release since 2010 (ROS 1's `rosbag` reads \
+         version 1.2 and writes 2.0: `rosbag filter OLD.bag NEW.bag True` rewrites it)",
+        lossy(line).trim_end(),
+        lossy(&head[..head.len() - version.len() + line.len()]).trim_end(),
+    )))
+}
+
 // ---------------------------------------------------------------------------------------------
 // Reader
 // ---------------------------------------------------------------------------------------------
@@ -261,6 +282,9 @@ fn read_from<'b, S: BagSource<'b>>(
         stopped: false,
         chunk: Vec::new(),
         index_pos: 0,
+        promised_chunks: 0,
+        chunks: 0,
+        dry: false,
     };
     reader.run()?;
     Ok(reader.finish())
@@ -433,6 +457,13 @@ struct BagReader<'a, 's, S> {
     chunk: Vec<u8>,
     /// Where the bag header says the index section starts (0: never indexed).
     index_pos: u64,
+    /// How many chunks the bag header says the file holds (0 until a recorder closes it).
+    promised_chunks: u32,
+    /// Chunk records found, whole or not.
+    chunks: u64,
+    /// Set while the strict reader counts what `recover` would keep of a cut chunk, for its
+    /// error: messages are counted and connections learnt, but nothing is sent.
+    dry: bool,
 }
 
 impl<'b, S: BagSource<'b>> BagReader<'_, '_, S> {
@@ -466,6 +497,34 @@ impl<'b, S: BagSource<'b>> BagReader<'_, '_, S> {
                 what,
             })?;
         }
+        if !self.stopped && self.chunks < u64::from(self.promised_chunks) {
+            self.missing_chunks()?;
+        }
+        Ok(())
+    }
+
+    /// The bag header promises more chunks than the file holds: its index is damaged, or the
+    /// chunks were lost (rosbags refuses such a bag). An error, or under recover a note, the
+    /// messages there are kept.
+    fn missing_chunks(&mut self) -> Result<(), ReadError> {
+        let what = format!(
+            "the bag header says the bag holds {} chunk(s), but the file holds {}: its index \
+             is damaged or chunks are missing",
+            self.promised_chunks,
+            match self.chunks {
+                0 => "none".to_string(),
+                n => n.to_string(),
+            }
+        );
+        let damage = Damage::Corrupt {
+            offset: MAGIC.len() as u64,
+            what,
+        };
+        if !self.recover {
+            return Err(self.error(damage));
+        }
+        let then = format!("read the {} message(s) there are", self.report.messages);
+        self.note(&damage, &then);
         Ok(())
     }
 
@@ -531,27 +590,22 @@ impl<'b, S: BagSource<'b>> BagReader<'_, '_, S> {
 
     /// Checks the first line. `false`: cut inside it, noted under recover.
     fn magic(&mut self) -> Result<bool, ReadError> {
-        let n = self.input.len.min(MAGIC.len() as u64) as usize;
+        let n = self.input.len.min(VERSION_LINE_MAX as u64) as usize;
         let mut got = vec![0; n];
         self.input.read_exact(&mut got).map_err(|e| self.io(e))?;
-        if MAGIC.starts_with(&got) && !got.is_empty() {
-            if got.len() == MAGIC.len() {
+        let what = match sniff(&got) {
+            Some(Ok(())) if got.len() >= MAGIC.len() => {
+                self.input.seek_to(MAGIC.len() as u64).map_err(|e| self.io(e))?;
                 return Ok(true);
             }
-            let what = "the `#ROSBAG V2.0` line".to_string();
-            self.stop(Damage::Truncated { offset: 0, what })?;
-            return Ok(false);
-        }
-        let what = if got.is_empty() {
-            "the file is empty".to_string()
-        } else if let Some(version) = got.strip_prefix(MAGIC_STEM) {
-            format!(
-                "a ROS bag of version {}; lfdpipe reads version 2.0, the format of every ROS 1 \
-                 release since 2010",
-                lossy(version).trim_end()
-            )
-        } else {
-            "it does not start with `#ROSBAG V2.0`".to_string()
+            Some(Ok(())) => {
+                let what = "the `#ROSBAG V2.0` line".to_string();
+                self.stop(Damage::Truncated { offset: 0, what })?;
+                return Ok(false);
+            }
+            Some(Err(what)) => what,
+            None if got.is_empty() => "the file is empty".to_string(),
+            None => "it does not start with `#ROSBAG V2.0`".to_string(),
         };
         Err(ReadError::NotARecording {
             path: self.path.to_path_buf(),
@@ -579,12 +633,13 @@ impl<'b, S: BagSource<'b>> BagReader<'_, '_, S> {
             if let Some(enc) = f.get("encryptor").filter(|e| !e.is_empty()) {
                 return Ok(Err(lossy(enc)));
             }
-            Ok(Ok(f.u64("index_pos").unwrap_or(0)))
+            Ok(Ok((f.u64("index_pos").unwrap_or(0), f.u32("chunk_count").unwrap_or(0))))
         });
         let data_end = head.data_end();
         match parsed {
-            Ok(Ok(index_pos)) => {
+            Ok(Ok((index_pos, chunk_count))) => {
                 self.index_pos = index_pos;
+                self.promised_chunks = chunk_count;
                 self.input.skip_to(data_end).map_err(|e| self.io(e))?;
                 self.read_ahead_connections(index_pos, data_end)
             }
@@ -690,6 +745,7 @@ impl<'b, S: BagSource<'b>> BagReader<'_, '_, S> {
             Err(_) => return self.cut_record(&head),
         };
         if op == op::CHUNK {
+            self.chunks += 1;
             return self.chunk(&head, fields);
         }
         if !complete {
@@ -761,10 +817,7 @@ impl<'b, S: BagSource<'b>> BagReader<'_, '_, S> {
             }
         };
         if !complete && !self.recover {
-            return Err(self.error(Damage::Truncated {
-                offset: head.offset,
-                what: String::new(),
-            }));
+            return self.count_cut_chunk(head, method, size);
         }
         if complete && method == b"none" {
             if let Some(map) = self.input.view(head.data_at, head.data_len) {
@@ -857,6 +910,26 @@ impl<'b, S: BagSource<'b>> BagReader<'_, '_, S> {
         Ok(())
     }
 
+    /// A chunk that the end of the file cuts, without recover: an error, counting as complete
+    /// what recover would keep (the whole records of its readable start too). They are found
+    /// as recover finds them, counted but not sent.
+    fn count_cut_chunk(&mut self, head: &Head, method: &[u8], size: u32) -> Result<(), ReadError> {
+        self.recover = true;
+        self.dry = true;
+        let mut buf = std::mem::take(&mut self.chunk);
+        let counted = self
+            .decompress(method, head, size, &mut buf)
+            .and_then(|_| self.chunk_records(&buf, head.offset, true));
+        self.chunk = buf;
+        self.recover = false;
+        self.dry = false;
+        counted?;
+        Err(self.error(Damage::Truncated {
+            offset: head.offset,
+            what: String::new(),
+        }))
+    }
+
     /// Sends the connections and messages of a decompressed chunk. `cut`: the chunk ends where
     /// the file did, so an incomplete last record is expected, not damage.
     fn chunk_records(&mut self, buf: &[u8], chunk_at: u64, cut: bool) -> Result<(), ReadError> {
@@ -913,7 +986,7 @@ impl<'b, S: BagSource<'b>> BagReader<'_, '_, S> {
 
     fn emit_channel(&mut self, channel: Channel) -> Result<(), ReadError> {
         self.from_index.remove(&channel.id);
-        if self.emitted.insert(channel.id) {
+        if self.emitted.insert(channel.id) && !self.dry {
             (self.sink)(Event::Channel(&channel))?;
         }
         Ok(())
@@ -942,10 +1015,14 @@ impl<'b, S: BagSource<'b>> BagReader<'_, '_, S> {
         }
         self.report.messages += 1;
         self.report.bytes += data.len() as u64;
+        if self.dry {
+            return Ok(());
+        }
         (self.sink)(Event::Message(Message {
             channel: conn,
             log_time: time,
             publish_time: time,
+            sequence: None,
             data,
             offset,
         }))

@@ -282,34 +282,39 @@ fn every_prefix_reads_or_says_truncated() {
             fs::write(&cut_path, &bytes[..cut]).unwrap();
             let ctx = format!("{compression:?}, cut at {cut} of {}", bytes.len());
 
-            let (result, got) = collect(&cut_path, false);
-            let was_cut = matches!(result, Err(ReadError::Truncated { .. }));
-            let got_msgs = messages(&got);
-            assert_eq!(got_msgs[..], msgs[..got_msgs.len()], "{ctx}");
+            let (strict, got) = collect(&cut_path, false);
+            let was_cut = matches!(strict, Err(ReadError::Truncated { .. }));
+            let sent = messages(&got);
+            assert_eq!(sent[..], msgs[..sent.len()], "{ctx}");
             assert_channels_first(&got);
-            match result {
-                Ok(report) => assert_eq!(report.messages as usize, got_msgs.len(), "{ctx}"),
+            if cut == bytes.len() {
+                assert_eq!(sent, msgs);
+            }
+
+            let (result, got) = collect(&cut_path, true);
+            if cut == 0 {
+                assert!(matches!(strict, Err(ReadError::NotARecording { .. })));
+                assert!(matches!(result, Err(ReadError::NotARecording { .. })));
+                continue;
+            }
+            let report = result.unwrap_or_else(|e| panic!("{ctx}: {e}"));
+            let got_msgs = messages(&got);
+            match strict {
+                Ok(report) => {
+                    assert_eq!(report.messages as usize, sent.len(), "{ctx}");
+                    assert_eq!(sent, got_msgs, "{ctx}");
+                }
+                // The error counts what recover keeps, the whole records of a cut chunk too.
                 Err(ReadError::Truncated {
                     offset, len, complete, ..
                 }) => {
                     assert_eq!(len as usize, cut, "{ctx}");
                     assert!(offset as usize <= cut, "{ctx}");
                     assert_eq!(complete as usize, got_msgs.len(), "{ctx}");
+                    assert!(sent.len() <= got_msgs.len(), "{ctx}");
                 }
-                Err(ReadError::NotARecording { .. }) if cut == 0 => {}
                 Err(e) => panic!("{ctx}: {e}"),
             }
-            if cut == bytes.len() {
-                assert_eq!(got_msgs, msgs);
-            }
-
-            let (result, got) = collect(&cut_path, true);
-            if cut == 0 {
-                assert!(matches!(result, Err(ReadError::NotARecording { .. })));
-                continue;
-            }
-            let report = result.unwrap_or_else(|e| panic!("{ctx}: {e}"));
-            let got_msgs = messages(&got);
             assert_eq!(got_msgs[..], msgs[..got_msgs.len()], "{ctx}");
             assert_channels_first(&got);
             assert!(got_msgs.len() >= last_recovered, "{ctx}");
@@ -484,10 +489,18 @@ fn connections_declared_once_are_found_in_the_index_when_their_chunk_is_lost() {
 fn files_that_are_not_bags_say_so() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("x.bag");
-    let cases: [(&[u8], &str); 4] = [
+    let cases: [(&[u8], &str); 6] = [
         (b"", "empty"),
         (b"hello, world\n", "does not start"),
-        (b"#ROSBAG V1.2\nwhatever", "version 1.2"),
+        (
+            b"#ROSBAG V1.3\nwhatever",
+            "version 1.3 (`#ROSBAG V1.3`), which lfdpipe does not support",
+        ),
+        (
+            b"#ROSRECORD V1.2\n",
+            "version 1.2 (`#ROSRECORD V1.2`), which lfdpipe does not support",
+        ),
+        (b"#ROSRECORD V1.2\nloggers\n\x01\x00\x00\x00", "version 1.2"),
         (b"\x89PNG\r\n\x1a\n", "does not start"),
     ];
     for (bytes, want) in cases {
@@ -497,6 +510,13 @@ fn files_that_are_not_bags_say_so() {
                 Err(ReadError::NotARecording { what, .. }) => {
                     assert!(what.contains(want), "{what}")
                 }
+                other => panic!("{other:?}"),
+            }
+        }
+        // Recognising a recording says the same of an old bag.
+        if bytes.starts_with(b"#ROS") {
+            match crate::recording::detect(&path) {
+                Err(ReadError::NotARecording { what, .. }) => assert!(what.contains(want), "{what}"),
                 other => panic!("{other:?}"),
             }
         }
@@ -738,4 +758,93 @@ fn the_writer_publishes_only_on_finish() {
     assert_eq!(result.unwrap().messages, 0);
     assert_eq!(got.len(), 1, "the connection, from the index section");
     assert_eq!(fs::read_dir(dir.path()).unwrap().count(), 1);
+}
+
+/// A plain bag of one big chunk cut in its middle: the strict error counts the messages that
+/// recover keeps from the chunk's start (it said 0 where recover kept 1,178).
+#[test]
+fn the_strict_error_counts_the_whole_messages_of_a_cut_chunk() {
+    let dir = tempfile::tempdir().unwrap();
+    for compression in ALL {
+        let path = dir.path().join("one.bag");
+        // A chunk of some 2.4 MB: several lz4 and bz2 blocks, of which the cut leaves two.
+        let msgs = write_bag(&path, compression, 8 << 20, 30_000);
+        let bytes = fs::read(&path).unwrap();
+        let chunk = &chunks(&bytes)[0];
+        assert_eq!(chunks(&bytes).len(), 1, "{compression:?}");
+        let cut = chunk.data.start + chunk.data.len() * 3 / 4;
+        fs::write(&path, &bytes[..cut]).unwrap();
+        let (result, kept) = collect(&path, true);
+        let kept = messages(&kept);
+        assert!(result.is_ok());
+        assert_eq!(kept[..], msgs[..kept.len()], "{compression:?}");
+        assert!(kept.len() > 5000, "{compression:?}: kept {}", kept.len());
+        let (result, sent) = collect(&path, false);
+        match result {
+            Err(ReadError::Truncated { complete, offset, .. }) => {
+                assert_eq!(complete, kept.len() as u64, "{compression:?}");
+                assert_eq!(offset, chunk.at as u64);
+            }
+            other => panic!("{compression:?}: {other:?}"),
+        }
+        assert!(
+            sent.is_empty(),
+            "{compression:?}: strict sends nothing of the cut chunk"
+        );
+    }
+}
+
+/// The bag minus the chunk records from `from` on, up to the index section, which then starts
+/// at `from`: the header still promises every chunk.
+fn without_chunks_from(bytes: &[u8], from: usize) -> Vec<u8> {
+    let head = Fields::parse(&bytes[walk(bytes)[0].header.clone()]).unwrap();
+    let index_pos = head.u64("index_pos").unwrap() as usize;
+    let mut out = [&bytes[..from], &bytes[index_pos..]].concat();
+    set_index_pos(&mut out, from as u64);
+    out
+}
+
+/// A bag whose header promises chunks that the file does not hold (rosbags calls its index
+/// damaged) is refused naming the mismatch; under recover it warns and reads what is there.
+#[test]
+fn chunks_promised_by_the_header_but_missing_are_damage() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("promise.bag");
+    let msgs = write_bag(&path, Compression::Lz4, 1000, 200);
+    let bytes = fs::read(&path).unwrap();
+    let all = chunks(&bytes);
+    let n = all.len();
+    assert!(n > 3);
+    let last = all.last().unwrap();
+    let (_, full) = collect(&path, false);
+    let in_last = full
+        .iter()
+        .filter(|g| matches!(g, Got::Message { offset, .. } if *offset == last.at as u64))
+        .count();
+    let cases = [
+        (all[0].at, "none".to_string(), 0),
+        (last.at, (n - 1).to_string(), msgs.len() - in_last),
+    ];
+    for (from, holds, kept) in cases {
+        let edited = without_chunks_from(&bytes, from);
+        fs::write(&path, &edited).unwrap();
+        let want = format!("the bag header says the bag holds {n} chunk(s), but the file holds {holds}");
+        match collect(&path, false).0 {
+            Err(ReadError::Corrupt { what, offset, .. }) => {
+                assert!(what.contains(&want), "{what}");
+                assert_eq!(offset, MAGIC.len() as u64);
+            }
+            other => panic!("{other:?}"),
+        }
+        let (result, got) = collect(&path, true);
+        let report = result.unwrap();
+        assert_eq!(messages(&got), msgs[..kept]);
+        assert_eq!(report.skipped.len(), 1, "{:?}", report.skipped);
+        assert!(report.skipped[0].contains(&want), "{}", report.skipped[0]);
+        // The connections are still known, from the index section.
+        assert_eq!(
+            got.iter().filter(|g| matches!(g, Got::Channel(_))).count(),
+            CONNECTIONS.len()
+        );
+    }
 }
