@@ -59,7 +59,8 @@ pub fn expand_inputs(given: &[String]) -> Result<Vec<Input>, IngestError> {
     Ok(out)
 }
 
-/// Recordings under a directory: `.mcap` and `.bag` files and ROS 2 bag folders.
+/// Recordings under a directory: `.mcap`, `.bag` and bare `.db3` files and ROS 2 bag folders
+/// (whose storage files are read through the folder, not again on their own).
 fn recordings_in(dir: &Path) -> Result<Vec<PathBuf>, IngestError> {
     let mut found = Vec::new();
     let entries = std::fs::read_dir(dir).map_err(|e| IngestError::Io {
@@ -74,7 +75,7 @@ fn recordings_in(dir: &Path) -> Result<Vec<PathBuf>, IngestError> {
             } else {
                 found.extend(recordings_in(&p)?);
             }
-        } else if p.extension().is_some_and(|x| x == "mcap" || x == "bag")
+        } else if p.extension().is_some_and(|x| x == "mcap" || x == "bag" || x == "db3")
             && !p.parent().is_some_and(lfdpipe_formats::is_bag_dir)
         {
             found.push(p);
@@ -197,4 +198,30 @@ pub fn write_inventory(path: &Path, summaries: &[RecordingSummary]) -> Result<()
         &[("lfdpipe.table".into(), "\"inventory\"".into())],
     )
     .map_err(IngestError::from)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::recordings_in;
+    use std::fs;
+
+    #[test]
+    fn a_directory_gives_its_recordings_and_bag_folders_but_not_their_storage_files() {
+        let dir = tempfile::tempdir().unwrap();
+        let d = dir.path();
+        for f in ["a.mcap", "b.bag", "c.db3", "c.db3-wal", "notes.txt"] {
+            fs::write(d.join(f), b"").unwrap();
+        }
+        fs::create_dir_all(d.join("bag")).unwrap();
+        fs::write(d.join("bag/metadata.yaml"), b"").unwrap();
+        fs::write(d.join("bag/bag_0.db3"), b"").unwrap();
+        fs::create_dir_all(d.join("day2")).unwrap();
+        fs::write(d.join("day2/run.mcap"), b"").unwrap();
+        let found: Vec<String> = recordings_in(d)
+            .unwrap()
+            .iter()
+            .map(|p| p.strip_prefix(d).unwrap().display().to_string())
+            .collect();
+        assert_eq!(found, ["a.mcap", "b.bag", "bag", "c.db3", "day2/run.mcap"]);
+    }
 }
