@@ -34,17 +34,6 @@ pub struct RecordingInfo {
     pub problems: Vec<String>,
 }
 
-fn encoding_str(e: &super::source::Encoding) -> String {
-    use super::source::Encoding::*;
-    match e {
-        Ros1 => "ros1".into(),
-        Cdr => "cdr".into(),
-        Json => "json".into(),
-        Protobuf => "protobuf".into(),
-        Other(s) => s.clone(),
-    }
-}
-
 /// One entry per channel of the summary, if the summary can answer alone (see
 /// [`read_summary`](super::source::mcap::read_summary)); per-topic times are not in it.
 fn from_mcap_summary(path: &Path) -> Option<(Vec<TopicInfo>, i64, i64)> {
@@ -125,7 +114,7 @@ pub fn inspect_recording(path: &Path) -> Result<RecordingInfo, ReadError> {
                 channels.entry(c.id).or_insert(TopicInfo {
                     topic: c.topic.clone(),
                     type_name: c.type_name.clone(),
-                    encoding: encoding_str(&c.encoding),
+                    encoding: c.encoding.name().to_string(),
                     count: 0,
                     first_log_time: None,
                     last_log_time: None,

@@ -22,6 +22,18 @@ pub enum Encoding {
 impl Encoding {
     /// The encoding's name as recordings spell it: `ros1`, `cdr`, `json`, `protobuf`, or the
     /// recording's own word for one lfdpipe does not read.
+    /// The encoding a recording names (MCAP's `message_encoding`); the inverse of
+    /// [`Encoding::name`].
+    pub fn from_name(s: &str) -> Encoding {
+        match s {
+            "ros1" => Encoding::Ros1,
+            "cdr" => Encoding::Cdr,
+            "json" => Encoding::Json,
+            "protobuf" => Encoding::Protobuf,
+            other => Encoding::Other(other.to_string()),
+        }
+    }
+
     pub fn name(&self) -> &str {
         match self {
             Encoding::Ros1 => "ros1",

@@ -110,16 +110,6 @@ fn records(buf: &[u8]) -> impl Iterator<Item = Parsed<(u8, &[u8], usize)>> {
     })
 }
 
-fn encoding_of(s: &str) -> Encoding {
-    match s {
-        "ros1" => Encoding::Ros1,
-        "cdr" => Encoding::Cdr,
-        "json" => Encoding::Json,
-        "protobuf" => Encoding::Protobuf,
-        other => Encoding::Other(other.to_string()),
-    }
-}
-
 /// What the reader knows about schemas and channels so far.
 #[derive(Default)]
 struct State {
@@ -172,7 +162,7 @@ impl State {
             id: id as u32,
             topic,
             type_name,
-            encoding: encoding_of(&message_encoding),
+            encoding: Encoding::from_name(&message_encoding),
             schema_encoding,
             schema,
             md5sum: None,
