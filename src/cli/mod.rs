@@ -181,25 +181,10 @@ enum Command {
     },
 }
 
-/// `ingest --undecodable`: what to do with a topic that cannot be decoded.
-#[derive(Clone, Copy, ValueEnum)]
-enum UndecodableArg {
-    /// Stop with an error naming the topic.
-    Fail,
-    /// Leave it out; the inventory lists it with its count and the reason.
-    Skip,
-    /// Keep its messages undecoded (times, sequence, payload bytes).
-    Raw,
-}
-
-impl From<UndecodableArg> for lfdpipe_ingest::Undecodable {
-    fn from(u: UndecodableArg) -> Self {
-        match u {
-            UndecodableArg::Fail => lfdpipe_ingest::Undecodable::Fail,
-            UndecodableArg::Skip => lfdpipe_ingest::Undecodable::Skip,
-            UndecodableArg::Raw => lfdpipe_ingest::Undecodable::Raw,
-        }
-    }
+/// `ingest --undecodable`: the names ingest takes, listed in `--help` and checked by clap.
+fn undecodable_parser() -> impl clap::builder::TypedValueParser<Value = lfdpipe_ingest::Undecodable> {
+    use clap::builder::TypedValueParser;
+    clap::builder::PossibleValuesParser::new(lfdpipe_ingest::Undecodable::NAMES).try_map(|s| s.parse())
 }
 
 /// `synth --format`: the recording formats of [`lfdpipe_formats::WriteFormat`].
@@ -247,8 +232,8 @@ struct IngestArgs {
     /// A topic that cannot be decoded (unknown encoding, no usable definition): `fail` stops
     /// naming it, `skip` leaves it out (listed in inventory.parquet with its count and why),
     /// `raw` keeps its messages' times, sequence and bytes. A topic with no messages never fails.
-    #[arg(long, value_enum, default_value_t = UndecodableArg::Fail, value_name = "WHAT")]
-    undecodable: UndecodableArg,
+    #[arg(long, default_value = "fail", value_name = "WHAT", value_parser = undecodable_parser())]
+    undecodable: lfdpipe_ingest::Undecodable,
     /// Write trajectories (frames.parquet, episodes.parquet) as this map file says.
     #[arg(long, value_name = "MAP.toml")]
     map: Option<PathBuf>,
@@ -425,7 +410,6 @@ fn ingest(args: IngestArgs, quiet: bool) -> Result<i32> {
         raw,
         json,
     } = args;
-    let undecodable = undecodable.into();
     let inputs = lfdpipe_ingest::expand_inputs(&inputs)?;
     let show_bar = !json && !quiet && std::io::stderr().is_terminal();
     if let Some(map) = map {

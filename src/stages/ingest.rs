@@ -62,7 +62,7 @@ impl IngestConfig {
                 ("topics", _) => return Err("param `topics` must be a list of topic names, e.g. [\"/odom\"]".into()),
                 ("recover", _) => return Err("param `recover` must be true or false".into()),
                 ("undecodable", v) => {
-                    opts.undecodable = v.as_str().and_then(lfdpipe_ingest::Undecodable::parse).ok_or_else(|| {
+                    opts.undecodable = v.as_str().and_then(|s| s.parse().ok()).ok_or_else(|| {
                         format!(
                             "param `undecodable` must be one of {}, e.g. undecodable = \"skip\"",
                             lfdpipe_ingest::Undecodable::NAMES.join(", ")

@@ -54,13 +54,17 @@ pub enum Undecodable {
 
 impl Undecodable {
     pub const NAMES: [&'static str; 3] = ["fail", "skip", "raw"];
+}
 
-    pub fn parse(s: &str) -> Option<Undecodable> {
+impl std::str::FromStr for Undecodable {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, String> {
         match s {
-            "fail" => Some(Undecodable::Fail),
-            "skip" => Some(Undecodable::Skip),
-            "raw" => Some(Undecodable::Raw),
-            _ => None,
+            "fail" => Ok(Undecodable::Fail),
+            "skip" => Ok(Undecodable::Skip),
+            "raw" => Ok(Undecodable::Raw),
+            _ => Err(format!("`{s}` is none of {}", Undecodable::NAMES.join(", "))),
         }
     }
 }
