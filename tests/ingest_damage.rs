@@ -364,3 +364,60 @@ fn a_bag_missing_the_chunks_its_header_promises_is_refused_or_warned_about() {
     let v: serde_json::Value = serde_json::from_slice(&run.stdout).unwrap();
     assert_eq!(v["recordings"][0]["messages"], 0, "{v}");
 }
+
+/// A run that fails leaves the output folder as it was: a user's file stays, and nothing of
+/// the recordings that did read (before the damaged one) is left, not even the folder itself
+/// when the run made it.
+#[test]
+fn a_failed_ingest_leaves_the_output_folder_as_it_was() {
+    let fixtures = Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/recordings");
+    let dir = tempfile::tempdir().unwrap();
+    let bytes = std::fs::read(fixtures.join("ros1_plain.bag")).unwrap();
+    let cut = dir.path().join("cut.bag");
+    std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
+    let out = dir.path().join("out");
+    std::fs::create_dir(&out).unwrap();
+    std::fs::write(out.join("notes.txt"), "mine").unwrap();
+    let run = Command::new(common::bin())
+        .arg("ingest")
+        .arg(fixtures.join("ros2_zstd.mcap"))
+        .arg(fixtures.join("ros1_lz4.bag"))
+        .arg(&cut)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert_eq!(run.status.code(), Some(2), "{}", String::from_utf8_lossy(&run.stderr));
+    let left: Vec<_> = std::fs::read_dir(&out)
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert_eq!(left, vec![std::ffi::OsString::from("notes.txt")]);
+    let fresh = dir.path().join("fresh");
+    let run = common::ingest(&cut, &fresh, &[]);
+    assert_eq!(run.status.code(), Some(2));
+    assert!(!fresh.exists(), "a failed run removes the folder it made");
+}
+
+/// `--topics` with a topic no recording has is refused, naming it and listing the topics
+/// there are, and writes nothing.
+#[test]
+fn a_topic_no_recording_has_is_refused_listing_the_topics() {
+    let fixtures = Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/recordings");
+    let out = tempfile::tempdir().unwrap();
+    let run = common::ingest(
+        &fixtures.join("ros2_zstd.mcap"),
+        &out.path().join("t"),
+        &["--topics", "/odm"],
+    );
+    let err = String::from_utf8_lossy(&run.stderr);
+    assert_eq!(run.status.code(), Some(2), "{err}");
+    assert!(err.contains("`/odm`") && err.contains("/odom"), "{err}");
+    assert!(!out.path().join("t").exists());
+    let run = common::ingest(
+        &fixtures.join("ros2_zstd.mcap"),
+        &out.path().join("t"),
+        &["--topics", "/odom"],
+    );
+    assert_eq!(run.status.code(), Some(0), "{}", String::from_utf8_lossy(&run.stderr));
+}

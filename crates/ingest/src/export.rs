@@ -16,7 +16,7 @@ use parquet::file::metadata::KeyValue;
 use parquet::file::properties::{EnabledStatistics, WriterProperties, WriterPropertiesBuilder};
 use parquet::schema::types::ColumnPath;
 use rustc_hash::FxHashMap;
-use std::collections::HashMap;
+use std::collections::{BTreeSet, HashMap};
 use std::fs::{self, File};
 use std::path::{Path, PathBuf};
 use std::sync::mpsc::{sync_channel, Receiver, SyncSender};
@@ -120,6 +120,9 @@ pub struct RecordingSummary {
     pub report: ReadReport,
     /// Problems skipped under `recover`, in words (the reader's and the decoders').
     pub skipped: Vec<String>,
+    /// Every topic the recording has, asked for or not (sorted): what a `--topics` that
+    /// matched nothing could have named.
+    pub recording_topics: Vec<String>,
 }
 
 struct TopicTable {
@@ -343,65 +346,101 @@ pub fn ingest_recording(
     opts: &IngestOptions,
     progress: &(dyn Fn(u64, u64) + Sync),
 ) -> Result<RecordingSummary, IngestError> {
+    let (summary, staged) = stage_recording(input, display, name, out, opts, progress)?;
+    staged.commit()?;
+    Ok(summary)
+}
+
+/// A recording's tables written into a temporary folder beside their place: [`Staged::commit`]
+/// moves them into place; dropped uncommitted, the folder is removed, so a failed ingest leaves
+/// nothing of itself behind.
+pub(crate) struct Staged {
+    tmp_dir: PathBuf,
+    final_dir: PathBuf,
+    committed: bool,
+}
+
+impl Staged {
+    pub(crate) fn commit(mut self) -> Result<(), IngestError> {
+        let io = |p: &Path| {
+            let p = p.to_path_buf();
+            move |e| IngestError::Io { path: p, source: e }
+        };
+        if self.final_dir.exists() {
+            fs::remove_dir_all(&self.final_dir).map_err(io(&self.final_dir))?;
+        }
+        fs::rename(&self.tmp_dir, &self.final_dir).map_err(io(&self.final_dir))?;
+        self.committed = true;
+        Ok(())
+    }
+}
+
+impl Drop for Staged {
+    fn drop(&mut self) {
+        if !self.committed {
+            let _ = fs::remove_dir_all(&self.tmp_dir);
+        }
+    }
+}
+
+/// [`ingest_recording`] up to the move into place.
+pub(crate) fn stage_recording(
+    input: &Path,
+    display: &str,
+    name: &str,
+    out: &Path,
+    opts: &IngestOptions,
+    progress: &(dyn Fn(u64, u64) + Sync),
+) -> Result<(RecordingSummary, Staged), IngestError> {
     let format = formats::detect(input)?;
     let total_bytes: u64 = formats::files_of(input, format)?
         .iter()
         .filter_map(|f| fs::metadata(f).ok())
         .map(|m| m.len())
         .sum();
-    let final_dir = out.join(name);
     let tmp_dir = out.join(format!(".{name}.tmp-{}", std::process::id()));
-    let io = |p: &Path| {
-        let p = p.to_path_buf();
-        move |e| IngestError::Io { path: p, source: e }
-    };
     let _ = fs::remove_dir_all(&tmp_dir);
-    fs::create_dir_all(&tmp_dir).map_err(io(&tmp_dir))?;
-    let result = (|| {
-        // Hash on another thread while decoding: the two read the same (cached) pages.
-        let (digest, read) = rayon::join(
-            || formats::digest(input, format),
-            || {
-                let job = RecordingJob {
-                    input,
-                    format,
-                    name,
-                    tmp_dir: &tmp_dir,
-                    opts,
-                    total_bytes,
-                    progress,
-                };
-                read_tables(&job)
-            },
-        );
-        let digest = digest?;
-        let (report, mut topics, skipped) = read?;
-        topics.sort_by(|a, b| a.topic.cmp(&b.topic).then(a.type_name.cmp(&b.type_name)));
-        Ok::<_, IngestError>(RecordingSummary {
-            recording: display.to_string(),
-            blake3: digest,
-            format: format.name(),
-            topics,
-            report,
-            skipped,
-        })
-    })();
-    match result {
-        Ok(summary) => {
-            if final_dir.exists() {
-                fs::remove_dir_all(&final_dir).map_err(io(&final_dir))?;
-            }
-            fs::rename(&tmp_dir, &final_dir).map_err(io(&final_dir))?;
-            Ok(summary)
-        }
-        Err(e) => {
-            let _ = fs::remove_dir_all(&tmp_dir);
-            Err(e)
-        }
-    }
+    fs::create_dir_all(&tmp_dir).map_err(|e| IngestError::Io {
+        path: tmp_dir.clone(),
+        source: e,
+    })?;
+    let staged = Staged {
+        tmp_dir,
+        final_dir: out.join(name),
+        committed: false,
+    };
+    // Hash on another thread while decoding: the two read the same (cached) pages.
+    let (digest, read) = rayon::join(
+        || formats::digest(input, format),
+        || {
+            let job = RecordingJob {
+                input,
+                format,
+                name,
+                tmp_dir: &staged.tmp_dir,
+                opts,
+                total_bytes,
+                progress,
+            };
+            read_tables(&job)
+        },
+    );
+    let digest = digest?;
+    let (report, mut topics, skipped, recording_topics) = read?;
+    topics.sort_by(|a, b| a.topic.cmp(&b.topic).then(a.type_name.cmp(&b.type_name)));
+    let summary = RecordingSummary {
+        recording: display.to_string(),
+        blake3: digest,
+        format: format.name(),
+        topics,
+        report,
+        skipped,
+        recording_topics: recording_topics.into_iter().collect(),
+    };
+    Ok((summary, staged))
 }
 
-type Tables = (ReadReport, Vec<TopicSummary>, Vec<String>);
+type Tables = (ReadReport, Vec<TopicSummary>, Vec<String>, BTreeSet<String>);
 
 /// One recording being read into tables in `tmp_dir`.
 struct RecordingJob<'a> {
@@ -459,6 +498,8 @@ struct Topics {
     stems: HashMap<String, usize>,
     /// Problems skipped under `recover` or `--undecodable skip`, in words.
     skipped: Vec<String>,
+    /// Every topic of the recording, asked for or not.
+    seen: BTreeSet<String>,
 }
 
 fn decode_tables(job: &RecordingJob, jobs: &SyncSender<Job>) -> Result<Tables, IngestError> {
@@ -510,7 +551,7 @@ fn decode_tables(job: &RecordingJob, jobs: &SyncSender<Job>) -> Result<Tables, I
     }
     // Refused topics that never had a message are listed as skipped; they fail nothing.
     summaries.extend(topics.left_out.into_iter().map(|l| l.summary));
-    Ok((report, summaries, topics.skipped))
+    Ok((report, summaries, topics.skipped, topics.seen))
 }
 
 impl Topics {
@@ -582,6 +623,9 @@ impl Topics {
         tmp_dir: &Path,
         opts: &IngestOptions,
     ) -> Result<Slot, IngestError> {
+        if !self.seen.contains(&ch.topic) {
+            self.seen.insert(ch.topic.clone());
+        }
         if !opts.topics.is_empty() && !opts.topics.iter().any(|t| t == &ch.topic) {
             return Ok(Slot::Filtered);
         }

@@ -1,13 +1,13 @@
 //! `lfdpipe ingest`: many recordings, in parallel, into one output directory with an
 //! inventory of every table written.
 
-use super::export::{ingest_recording, IngestOptions, RecordingSummary};
+use super::export::{stage_recording, IngestOptions, RecordingSummary, Staged};
 use super::IngestError;
 use arrow::array::{ArrayRef, Int64Array, RecordBatch, StringArray, TimestampNanosecondArray};
 use arrow::datatypes::Schema;
 use lfdpipe_table::{tables, write_parquet};
 use rayon::prelude::*;
-use std::collections::HashMap;
+use std::collections::{BTreeSet, HashMap};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
@@ -109,9 +109,10 @@ fn folder_names(inputs: &[Input]) -> Vec<String> {
         .collect()
 }
 
-/// Ingest every input into `out`; then write `out/inventory.parquet`. Stops at the first
-/// recording that fails (others in flight finish); what was written for completed
-/// recordings stays, and no inventory is written unless all succeed.
+/// Ingest every input into `out`; then write `out/inventory.parquet`. Every recording is
+/// written into a temporary folder first and moved into place only when all have succeeded
+/// and every topic asked for (`opts.topics`) is in at least one of them; otherwise nothing of
+/// the run is left in `out`.
 pub fn ingest_all(
     inputs: &[Input],
     out: &Path,
@@ -119,10 +120,26 @@ pub fn ingest_all(
     jobs: usize,
     progress: &(dyn Fn(u64, u64) + Sync),
 ) -> Result<Vec<RecordingSummary>, IngestError> {
+    let existed = out.exists();
     std::fs::create_dir_all(out).map_err(|e| IngestError::Io {
         path: out.to_path_buf(),
         source: e,
     })?;
+    let result = ingest_into(inputs, out, opts, jobs, progress);
+    if result.is_err() && !existed {
+        // The folder this run made, now empty again: gone too (remove_dir keeps a non-empty one).
+        let _ = std::fs::remove_dir(out);
+    }
+    result
+}
+
+fn ingest_into(
+    inputs: &[Input],
+    out: &Path,
+    opts: &IngestOptions,
+    jobs: usize,
+    progress: &(dyn Fn(u64, u64) + Sync),
+) -> Result<Vec<RecordingSummary>, IngestError> {
     let names = folder_names(inputs);
     let pool = rayon::ThreadPoolBuilder::new().num_threads(jobs.max(1)).build()?;
     // Progress from all recordings at once: sum of bytes and messages.
@@ -137,16 +154,48 @@ pub fn ingest_all(
             .fold((0, 0), |a, d| (a.0 + d.0, a.1 + d.1));
         progress(b, m);
     };
-    let results: Vec<Result<RecordingSummary, IngestError>> = pool.install(|| {
+    let results: Vec<Result<(RecordingSummary, Staged), IngestError>> = pool.install(|| {
         inputs
             .par_iter()
             .enumerate()
-            .map(|(k, i)| ingest_recording(&i.path, &i.display, &names[k], out, opts, &|b, m| report(k, b, m)))
+            .map(|(k, i)| stage_recording(&i.path, &i.display, &names[k], out, opts, &|b, m| report(k, b, m)))
             .collect()
     });
-    let summaries = results.into_iter().collect::<Result<Vec<_>, _>>()?;
+    // On any error the staged folders are dropped, which removes them.
+    let (summaries, staged): (Vec<_>, Vec<_>) = results.into_iter().collect::<Result<Vec<_>, _>>()?.into_iter().unzip();
+    check_topics_found(&opts.topics, &summaries)?;
+    for s in staged {
+        s.commit()?;
+    }
     write_inventory(&out.join("inventory.parquet"), &summaries)?;
     Ok(summaries)
+}
+
+/// A topic asked for that no recording has is a typo until shown otherwise: refuse, listing
+/// the topics there are.
+fn check_topics_found(asked: &[String], summaries: &[RecordingSummary]) -> Result<(), IngestError> {
+    let there: BTreeSet<&str> = summaries
+        .iter()
+        .flat_map(|s| s.recording_topics.iter().map(String::as_str))
+        .collect();
+    let missing: Vec<&str> = asked
+        .iter()
+        .map(String::as_str)
+        .filter(|t| !there.contains(t))
+        .collect();
+    if missing.is_empty() {
+        return Ok(());
+    }
+    let listed: Vec<&str> = there.iter().copied().collect();
+    Err(IngestError::Input(format!(
+        "--topics: no recording has {}; the recordings' topics are: {}",
+        missing.iter().map(|t| format!("`{t}`")).collect::<Vec<_>>().join(", "),
+        if listed.is_empty() {
+            "(none)".to_string()
+        } else {
+            listed.join(", ")
+        }
+    )))
 }
 
 pub fn write_inventory(path: &Path, summaries: &[RecordingSummary]) -> Result<(), IngestError> {
