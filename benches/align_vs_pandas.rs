@@ -67,14 +67,7 @@ fn main() {
     let bag = dir.join(format!("align-{target}.bag"));
     if !bag.exists() {
         let t = Instant::now();
-        let n = write_bag(
-            &bag,
-            target,
-            Mix {
-                camera: false,
-                commands: true,
-            },
-        );
+        let n = write_bag(&bag, target, Mix::StateWithCommands);
         eprintln!(
             "wrote {} ({n} messages) in {:.1}s",
             bag.display(),

@@ -1,12 +1,14 @@
-//! `lfdpipe ingest` against Python `rosbags` on the same ROS 1 bag: MB/s, messages/s and peak
-//! memory, in the same run. The bag (1 GiB by default; `LFDPIPE_BENCH_BYTES` to change) is
-//! generated here with a realistic mix of topics: odometry at 200 Hz, IMU at 400 Hz, laser scans
-//! at 40 Hz, TF at 100 Hz ("state": many small messages, where decoding speed shows), and the
-//! same plus 640×480 mono camera images at 15 Hz ("camera": mostly bulk bytes, where both tools
-//! are bound by memory copies). Bags of a quarter of the size show whether memory grows with the
-//! file.
+//! `lfdpipe ingest` against Python `rosbags` on the same ROS 1 bags, one per topic mix (see
+//! `common::Mix`): state, scan-heavy, TF-heavy, many small topics and camera. For each: wall
+//! time, MB/s, messages/s and peak memory of both tools in the same run, and the time `cat`
+//! takes to read the bag and write its bytes into a file once (the floor for any tool that
+//! stores them; the camera mix is reported against it). Each mix is written at a quarter of the
+//! target and at the target (512 MiB by default, `LFDPIPE_BENCH_BYTES` to change; many small
+//! topics at an eighth of those), which shows whether memory grows with the file.
 //!
-//! Run: `cargo bench --bench ingest_vs_rosbags` (needs `pip install rosbags`).
+//! Run: `cargo bench --bench ingest_vs_rosbags` (needs `pip install rosbags`);
+//! `LFDPIPE_BENCH_MIXES=scan-heavy,camera` runs only those mixes;
+//! `LFDPIPE_BENCH_BASELINE=/path/to/an/older/lfdpipe` also times that binary on each bag.
 
 // A benchmark is a script: a failed step panics with its message, and main reads top to bottom.
 #![allow(clippy::unwrap_used, clippy::too_many_lines)]
@@ -47,11 +49,27 @@ struct Row {
     rss_mib: f64,
 }
 
+/// The mixes, each at a quarter of the target and at the target (many small topics at an
+/// eighth of those: its messages are tiny, and rosbags would take minutes per GiB).
+fn scenarios(target: u64) -> Vec<(Mix, u64)> {
+    let mut out = Vec::new();
+    for mix in [Mix::State, Mix::ScanHeavy, Mix::TfHeavy, Mix::ManySmall, Mix::Camera] {
+        let full = if mix == Mix::ManySmall { target / 8 } else { target };
+        out.push((mix, full / 4));
+        out.push((mix, full));
+    }
+    out
+}
+
 fn main() {
     let target: u64 = std::env::var("LFDPIPE_BENCH_BYTES")
         .ok()
         .and_then(|v| v.parse().ok())
-        .unwrap_or(1 << 30);
+        .unwrap_or(512 << 20);
+    // LFDPIPE_BENCH_MIXES=scan-heavy,camera runs only those.
+    let only: Option<Vec<String>> = std::env::var("LFDPIPE_BENCH_MIXES")
+        .ok()
+        .map(|v| v.split(',').map(str::to_string).collect());
     let dir = bench_dir();
     std::fs::create_dir_all(&dir).expect("bench dir");
     let lfdpipe = env!("CARGO_BIN_EXE_lfdpipe");
@@ -61,24 +79,15 @@ fn main() {
         .status()
         .is_ok_and(|s| s.success());
     let mut rows = Vec::new();
-    let scenarios = [
-        ("state", false, target / 4),
-        ("state", false, target),
-        ("camera", true, target / 4),
-        ("camera", true, target),
-    ];
-    for (scenario, camera, bytes) in scenarios {
-        let label = format!("{scenario}, {}", if bytes == target { "full" } else { "quarter" });
-        let bag = dir.join(format!("bench-{scenario}-{bytes}.bag"));
+    let mut ratios = Vec::new();
+    for (mix, bytes) in scenarios(target) {
+        if only.as_ref().is_some_and(|o| !o.iter().any(|m| m == mix.name())) {
+            continue;
+        }
+        let label = format!("{}, {:.0} MiB", mix.name(), bytes as f64 / 1048576.0);
+        let bag = dir.join(format!("bench-{}-{bytes}.bag", mix.name()));
         let t = Instant::now();
-        let messages = write_bag(
-            &bag,
-            bytes,
-            Mix {
-                camera,
-                commands: false,
-            },
-        );
+        let messages = write_bag(&bag, bytes, mix);
         let size = std::fs::metadata(&bag).expect("bag").len();
         eprintln!(
             "wrote {} ({:.0} MiB, {messages} messages) in {:.1}s",
@@ -86,9 +95,10 @@ fn main() {
             size as f64 / 1048576.0,
             t.elapsed().as_secs_f64()
         );
-        // Warm the page cache so both tools start from the same place.
+        // Warm the page cache so every tool starts from the same place.
         let _ = std::fs::read(&bag);
-        let out = dir.join(format!("out-{label}"));
+        let mb = size as f64 / 1e6;
+        let out = dir.join(format!("out-{}-{bytes}", mix.name()));
         let _ = std::fs::remove_dir_all(&out);
         let (secs, rss, _) = measure(
             Command::new("/usr/bin/time")
@@ -100,15 +110,55 @@ fn main() {
                 .arg(&out)
                 .arg("-q"),
         );
-        let mb = size as f64 / 1e6;
-        rows.push(Row {
-            what: format!("lfdpipe ingest ({label}, {:.0} MB)", mb),
+        let stored: u64 = dir_bytes(&out);
+        let ours = Row {
+            what: format!(
+                "lfdpipe ingest ({label}, {mb:.0} MB -> {:.0} MB Parquet)",
+                stored as f64 / 1e6
+            ),
             seconds: secs,
             mb_s: mb / secs,
             msgs_s: messages as f64 / secs,
             rss_mib: rss,
-        });
+        };
         let _ = std::fs::remove_dir_all(&out);
+        let baseline = std::env::var_os("LFDPIPE_BENCH_BASELINE").map(|old| {
+            let (secs, rss, _) = measure(
+                Command::new("/usr/bin/time")
+                    .arg("-v")
+                    .arg(old)
+                    .arg("ingest")
+                    .arg(&bag)
+                    .arg("--out")
+                    .arg(&out)
+                    .arg("-q"),
+            );
+            let stored = dir_bytes(&out);
+            let _ = std::fs::remove_dir_all(&out);
+            Row {
+                what: format!("baseline lfdpipe ({label}, -> {:.0} MB Parquet)", stored as f64 / 1e6),
+                seconds: secs,
+                mb_s: mb / secs,
+                msgs_s: messages as f64 / secs,
+                rss_mib: rss,
+            }
+        });
+        // The floor for any tool that stores the bytes: read the file once and write it once.
+        let copy = dir.join("cat-floor.bin");
+        let (cat_secs, _, _) = measure(Command::new("/usr/bin/time").arg("-v").arg("sh").arg("-c").arg(format!(
+            "cat '{}' > '{}'",
+            bag.display(),
+            copy.display()
+        )));
+        let _ = std::fs::remove_file(&copy);
+        let cat_row = Row {
+            what: format!("cat into a file ({label})"),
+            seconds: cat_secs,
+            mb_s: mb / cat_secs,
+            msgs_s: messages as f64 / cat_secs,
+            rss_mib: f64::NAN,
+        };
+        let mut peer_row = None;
         if have_rosbags {
             let (secs, rss, stdout) = measure(
                 Command::new("/usr/bin/time")
@@ -123,7 +173,7 @@ fn main() {
                 Some(messages),
                 "rosbags read a different number of messages"
             );
-            rows.push(Row {
+            peer_row = Some(Row {
                 what: format!("rosbags read+deserialize ({label})"),
                 seconds: secs,
                 mb_s: mb / secs,
@@ -131,6 +181,17 @@ fn main() {
                 rss_mib: rss,
             });
         }
+        ratios.push((
+            label,
+            peer_row.as_ref().map(|p| p.seconds / ours.seconds),
+            ours.seconds / cat_row.seconds,
+            ours.rss_mib,
+            peer_row.as_ref().map_or(f64::NAN, |p| p.rss_mib),
+        ));
+        rows.push(ours);
+        rows.extend(baseline);
+        rows.extend(peer_row);
+        rows.push(cat_row);
         if std::env::var_os("LFDPIPE_BENCH_KEEP").is_none() {
             let _ = std::fs::remove_file(&bag);
         }
@@ -142,24 +203,28 @@ fn main() {
             r.what, r.seconds, r.mb_s, r.msgs_s, r.rss_mib
         );
     }
-    if have_rosbags {
-        for label in ["state, quarter", "state, full", "camera, quarter", "camera, full"] {
-            let ours = rows
-                .iter()
-                .find(|r| r.what.starts_with("lfdpipe") && r.what.contains(label));
-            let theirs = rows
-                .iter()
-                .find(|r| r.what.starts_with("rosbags") && r.what.contains(label));
-            if let (Some(a), Some(b)) = (ours, theirs) {
-                println!(
-                    "{label}: lfdpipe is {:.1}x rosbags (wall time), peak memory {:.0} vs {:.0} MiB",
-                    b.seconds / a.seconds,
-                    a.rss_mib,
-                    b.rss_mib
-                );
-            }
-        }
-    } else {
-        println!("rosbags is not installed (pip install rosbags): only lfdpipe was measured");
+    println!("\n| mix | lfdpipe vs rosbags (wall) | lfdpipe / cat floor | peak RSS lfdpipe vs rosbags (MiB) |\n|---|---:|---:|---:|");
+    for (label, vs_peer, vs_cat, ours, theirs) in &ratios {
+        let vs_peer = vs_peer.map_or("rosbags not installed".to_string(), |r| format!("{r:.1}x faster"));
+        println!("| {label} | {vs_peer} | {vs_cat:.2}x the floor's time | {ours:.0} vs {theirs:.0} |");
     }
+}
+
+/// Bytes of the files under `dir`.
+fn dir_bytes(dir: &Path) -> u64 {
+    std::fs::read_dir(dir)
+        .map(|entries| {
+            entries
+                .flatten()
+                .map(|e| {
+                    let path = e.path();
+                    if path.is_dir() {
+                        dir_bytes(&path)
+                    } else {
+                        e.metadata().map_or(0, |m| m.len())
+                    }
+                })
+                .sum()
+        })
+        .unwrap_or(0)
 }

@@ -147,7 +147,9 @@ fn rows(path: &Path) -> Vec<(i64, i64, Value)> {
         let schema = batch.schema();
         for i in 0..batch.num_rows() {
             let mut fields = serde_json::Map::new();
-            for (f, col) in schema.fields().iter().zip(batch.columns()).skip(2) {
+            // The message's fields follow log_time, publish_time and (MCAP) sequence.
+            let envelope = 2 + usize::from(schema.fields().get(2).is_some_and(|f| f.name() == "sequence"));
+            for (f, col) in schema.fields().iter().zip(batch.columns()).skip(envelope) {
                 fields.insert(f.name().clone(), cell(col.as_ref(), i));
             }
             let t = |c: usize| cell(batch.column(c).as_ref(), i).as_i64().unwrap();

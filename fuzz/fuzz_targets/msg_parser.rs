@@ -2,14 +2,13 @@
 //! parsed as a ROS 1 and as a ROS 2 bundle with root `pkg/msg/Root`. Where it parses, a
 //! decoder is built from it (ROS 1 wire / CDR channel), and a few fixed byte strings, plus the
 //! input after the NUL, are decoded with it; `take_batch` must then hold exactly the rows that
-//! decoded Ok (see `decode_all`). Nothing may panic. Definitions that hit a bug already
-//! found and still open are skipped (`known_bug`; `LFDPIPE_FUZZ_KNOWN_BUGS=1` turns that off).
+//! decoded Ok (see `decode_all`). Nothing may panic or hang. No definition is skipped: every
+//! bug found is fixed (fuzz/README.md, "Crashes found").
 #![no_main]
 
-use lfdpipe_ingest::{compile_message, Decoder};
-use lfdpipe_formats::{parse_bundle, Dialect};
+use lfdpipe_ingest::Decoder;
 use lfdpipe_formats::Encoding;
-use lfdpipe_fuzz::{channel, decode_all, known_bug};
+use lfdpipe_fuzz::{channel, decode_all};
 use libfuzzer_sys::fuzz_target;
 
 const ROOT: &str = "pkg/msg/Root";
@@ -50,18 +49,10 @@ fuzz_target!(|data: &[u8]| {
     if let Some(t) = tail {
         msgs.push(t);
     }
-    for (dialect, encoding) in [(Dialect::Ros1, Encoding::Ros1), (Dialect::Ros2, Encoding::Cdr)] {
-        let Ok(reg) = parse_bundle(dialect, ROOT, &text) else {
-            continue;
-        };
+    for encoding in [Encoding::Ros1, Encoding::Cdr] {
         let Ok(mut d) = Decoder::for_channel(&channel(encoding, ROOT, &text)) else {
             continue;
         };
-        // The decoder's column layout, to skip definitions that hit a bug already reported.
-        let layout = compile_message(ROOT, &reg, 0).expect("for_channel compiled the same plan");
-        if known_bug(&layout).is_some() {
-            continue;
-        }
         decode_all(&mut d, &msgs);
     }
 });

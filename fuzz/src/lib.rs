@@ -8,7 +8,6 @@ use lfdpipe_formats::{Channel, Encoding, Event, ReadOptions, ReadReport, Sink};
 use lfdpipe_formats::ReadError;
 use std::collections::HashSet;
 use std::path::Path;
-use std::sync::OnceLock;
 
 // --- container readers ------------------------------------------------------------------
 
@@ -214,62 +213,4 @@ pub fn frames_cdr(mut rest: &[u8]) -> Vec<Vec<u8>> {
         }
     }
     out
-}
-
-// --- known bugs -------------------------------------------------------------------------
-
-use lfdpipe_ingest::DecodeColumn as Col;
-
-/// Definitions that hit a bug already found and still open (fuzz/README.md, "Crashes found").
-/// `msg_parser` skips them so that a run keeps exploring instead of stopping at the same
-/// crash again; set `LFDPIPE_FUZZ_KNOWN_BUGS=1` to fuzz them anyway (to check a fix). Drop a
-/// check here once its bug is fixed.
-///
-/// Open: DEC-5. In the ROS 1 wire format a value can take no bytes at all (a message holding
-/// only an empty message, or only zero-length arrays), and a fixed array of such values is
-/// decoded element by element: `Outer[N]` of `Wrap[N]` of `Empty` costs N² steps per
-/// message whatever its length. Skipped: any zero-size value costing more than
-/// [`ZERO_SIZE_WORK`] steps (a heuristic bound, not the exact condition for a timeout).
-pub fn known_bug(root: &Col) -> Option<&'static str> {
-    static ALLOW: OnceLock<bool> = OnceLock::new();
-    if *ALLOW.get_or_init(|| std::env::var_os("LFDPIPE_FUZZ_KNOWN_BUGS").is_some_and(|v| v == "1")) {
-        return None;
-    }
-    scan(root)
-}
-
-/// The most decode steps a value that takes no bytes may cost before it counts as DEC-5.
-pub const ZERO_SIZE_WORK: usize = 4096;
-
-fn scan(c: &Col) -> Option<&'static str> {
-    if ros1_zero_size(c) && zero_size_work(c) > ZERO_SIZE_WORK {
-        return Some("DEC-5: a zero-size value that costs many decode steps");
-    }
-    match c {
-        Col::Fixed { child, .. } | Col::List { child, .. } => scan(child),
-        Col::Struct { children, .. } => children.iter().find_map(scan),
-        _ => None,
-    }
-}
-
-/// Whether a value takes no bytes at all in the ROS 1 wire format.
-fn ros1_zero_size(c: &Col) -> bool {
-    match c {
-        Col::Empty { .. } => true,
-        Col::Struct { children, .. } => children.iter().all(ros1_zero_size),
-        Col::Fixed { n, child, .. } => *n == 0 || ros1_zero_size(child),
-        Col::FixedBytes { n, .. } => *n == 0,
-        _ => false,
-    }
-}
-
-/// Decode steps for one zero-size value (saturating).
-fn zero_size_work(c: &Col) -> usize {
-    match c {
-        Col::Struct { children, .. } => children
-            .iter()
-            .fold(1usize, |a, ch| a.saturating_add(zero_size_work(ch))),
-        Col::Fixed { n, child, .. } => 1usize.saturating_add(n.saturating_mul(zero_size_work(child))),
-        _ => 1,
-    }
 }

@@ -92,7 +92,7 @@ enum Command {
     /// Read recordings (MCAP, ROS 1 bags, ROS 2 bag folders) into Parquet tables, one per topic.
     #[command(
         long_about = "Read recordings into Parquet: one table per (recording, topic) under OUT/<recording>/, \
-        with columns log_time and publish_time (timestamp[ns]) and then the message's fields, decoded from the \
+        with columns log_time and publish_time (timestamp[ns]), sequence (MCAP's) and then the message's fields, decoded from the \
         definition the recording carries (nested messages become structs, arrays lists, byte arrays binary, \
         times timestamps). OUT/inventory.parquet lists every table. Recordings are read in parallel and \
         streamed: memory does not grow with their size.\n\nA damaged recording (cut short, a corrupt chunk, a \

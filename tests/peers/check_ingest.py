@@ -9,7 +9,9 @@ mcap-ros2-support; `--reader` picks as there). OUT_DIR is what lfdpipe wrote:
 - `OUT_DIR/inventory.parquet`: one row per (recording, topic) with `recording` (the path as
   given), `recording_blake3`, `topic`, `type`, `encoding`, `count`, `first_log_time`,
   `last_log_time` and `path` (the topic's table, relative to OUT_DIR);
-- each topic table: `log_time`, `publish_time` (timestamp[ns]), then the message's fields as
+- each topic table: `log_time`, `publish_time` (timestamp[ns]), `sequence` (uint32) where the
+  recording is stored as MCAP (compared with the mcap reader's where it is the reference), then
+  the message's fields as
   top-level columns in definition order. Nested message -> struct; fixed array ->
   fixed_size_list; variable or bounded array -> list; uint8/byte/char arrays -> binary
   (a fixed one binary or fixed_size_binary); time -> timestamp[ns]; duration -> duration[ns];
@@ -355,7 +357,7 @@ def check_output(recording: str, out_dir: Path, rep: Report, theirs=None) -> boo
         if topic not in topics:
             continue
         before = len(rep.failures)
-        _check_topic(row, topics[topic], by_topic[topic], out_dir, rep)
+        _check_topic(row, topics[topic], by_topic[topic], out_dir, rep, mcap_stored(recording))
         if len(rep.failures) == before:
             rep.summary(f"{topic}: {len(by_topic[topic])} messages of {topics[topic].type} agree "
                         f"(inventory, Arrow types, every field)")
@@ -380,7 +382,13 @@ def _check_other_readers(tag: str, path: Path, table: pa.Table, rep: Report):
     rep.check(ok, f"{tag}: DuckDB reads every row", why)
 
 
-def _check_topic(row: dict, info, want: list[dict], out_dir: Path, rep: Report):
+def mcap_stored(recording: str) -> bool:
+    """Whether the recording's messages are MCAP records (their tables carry `sequence`)."""
+    p = Path(recording)
+    return p.suffix == ".mcap" or (p.is_dir() and any(p.glob("*.mcap")))
+
+
+def _check_topic(row: dict, info, want: list[dict], out_dir: Path, rep: Report, sequenced: bool):
     topic = row["topic"]
     tag = f"{topic}"
     rep.check(row["type"] == info.type, f"{tag}: inventory type {row['type']!r}",
@@ -402,13 +410,16 @@ def _check_topic(row: dict, info, want: list[dict], out_dir: Path, rep: Report):
     _check_other_readers(tag, table_path, table, rep)
     schema = table.schema
     kind_fields = info.kind[2]
-    want_cols = ["log_time", "publish_time"] + [n for n, _ in kind_fields]
+    envelope = ["log_time", "publish_time"] + (["sequence"] if sequenced else [])
+    want_cols = envelope + [n for n, _ in kind_fields]
     if not rep.check(schema.names == want_cols, f"{tag}: columns in definition order",
                      [f"ours   {schema.names}", f"theirs {want_cols}"]):
         return
     errs: list[str] = []
     for c in ("log_time", "publish_time"):
         check_type(("time",), schema.field(c).type, c, errs)
+    if sequenced and schema.field("sequence").type != pa.uint32():
+        errs.append(f"sequence: {schema.field('sequence').type}, want uint32")
     for name, k in kind_fields:
         check_type(k, schema.field(name).type, name, errs)
     if not rep.check(not errs, f"{tag}: Arrow types follow the definition", errs):
@@ -419,6 +430,7 @@ def _check_topic(row: dict, info, want: list[dict], out_dir: Path, rep: Report):
         ours_rows.append({
             "log_time": values["log_time"][i],
             "publish_time": values["publish_time"][i],
+            "sequence": values["sequence"][i] if sequenced else None,
             "fields": {n: arrow_to_json(schema.field(n).type, values[n][i])
                        for n, _ in kind_fields},
         })
@@ -426,8 +438,8 @@ def _check_topic(row: dict, info, want: list[dict], out_dir: Path, rep: Report):
     if len(ours_rows) != len(want):
         diffs.append(f"ours has {len(ours_rows)} rows, theirs {len(want)} messages")
     for i, (o, t) in enumerate(zip(ours_rows, want)):
-        for key in ("log_time", "publish_time"):
-            if o[key] != t[key]:
+        for key in ("log_time", "publish_time", "sequence"):
+            if key in t and o[key] != t[key]:
                 diffs.append(f"message {i}: {key}: ours {o[key]}, theirs {t[key]}")
         d = first_difference(o["fields"], t["fields"], "")
         if d:
@@ -539,6 +551,9 @@ def build_output(recording: str, out_dir: Path, theirs, mutate=None):
         for c in ("log_time", "publish_time"):
             arrays.append(pa.array([m[c] for m in msgs], pa.timestamp("ns")))
             fields.append(pa.field(c, pa.timestamp("ns")))
+        if mcap_stored(recording):
+            arrays.append(pa.array([m.get("sequence", 0) for m in msgs], pa.uint32()))
+            fields.append(pa.field("sequence", pa.uint32()))
         for name, k in info.kind[2]:
             t = kind_to_arrow(k)
             arrays.append(pa.array([json_to_py(k, m["fields"][name]) for m in msgs], t))

@@ -84,12 +84,14 @@ with open(recording, "rb") as fh:
         ours = rows[k]
         if ns(ours["log_time"]) != message.log_time or ns(ours["publish_time"]) != message.publish_time:
             failures.append(f"{channel.topic}[{k}]: times differ")
+        if ours.get("sequence") != message.sequence:
+            failures.append(f"{channel.topic}[{k}]: sequence {ours.get('sequence')} != {message.sequence}")
         if channel.message_encoding == "protobuf":
             cls, theirs = protobuf_reference(schema, message.data)
             a, b = normalise_ours_protobuf(ours, cls.DESCRIPTOR), normalise_theirs_protobuf(theirs, cls.DESCRIPTOR)
         else:
             b = json.loads(message.data)
-            a = {key: ours.get(key) for key in ours if key not in ("log_time", "publish_time")}
+            a = {key: ours.get(key) for key in ours if key not in ("log_time", "publish_time", "sequence")}
             b = {key: b.get(key) for key in a}
         if a != b:
             failures.append(f"{channel.topic}[{k}]: ours {a} theirs {b}")

@@ -407,7 +407,7 @@ class Recording:
         for schema, channel, message, decoded in self._reader.iter_decoded_messages(
                 log_time_order=True):
             yield {"topic": channel.topic, "type": schema.name, "log_time": int(message.log_time),
-                   "publish_time": int(message.publish_time),
+                   "publish_time": int(message.publish_time), "sequence": int(message.sequence),
                    "fields": to_json(self._kinds[channel.id], decoded)}
 
     def messages(self) -> Iterator[dict]:

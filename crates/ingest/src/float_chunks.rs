@@ -6,11 +6,19 @@
 //! value and copies values twice before compressing — half of ingest's time on the benchmark
 //! bag. For this one shape the chunk is simple to write directly: repetition and definition
 //! levels follow from the list offsets as runs (a list of 36 values is two runs), the values
-//! are the Arrow buffer itself, and zstd compresses them in place. Pages are data pages v2
-//! (levels stored as they are, values compressed apart: with v1 both go through one stream,
-//! and zstd copies streamed input into its window, measured at 6 % of ingest), PLAIN values, RLE
+//! are the Arrow buffer itself, split into byte planes and compressed by zstd. Pages are data
+//! pages v2 (levels stored as they are, values compressed apart: with v1 both go through one
+//! stream, and zstd copies streamed input into its window, measured at 6 % of ingest), RLE
 //! levels, no statistics (floats are not what readers prune by), and an offset index so readers
 //! can still seek by page.
+//!
+//! Values are BYTE_STREAM_SPLIT: byte k of every value, then byte k+1, and so on. A sensor
+//! float's sign and exponent bytes barely change while its low mantissa bytes are noise; laid
+//! side by side, zstd finds the former nearly free and spends little on the latter. Interleaved
+//! (PLAIN), zstd level 1 ran at 450 MB/s on noisy laser ranges and kept 84 % of their size;
+//! split, 630 MB/s and 59 % (odometry f64: 360 → 3,900 MB/s, 96 % → 76 %). pyarrow, polars,
+//! DuckDB and parquet-rs read it. A page whose values zstd cannot shrink is stored as it is
+//! (`is_compressed = false`), so readers do not run a decompressor over it.
 //!
 //! The chunk is appended to the row group with parquet-rs' `append_column`, which writes the
 //! metadata, the footer and the Arrow schema as for any other column.
@@ -43,8 +51,8 @@ impl Values<'_> {
         }
     }
     fn bytes(&self, from: usize, to: usize) -> &[u8] {
-        // PLAIN encoding is the little-endian IEEE bytes, which is what the buffer holds on a
-        // little-endian machine (the only kind `fast_leaves` accepts).
+        // The little-endian IEEE bytes, which is what the buffer holds on a little-endian
+        // machine (the only kind `fast_leaves` accepts).
         match self {
             Values::F32(v) => bytemuck::cast_slice(&v[from..to]),
             Values::F64(v) => bytemuck::cast_slice(&v[from..to]),
@@ -239,6 +247,8 @@ pub struct FloatChunkEncoder {
     rep: LevelRuns,
     def: LevelRuns,
     compressed: Vec<u8>,
+    /// The page's values split into byte planes.
+    planes: Vec<u8>,
 }
 
 impl FloatChunkEncoder {
@@ -252,6 +262,7 @@ impl FloatChunkEncoder {
             rep: LevelRuns::default(),
             def: LevelRuns::default(),
             compressed: Vec::new(),
+            planes: Vec::new(),
         })
     }
 
@@ -295,7 +306,7 @@ impl FloatChunkEncoder {
             entries_total += entries;
             row = end_row;
         }
-        let mut encodings = vec![Encoding::PLAIN];
+        let mut encodings = vec![Encoding::BYTE_STREAM_SPLIT];
         if !leaf.layers.is_empty() {
             encodings.push(Encoding::RLE);
         }
@@ -334,12 +345,14 @@ impl FloatChunkEncoder {
         chunk: &mut Vec<u8>,
     ) -> Result<usize, String> {
         let values = leaf.values.bytes(v0, v1);
-        // Compressed straight from the Arrow buffer: no copy of the values on the way.
+        split_byte_planes(values, leaf.values.width(), &mut self.planes);
         self.compressed.clear();
         self.compressed.reserve(zstd_safe::compress_bound(values.len()));
         self.cctx
-            .compress2(&mut self.compressed, values)
+            .compress2(&mut self.compressed, &self.planes)
             .map_err(|code| format!("zstd: {}", zstd_safe::get_error_name(code)))?;
+        let compressed = self.compressed.len() < self.planes.len();
+        let stored = if compressed { &self.compressed } else { &self.planes };
         let (rep, def): (&[u8], &[u8]) = if leaf.layers.is_empty() {
             (&[], &[])
         } else {
@@ -351,12 +364,13 @@ impl FloatChunkEncoder {
             rep: rep.len(),
             def: def.len(),
             values: values.len(),
-            compressed_values: self.compressed.len(),
+            stored_values: stored.len(),
+            compressed,
         });
         chunk.extend_from_slice(&header);
         chunk.extend_from_slice(rep);
         chunk.extend_from_slice(def);
-        chunk.extend_from_slice(&self.compressed);
+        chunk.extend_from_slice(stored);
         Ok(header.len() + rep.len() + def.len() + values.len())
     }
 }
@@ -376,6 +390,19 @@ fn page_end(layers: &[Layer], row: usize, rows: usize, value_target: usize) -> u
     lo
 }
 
+/// BYTE_STREAM_SPLIT: byte k of value i goes to `out[k * n + i]`, for values of `width` bytes.
+fn split_byte_planes(values: &[u8], width: usize, out: &mut Vec<u8>) {
+    let n = values.len() / width;
+    out.clear();
+    out.resize(values.len(), 0);
+    // One plane at a time: each pass reads with a fixed stride and writes sequentially.
+    for (k, plane) in out.chunks_exact_mut(n.max(1)).enumerate().take(width) {
+        for (dst, value) in plane.iter_mut().zip(values.chunks_exact(width)) {
+            *dst = value[k];
+        }
+    }
+}
+
 /// What a data page holds, for its header.
 struct PageSizes {
     entries: usize,
@@ -383,11 +410,13 @@ struct PageSizes {
     rep: usize,
     def: usize,
     values: usize,
-    compressed_values: usize,
+    /// Bytes of values as stored: compressed, or as they are.
+    stored_values: usize,
+    compressed: bool,
 }
 
 /// A v2 data page header in Thrift's compact protocol: PageHeader with a DataPageHeaderV2
-/// (PLAIN values, RLE levels, no nulls, no statistics).
+/// (BYTE_STREAM_SPLIT values, RLE levels, no nulls, no statistics).
 fn page_header(p: &PageSizes) -> Vec<u8> {
     fn i32_field(out: &mut Vec<u8>, delta: u8, v: usize) {
         let v = v as i64;
@@ -395,20 +424,23 @@ fn page_header(p: &PageSizes) -> Vec<u8> {
         put_varint(out, ((v << 1) ^ (v >> 63)) as u64); // zigzag
     }
     const DATA_PAGE_V2: usize = 3;
-    const PLAIN: usize = 0;
+    const BYTE_STREAM_SPLIT: usize = 9;
     let levels = p.rep + p.def;
     let mut h = Vec::with_capacity(40);
     i32_field(&mut h, 1, DATA_PAGE_V2); // 1: type
     i32_field(&mut h, 1, levels + p.values); // 2: uncompressed_page_size
-    i32_field(&mut h, 1, levels + p.compressed_values); // 3: compressed_page_size
+    i32_field(&mut h, 1, levels + p.stored_values); // 3: compressed_page_size
     h.push((5 << 4) | 12); // 8: data_page_header_v2, a struct
     i32_field(&mut h, 1, p.entries); // 1: num_values
     i32_field(&mut h, 1, 0); // 2: num_nulls
     i32_field(&mut h, 1, p.rows); // 3: num_rows
-    i32_field(&mut h, 1, PLAIN); // 4: encoding
+    i32_field(&mut h, 1, BYTE_STREAM_SPLIT); // 4: encoding
     i32_field(&mut h, 1, p.def); // 5: definition_levels_byte_length
     i32_field(&mut h, 1, p.rep); // 6: repetition_levels_byte_length
-    h.push(0); // end of DataPageHeaderV2 (7: is_compressed defaults to true)
+    if !p.compressed {
+        h.push((1 << 4) | 2); // 7: is_compressed, a bool field whose type says false
+    }
+    h.push(0); // end of DataPageHeaderV2 (an absent is_compressed means true)
     h.push(0); // end of PageHeader
     h
 }

@@ -2,20 +2,32 @@
 //! `float_chunks`; every other column goes through parquet-rs' own Arrow column writers, with
 //! the table's properties (dictionaries for text, statistics on prunable columns, LZ4 blobs).
 //! Each batch becomes one row group, so memory stays at one batch per topic.
+//!
+//! A row group's column chunks can be encoded in parallel on rayon's pool (the caller decides
+//! when: see `write_tables`) and are appended in schema order: compression is most of ingest's
+//! work (on the scan-heavy benchmark mix the writer thread did 1.9 s of the 2.5 s of CPU while
+//! the decoder did 0.24 s), and the columns of one batch are independent.
 
-use super::float_chunks::{fast_leaves, matches_descriptor, FloatChunkEncoder};
+use super::float_chunks::{fast_leaves, matches_descriptor, FloatChunkEncoder, FloatLeaf};
 use arrow::array::RecordBatch;
 use arrow::datatypes::SchemaRef;
-use parquet::arrow::arrow_writer::{compute_leaves, ArrowRowGroupWriterFactory};
+use bytes::Bytes;
+use parquet::arrow::arrow_writer::{
+    compute_leaves, ArrowColumnChunk, ArrowColumnWriter, ArrowLeafColumn, ArrowRowGroupWriterFactory,
+};
 use parquet::arrow::{add_encoded_arrow_schema_to_metadata, ArrowSchemaConverter};
 use parquet::basic::Compression;
+use parquet::basic::ZstdLevel;
+use parquet::column::writer::ColumnCloseResult;
 use parquet::errors::ParquetError;
 use parquet::file::properties::{WriterProperties, WriterPropertiesPtr};
 use parquet::file::writer::SerializedFileWriter;
 use parquet::schema::types::ColumnDescPtr;
+use rayon::prelude::*;
 use std::fs::File;
 use std::ops::Range;
 use std::sync::Arc;
+use std::sync::Mutex;
 
 pub struct TableWriter {
     file: SerializedFileWriter<File>,
@@ -26,9 +38,29 @@ pub struct TableWriter {
     /// Kept apart from `file` (which the row group borrows) for the leaves' compression.
     leaf_descriptors: Vec<ColumnDescPtr>,
     props: WriterPropertiesPtr,
-    /// Made at the first float column, at its zstd level (remade if a column asks another).
-    floats: Option<FloatChunkEncoder>,
+    /// Float encoders (a zstd context and scratch buffers each) kept between row groups; a
+    /// worker takes one, or makes one when all are in use.
+    floats: Mutex<Vec<FloatChunkEncoder>>,
     row_groups: usize,
+}
+
+/// One column chunk to encode.
+enum Work<'a> {
+    Float {
+        leaf: FloatLeaf<'a>,
+        level: ZstdLevel,
+        descr: ColumnDescPtr,
+    },
+    General {
+        writer: ArrowColumnWriter,
+        leaf: ArrowLeafColumn,
+    },
+}
+
+/// An encoded column chunk, ready to append to the row group.
+enum Encoded {
+    Float(Bytes, ColumnCloseResult),
+    General(ArrowColumnChunk),
 }
 
 fn other(e: String) -> ParquetError {
@@ -67,15 +99,15 @@ impl TableWriter {
             schema,
             field_leaves,
             props,
-            floats: None,
+            floats: Mutex::new(Vec::new()),
             row_groups: 0,
         })
     }
 
-    /// Write `batch` as one row group.
-    pub fn write(&mut self, batch: &RecordBatch) -> Result<(), ParquetError> {
+    /// Write `batch` as one row group, its columns encoded in parallel or on this thread.
+    pub fn write(&mut self, batch: &RecordBatch, parallel: bool) -> Result<(), ParquetError> {
         let mut general = self.columns.create_column_writers(self.row_groups)?.into_iter();
-        let mut group = self.file.next_row_group()?;
+        let mut work = Vec::new();
         for (f, (field, column)) in self.schema.fields().iter().zip(batch.columns()).enumerate() {
             let leaves = self.field_leaves[f].clone();
             let writers: Vec<_> = general.by_ref().take(leaves.len()).collect();
@@ -96,27 +128,65 @@ impl TableWriter {
                         .collect()
                 });
             match floats {
-                Some(found) => {
-                    for ((leaf, level), i) in found.into_iter().zip(leaves) {
-                        let encoder = match &mut self.floats {
-                            Some(e) if e.level() == level => e,
-                            slot => slot.insert(FloatChunkEncoder::new(level).map_err(other)?),
-                        };
-                        let (bytes, close) = encoder.encode(&leaf, descr(i)).map_err(other)?;
-                        group.append_column(&bytes, close)?;
-                    }
-                }
-                None => {
-                    for (mut writer, leaf) in writers.into_iter().zip(compute_leaves(field, column)?) {
-                        writer.write(&leaf)?;
-                        writer.close()?.append_to_row_group(&mut group)?;
-                    }
-                }
+                Some(found) => work.extend(found.into_iter().zip(leaves).map(|((leaf, level), i)| Work::Float {
+                    leaf,
+                    level,
+                    descr: descr(i),
+                })),
+                None => work.extend(
+                    writers
+                        .into_iter()
+                        .zip(compute_leaves(field, column)?)
+                        .map(|(writer, leaf)| Work::General { writer, leaf }),
+                ),
+            }
+        }
+        let encoded: Vec<Encoded> = if parallel {
+            work.into_par_iter().map(|w| self.encode(w)).collect::<Result<_, _>>()?
+        } else {
+            work.into_iter().map(|w| self.encode(w)).collect::<Result<_, _>>()?
+        };
+        let mut group = self.file.next_row_group()?;
+        for chunk in encoded {
+            match chunk {
+                Encoded::Float(bytes, close) => group.append_column(&bytes, close)?,
+                Encoded::General(chunk) => chunk.append_to_row_group(&mut group)?,
             }
         }
         group.close()?;
         self.row_groups += 1;
         Ok(())
+    }
+
+    /// Encode one column chunk (on a pool thread).
+    fn encode(&self, work: Work) -> Result<Encoded, ParquetError> {
+        match work {
+            Work::Float { leaf, level, descr } => {
+                let pooled = {
+                    let mut pool = self
+                        .floats
+                        .lock()
+                        .map_err(|_| other("a float encoder panicked".into()))?;
+                    pool.iter()
+                        .position(|e| e.level() == level)
+                        .map(|i| pool.swap_remove(i))
+                };
+                let mut encoder = match pooled {
+                    Some(e) => e,
+                    None => FloatChunkEncoder::new(level).map_err(other)?,
+                };
+                let encoded = encoder.encode(&leaf, descr).map_err(other);
+                if let Ok(mut pool) = self.floats.lock() {
+                    pool.push(encoder);
+                }
+                let (bytes, close) = encoded?;
+                Ok(Encoded::Float(bytes, close))
+            }
+            Work::General { mut writer, leaf } => {
+                writer.write(&leaf)?;
+                Ok(Encoded::General(writer.close()?))
+            }
+        }
     }
 
     pub fn close(self) -> Result<(), ParquetError> {
@@ -251,8 +321,9 @@ mod tests {
     fn write_with(path: &std::path::Path, batches: &[RecordBatch], compression: parquet::basic::Compression) {
         let props = WriterProperties::builder().set_compression(compression).build();
         let mut w = TableWriter::try_new(File::create(path).unwrap(), batches[0].schema(), props).unwrap();
-        for b in batches {
-            w.write(b).unwrap();
+        // Row groups encoded in parallel and on one thread alternate: both must write the same.
+        for (i, b) in batches.iter().enumerate() {
+            w.write(b, i % 2 == 0).unwrap();
         }
         w.close().unwrap();
     }

@@ -165,7 +165,8 @@ pub fn messages() -> TableSpec {
     TableSpec {
         name: "messages",
         doc: "Raw decoded messages of one topic of one recording, in recording order. After the two \
-              time columns come the message's fields as top-level columns, in definition order.",
+              time columns come, in MCAP recordings, `sequence` (uint32, MCAP's message sequence \
+              number), then the message's fields as top-level columns, in definition order.",
         columns: vec![
             col(
                 "log_time",

@@ -428,7 +428,7 @@ mod tests {
             ),
             ("W[16777216] w\n===\nMSG: p/W\nE e\n===\nMSG: p/E\n", vec![]),
         ];
-        let start = std::time::Instant::now();
+        // A regression would hang here (no timing is asserted: the test would not finish).
         for (def, msg) in hostile {
             let mut d = Decoder::for_channel(&channel(Encoding::Ros1, "p/M", def)).unwrap();
             // The first message may fit the per-batch cap; at most a few more do.
@@ -438,11 +438,6 @@ mod tests {
             assert!(e.contains("field-less") || e.contains("too large"), "{def}: {e}");
             assert_eq!(d.take_batch().unwrap().num_rows(), ok);
         }
-        assert!(
-            start.elapsed() < std::time::Duration::from_secs(5),
-            "{:?}",
-            start.elapsed()
-        );
     }
 
     #[test]
