@@ -399,6 +399,36 @@ mod tests {
         write_with(&path, std::slice::from_ref(&b), parquet::basic::Compression::SNAPPY);
         assert_eq!(read(&path, None), b);
         let file = SerializedFileReader::new(File::open(&path).unwrap()).unwrap();
+    #[test]
+    fn noise_that_zstd_cannot_shrink_is_stored_as_it_is_and_reads_back() {
+        // Every bit random: zstd would grow each page, so pages are written uncompressed
+        // (`is_compressed = false`), and readers must still get the values back bit for bit.
+        let mut state = 0x9E37_79B9_7F4A_7C15u64;
+        let mut next = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            state
+        };
+        let noise: Vec<f64> = (0..300_000).map(|_| f64::from_bits(next())).collect();
+        let schema = Arc::new(Schema::new(vec![Field::new("x", DataType::Float64, false)]));
+        let b = RecordBatch::try_new(schema, vec![Arc::new(Float64Array::from(noise)) as ArrayRef]).unwrap();
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("t.parquet");
+        write(&path, std::slice::from_ref(&b));
+        // Compared by bits: random bits include NaNs.
+        let bits = |b: &RecordBatch| -> Vec<u64> {
+            let x = b.column(0).as_any().downcast_ref::<Float64Array>().unwrap();
+            x.values().iter().map(|v| v.to_bits()).collect()
+        };
+        assert_eq!(bits(&read(&path, None)), bits(&b));
+        let file = SerializedFileReader::new(File::open(&path).unwrap()).unwrap();
+        let column = file.metadata().row_group(0).column(0).clone();
+        // Stored as they are: the chunk is no smaller than the values (plus page headers).
+        assert!(column.compressed_size() >= 300_000 * 8, "{}", column.compressed_size());
+        assert!(column.encodings().any(|e| e == parquet::basic::Encoding::BYTE_STREAM_SPLIT));
+    }
+
         let group = file.metadata().row_group(0);
         let ranges = (0..group.num_columns())
             .map(|i| group.column(i))
