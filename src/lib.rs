@@ -20,6 +20,7 @@ pub mod cli;
 pub mod clock;
 pub mod data;
 pub mod experiments;
+pub mod interrupt;
 pub mod memory;
 pub mod report;
 pub mod stages;

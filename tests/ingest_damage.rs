@@ -421,3 +421,118 @@ fn a_topic_no_recording_has_is_refused_listing_the_topics() {
     );
     assert_eq!(run.status.code(), Some(0), "{}", String::from_utf8_lossy(&run.stderr));
 }
+
+/// A folder with no recordings in it is refused, naming it and what lfdpipe reads; a missing
+/// file is named once, with no cause said twice.
+#[test]
+fn a_folder_without_recordings_and_a_missing_file_are_refused_naming_them() {
+    let dir = tempfile::tempdir().unwrap();
+    let empty = dir.path().join("last_week");
+    std::fs::create_dir(&empty).unwrap();
+    std::fs::write(empty.join("notes.txt"), "no bags here").unwrap();
+    let out = dir.path().join("out");
+    let run = common::ingest(&empty, &out, &[]);
+    let err = String::from_utf8_lossy(&run.stderr);
+    assert_eq!(run.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("last_week") && err.contains("no recordings") && err.contains(".mcap"),
+        "{err}"
+    );
+    assert!(!out.exists(), "nothing written");
+    let run = common::ingest(&dir.path().join("nothere.bag"), &out, &[]);
+    let err = String::from_utf8_lossy(&run.stderr);
+    assert_eq!(run.status.code(), Some(2), "{err}");
+    assert!(err.contains("nothere.bag"), "{err}");
+    assert_eq!(err.matches("no such file or directory").count(), 1, "{err}");
+}
+
+/// Inputs that share a stem (a bag file and a bag folder) get folders named by their whole
+/// names; inputs that do not keep their stems.
+#[test]
+fn inputs_that_share_a_stem_are_named_by_their_whole_names() {
+    let dir = tempfile::tempdir().unwrap();
+    let bag = dir.path().join("tf_example.bag");
+    std::fs::copy(fixture("ros1_plain.bag"), &bag).unwrap();
+    let folder = dir.path().join("tf_example");
+    std::fs::create_dir(&folder).unwrap();
+    for e in std::fs::read_dir(fixture("ros2_db3")).unwrap() {
+        let e = e.unwrap();
+        let name = e.file_name().to_string_lossy().replace("ros2_db3", "tf_example");
+        std::fs::copy(e.path(), folder.join(name)).unwrap();
+    }
+    let yaml = folder.join("metadata.yaml");
+    let text = std::fs::read_to_string(&yaml)
+        .unwrap()
+        .replace("ros2_db3", "tf_example");
+    std::fs::write(&yaml, text).unwrap();
+    let other = dir.path().join("run2.mcap");
+    std::fs::copy(fixture("ros2_zstd.mcap"), &other).unwrap();
+    let out = dir.path().join("out");
+    let run = Command::new(common::bin())
+        .arg("ingest")
+        .args([&bag, &folder, &other])
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert_eq!(run.status.code(), Some(0), "{}", String::from_utf8_lossy(&run.stderr));
+    let mut names: Vec<String> = std::fs::read_dir(&out)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    names.sort();
+    assert_eq!(names, ["inventory.parquet", "run2", "tf_example", "tf_example.bag"]);
+}
+
+/// Ctrl-C (SIGINT) in the middle of a recording: exit 130, a line saying what was stopped and
+/// that nothing was kept, and the output folder as it was.
+#[test]
+fn ctrl_c_stops_ingest_saying_what_it_stopped_and_keeps_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    // Enough messages that reading them takes a while: the signal comes while the staging
+    // folder exists, i.e. in the middle of the read.
+    let bag = dir.path().join("long.bag");
+    let mut w = lfdpipe_formats::BagWriter::create(&bag, lfdpipe_formats::Compression::None, 1 << 20).unwrap();
+    let conn = w.add_connection("/n", "std_msgs/Int32", "da5909fbe378aeaf85e547e830cc1bb7", "int32 data");
+    for i in 0..3_000_000i64 {
+        w.write(conn, 1_000_000_000 + i * 1000, &(i as i32).to_le_bytes())
+            .unwrap();
+    }
+    w.finish().unwrap();
+    let out = dir.path().join("out");
+    std::fs::create_dir(&out).unwrap();
+    std::fs::write(out.join("notes.txt"), "mine").unwrap();
+    let mut child = Command::new(common::bin())
+        .arg("ingest")
+        .arg(&bag)
+        .arg("--out")
+        .arg(&out)
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let staging = || {
+        std::fs::read_dir(&out)
+            .unwrap()
+            .any(|e| e.unwrap().file_name().to_string_lossy().starts_with(".long.tmp"))
+    };
+    while !staging() && child.try_wait().unwrap().is_none() {
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    let kill = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(kill.success());
+    let run = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&run.stderr);
+    assert_eq!(run.status.code(), Some(130), "{err}");
+    assert!(
+        err.contains("interrupted") && err.contains("long.bag") && err.contains("again"),
+        "{err}"
+    );
+    let left: Vec<_> = std::fs::read_dir(&out)
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert_eq!(left, vec![std::ffi::OsString::from("notes.txt")]);
+}

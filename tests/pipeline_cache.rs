@@ -412,7 +412,7 @@ fn dry_run_and_status_run_nothing_and_explain() {
     assert!(text.contains("never ran in this workspace"), "{text}");
     w.run(&[]);
     fs::remove_file(w.path("out/a.txt")).unwrap();
-    let out = w.cmd(&["status", "--json", "--set", "d.word=other"]);
+    let out = w.cmd(&["status", "--json", "--set", "d.word=\"other\""]);
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let st = common::statuses(&v);
     assert_eq!(
@@ -476,12 +476,227 @@ fn a_shared_cache_dir_restores_into_a_fresh_workspace() {
     let cache = tempfile::tempdir().unwrap();
     let w1 = chain();
     let c = cache.path().to_str().unwrap();
-    let out = w1.cmd(&["--cache", c, "run", "--json"]);
-    assert!(out.status.success());
+    // LFDPIPE_CACHE names it as --cache does.
+    let out = Command::new(common::bin())
+        .args(["run", "--json"])
+        .current_dir(w1.dir.path())
+        .env("LFDPIPE_CACHE", c)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        !w1.path(".lfdpipe/cache").exists(),
+        "the cache is where LFDPIPE_CACHE says"
+    );
     let w2 = chain();
     let out = w2.cmd(&["run", "--json", "--cache", c]);
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert!(common::statuses(&v).values().all(|s| s == "restored"), "{v}");
     assert!(!w2.path("runs.log").exists());
     assert_eq!(w2.read("out/c.txt"), w1.read("out/c.txt"));
+}
+
+#[test]
+fn force_reruns_upstream_stages_and_single_only_the_named_ones() {
+    let w = chain();
+    w.run(&[]);
+    assert_eq!(w.count_lines("runs.log"), 5);
+    // --force reruns the stage and every stage upstream of it, as `dvc repro -f`.
+    let (code, st, _) = w.run(&["--stage", "c", "--force"]);
+    assert_eq!(code, 0);
+    assert_eq!(st, expect(&[("a", "ran"), ("b", "ran"), ("c", "ran")]));
+    assert_eq!(w.count_lines("runs.log"), 8);
+    // --single: the named stage alone; what it needs is taken from the cache.
+    let (code, st, _) = w.run(&["--stage", "c", "--force", "--single"]);
+    assert_eq!(code, 0);
+    assert_eq!(st, expect(&[("a", "cached"), ("b", "cached"), ("c", "ran")]));
+    assert_eq!(w.read("runs.log").lines().last(), Some("c"));
+    assert_eq!(w.count_lines("runs.log"), 9);
+    // Without --force, --single runs the named stage only if it is stale.
+    let (code, st, _) = w.run(&["--stage", "c", "--single"]);
+    assert_eq!(code, 0);
+    assert_eq!(st.get("c").map(String::as_str), Some("cached"));
+    assert_eq!(w.count_lines("runs.log"), 9);
+    // A missing output of a needed stage comes back from the cache.
+    fs::remove_file(w.path("out/b.txt")).unwrap();
+    let (code, st, _) = w.run(&["--stage", "c", "--force", "--single"]);
+    assert_eq!(code, 0);
+    assert_eq!(st, expect(&[("a", "cached"), ("b", "restored"), ("c", "ran")]));
+    assert_eq!(w.count_lines("runs.log"), 10);
+    // --help says what --force does.
+    let help = String::from_utf8_lossy(&w.cmd(&["run", "--help"]).stdout).into_owned();
+    assert!(help.contains("upstream") && help.contains("dvc repro -f"), "{help}");
+    assert!(help.contains("--single"), "{help}");
+}
+
+#[test]
+fn single_refuses_a_stale_needed_stage_before_anything_runs() {
+    let w = chain();
+    w.run(&[]);
+    w.write("data/in.txt", "changed\n");
+    let out = w.cmd(&["run", "--stage", "c", "--force", "--single"]);
+    assert_eq!(out.status.code(), Some(2));
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        e.contains("--single") && e.contains("stage `a`") && e.contains("stale"),
+        "{e}"
+    );
+    assert!(e.contains("data/in.txt"), "says why: {e}");
+    assert_eq!(w.count_lines("runs.log"), 5, "nothing may run");
+    // A dry run says the same.
+    let out = w.cmd(&["run", "--dry-run", "--stage", "c", "--single"]);
+    assert_eq!(out.status.code(), Some(2));
+    // A stage between two named ones would be used as it is while the first reruns.
+    let out = w.cmd(&["run", "--stage", "a", "--stage", "c", "--single"]);
+    assert_eq!(out.status.code(), Some(2));
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert!(e.contains("stage `b` needs `a`"), "{e}");
+    // --single without --stage is a bad invocation.
+    let out = w.cmd(&["run", "--single"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert_eq!(w.count_lines("runs.log"), 5, "nothing may run");
+}
+
+#[test]
+fn status_says_a_failed_stage_failed_when_and_where_its_log_is() {
+    let w = Workspace::new(
+        "[stages.ok]\nkind = \"command\"\ncmd = \"echo ok > ok.txt\"\nouts = [\"ok.txt\"]\n\
+         [stages.bad]\nkind = \"command\"\ncmd = \"echo boom; exit 3\"\ndeps = [\"ok.txt\"]\nouts = [\"bad.txt\"]\n\
+         [stages.after]\nkind = \"command\"\ncmd = \"cp bad.txt after.txt\"\ndeps = [\"bad.txt\"]\nouts = [\"after.txt\"]\n",
+    );
+    let (code, st, v) = w.run(&[]);
+    assert_eq!(code, 1);
+    assert_eq!(st, expect(&[("ok", "ran"), ("bad", "failed"), ("after", "skipped")]));
+    let bad = &v["stages"][1];
+    assert_eq!(bad["log"], ".lfdpipe/logs/bad.log", "{v}");
+    let iso = |s: &str| {
+        let b = s.as_bytes();
+        s.len() == 20 && b[4] == b'-' && b[7] == b'-' && b[10] == b'T' && b[13] == b':' && s.ends_with('Z')
+    };
+    assert!(iso(bad["failed_at"].as_str().unwrap()), "{v}");
+
+    let out = w.cmd(&["status"]);
+    assert_eq!(out.status.code(), Some(0));
+    let text = String::from_utf8_lossy(&out.stdout);
+    let line = text.lines().find(|l| l.contains("bad (command)")).unwrap();
+    assert!(line.trim_start().starts_with("failed"), "{text}");
+    assert!(
+        line.contains("exit status 3") && line.contains("log: .lfdpipe/logs/bad.log"),
+        "{text}"
+    );
+    assert!(!text.contains("never ran"), "{text}");
+    assert!(text.contains("upstream stage `bad` failed"), "{text}");
+
+    let out = w.cmd(&["status", "--json"]);
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let bad = &v["stages"][1];
+    assert_eq!(bad["status"], "failed", "{v}");
+    assert!(iso(bad["failed_at"].as_str().unwrap()), "{v}");
+    let log = w.read(bad["log"].as_str().unwrap());
+    assert!(log.contains("boom") && log.contains("failed"), "{log}");
+
+    // Fixed, it runs and the failure is forgotten.
+    w.set_pipeline(
+        &w.read("lfdpipe.toml")
+            .replace("echo boom; exit 3", "echo fine > bad.txt"),
+    );
+    let (code, _, _) = w.run(&[]);
+    assert_eq!(code, 0);
+    let out = w.cmd(&["status", "--json"]);
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!(common::statuses(&v).values().all(|s| s == "fresh"), "{v}");
+    assert!(v["stages"][1].get("failed_at").is_none(), "{v}");
+}
+
+/// `fast`, then `slow`, which writes part of its out and sleeps unless `quick` exists.
+const SLOW: &str = r#"
+[stages.fast]
+kind = "command"
+cmd = "echo fast > fast.txt"
+outs = ["fast.txt"]
+
+[stages.slow]
+kind = "command"
+cmd = "echo partial > slow.txt; echo started > started; [ -f quick ] || sleep 20; echo done >> slow.txt"
+deps = ["fast.txt"]
+outs = ["slow.txt"]
+
+[stages.last]
+kind = "command"
+cmd = "cat slow.txt > last.txt"
+deps = ["slow.txt"]
+outs = ["last.txt"]
+"#;
+
+/// Start `lfdpipe run` in `w`, wait until `slow` is running, send SIGINT (to lfdpipe alone, or
+/// to its whole process group as a terminal's Ctrl-C does), and return how it ended.
+fn interrupt_slow(w: &Workspace, whole_group: bool) -> std::process::Output {
+    use std::os::unix::process::CommandExt;
+    let _ = fs::remove_file(w.path("started"));
+    let child = Command::new(common::bin())
+        .arg("run")
+        .current_dir(w.dir.path())
+        .env_remove("LFDPIPE_CACHE")
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .process_group(0)
+        .spawn()
+        .unwrap();
+    let t = Instant::now();
+    while !w.path("started").exists() {
+        assert!(t.elapsed() < Duration::from_secs(30), "slow never started");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let pid = child.id() as i32;
+    // SAFETY: kill(2) with a pid (or process group) that this test spawned.
+    let sent = unsafe { libc::kill(if whole_group { -pid } else { pid }, libc::SIGINT) };
+    assert_eq!(sent, 0);
+    let t = Instant::now();
+    let out = child.wait_with_output().unwrap();
+    assert!(t.elapsed() < Duration::from_secs(10), "it must not wait for the stage");
+    out
+}
+
+#[test]
+fn ctrl_c_stops_the_run_says_what_it_stopped_and_leaves_nothing_half_written() {
+    for whole_group in [false, true] {
+        let w = Workspace::new(SLOW);
+        let out = interrupt_slow(&w, whole_group);
+        let e = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(130), "{e}");
+        let line = e.lines().last().unwrap();
+        assert!(line.contains("interrupted") && line.contains("stage `slow`"), "{e}");
+        assert!(line.contains("1 of 3 stages finished (`fast`)"), "{e}");
+        assert!(line.contains("continue from the cache"), "{e}");
+        assert_eq!(e.matches("interrupted").count(), 1, "one line: {e}");
+        // Nothing of the interrupted stage is left, and its command is gone with lfdpipe.
+        std::thread::sleep(Duration::from_millis(300));
+        let left: Vec<String> = fs::read_dir(w.dir.path())
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .filter(|n| n.contains("slow") || n.contains("last"))
+            .collect();
+        assert!(left.is_empty(), "left behind: {left:?}");
+        let tmp: Vec<_> = fs::read_dir(w.path(".lfdpipe/cache/tmp")).unwrap().collect();
+        assert!(tmp.is_empty(), "{tmp:?}");
+        // Status does not call it failed; a rerun continues from the cache.
+        let status = String::from_utf8_lossy(&w.cmd(&["status"]).stdout).into_owned();
+        assert!(!status.contains("failed"), "{status}");
+        w.write("quick", "");
+        let (code, st, _) = w.run(&[]);
+        assert_eq!(code, 0);
+        assert_eq!(st, expect(&[("fast", "cached"), ("slow", "ran"), ("last", "ran")]));
+        assert_eq!(w.read("slow.txt"), "partial\ndone\n");
+    }
+}
+
+#[test]
+fn verbose_prints_each_stages_log_and_is_a_flag_of_run() {
+    let w =
+        Workspace::new("[stages.say]\nkind = \"command\"\ncmd = \"echo hello from say; touch s\"\nouts = [\"s\"]\n");
+    let out = w.cmd(&["run", "-v"]);
+    assert_eq!(out.status.code(), Some(0));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("hello from say"));
+    let out = w.cmd(&["-v", "run"]);
+    assert_eq!(out.status.code(), Some(2), "-v belongs to run, not to lfdpipe");
 }

@@ -6,7 +6,7 @@ use anyhow::{bail, Context, Result};
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use lfdpipe_pipeline::Dag;
 use lfdpipe_pipeline::PipelineSpec;
-use lfdpipe_pipeline::{self as runner, RunOptions};
+use lfdpipe_pipeline::{self as runner, PipelineError, RunOptions};
 use lfdpipe_table::{inspect_table, is_parquet, tables};
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
@@ -33,6 +33,8 @@ const RUN_EXAMPLES: &str = "\
 Examples:
   lfdpipe run pipelines/thesis.toml          run what changed
   lfdpipe run --stage summary                one stage and what it needs
+  lfdpipe run --stage summary --force        rerun it and every stage it needs
+  lfdpipe run --stage summary --force --single   rerun it alone, with what it needs as it is
   lfdpipe run --set summary.rows=50          override a param for this run
   lfdpipe run --dry-run                      what would run, and why
   lfdpipe run --json | jq '.stages[] | select(.status == \"ran\") | .name'";
@@ -40,17 +42,19 @@ Examples:
 #[derive(Parser)]
 #[command(name = "lfdpipe", version, about = ABOUT, long_about = LONG_ABOUT)]
 struct Cli {
-    /// More output: print each stage's log after it runs.
-    #[arg(short, long, global = true, conflicts_with = "quiet")]
-    verbose: bool,
     /// Only errors.
     #[arg(short, long, global = true)]
     quiet: bool,
-    /// Cache directory (default: .lfdpipe/cache beside the pipeline file).
-    #[arg(long, global = true, env = "LFDPIPE_CACHE", value_name = "DIR")]
-    cache: Option<PathBuf>,
     #[command(subcommand)]
     command: Command,
+}
+
+/// `--cache DIR`, on the commands that read or write the cache.
+#[derive(Args, Clone)]
+struct CacheArg {
+    /// Cache directory (default: .lfdpipe/cache beside the pipeline file).
+    #[arg(long, env = "LFDPIPE_CACHE", value_name = "DIR")]
+    cache: Option<PathBuf>,
 }
 
 #[derive(Subcommand)]
@@ -60,7 +64,7 @@ enum Command {
         long_about = "Run a pipeline. A stage runs when no cache record matches its key (kind, \
         version, params and the content of every input); otherwise its outputs are taken as they are, \
         or restored from the cache if missing or modified.\n\nExit code: 0 all stages succeeded, 1 a \
-        stage failed, 2 bad invocation or pipeline file.",
+        stage failed, 2 bad invocation or pipeline file, 130 interrupted (Ctrl-C).",
         after_help = RUN_EXAMPLES
     )]
     Run(RunArgs),
@@ -74,12 +78,14 @@ enum Command {
         /// Only these stages (and what they need).
         #[arg(long, value_name = "NAME")]
         stage: Vec<String>,
-        /// Override a param for this invocation: STAGE.PARAM=VALUE.
+        /// Override a param for this invocation: STAGE.PARAM=VALUE (VALUE is TOML: 4, 0.5, true, "text").
         #[arg(long = "set", value_name = "STAGE.PARAM=VALUE")]
         set: Vec<String>,
-        /// Print one JSON object.
+        /// Print one JSON object: {"stages": [{name, kind, status, key, reason, failed_at, log}]}.
         #[arg(long)]
         json: bool,
+        #[command(flatten)]
+        cache: CacheArg,
     },
     /// Print the stage graph.
     Dag {
@@ -109,11 +115,30 @@ enum Command {
     )]
     Ingest(IngestArgs),
     /// Show a Parquet file (schema, rows, statistics, first rows) or a recording (topics, types, counts, time range).
+    #[command(
+        long_about = "Show what a file holds, without changing it. A Parquet file (by its content, \
+        whatever its name): its columns and types, row count, file metadata (fps, sources, …), statistics \
+        of its numeric columns and its first rows; a table lfdpipe wrote is also checked against its \
+        schema (`lfdpipe schema TABLE`). A recording (MCAP, ROS 1 bag, ROS 2 bag folder or .db3): its \
+        topics, message types, encodings, message counts and time range, in ISO 8601 UTC and Unix \
+        time, read from an MCAP file's summary when it has one, else by reading it through.\n\nExit \
+        code: 0 success, 2 a file that is neither, or cannot be read.",
+        after_help = "Examples:\n  lfdpipe inspect run1.mcap\n  lfdpipe inspect tables/run1/odom.parquet --head 20\n  \
+        lfdpipe inspect dataset/frames.parquet --json | jq '.head[0]'"
+    )]
     Inspect {
+        /// The file to show: a Parquet table (e.g. dataset/frames.parquet, tables/run1/odom.parquet)
+        /// or a recording (a .mcap or .bag file, a ROS 2 bag folder, a .db3 file).
+        #[arg(value_name = "FILE")]
         file: PathBuf,
-        /// Number of rows to show.
-        #[arg(long, default_value_t = 5)]
+        /// Number of rows to show (Parquet files).
+        #[arg(long, default_value_t = 5, value_name = "N")]
         head: usize,
+        /// Print one JSON object instead of text. A table: {path, rows, table, valid,
+        /// validation_error, columns, metadata, stats, head}, the head rows as typed values
+        /// (numbers, bools, null, text, lists, objects; times as ISO 8601 UTC). A recording:
+        /// {path, format, bytes, messages, first_log_time, last_log_time (ns since the Unix
+        /// epoch), first_log_time_iso, last_log_time_iso, from_index, problems, topics}.
         #[arg(long)]
         json: bool,
     },
@@ -125,7 +150,9 @@ enum Command {
         /// Fail if the files in DIR differ from the schemas in this build.
         #[arg(long, value_name = "DIR")]
         check: Option<PathBuf>,
-        /// One table only (frames, episodes, messages, segments, metrics, stats).
+        /// One table only: frames, episodes, messages, segments, metrics, stats, inventory,
+        /// transitions, features, initial, reward, policy, weights or expectations.
+        #[arg(value_name = "TABLE")]
         table: Option<String>,
     },
     /// Write simulated expert demonstrations as real recordings (MCAP, ROS 1 bags, ROS 2 bag folders) plus a map file.
@@ -253,21 +280,32 @@ struct RunArgs {
     /// Run only these stages and what they need (repeatable).
     #[arg(long, value_name = "NAME")]
     stage: Vec<String>,
-    /// Rerun the selected stages even when cached.
+    /// Rerun even when cached: every selected stage, that is the --stage ones and every stage
+    /// upstream of them (as `dvc repro -f`); with --single, the --stage ones only.
     #[arg(long)]
     force: bool,
+    /// Run only the --stage ones, not the stages they need: those are taken as they are or
+    /// restored from the cache, and the run refuses (exit 2) if one of them is stale.
+    #[arg(long, requires = "stage")]
+    single: bool,
     /// Show what would run, run nothing.
     #[arg(long)]
     dry_run: bool,
     /// Stages to run at once.
     #[arg(long, short = 'j', default_value_t = default_jobs())]
     jobs: usize,
-    /// Override a param for this run: STAGE.PARAM=VALUE (VALUE is TOML: 4, 0.5, true, "text").
+    /// Override a param for this run: STAGE.PARAM=VALUE (VALUE is TOML: 4, 0.5, true, [1, 2],
+    /// "text"; quote text for the shell too: --set 'count.name="abc"').
     #[arg(long = "set", value_name = "STAGE.PARAM=VALUE")]
     set: Vec<String>,
     /// Print one JSON object: {"stages": [{name, kind, status, key, seconds, reason}]}.
     #[arg(long)]
     json: bool,
+    /// More output: print each stage's log after it runs.
+    #[arg(short, long, conflicts_with = "quiet")]
+    verbose: bool,
+    #[command(flatten)]
+    cache: CacheArg,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -284,6 +322,8 @@ fn default_jobs() -> usize {
 /// Exit codes.
 const EXIT_STAGE_FAILED: i32 = 1;
 const EXIT_BAD_INPUT: i32 = 2;
+/// 128 + SIGINT, as a shell reports a command ended by Ctrl-C.
+const EXIT_INTERRUPTED: i32 = 130;
 
 /// Exit code of an internal error (a bug): EX_SOFTWARE, never Rust's 101.
 const EXIT_BUG: i32 = 70;
@@ -306,37 +346,58 @@ pub fn main() -> i32 {
     match dispatch(cli) {
         Ok(code) => code,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            match e.downcast_ref::<PipelineError>().map(PipelineError::errors) {
+                Some(all) if all.len() > 1 => {
+                    for one in &all {
+                        eprintln!("error: {one}");
+                    }
+                    eprintln!("{} errors; nothing was run", all.len());
+                }
+                _ => eprintln!("error: {}", describe(&e)),
+            }
             EXIT_BAD_INPUT
         }
     }
 }
 
+/// The error and its causes, each cause once: most of lfdpipe's errors already end with their
+/// cause's text ("x.bag: no such file or directory"), and printing the chain again would say
+/// it twice.
+fn describe(e: &anyhow::Error) -> String {
+    let mut out = e.to_string();
+    for cause in e.chain().skip(1) {
+        let text = cause.to_string();
+        if !out.contains(&text) {
+            out.push_str(": ");
+            out.push_str(&text);
+        }
+    }
+    out
+}
+
 fn load(pipeline: &Path, sets: &[String]) -> Result<(PipelineSpec, Dag)> {
-    let mut spec = PipelineSpec::load(pipeline)?;
-    spec.apply_overrides(sets)?;
-    let dag = Dag::build(&spec, &crate::stages::registry())?;
-    Ok((spec, dag))
+    Ok(runner::load(pipeline, sets, &crate::stages::registry())?)
 }
 
 fn dispatch(cli: Cli) -> Result<i32> {
     let registry = crate::stages::registry();
     match cli.command {
-        Command::Run(args) => run(&cli_opts(&cli.cache, cli.verbose, cli.quiet), args, &registry),
+        Command::Run(args) => run(cli.quiet, args, &registry),
         Command::Train(args) => {
             if args.stage.is_empty() {
                 bail!("train needs the stage to train: lfdpipe train --stage NAME [PIPELINE]");
             }
-            run(&cli_opts(&cli.cache, cli.verbose, cli.quiet), args, &registry)
+            run(cli.quiet, args, &registry)
         }
         Command::Status {
             pipeline,
             stage,
             set,
             json,
+            cache,
         } => {
             let (spec, dag) = load(&pipeline, &set)?;
-            let reports = runner::plan(&spec, &dag, &registry, &stage, cli.cache.as_deref())?;
+            let reports = runner::plan(&spec, &dag, &registry, &stage, false, cache.cache.as_deref())?;
             print::plan(&reports, json);
             Ok(0)
         }
@@ -419,6 +480,7 @@ fn ingest(args: IngestArgs, quiet: bool) -> Result<i32> {
                 topics,
                 recover,
                 undecodable,
+                interrupted: None,
             };
             crate::memory::keep_freed_memory();
             let summaries = lfdpipe_ingest::ingest_all(&inputs, &out, &opts, jobs, &|_, _| {})?;
@@ -432,19 +494,33 @@ fn ingest(args: IngestArgs, quiet: bool) -> Result<i32> {
         print::trajectories(&summary, json, quiet);
         return Ok(0);
     }
+    crate::interrupt::install();
     let opts = lfdpipe_ingest::IngestOptions {
         topics,
         recover,
         undecodable,
+        interrupted: Some(crate::interrupt::interrupted),
     };
     let total: u64 = inputs.iter().map(|i| lfdpipe_formats::size_of(&i.path)).sum();
     let bar = print::byte_bar(total, show_bar);
     crate::memory::keep_freed_memory();
-    let summaries = lfdpipe_ingest::ingest_all(&inputs, &out, &opts, jobs, &|bytes, msgs| {
+    let result = lfdpipe_ingest::ingest_all(&inputs, &out, &opts, jobs, &|bytes, msgs| {
         bar.set_position(bytes);
         bar.set_message(format!("{msgs} messages"));
-    })?;
+    });
     bar.finish_and_clear();
+    let summaries = match result {
+        Err(lfdpipe_ingest::IngestError::Interrupted { recording }) => {
+            eprintln!(
+                "interrupted: stopped while reading {}; nothing of this run was kept ({} is as it was before it); \
+                 run the same command again to ingest",
+                recording.display(),
+                out.display()
+            );
+            return Ok(EXIT_INTERRUPTED);
+        }
+        other => other?,
+    };
     print::ingest(&summaries, &out, json, quiet);
     Ok(0)
 }
@@ -464,41 +540,38 @@ fn synth(opts: &lfdpipe_sim::synth::SynthOptions, out: &Path, json: bool, quiet:
     Ok(0)
 }
 
-struct Global {
-    cache: Option<PathBuf>,
-    verbose: bool,
-    quiet: bool,
-}
-
-fn cli_opts(cache: &Option<PathBuf>, verbose: bool, quiet: bool) -> Global {
-    Global {
-        cache: cache.clone(),
-        verbose,
-        quiet,
-    }
-}
-
-fn run(g: &Global, args: RunArgs, registry: &lfdpipe_pipeline::Registry) -> Result<i32> {
+fn run(quiet: bool, args: RunArgs, registry: &lfdpipe_pipeline::Registry) -> Result<i32> {
     let (spec, dag) = load(&args.pipeline, &args.set)?;
     if args.jobs == 0 {
         bail!("--jobs must be at least 1");
     }
+    let cache = args.cache.cache.clone();
     if args.dry_run {
-        let reports = runner::plan(&spec, &dag, registry, &args.stage, g.cache.as_deref())?;
+        let reports = runner::plan(&spec, &dag, registry, &args.stage, args.single, cache.as_deref())?;
         print::plan(&reports, args.json);
         return Ok(0);
     }
+    crate::interrupt::install();
     let opts = RunOptions {
         targets: args.stage.clone(),
         force: args.force,
+        single: args.single,
         jobs: args.jobs,
-        cache_dir: g.cache.clone(),
-        progress: !args.json && !g.quiet && std::io::stderr().is_terminal(),
-        lines: !args.json && !g.quiet,
-        verbose: g.verbose,
+        cache_dir: cache,
+        progress: !args.json && !quiet && std::io::stderr().is_terminal(),
+        lines: !args.json && !quiet,
+        verbose: args.verbose,
+        interrupted: Some(crate::interrupt::interrupted),
     };
     let report = runner::run(&spec, &dag, registry, &opts)?;
-    print::run(&report, args.json, g.quiet);
+    if let Some(line) = report.interruption() {
+        if args.json {
+            print::run(&report, true, quiet);
+        }
+        eprintln!("{line}");
+        return Ok(EXIT_INTERRUPTED);
+    }
+    print::run(&report, args.json, quiet);
     Ok(if report.failed() { EXIT_STAGE_FAILED } else { 0 })
 }
 

@@ -175,6 +175,7 @@ pub fn inspection(info: &Inspection, as_json: bool) {
         _ => {}
     }
     println!("\ncolumns:");
+    let width = info.columns.iter().map(|c| c.name.chars().count()).max().unwrap_or(0);
     for c in &info.columns {
         let names = c
             .element_names
@@ -182,7 +183,7 @@ pub fn inspection(info: &Inspection, as_json: bool) {
             .map(|n| format!("  names: [{}]", n.join(", ")))
             .unwrap_or_default();
         println!(
-            "  {:<24} {}{}{}",
+            "  {:<width$} {}{}{}",
             c.name,
             c.ty,
             if c.nullable { "" } else { " not null" },
@@ -206,10 +207,9 @@ pub fn inspection(info: &Inspection, as_json: bool) {
     if !info.stats.is_empty() {
         println!("\nstatistics:");
         let q: Vec<&str> = QUANTILES.iter().map(|q| q.0).collect();
-        println!(
-            "  {:<28} {:>8} {:>12} {:>12} {:>12} {:>12} {:>12}",
-            "column", "count", "min", "max", "mean", "std", q[2]
-        );
+        let mut rows = vec![["column", "count", "min", "max", "mean", "std", q[2]]
+            .map(String::from)
+            .to_vec()];
         for s in &info.stats {
             let name = match &s.element_name {
                 Some(n) => format!("{}[{}]", s.column, n),
@@ -223,21 +223,23 @@ pub fn inspection(info: &Inspection, as_json: bool) {
                 }
                 None => s.column.clone(),
             };
-            println!(
-                "  {:<28} {:>8} {:>12} {:>12} {:>12} {:>12} {:>12}",
+            rows.push(vec![
                 name,
-                s.count,
+                s.count.to_string(),
                 fmt(s.min),
                 fmt(s.max),
                 fmt(s.mean),
                 fmt(s.std),
-                fmt(s.quantiles[2])
-            );
+                fmt(s.quantiles[2]),
+            ]);
+        }
+        // The first column left-aligned, the numbers right-aligned.
+        for line in aligned(&rows, &[false, true, true, true, true, true, true], "  ") {
+            println!("  {line}");
         }
     }
     if !info.head.is_empty() {
         println!("\nfirst {} rows:", info.head.len());
-        println!("  {}", info.head_columns.join(" | "));
         // Cells are cut for the terminal; --json has them whole.
         let cut = |v: &String| {
             if v.chars().count() > 48 {
@@ -246,10 +248,45 @@ pub fn inspection(info: &Inspection, as_json: bool) {
                 v.clone()
             }
         };
-        for row in &info.head {
-            println!("  {}", row.iter().map(cut).collect::<Vec<_>>().join(" | "));
+        let mut rows = vec![info.head_columns.clone()];
+        rows.extend(info.head.iter().map(|row| row.iter().map(cut).collect()));
+        for line in aligned(&rows, &[], " | ") {
+            println!("  {line}");
         }
     }
+}
+
+/// Rows of cells as lines whose columns line up, each as wide as its widest cell (counted in
+/// characters), joined by `sep` (`right[k]`: column k right-aligned). Trailing spaces are
+/// trimmed.
+fn aligned(rows: &[Vec<String>], right: &[bool], sep: &str) -> Vec<String> {
+    let columns = rows.iter().map(Vec::len).max().unwrap_or(0);
+    let widths: Vec<usize> = (0..columns)
+        .map(|k| {
+            rows.iter()
+                .filter_map(|r| r.get(k))
+                .map(|c| c.chars().count())
+                .max()
+                .unwrap_or(0)
+        })
+        .collect();
+    rows.iter()
+        .map(|r| {
+            let cells: Vec<String> = r
+                .iter()
+                .enumerate()
+                .map(|(k, c)| {
+                    let pad = " ".repeat(widths[k].saturating_sub(c.chars().count()));
+                    if right.get(k).copied().unwrap_or(false) {
+                        format!("{pad}{c}")
+                    } else {
+                        format!("{c}{pad}")
+                    }
+                })
+                .collect();
+            cells.join(sep).trim_end().to_string()
+        })
+        .collect()
 }
 
 /// A progress bar over bytes, drawn only when `show` (stderr is a terminal and output is for people).
@@ -435,6 +472,12 @@ pub fn trajectories(s: &lfdpipe_ingest::TrajectorySummary, as_json: bool, quiet:
     println!("episodes: {}", s.episodes_path.display());
 }
 
+/// A time as ISO 8601 UTC for `--json` (null when there is none), beside its integer.
+fn iso_json(t: Option<i64>) -> serde_json::Value {
+    t.map(|v| json!(lfdpipe_table::iso8601_utc(v)))
+        .unwrap_or(serde_json::Value::Null)
+}
+
 pub fn recording(info: &RecordingInfo, as_json: bool) {
     if as_json {
         println!(
@@ -442,10 +485,12 @@ pub fn recording(info: &RecordingInfo, as_json: bool) {
             json!({
                 "path": info.path, "format": info.format, "bytes": info.bytes, "messages": info.messages,
                 "first_log_time": time_json(info.first_log_time), "last_log_time": time_json(info.last_log_time),
+                "first_log_time_iso": iso_json(info.first_log_time), "last_log_time_iso": iso_json(info.last_log_time),
                 "from_index": info.from_index, "problems": info.problems,
                 "topics": info.topics.iter().map(|t| json!({
                     "topic": t.topic, "type": t.type_name, "encoding": t.encoding, "count": t.count,
                     "first_log_time": time_json(t.first_log_time), "last_log_time": time_json(t.last_log_time),
+                    "first_log_time_iso": iso_json(t.first_log_time), "last_log_time_iso": iso_json(t.last_log_time),
                 })).collect::<Vec<_>>(),
             })
         );
@@ -453,8 +498,10 @@ pub fn recording(info: &RecordingInfo, as_json: bool) {
     }
     let span = match (info.first_log_time, info.last_log_time) {
         (Some(a), Some(b)) => format!(
-            ", {:.3} s from {} to {}",
+            ", {:.3} s from {} to {} (Unix time {} to {})",
             (b - a) as f64 / 1e9,
+            lfdpipe_table::iso8601_utc(a),
+            lfdpipe_table::iso8601_utc(b),
             time_text(Some(a)),
             time_text(Some(b))
         ),
@@ -467,9 +514,17 @@ pub fn recording(info: &RecordingInfo, as_json: bool) {
     if info.from_index {
         println!("(from the MCAP summary index)");
     }
-    println!("  {:<28} {:<36} {:<8} {:>8}", "topic", "type", "encoding", "count");
+    let mut rows = vec![["topic", "type", "encoding", "count"].map(String::from).to_vec()];
     for t in &info.topics {
-        println!("  {:<28} {:<36} {:<8} {:>8}", t.topic, t.type_name, t.encoding, t.count);
+        rows.push(vec![
+            t.topic.clone(),
+            t.type_name.clone(),
+            t.encoding.clone(),
+            t.count.to_string(),
+        ]);
+    }
+    for line in aligned(&rows, &[false, false, false, true], "  ") {
+        println!("  {line}");
     }
     for p in &info.problems {
         println!("warning: {p}");

@@ -1,6 +1,7 @@
 //! A learned cost over a scene as a heat map, with the scene (round obstacles, people and
 //! where they face, the goal) and paths drawn on it (thesis Fig 4.4), as PNG or SVG.
 
+use super::ticks::Axis;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::Path;
@@ -51,8 +52,14 @@ fn draw<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, m: &CostMap) -> Result
         .y_label_area_size(44)
         .build_cartesian_2d(x0..x1, y0..y1)
         .map_err(err)?;
+    let (x_axis, y_axis) = (Axis::new(x0, x1, false), Axis::new(y0, y1, false));
+    let (x_label, y_label) = (|v: &f64| x_axis.label(*v), |v: &f64| y_axis.label(*v));
     chart
         .configure_mesh()
+        .x_labels(x_axis.labels)
+        .y_labels(y_axis.labels)
+        .x_label_formatter(&x_label)
+        .y_label_formatter(&y_label)
         .disable_mesh()
         .x_desc("x (m)")
         .y_desc("y (m)")

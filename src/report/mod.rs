@@ -3,3 +3,4 @@
 pub mod costmap;
 pub mod plot;
 pub mod scatter;
+pub mod ticks;

@@ -1,6 +1,7 @@
 //! Figures a person would rather look at than read: panels of learning curves (mean and
 //! spread over runs), as PNG (with an embedded font, so no system fonts are needed) or SVG.
 
+use super::ticks::{all_whole, shortest, Axis, LABELS};
 use plotters::coord::ranged1d::ValueFormatter;
 use plotters::coord::Shift;
 use plotters::prelude::*;
@@ -95,14 +96,23 @@ fn bounds(panel: &Panel) -> ((f64, f64), (f64, f64)) {
     ((x0, x1), (y0 - pad, y1 + pad))
 }
 
-/// Bands, mean lines and the legend of a panel's curves on a built chart (linear or log x).
+/// Bands, mean lines and the legend of a panel's curves on a built chart (linear x labelled as
+/// `x_axis` says, or log x), its y labelled as `y_axis` says.
 fn draw_curves<'a, DB: DrawingBackend + 'a, X: Ranged<ValueType = f64> + ValueFormatter<f64>>(
     chart: &mut ChartContext<'a, DB, Cartesian2d<X, plotters::coord::types::RangedCoordf64>>,
     panel: &Panel,
+    x_axis: Option<Axis>,
+    y_axis: Axis,
 ) -> Result<(), String> {
     let err = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
+    let x_label = |v: &f64| x_axis.map_or_else(|| shortest(*v), |a| a.label(*v));
+    let y_label = |v: &f64| y_axis.label(*v);
     chart
         .configure_mesh()
+        .x_labels(x_axis.map_or(LABELS, |a| a.labels))
+        .y_labels(y_axis.labels)
+        .x_label_formatter(&x_label)
+        .y_label_formatter(&y_label)
         .x_desc(panel.x_label.as_str())
         .y_desc(panel.y_label.as_str())
         .draw()
@@ -148,14 +158,17 @@ fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, panel: &Panel) 
         .margin(8)
         .x_label_area_size(34)
         .y_label_area_size(56);
+    let y_axis = Axis::new(y0, y1, false);
     if panel.log_x {
         let mut chart = builder
             .build_cartesian_2d((x0.max(1e-9)..x1).log_scale(), y0..y1)
             .map_err(err)?;
-        draw_curves(&mut chart, panel)
+        draw_curves(&mut chart, panel, None, y_axis)
     } else {
+        // Iterations, epochs, sizes: whole numbers on the axis, not 2.5 iterations.
+        let whole = all_whole(panel.curves.iter().flat_map(|c| c.x.iter().copied()));
         let mut chart = builder.build_cartesian_2d(x0..x1, y0..y1).map_err(err)?;
-        draw_curves(&mut chart, panel)
+        draw_curves(&mut chart, panel, Some(Axis::new(x0, x1, whole)), y_axis)
     }
 }
 
@@ -194,6 +207,42 @@ pub fn write_panels(path: &Path, panels: &[Panel], cols: usize) -> Result<(), St
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The numbers written on an SVG figure's axes.
+    fn axis_labels(svg: &str) -> Vec<String> {
+        svg.split("</text>")
+            .filter_map(|t| t.rsplit('>').next())
+            .map(str::trim)
+            .filter(|t| t.parse::<f64>().is_ok())
+            .map(String::from)
+            .collect()
+    }
+
+    #[test]
+    fn iterations_are_labelled_as_whole_numbers_and_no_zero_has_a_sign() {
+        let dir = tempfile::tempdir().unwrap();
+        // 60 iterations; values around zero, so the padded y axis starts just below it.
+        let samples = (0..=60)
+            .map(|i| (i as f64, vec![(i as f64 / 60.0) * 10.0, (i as f64 / 60.0) * 10.0 + 0.1]))
+            .collect();
+        let panel = Panel {
+            title: "V_D,test".into(),
+            x_label: "iteration".into(),
+            y_label: "value".into(),
+            curves: vec![Curve::from_samples("irl", samples)],
+            log_x: false,
+        };
+        let p = dir.path().join("f.svg");
+        write_panels(&p, &[panel], 1).unwrap();
+        let labels = axis_labels(&std::fs::read_to_string(&p).unwrap());
+        for l in ["0", "10", "20", "60", "2", "8"] {
+            assert!(labels.iter().any(|x| x == l), "no `{l}` in {labels:?}");
+        }
+        assert!(
+            labels.iter().all(|l| !l.contains('.') && !l.starts_with("-0")),
+            "{labels:?}"
+        );
+    }
 
     #[test]
     fn writes_png_and_svg_panels() {

@@ -2,6 +2,7 @@
 //! the y = x diagonal a perfect predictor would lie on, as PNG or SVG.
 
 use super::plot::register_font;
+use super::ticks::Axis;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::Path;
@@ -21,6 +22,23 @@ impl ScatterPanel {
     pub fn mse(&self) -> Option<f64> {
         let n = self.points.len();
         (n > 0).then(|| self.points.iter().map(|(x, y)| (y - x).powi(2)).sum::<f64>() / n as f64)
+    }
+}
+
+/// A network trained for fewer epochs than this is a smoke test of the chain, not a result: the
+/// thesis' DBSoC runs train for 25 to 60 (pipelines/dbsoc-social.toml), and their test error is
+/// still falling well past 10.
+pub const SMOKE_EPOCHS: usize = 10;
+
+/// A method's label with how long its model trained, when that is known: `DBSoC, 25 epochs`, and
+/// under [`SMOKE_EPOCHS`] `DBSoC, 2 epochs (smoke test)`, so that a quick run's figure is not
+/// taken for the method's result.
+pub fn trained_label(label: &str, epochs: Option<usize>) -> String {
+    match epochs {
+        None => label.to_string(),
+        Some(1) => format!("{label}, 1 epoch (smoke test)"),
+        Some(n) if n < SMOKE_EPOCHS => format!("{label}, {n} epochs (smoke test)"),
+        Some(n) => format!("{label}, {n} epochs"),
     }
 }
 
@@ -62,8 +80,14 @@ fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, panel: &Scatter
         .y_label_area_size(48)
         .build_cartesian_2d(lo..hi, lo..hi)
         .map_err(err)?;
+    let axis = Axis::new(lo, hi, false);
+    let label = |v: &f64| axis.label(*v);
     chart
         .configure_mesh()
+        .x_labels(axis.labels)
+        .y_labels(axis.labels)
+        .x_label_formatter(&label)
+        .y_label_formatter(&label)
         .x_desc(panel.x_label.as_str())
         .y_desc(panel.y_label.as_str())
         .draw()
@@ -158,6 +182,14 @@ mod tests {
             2,
             "no temporary file left"
         );
+    }
+
+    #[test]
+    fn a_few_epochs_are_called_a_smoke_test() {
+        assert_eq!(trained_label("GBR", None), "GBR");
+        assert_eq!(trained_label("dbsoc", Some(2)), "dbsoc, 2 epochs (smoke test)");
+        assert_eq!(trained_label("dbsoc", Some(1)), "dbsoc, 1 epoch (smoke test)");
+        assert_eq!(trained_label("dbsoc", Some(25)), "dbsoc, 25 epochs");
     }
 
     #[test]

@@ -171,7 +171,8 @@ impl Stage for Plot {
         "plot"
     }
     fn version(&self) -> u32 {
-        1
+        // 2: axis labels: integer steps as integers, one number of decimals per axis, no -0.
+        2
     }
     fn summary(&self) -> &'static str {
         "curves from a metrics table (mean ± std over runs; one panel per y and per `panel` value, one curve per `group` value) → .png and/or .svg"

@@ -57,7 +57,8 @@ impl Stage for RltCostmap {
         "rlt-costmap"
     }
     fn version(&self) -> u32 {
-        1
+        // 2: axis labels: integer steps as integers, one number of decimals per axis, no -0.
+        2
     }
     fn summary(&self) -> &'static str {
         "the learned cost over a test scene with demonstrated, learned and initial paths (deps: dataset dir, rlt weights, rlt paths) → .png/.svg"

@@ -7,10 +7,12 @@
 //! A method's label is the `methods` param's entry for its dep, else the first `method` of the
 //! `metrics.parquet` beside the predictions, else the directory's name. Only the rows of the
 //! `split` param are drawn (default "test"; "all" draws every row); `max_points` thins each panel
-//! to at most that many points by an even stride (deterministic; 0 keeps all).
+//! to at most that many points by an even stride (deterministic; 0 keeps all). A method whose
+//! `training.parquet` lies beside its predictions (a dbsoc out directory) has its epochs in its
+//! panels' titles, and is called a smoke test below [`SMOKE_EPOCHS`](crate::report::scatter::SMOKE_EPOCHS).
 
 use super::params::Params;
-use crate::report::scatter::{write_scatter, ScatterPanel};
+use crate::report::scatter::{trained_label, write_scatter, ScatterPanel};
 use arrow::array::{Array, AsArray};
 use arrow::datatypes::{DataType, Float64Type};
 use lfdpipe_pipeline::{KindDoc, ParamDecl, ParamDefault as D, ParamType as T, StageResultExt};
@@ -77,6 +79,13 @@ fn default_label(predictions: &Path) -> String {
             .map(|n| n.to_string_lossy().into_owned())
             .unwrap_or_default()
     })
+}
+
+/// How many epochs the model of these predictions trained, if the stage that wrote them says:
+/// the rows of the `training.parquet` beside them (one per epoch, as the dbsoc stage writes).
+fn epochs_beside(predictions: &Path) -> Option<usize> {
+    let dir = predictions.parent()?;
+    MetricsTable::read(&dir.join("training.parquet")).ok().map(|t| t.rows)
 }
 
 /// How an output column is named on the figure (the thesis writes ω for the angular velocity).
@@ -158,7 +167,9 @@ impl Stage for Scatter {
         "scatter"
     }
     fn version(&self) -> u32 {
-        1
+        // 2: a method's panels say how many epochs it trained, and that a few are a smoke test;
+        // axis labels without -0 and with one number of decimals.
+        2
     }
     fn summary(&self) -> &'static str {
         "predicted against demonstrated (v, ω) from predictions tables: a row per method, a column per output, the y = x diagonal (Fig 5.5) → .png and/or .svg"
@@ -198,6 +209,7 @@ impl Stage for Scatter {
         for (k, dep) in ctx.deps.iter().enumerate() {
             let path = predictions_path(dep);
             let label = s.methods.get(k).cloned().unwrap_or_else(|| default_label(&path));
+            let label = trained_label(&label, epochs_beside(&path));
             panels.extend(read_panels(&path, &label, &s)?);
         }
         for out in ctx.outs {

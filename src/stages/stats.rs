@@ -1,12 +1,14 @@
 //! `kind = "stats"`: per-column statistics of Parquet tables, as LeRobot-style JSON and as a
-//! Parquet table (`stats`).
+//! Parquet table (`stats`). Columns are named as they are or by field paths into structs
+//! (`pose.pose.position.x`); what cannot be summarised fails the stage, naming what there is
+//! (see [`lfdpipe_table::table_stats`]).
 
 use super::params::Params;
 use arrow::array::{ArrayRef, Float64Array, Int64Array, RecordBatch, StringArray};
 use lfdpipe_pipeline::{KindDoc, ParamDecl, ParamDefault as D, ParamType as T, StageResultExt};
 use lfdpipe_pipeline::{Stage, StageContext, StageError, StageSpec};
-use lfdpipe_table::{read_parquet, tables, write_parquet};
-use lfdpipe_table::{to_lerobot_json, StatsAccumulator, QUANTILES};
+use lfdpipe_table::{table_stats, tables, write_parquet};
+use lfdpipe_table::{to_lerobot_json, QUANTILES};
 use std::path::PathBuf;
 use std::sync::Arc;
 
@@ -14,7 +16,7 @@ pub struct Stats;
 
 #[rustfmt::skip]
 const PARAMS: &[ParamDecl] = &[
-    ParamDecl::new("columns", T::TextList, D::Described("every numeric column"), "only these columns, e.g. [\"action\"]"),
+    ParamDecl::new("columns", T::TextList, D::Described("every numeric column"), "only these columns, e.g. [\"action\"], or fields of struct columns by path, e.g. [\"pose.pose.position.x\"] (numbers and fixed-size arrays of numbers; a name no table has is an error listing the columns there are)"),
 ];
 
 #[derive(Debug)]
@@ -41,6 +43,19 @@ impl StatsConfig {
                 return Err("param `columns` must be a list of column names, e.g. columns = [\"action\"]".into())
             }
         };
+        if columns.as_ref().is_some_and(Vec::is_empty) {
+            return Err("param `columns` is empty: name the columns, e.g. columns = [\"action\"], or leave it out for every numeric column".into());
+        }
+        if let Some(blank) = columns
+            .iter()
+            .flatten()
+            .find(|c| c.trim().is_empty() || c.starts_with('.') || c.ends_with('.'))
+        {
+            return Err(format!(
+                "param `columns`: `{blank}` is not a column name or field path (e.g. \"pose.pose.position.x\")"
+            )
+            .into());
+        }
         Ok(StatsConfig { columns })
     }
 }
@@ -50,7 +65,9 @@ impl Stage for Stats {
         "stats"
     }
     fn version(&self) -> u32 {
-        1
+        // 2: field paths into structs; names no table has, and tables with nothing numeric, fail
+        // (version 1 wrote `{}`, and such cached results must not stand).
+        2
     }
     fn summary(&self) -> &'static str {
         "per-column statistics (count, min, max, mean, std, q01…q99) of the Parquet files in deps; outs: a .json and/or a .parquet"
@@ -92,17 +109,19 @@ impl Stage for Stats {
         if files.is_empty() {
             return Err("no .parquet file among the deps".into());
         }
-        let mut acc = StatsAccumulator::new(StatsConfig::from_params(ctx.params)?.columns);
+        let only = StatsConfig::from_params(ctx.params)?.columns;
         ctx.progress.set_total(files.len() as u64);
-        for f in &files {
-            ctx.progress.message(&format!("reading {}", f.display()));
-            let t = read_parquet(f).stage_err()?;
-            for b in &t.batches {
-                acc.add_batch(b);
+        let paths: Vec<&std::path::Path> = files.iter().map(|f| f.as_path()).collect();
+        let mut read = 0;
+        let stats = table_stats(&paths, only.as_deref(), &mut |f| {
+            if read > 0 {
+                ctx.progress.advance(1);
             }
-            ctx.progress.advance(1);
-        }
-        let stats = acc.finish();
+            read += 1;
+            ctx.progress.message(&format!("reading {}", f.display()));
+        })
+        .stage_err()?;
+        ctx.progress.advance(1);
         let inputs: Vec<String> = files
             .iter()
             .map(|f| f.strip_prefix(ctx.dir).unwrap_or(f).display().to_string())

@@ -14,6 +14,9 @@ pub enum IngestError {
     Table(#[from] TableError),
     #[error("{path}: {source}")]
     Io { path: PathBuf, source: std::io::Error },
+    /// Stopped on request (Ctrl-C) while reading `recording`; nothing of the run was kept.
+    #[error("interrupted while reading {recording}")]
+    Interrupted { recording: PathBuf },
     #[error("{path}: cannot write Parquet: {source}")]
     Parquet {
         path: PathBuf,

@@ -39,6 +39,9 @@ pub struct IngestOptions {
     pub recover: bool,
     /// What to do with a topic that cannot be decoded.
     pub undecodable: Undecodable,
+    /// Polled while reading: `true` stops the ingest with [`IngestError::Interrupted`] (the
+    /// CLI's Ctrl-C), leaving nothing of it behind.
+    pub interrupted: Option<fn() -> bool>,
 }
 
 /// What to do with a topic lfdpipe cannot decode (an unknown encoding, no usable definition).
@@ -572,6 +575,11 @@ fn decode_tables(job: &RecordingJob, jobs: &JobSender) -> Result<Tables, IngestE
                 messages += 1;
                 if messages.is_multiple_of(4096) {
                     progress(m.offset.min(total_bytes), messages);
+                    if opts.interrupted.is_some_and(|stop| stop()) {
+                        return Err(IngestError::Interrupted {
+                            recording: input.to_path_buf(),
+                        });
+                    }
                 }
                 match by_channel.get(&m.channel).copied() {
                     None | Some(Slot::Filtered) => {}

@@ -44,7 +44,15 @@ pub fn expand_inputs(given: &[String]) -> Result<Vec<Input>, IngestError> {
                 });
             }
             if p.is_dir() && !lfdpipe_formats::is_bag_dir(&p) {
-                out.extend(recordings_in(&p)?.into_iter().map(|r| Input {
+                let found = recordings_in(&p)?;
+                if found.is_empty() {
+                    return Err(IngestError::Input(format!(
+                        "{}: no recordings in this folder or below it (lfdpipe reads .mcap and .bag \
+                         files, ROS 2 bag folders with a metadata.yaml, and bare .db3 files)",
+                        p.display()
+                    )));
+                }
+                out.extend(found.into_iter().map(|r| Input {
                     display: r.display().to_string(),
                     path: r,
                 }));
@@ -85,19 +93,32 @@ fn recordings_in(dir: &Path) -> Result<Vec<PathBuf>, IngestError> {
     Ok(found)
 }
 
-/// Names for each recording's folder in the output: the file stem, made unique.
+/// Names for each recording's folder in the output: the file stem (`run1.bag` → `run1`, which
+/// pipelines rely on). Where two inputs share a stem (`tf_example.bag` and the bag folder
+/// `tf_example/`), each is named by its whole file or folder name instead, so neither name
+/// depends on the order the inputs came in; names still equal after that get `-2`, `-3`, ….
 fn folder_names(inputs: &[Input]) -> Vec<String> {
+    let name_of = |i: &Input, whole: bool| {
+        let part = if whole {
+            i.path.file_name()
+        } else {
+            i.path.file_stem().or_else(|| i.path.file_name())
+        };
+        let name = part
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_else(|| "recording".into());
+        super::export::topic_file_stem(&name)
+    };
+    let mut stems: HashMap<String, usize> = HashMap::new();
+    for i in inputs {
+        *stems.entry(name_of(i, false)).or_insert(0) += 1;
+    }
     let mut seen: HashMap<String, usize> = HashMap::new();
     inputs
         .iter()
         .map(|i| {
-            let stem = i
-                .path
-                .file_stem()
-                .or_else(|| i.path.file_name())
-                .map(|s| s.to_string_lossy().into_owned())
-                .unwrap_or_else(|| "recording".into());
-            let stem = super::export::topic_file_stem(&stem);
+            let stem = name_of(i, false);
+            let stem = if stems[&stem] > 1 { name_of(i, true) } else { stem };
             let n = seen.entry(stem.clone()).or_insert(0);
             *n += 1;
             if *n == 1 {
@@ -158,7 +179,14 @@ fn ingest_into(
         inputs
             .par_iter()
             .enumerate()
-            .map(|(k, i)| stage_recording(&i.path, &i.display, &names[k], out, opts, &|b, m| report(k, b, m)))
+            .map(|(k, i)| {
+                if opts.interrupted.is_some_and(|stop| stop()) {
+                    return Err(IngestError::Interrupted {
+                        recording: i.path.clone(),
+                    });
+                }
+                stage_recording(&i.path, &i.display, &names[k], out, opts, &|b, m| report(k, b, m))
+            })
             .collect()
     });
     // On any error the staged folders are dropped, which removes them.

@@ -51,8 +51,9 @@ enum Work<'a> {
         level: ZstdLevel,
         descr: ColumnDescPtr,
     },
+    /// Boxed: a column writer is large beside a float leaf, and most work is float leaves.
     General {
-        writer: ArrowColumnWriter,
+        writer: Box<ArrowColumnWriter>,
         leaf: ArrowLeafColumn,
     },
 }
@@ -73,7 +74,15 @@ impl TableWriter {
         let mut props = props;
         // The Arrow schema travels in the footer, as ArrowWriter does, so readers get back
         // timestamps, durations and fixed-size lists rather than their Parquet encodings.
-        add_encoded_arrow_schema_to_metadata(&schema, &mut props);
+        // Its metadata carries the file's key-value pairs, where pyarrow's read_table and polars
+        // look for them (as lfdpipe_table::write_parquet writes them).
+        let pairs: Vec<(String, String)> = props
+            .key_value_metadata()
+            .into_iter()
+            .flatten()
+            .filter_map(|kv| Some((kv.key.clone(), kv.value.clone()?)))
+            .collect();
+        add_encoded_arrow_schema_to_metadata(&lfdpipe_table::with_schema_metadata(&schema, &pairs), &mut props);
         let props = Arc::new(props);
         let file = SerializedFileWriter::new(file, parquet_schema.root_schema_ptr(), props.clone())?;
         let columns = ArrowRowGroupWriterFactory::try_new(&file, schema.clone())?;
@@ -137,7 +146,10 @@ impl TableWriter {
                     writers
                         .into_iter()
                         .zip(compute_leaves(field, column)?)
-                        .map(|(writer, leaf)| Work::General { writer, leaf }),
+                        .map(|(writer, leaf)| Work::General {
+                            writer: Box::new(writer),
+                            leaf,
+                        }),
                 ),
             }
         }
@@ -392,14 +404,6 @@ mod tests {
     }
 
     #[test]
-    fn float_columns_asked_for_another_codec_take_the_general_writer() {
-        let dir = tempfile::tempdir().unwrap();
-        let path = dir.path().join("t.parquet");
-        let b = batch(200, 4.0);
-        write_with(&path, std::slice::from_ref(&b), parquet::basic::Compression::SNAPPY);
-        assert_eq!(read(&path, None), b);
-        let file = SerializedFileReader::new(File::open(&path).unwrap()).unwrap();
-    #[test]
     fn noise_that_zstd_cannot_shrink_is_stored_as_it_is_and_reads_back() {
         // Every bit random: zstd would grow each page, so pages are written uncompressed
         // (`is_compressed = false`), and readers must still get the values back bit for bit.
@@ -426,9 +430,19 @@ mod tests {
         let column = file.metadata().row_group(0).column(0).clone();
         // Stored as they are: the chunk is no smaller than the values (plus page headers).
         assert!(column.compressed_size() >= 300_000 * 8, "{}", column.compressed_size());
-        assert!(column.encodings().any(|e| e == parquet::basic::Encoding::BYTE_STREAM_SPLIT));
+        assert!(column
+            .encodings()
+            .any(|e| e == parquet::basic::Encoding::BYTE_STREAM_SPLIT));
     }
 
+    #[test]
+    fn float_columns_asked_for_another_codec_take_the_general_writer() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("t.parquet");
+        let b = batch(200, 4.0);
+        write_with(&path, std::slice::from_ref(&b), parquet::basic::Compression::SNAPPY);
+        assert_eq!(read(&path, None), b);
+        let file = SerializedFileReader::new(File::open(&path).unwrap()).unwrap();
         let group = file.metadata().row_group(0);
         let ranges = (0..group.num_columns())
             .map(|i| group.column(i))

@@ -46,7 +46,50 @@ pub fn dep_covers_out(dep: &str, out: &str) -> bool {
     }
 }
 
+/// The errors of each stage's own declaration: an unknown kind, a `cmd` where none is taken
+/// or missing where one is needed, a `${param}` the stage lacks, and what the kind's check
+/// refuses (bad params, outs). Every stage is checked.
+pub(crate) fn stage_errors(p: &PipelineSpec, registry: &Registry) -> Vec<PipelineError> {
+    let err = |line: usize, stage: &str, message: String| PipelineError::Stage {
+        file: p.file.clone(),
+        line,
+        stage: stage.to_string(),
+        message,
+    };
+    let mut errors = Vec::new();
+    for st in &p.stages {
+        let Some(kind) = registry.get(&st.kind) else {
+            errors.push(err(
+                st.kind_line,
+                &st.name,
+                format!(
+                    "unknown kind `{}`; known kinds: {}",
+                    st.kind,
+                    registry.names().join(", ")
+                ),
+            ));
+            continue;
+        };
+        match (&st.cmd, kind.takes_cmd()) {
+            (None, true) => errors.push(err(st.line, &st.name, format!("kind `{}` needs a `cmd`", st.kind))),
+            (Some(c), false) => errors.push(err(c.line, &st.name, format!("kind `{}` takes no `cmd`", st.kind))),
+            _ => {}
+        }
+        if let Some(c) = &st.cmd {
+            if let Err(m) = super::spec::substitute(&c.value, &st.params) {
+                errors.push(err(c.line, &st.name, m));
+            }
+        }
+        if let Err(m) = kind.check(st) {
+            errors.push(err(st.line, &st.name, m.to_string()));
+        }
+    }
+    errors
+}
+
 impl Dag {
+    /// The graph of a pipeline, after checking it: every error is reported (by line, a cycle
+    /// last), not only the first.
     pub fn build(p: &PipelineSpec, registry: &Registry) -> Result<Dag, PipelineError> {
         let n = p.stages.len();
         let err = |line: usize, stage: &str, message: String| PipelineError::Stage {
@@ -61,32 +104,7 @@ impl Dag {
                 p.file.display()
             )));
         }
-        for st in &p.stages {
-            let Some(kind) = registry.get(&st.kind) else {
-                return Err(err(
-                    st.kind_line,
-                    &st.name,
-                    format!(
-                        "unknown kind `{}`; known kinds: {}",
-                        st.kind,
-                        registry.names().join(", ")
-                    ),
-                ));
-            };
-            match (&st.cmd, kind.takes_cmd()) {
-                (None, true) => return Err(err(st.line, &st.name, format!("kind `{}` needs a `cmd`", st.kind))),
-                (Some(c), false) => return Err(err(c.line, &st.name, format!("kind `{}` takes no `cmd`", st.kind))),
-                _ => {}
-            }
-            if let Some(c) = &st.cmd {
-                if let Err(m) = super::spec::substitute(&c.value, &st.params) {
-                    return Err(err(c.line, &st.name, m));
-                }
-            }
-            if let Err(m) = kind.check(st) {
-                return Err(err(st.line, &st.name, m.to_string()));
-            }
-        }
+        let mut errors = stage_errors(p, registry);
         // Outs may not clash, within a stage or across stages.
         let all_outs: Vec<(usize, &super::spec::Located<String>)> = p
             .stages
@@ -98,7 +116,7 @@ impl Dag {
             for (j, ob) in all_outs.iter().skip(a + 1) {
                 if overlaps(&oa.value, &ob.value) {
                     let (si, sj) = (&p.stages[*i].name, &p.stages[*j].name);
-                    return Err(err(ob.line, sj, format!(
+                    errors.push(err(ob.line, sj, format!(
                         "out `{}` clashes with out `{}` of stage `{si}`: two outputs may not be the same path or lie inside each other",
                         ob.value, oa.value
                     )));
@@ -107,6 +125,7 @@ impl Dag {
         }
         let mut upstream = vec![BTreeSet::new(); n];
         let mut downstream = vec![BTreeSet::new(); n];
+        let mut cycles = Vec::new();
         for (i, st) in p.stages.iter().enumerate() {
             for dep in &st.deps {
                 let mut made_by_stage = false;
@@ -114,17 +133,18 @@ impl Dag {
                     if other.outs.iter().any(|o| dep_covers_out(&dep.value, &o.value)) {
                         made_by_stage = true;
                         if i == j {
-                            return Err(PipelineError::Cycle {
+                            cycles.push(PipelineError::Cycle {
                                 file: p.file.clone(),
                                 cycle: format!("{0} → {0} (dep `{1}` is its own out)", st.name, dep.value),
                             });
+                            continue;
                         }
                         upstream[i].insert(j);
                         downstream[j].insert(i);
                     }
                 }
                 if !made_by_stage && !dep_exists(p, &dep.value) {
-                    return Err(err(
+                    errors.push(err(
                         dep.line,
                         &st.name,
                         format!(
@@ -143,7 +163,17 @@ impl Dag {
                 .map(|&i| p.stages[i].name.as_str())
                 .collect::<Vec<_>>()
                 .join(" → "),
-        })?;
+        });
+        errors.sort_by_key(|e| e.line());
+        errors.extend(cycles);
+        let order = match order {
+            Ok(order) => order,
+            Err(cycle) => {
+                errors.push(cycle);
+                Vec::new()
+            }
+        };
+        PipelineError::collect(errors)?;
         Ok(Dag {
             upstream,
             downstream,

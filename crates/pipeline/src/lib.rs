@@ -9,6 +9,7 @@ mod dag;
 mod digest;
 mod error;
 mod key;
+mod load;
 mod plan;
 mod resolve;
 mod runner;
@@ -19,6 +20,7 @@ mod store;
 
 pub use dag::Dag;
 pub use error::PipelineError;
+pub use load::load;
 pub use runner::{plan, run, RunOptions, RunReport, StageReport, Status, STAGE_THREAD_PREFIX};
 pub use spec::{Located, PipelineSpec, StageSpec};
 pub use stage::{

@@ -8,15 +8,19 @@ use super::spec::{absolute, substitute, PipelineSpec, StageSpec};
 use super::statcache::StatCache;
 use super::store::{ActionRecord, RestoreError, Store};
 use super::{PipelineError, Registry};
+use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::fs;
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
+use std::time::{SystemTime, UNIX_EPOCH};
 
-/// Where a pipeline keeps its cache and workspace state.
-pub struct Engine<'a> {
-    pub spec: &'a PipelineSpec,
-    pub registry: &'a Registry,
+/// Where a pipeline keeps its cache and workspace state. It holds its own copy of the spec
+/// and the registry (which shares the kinds), so that stage threads may outlive a run that
+/// was interrupted.
+pub struct Engine {
+    pub spec: PipelineSpec,
+    pub registry: Registry,
     pub store: Store,
     pub stat: StatCache,
     /// Outputs known so far (this run's, or upstream records' when planning).
@@ -50,12 +54,8 @@ pub fn default_cache_dir(spec: &PipelineSpec) -> PathBuf {
     spec.dir.join(".lfdpipe").join("cache")
 }
 
-impl<'a> Engine<'a> {
-    pub fn open(
-        spec: &'a PipelineSpec,
-        registry: &'a Registry,
-        cache_dir: Option<&Path>,
-    ) -> Result<Self, PipelineError> {
+impl Engine {
+    pub fn open(spec: &PipelineSpec, registry: &Registry, cache_dir: Option<&Path>) -> Result<Self, PipelineError> {
         let cache_dir = cache_dir
             .map(|c| c.to_path_buf())
             .unwrap_or_else(|| default_cache_dir(spec));
@@ -69,8 +69,8 @@ impl<'a> Engine<'a> {
         let state_dir = spec.dir.join(".lfdpipe").join("state").join(&file_name);
         let log_dir = spec.dir.join(".lfdpipe").join("logs");
         Ok(Engine {
-            spec,
-            registry,
+            spec: spec.clone(),
+            registry: registry.clone(),
             store,
             stat,
             known: Mutex::default(),
@@ -79,7 +79,7 @@ impl<'a> Engine<'a> {
         })
     }
 
-    pub fn stage(&self, i: usize) -> &'a StageSpec {
+    pub fn stage(&self, i: usize) -> &StageSpec {
         &self.spec.stages[i]
     }
 
@@ -166,6 +166,35 @@ impl<'a> Engine<'a> {
                 let _ = lfdpipe_fsx::write_atomic(&key_path, state.key.as_bytes());
             }
         }
+    }
+
+    /// The log file of a stage.
+    pub fn log_path(&self, stage: &str) -> PathBuf {
+        self.log_dir.join(format!("{stage}.log"))
+    }
+
+    fn failure_path(&self, stage: &str) -> PathBuf {
+        self.state_dir.join("failed").join(format!("{stage}.json"))
+    }
+
+    /// Remember that `stage` failed, for `status`.
+    pub fn record_failure(&self, stage: &str, failure: &Failure) {
+        if let Ok(bytes) = serde_json::to_vec_pretty(failure) {
+            // Losing it loses only what `status` can say about the failure.
+            let _ = lfdpipe_fsx::write_atomic(self.failure_path(stage), &bytes);
+        }
+    }
+
+    /// Forget a failure of `stage` (it has since succeeded).
+    pub fn clear_failure(&self, stage: &str) {
+        let _ = fs::remove_file(self.failure_path(stage));
+    }
+
+    /// The last recorded failure of `stage`, if it has not succeeded since.
+    pub fn last_failure(&self, stage: &str) -> Option<Failure> {
+        fs::read(self.failure_path(stage))
+            .ok()
+            .and_then(|b| serde_json::from_slice(&b).ok())
     }
 
     pub fn why_stale(&self, stage: &str, prepared: &Prepared) -> String {
@@ -258,6 +287,42 @@ impl<'a> Engine<'a> {
     }
 }
 
+/// A stage's last failure, kept in `.lfdpipe/state/<pipeline>/failed/<stage>.json` until it
+/// succeeds.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Failure {
+    /// The stage's key when it failed (none when its inputs could not be read).
+    pub key: Option<String>,
+    /// When, in ISO 8601 UTC.
+    pub at: String,
+    /// Its log, relative to the pipeline's directory.
+    pub log: String,
+    /// Why, as the run reported it.
+    pub reason: String,
+}
+
+/// A time as ISO 8601 UTC to the second: `2024-05-01T12:34:56Z`.
+pub fn iso8601_utc(t: SystemTime) -> String {
+    let secs = t.duration_since(UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0);
+    let (days, rem) = (secs / 86_400, secs % 86_400);
+    // Civil date from days since 1970-01-01 (H. Hinnant's algorithm).
+    let z = days as i64 + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z.rem_euclid(146_097);
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let day = doy - (153 * mp + 2) / 5 + 1;
+    let month = if mp < 10 { mp + 3 } else { mp - 9 };
+    let year = yoe + era * 400 + i64::from(month <= 2);
+    format!(
+        "{year:04}-{month:02}-{day:02}T{:02}:{:02}:{:02}Z",
+        rem / 3600,
+        rem % 3600 / 60,
+        rem % 60
+    )
+}
+
 /// `out` joined with a file path inside it ("" is the out itself).
 pub fn join_rel(out: &str, inner: &str) -> String {
     if inner.is_empty() {
@@ -279,4 +344,19 @@ pub fn collect_files(root: &Path, dir: &Path, out: &mut Vec<String>) -> std::io:
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::time::Duration;
+
+    #[test]
+    fn times_are_iso8601_utc() {
+        let at = |secs| iso8601_utc(UNIX_EPOCH + Duration::from_secs(secs));
+        assert_eq!(at(0), "1970-01-01T00:00:00Z");
+        assert_eq!(at(951_782_400), "2000-02-29T00:00:00Z");
+        assert_eq!(at(1_714_566_896), "2024-05-01T12:34:56Z");
+        assert_eq!(at(4_102_444_799), "2099-12-31T23:59:59Z");
+    }
 }

@@ -6,6 +6,7 @@ use std::collections::BTreeMap;
 use std::error::Error;
 use std::fmt;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 /// A boxed cause: any error that can cross threads.
 pub type BoxError = Box<dyn Error + Send + Sync + 'static>;
@@ -403,10 +404,10 @@ pub trait Stage: Send + Sync {
     fn run(&self, ctx: &StageContext) -> Result<(), StageError>;
 }
 
-/// The stage kinds a pipeline may use.
-#[derive(Default)]
+/// The stage kinds a pipeline may use. Cloning shares the kinds.
+#[derive(Default, Clone)]
 pub struct Registry {
-    kinds: BTreeMap<&'static str, Box<dyn Stage>>,
+    kinds: BTreeMap<&'static str, Arc<dyn Stage>>,
 }
 
 impl Registry {
@@ -415,7 +416,7 @@ impl Registry {
     }
 
     pub fn register(&mut self, stage: Box<dyn Stage>) {
-        self.kinds.insert(stage.kind(), stage);
+        self.kinds.insert(stage.kind(), Arc::from(stage));
     }
 
     pub fn get(&self, kind: &str) -> Option<&dyn Stage> {

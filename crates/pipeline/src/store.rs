@@ -106,6 +106,20 @@ impl Store {
         lfdpipe_fsx::temp_path_for(&self.root.join("tmp").join(what))
     }
 
+    /// Remove the temporary files this process left in the store (an interrupted run); other
+    /// runs' are theirs.
+    pub fn remove_own_temps(&self) {
+        let own = format!(".tmp-{}-", std::process::id());
+        let Ok(entries) = fs::read_dir(self.root.join("tmp")) else {
+            return;
+        };
+        for e in entries.flatten() {
+            if e.file_name().to_string_lossy().contains(&own) {
+                let _ = fs::remove_file(e.path());
+            }
+        }
+    }
+
     /// Copy `src` into the store while hashing it. Returns its digest and size.
     pub fn insert_file(&self, src: &Path) -> io::Result<(Digest, u64)> {
         let tmp = self.temp("object");

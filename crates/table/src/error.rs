@@ -40,6 +40,9 @@ pub enum TableError {
     },
     #[error("{path}: {message}")]
     Invalid { path: PathBuf, message: String },
+    /// Statistics asked of what is not there or holds no numbers; the message names the files.
+    #[error("{message}")]
+    Stats { message: String },
     /// An episode's row range does not hold that episode's frames.
     #[error("{path} episode {episode}: its frames {from}..{to} are not in frames.parquet; were the two tables written together?")]
     EpisodeFrames {

@@ -20,6 +20,7 @@ mod segments;
 mod spec;
 mod stats;
 pub mod tables;
+mod time;
 
 pub use dataset::Dataset;
 pub use error::TableError;
@@ -32,12 +33,15 @@ pub use mdp::{
     TransitionRows,
 };
 pub use metrics::{Column as MetricsColumn, Metrics, MetricsTable};
-pub use parquet_io::{read_parquet, read_validated, validate_schema, write_parquet, ParquetTable};
+pub use parquet_io::{
+    read_parquet, read_validated, validate_schema, with_schema_metadata, write_parquet, ParquetTable,
+};
 pub use predictions::Predictions;
 pub use segments::Segments;
 pub use spec::{f32_vector, same_shape, struct_of, timestamp_ns, type_name, utf8_list};
 pub use spec::{ColumnSpec, ColumnType, Extra, TableSpec};
-pub use stats::{quantile_sorted, to_lerobot_json, ElementStats, Skipped, StatsAccumulator, QUANTILES};
+pub use stats::{quantile_sorted, table_stats, to_lerobot_json, ElementStats, Skipped, StatsAccumulator, QUANTILES};
+pub use time::iso8601_utc;
 
 /// Results of the table layer.
 pub type Result<T, E = TableError> = std::result::Result<T, E>;
