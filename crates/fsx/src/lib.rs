@@ -1,7 +1,11 @@
-//! Small filesystem helpers shared by the layers: atomic writes, so nothing half-written is ever
-//! left where a reader would trust it.
+//! Small helpers shared by the layers: atomic writes, so nothing half-written is ever left where
+//! a reader would trust it; and times as people read them (ISO 8601 UTC), which the pipeline's
+//! status and the tables' inspect both print.
 //!
 //! The bottom of the workspace: depends on nothing but std.
+
+mod time;
+pub use time::iso8601_utc;
 
 use std::fs::{self, File};
 use std::io::{self, Seek, SeekFrom, Write};

@@ -5,7 +5,7 @@ use super::parquet_io::{read_parquet, validate_schema};
 use super::spec::type_name;
 use super::stats::{ElementStats, StatsAccumulator, QUANTILES};
 use super::tables::{by_name, element_names};
-use super::time::iso8601_utc;
+use lfdpipe_fsx::iso8601_utc;
 use super::TableError;
 use arrow::array::{Array, AsArray};
 use arrow::datatypes::{

@@ -20,7 +20,6 @@ mod segments;
 mod spec;
 mod stats;
 pub mod tables;
-mod time;
 
 pub use dataset::Dataset;
 pub use error::TableError;
@@ -41,7 +40,7 @@ pub use segments::Segments;
 pub use spec::{f32_vector, same_shape, struct_of, timestamp_ns, type_name, utf8_list};
 pub use spec::{ColumnSpec, ColumnType, Extra, TableSpec};
 pub use stats::{quantile_sorted, table_stats, to_lerobot_json, ElementStats, Skipped, StatsAccumulator, QUANTILES};
-pub use time::iso8601_utc;
+pub use lfdpipe_fsx::iso8601_utc;
 
 /// Results of the table layer.
 pub type Result<T, E = TableError> = std::result::Result<T, E>;
