@@ -5,7 +5,6 @@ use super::parquet_io::{read_parquet, validate_schema};
 use super::spec::type_name;
 use super::stats::{ElementStats, StatsAccumulator, QUANTILES};
 use super::tables::{by_name, element_names};
-use lfdpipe_fsx::iso8601_utc;
 use super::TableError;
 use arrow::array::{Array, AsArray};
 use arrow::datatypes::{
@@ -15,6 +14,7 @@ use arrow::datatypes::{
     UInt32Type, UInt64Type, UInt8Type,
 };
 use arrow::util::display::{ArrayFormatter, FormatOptions};
+use lfdpipe_fsx::iso8601_utc;
 use serde_json::{json, Value};
 use std::path::Path;
 

@@ -26,6 +26,7 @@ pub use error::TableError;
 pub use frames::{episodes_batch, read_episodes, write_episodes, Episode, Frames, Label};
 pub use gbr_features::{GbrFeatures, PARAMS_KEY as GBR_PARAMS_KEY};
 pub use inspect::{inspect as inspect_table, is_parquet, ColumnInfo, Inspection};
+pub use lfdpipe_fsx::iso8601_utc;
 pub use mdp::{
     read_expectations, read_features, read_initial, read_transitions, write_expectations, write_features,
     write_initial, write_policy, write_reward, write_transitions, write_weights, Expectation, FeatureRows, MdpInfo,
@@ -40,7 +41,6 @@ pub use segments::Segments;
 pub use spec::{f32_vector, same_shape, struct_of, timestamp_ns, type_name, utf8_list};
 pub use spec::{ColumnSpec, ColumnType, Extra, TableSpec};
 pub use stats::{quantile_sorted, table_stats, to_lerobot_json, ElementStats, Skipped, StatsAccumulator, QUANTILES};
-pub use lfdpipe_fsx::iso8601_utc;
 
 /// Results of the table layer.
 pub type Result<T, E = TableError> = std::result::Result<T, E>;
