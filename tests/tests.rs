@@ -24,5 +24,6 @@ mod social_recordings;
 mod synth_recordings;
 mod tables;
 mod taco_stages;
+mod tf_lookups;
 mod thesis_pipeline;
 mod trajectories;

@@ -1,6 +1,7 @@
 //! The command line: parses, calls the library, prints. No logic of its own.
 
 mod print;
+mod tf_tree;
 
 use anyhow::{bail, Context, Result};
 use clap::{Args, Parser, Subcommand, ValueEnum};
@@ -141,6 +142,10 @@ enum Command {
         /// epoch), first_log_time_iso, last_log_time_iso, from_index, problems, topics}.
         #[arg(long)]
         json: bool,
+        /// A recording's TF tree (tf2_msgs/TFMessage topics): each link parent → child with its
+        /// topic, rate, count and time range, static links marked, frames with two parents.
+        #[arg(long)]
+        tf: bool,
     },
     /// Print the table schemas, or write/check them as JSON files.
     Schema {
@@ -412,7 +417,10 @@ fn dispatch(cli: Cli) -> Result<i32> {
             Ok(0)
         }
         Command::Ingest(args) => ingest(args, cli.quiet),
-        Command::Inspect { file, head, json } => {
+        Command::Inspect { file, head, json, tf } => {
+            if tf {
+                return tf_tree::inspect(&file, json);
+            }
             if is_parquet(&file) {
                 let info = inspect_table(&file, head)?;
                 print::inspection(&info, json);

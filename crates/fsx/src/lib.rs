@@ -5,7 +5,7 @@
 //! The bottom of the workspace: depends on nothing but std.
 
 mod time;
-pub use time::iso8601_utc;
+pub use time::{iso8601_utc, iso8601_utc_millis, utc_year};
 
 use std::fs::{self, File};
 use std::io::{self, Seek, SeekFrom, Write};

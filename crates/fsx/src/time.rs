@@ -18,6 +18,22 @@ pub fn iso8601_utc(ns: i64) -> String {
     format!("{y:04}-{m:02}-{d:02}T{hh:02}:{mm:02}:{ss:02}{fraction}Z")
 }
 
+/// `ns` as ISO 8601 in UTC to the millisecond, always with three digits (times in a column of
+/// them line up): `2024-05-01T12:00:00.000Z`.
+pub fn iso8601_utc_millis(ns: i64) -> String {
+    let millis = ns - ns.rem_euclid(1_000_000);
+    let text = iso8601_utc(millis);
+    match text.strip_suffix('Z') {
+        Some(whole) if !whole.contains('.') => format!("{whole}.000Z"),
+        _ => text,
+    }
+}
+
+/// The UTC year of `ns` nanoseconds since the epoch.
+pub fn utc_year(ns: i64) -> i64 {
+    civil_from_days(ns.div_euclid(1_000_000_000).div_euclid(86_400)).0
+}
+
 /// Year, month (1–12) and day (1–31) of the day `z` days after 1970-01-01, in the proleptic
 /// Gregorian calendar (H. Hinnant's `civil_from_days`).
 fn civil_from_days(z: i64) -> (i64, i64, i64) {

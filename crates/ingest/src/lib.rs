@@ -26,9 +26,10 @@ pub use error::IngestError;
 pub use export::{ingest_recording, topic_file_stem, IngestOptions, Kept, RecordingSummary, TopicSummary, Undecodable};
 pub use run::{expand_inputs, ingest_all, write_inventory, Input};
 pub use trajectory::map::{
-    Align, Clock, ExtraColumn, LabelSource, MapError, SketchSource, Split, TopicField, TrajectoryMap, VectorPart,
+    Align, Clock, ExtraColumn, LabelSource, MapError, SketchSource, Source, Split, TopicField, TrajectoryMap,
+    VectorPart,
 };
-pub use trajectory::{ingest_trajectories, LabelCounts, Timings, TrajectorySummary};
+pub use trajectory::{ingest_trajectories, tf_tree, LabelCounts, TfTree, Timings, TrajectorySummary, TreeLink};
 
 /// Results of ingest.
 pub type Result<T, E = IngestError> = std::result::Result<T, E>;

@@ -1,8 +1,9 @@
 //! Reading the topics a map needs out of one recording: each message is decoded, and only
 //! the mapped fields are kept (one Arrow array per field path), with the sample times.
 
-use super::fieldpath::FieldPath;
-use super::map::{Clock, TrajectoryMap};
+use super::fieldpath::{FieldPath, Seen};
+use super::map::{is_static_tf_topic, Clock, TrajectoryMap};
+use super::tf::TfBuffer;
 use crate::decode::ChannelDecoder;
 use crate::IngestError;
 use arrow::array::{Array, ArrayRef, AsArray, RecordBatch, UInt32Array};
@@ -26,12 +27,17 @@ pub struct TopicSamples {
     pub paths: Vec<FieldPath>,
     /// Whether times are the messages' header stamps (else log times).
     pub header_times: bool,
+    /// Per path, the names seen at its selections by value.
+    pub seen: Vec<Seen>,
 }
 
 impl TopicSamples {
     pub fn column(&self, path: &FieldPath) -> &ArrayRef {
-        let i = self.paths.iter().position(|p| p == path).expect("path was requested");
-        &self.values[i]
+        &self.values[self.path_index(path)]
+    }
+
+    pub fn path_index(&self, path: &FieldPath) -> usize {
+        self.paths.iter().position(|p| p == path).expect("path was requested")
     }
 }
 
@@ -41,6 +47,8 @@ pub struct Collected {
     pub report: ReadReport,
     /// Messages on mapped topics that did not decode (skipped under --recover), in words.
     pub skipped: Vec<String>,
+    /// The TF links, when the map has lookups (or the tree was asked for).
+    pub tf: Option<TfBuffer>,
 }
 
 struct Pending {
@@ -51,6 +59,9 @@ struct Pending {
     chunks: Vec<Vec<ArrayRef>>,
     decode_errors: u64,
     header: bool,
+    seen: Vec<Seen>,
+    /// A TF topic (its transforms go to the TF buffer).
+    tf: bool,
 }
 
 /// The field paths each topic of the map is read for.
@@ -63,12 +74,16 @@ pub fn requested_paths(map: &TrajectoryMap) -> HashMap<String, Vec<FieldPath>> {
         }
     };
     for part in map.state.iter().chain(&map.action) {
-        for f in &part.fields {
-            add(&part.topic, f);
+        if let Some(topic) = part.source.topic() {
+            for f in &part.fields {
+                add(topic, &f.path);
+            }
         }
     }
     for c in &map.columns {
-        add(&c.source.topic, &c.source.field);
+        if let Some(topic) = c.source.topic() {
+            add(topic, &c.field.path);
+        }
     }
     use super::map::{LabelSource, SketchSource, Split};
     if let Split::Marker(tf) = &map.split {
@@ -80,6 +95,11 @@ pub fn requested_paths(map: &TrajectoryMap) -> HashMap<String, Vec<FieldPath>> {
     if let SketchSource::Topic(tf) = &map.sketch {
         add(&tf.topic, &tf.field);
     }
+    if !map.lookups().is_empty() {
+        for t in &map.tf_topics {
+            out.entry(t.clone()).or_default();
+        }
+    }
     out
 }
 
@@ -89,17 +109,35 @@ fn header_stamp() -> FieldPath {
 
 impl Pending {
     /// Take the decoded rows out of the decoder, keeping only the requested fields.
-    fn flush(&mut self, input: &Path, paths: &[FieldPath], clock: Clock) -> Result<(), IngestError> {
+    fn flush(
+        &mut self,
+        input: &Path,
+        paths: &[FieldPath],
+        clock: Clock,
+        tf: &mut Option<TfBuffer>,
+    ) -> Result<(), IngestError> {
         if self.decoder.rows() == 0 {
             return Ok(());
         }
         let batch = self.decoder.take_batch().map_err(IngestError::Batch)?;
-        self.header = clock == Clock::Header && batch.column_by_name("header").is_some();
         let bad = |what: String| IngestError::Input(format!("{}: topic `{}`: {what}", input.display(), self.topic));
+        if let (true, Some(buffer)) = (self.tf, tf.as_mut()) {
+            buffer
+                .add_batch(&batch, &self.topic, is_static_tf_topic(&self.topic), clock)
+                .map_err(|e| IngestError::Input(format!("{}: {e}", input.display())))?;
+            if paths.is_empty() {
+                return Ok(());
+            }
+        }
+        self.header = clock == Clock::Header && batch.column_by_name("header").is_some();
         self.times.extend(times_of(&batch, clock).map_err(&bad)?);
         let mut arrays = Vec::with_capacity(paths.len());
-        for p in paths {
-            arrays.push(p.extract(&batch).map_err(|e| bad(format!("field `{p}`: {e}")))?);
+        self.seen.resize(paths.len(), Seen::default());
+        for (p, seen) in paths.iter().zip(&mut self.seen) {
+            arrays.push(
+                p.extract_seen(&batch, seen)
+                    .map_err(|e| bad(format!("field `{p}`: {e}")))?,
+            );
         }
         self.chunks.push(arrays);
         Ok(())
@@ -125,9 +163,10 @@ fn times_of(batch: &RecordBatch, clock: Clock) -> Result<Vec<i64>, String> {
     Ok(ints.values().to_vec())
 }
 
-/// Read `input`, decoding only the topics of `paths`.
+/// Read `input`, decoding only the topics of `paths`; the transforms of `tf_topics` go to
+/// `tf` (when given).
 // Long by design: the sink closure holds the per-topic state of one read; splitting it would mean a struct of borrowed state for one caller.
-#[allow(clippy::too_many_lines)]
+#[allow(clippy::too_many_lines, clippy::too_many_arguments)]
 pub fn collect(
     input: &Path,
     format: Format,
@@ -135,6 +174,8 @@ pub fn collect(
     clock: Clock,
     recover: bool,
     progress: &(dyn Fn(u64) + Sync),
+    mut tf: Option<TfBuffer>,
+    tf_topics: &[String],
 ) -> Result<Collected, IngestError> {
     let mut pending: Vec<Pending> = Vec::new();
     let mut by_channel: HashMap<u32, Option<usize>> = HashMap::new();
@@ -183,6 +224,8 @@ pub fn collect(
                     chunks: Vec::new(),
                     decode_errors: 0,
                     header: false,
+                    seen: Vec::new(),
+                    tf: tf_topics.contains(&ch.topic),
                 });
                 by_channel.insert(ch.id, Some(pending.len() - 1));
             }
@@ -214,7 +257,7 @@ pub fn collect(
                     p.decode_errors += 1;
                 } else if p.decoder.rows() >= BATCH_ROWS {
                     let topic_paths = &paths[&p.topic];
-                    p.flush(input, topic_paths, clock)?;
+                    p.flush(input, topic_paths, clock, &mut tf)?;
                 }
             }
         }
@@ -225,7 +268,7 @@ pub fn collect(
     let mut topics = HashMap::new();
     for mut p in pending {
         let topic_paths = paths[&p.topic].clone();
-        p.flush(input, &topic_paths, clock)?;
+        p.flush(input, &topic_paths, clock, &mut tf)?;
         let values = (0..topic_paths.len())
             .map(|k| {
                 let parts: Vec<&dyn Array> = p.chunks.iter().map(|c| c[k].as_ref()).collect();
@@ -242,16 +285,25 @@ pub fn collect(
             topic: p.topic.clone(),
             times: p.times,
             values,
+            seen: {
+                let mut seen = p.seen;
+                seen.resize(topic_paths.len(), Seen::default());
+                seen
+            },
             paths: topic_paths,
             header_times: p.header,
         };
         sort_by_time(&mut samples)?;
         topics.insert(p.topic, samples);
     }
+    if let Some(t) = tf.as_mut() {
+        t.finish();
+    }
     Ok(Collected {
         topics,
         report,
         skipped,
+        tf,
     })
 }
 

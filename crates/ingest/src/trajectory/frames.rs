@@ -1,17 +1,21 @@
 //! One recording's samples → episodes of fixed-rate frames: split into episodes, lay each
-//! episode's frame grid over the span where every mapped topic has samples, align each topic
-//! onto it, and drop (and count) the frames some topic is too stale for.
+//! episode's frame grid over the span where every stream has samples, align each stream onto
+//! it ([`super::streams`]), and drop (and count) the frames some stream is too stale for. When
+//! an episode gives no frames, or fewer than half of what its length allows, say why
+//! ([`super::diagnose`]).
 
 use super::align::{frame_grid, gaps, pick, Pick};
 use super::collect::TopicSamples;
-use super::fieldpath::{is_number, FieldPath};
+use super::diagnose::{diagnose, UnitRange};
+use super::fieldpath::FieldPath;
 use super::map::{Align, LabelSource, SketchSource, Split, TopicField, TrajectoryMap};
+use super::streams::{tf_struct, ColumnRef, Plan, Prepared, TopicStream};
+use super::tf::TfBuffer;
 use arrow::array::{Array, ArrayRef, AsArray, Float64Array, UInt32Array};
-use arrow::buffer::ScalarBuffer;
 use arrow::datatypes::{DataType, Float64Type};
 use lfdpipe_table::Label;
-use std::borrow::Cow;
 use std::collections::HashMap;
+use std::sync::Arc;
 
 /// Frames of one episode, before global indices are assigned.
 #[derive(Debug, Clone)]
@@ -27,17 +31,56 @@ pub struct EpisodeFrames {
     pub columns: Vec<ArrayRef>,
 }
 
-/// How one topic fared over a recording's episodes.
+/// How one stream (a topic, a selection of one, or a TF lookup) fared over a recording's
+/// episodes.
 #[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
 pub struct TopicStats {
+    /// The topic; `topic:selection` for the messages holding a selected element;
+    /// `tf(PARENT, CHILD)` for a lookup.
     pub topic: String,
-    /// Samples inside the episodes' frame spans.
+    /// Samples inside the episodes' frame spans (a lookup: of its dynamic links).
     pub samples: u64,
-    /// Frames dropped because this topic had no fresh enough sample.
+    /// Frames dropped because this stream had no fresh enough sample.
     pub dropped_frames: u64,
     /// Stretches without a sample longer than max_staleness.
     pub gaps: u64,
     pub longest_gap_s: f64,
+    /// A lookup's dynamic links, each with its own count of stale frames.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub links: Vec<LinkStats>,
+}
+
+/// One dynamic link of a TF lookup.
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
+pub struct LinkStats {
+    /// `parent → child`
+    pub link: String,
+    pub topic: String,
+    pub samples: u64,
+    pub dropped_frames: u64,
+    pub gaps: u64,
+    pub longest_gap_s: f64,
+}
+
+impl TopicStats {
+    /// Add another recording's counts of the same stream.
+    pub fn add(&mut self, t: &TopicStats) {
+        self.samples += t.samples;
+        self.dropped_frames += t.dropped_frames;
+        self.gaps += t.gaps;
+        self.longest_gap_s = self.longest_gap_s.max(t.longest_gap_s);
+        for l in &t.links {
+            match self.links.iter_mut().find(|x| x.link == l.link) {
+                Some(x) => {
+                    x.samples += l.samples;
+                    x.dropped_frames += l.dropped_frames;
+                    x.gaps += l.gaps;
+                    x.longest_gap_s = x.longest_gap_s.max(l.longest_gap_s);
+                }
+                None => self.links.push(l.clone()),
+            }
+        }
+    }
 }
 
 #[derive(Debug, Clone, Default)]
@@ -46,79 +89,12 @@ pub struct RecordingFrames {
     pub topics: Vec<TopicStats>,
     /// Frames dropped (a frame stale on two topics counts once here).
     pub dropped_frames: u64,
-    /// Episodes that gave no frames, in words.
-    pub empty_episodes: Vec<String>,
-}
-
-/// A topic prepared for alignment: only samples whose mapped numbers are all present. In the
-/// common case of no missing values nothing is copied: times and numbers are borrowed.
-struct Aligned<'a> {
-    samples: &'a TopicSamples,
-    times: Cow<'a, [i64]>,
-    /// Row of `samples` for each kept sample (`None`: all rows are kept).
-    rows: Option<Vec<u32>>,
-    /// Numbers of each state/action field of this topic, per kept sample.
-    numbers: HashMap<FieldPath, ScalarBuffer<f64>>,
-}
-
-fn numbers_of(array: &ArrayRef, what: &str) -> Result<Float64Array, String> {
-    if !is_number(array.data_type()) {
-        return Err(format!(
-            "`{what}` is {}, but state and action take numbers; map it under [columns] instead",
-            lfdpipe_table::type_name(array.data_type())
-        ));
-    }
-    let f = arrow::compute::cast(array, &DataType::Float64).map_err(|e| format!("`{what}`: {e}"))?;
-    Ok(f.as_primitive::<Float64Type>().clone())
-}
-
-impl<'a> Aligned<'a> {
-    fn new(samples: &'a TopicSamples, number_paths: &[FieldPath]) -> Result<Aligned<'a>, String> {
-        let mut cols = Vec::new();
-        for p in number_paths {
-            cols.push(numbers_of(samples.column(p), &format!("{}:{p}", samples.topic))?);
-        }
-        if cols.iter().all(|c| c.null_count() == 0) {
-            return Ok(Aligned {
-                samples,
-                times: Cow::Borrowed(&samples.times),
-                rows: None,
-                numbers: number_paths
-                    .iter()
-                    .cloned()
-                    .zip(cols.iter().map(|c| c.values().clone()))
-                    .collect(),
-            });
-        }
-        let rows: Vec<u32> = (0..samples.times.len())
-            .filter(|&r| cols.iter().all(|c| c.is_valid(r)))
-            .map(|r| r as u32)
-            .collect();
-        let numbers = number_paths
-            .iter()
-            .zip(&cols)
-            .map(|(p, c)| (p.clone(), rows.iter().map(|&r| c.value(r as usize)).collect()))
-            .collect();
-        Ok(Aligned {
-            samples,
-            times: Cow::Owned(rows.iter().map(|&r| samples.times[r as usize]).collect()),
-            rows: Some(rows),
-            numbers,
-        })
-    }
-
-    /// The row of `samples` of kept sample `i`.
-    fn row(&self, i: usize) -> u32 {
-        match &self.rows {
-            Some(rows) => rows[i],
-            None => i as u32,
-        }
-    }
-
-    /// Kept samples with times in `[from, to)`.
-    fn range(&self, from: i64, to: i64) -> std::ops::Range<usize> {
-        self.times.partition_point(|&t| t < from)..self.times.partition_point(|&t| t < to)
-    }
+    /// Episodes that gave no frames or few, in words (with the diagnosis).
+    pub warnings: Vec<String>,
+    /// Episodes that gave no frames.
+    pub empty: usize,
+    /// Seconds spent on TF lookups (their links' alignment and the composition).
+    pub tf_s: f64,
 }
 
 /// Values of a field as text, for labels, sketches and episode markers.
@@ -247,132 +223,242 @@ fn episode_sketch(
 
 /// Frames and episodes of one recording. `file_labels` are labels from a sidecar file, per
 /// episode of this recording (missing ones are unknown).
-// Long by design: one frame-grid build: the grid, the as-of alignment of every column and the episode cut share their locals.
+// Long by design: one frame-grid build: the grid, the alignment of every stream and the episode cut share their locals.
 #[allow(clippy::too_many_lines)]
 pub fn build(
     map: &TrajectoryMap,
     topics: &HashMap<String, TopicSamples>,
+    tf: Option<&TfBuffer>,
     rec: &str,
     file_labels: &dyn Fn(usize) -> Option<Label>,
 ) -> Result<RecordingFrames, String> {
-    let frame_topics = map.frame_topics();
-    // State/action fields of each topic, to be read as numbers.
-    let mut number_paths: HashMap<&str, Vec<FieldPath>> = HashMap::new();
-    for part in map.state.iter().chain(&map.action) {
-        let v = number_paths.entry(part.topic.as_str()).or_default();
-        for f in &part.fields {
-            if !v.contains(f) {
-                v.push(f.clone());
-            }
+    let plan = Plan::new(map);
+    let mut tf_s = 0.0;
+    let timed = |tf_s: &mut f64, is_tf: bool, started: std::time::Instant| {
+        if is_tf {
+            *tf_s += started.elapsed().as_secs_f64();
         }
+    };
+    let is_tf: Vec<bool> = plan
+        .streams
+        .iter()
+        .map(|d| matches!(d.source, super::map::Source::Tf { .. }))
+        .collect();
+    let prepared: Vec<Prepared> = plan
+        .streams
+        .iter()
+        .map(|d| Prepared::new(d, topics, tf, rec, &|t| missing_topic(t, rec)))
+        .collect::<Result<_, _>>()?;
+    let units: Vec<_> = prepared.iter().map(Prepared::units).collect();
+    if units.iter().all(Vec::is_empty) {
+        return Err(format!(
+            "{rec}: every key of the map is a TF lookup through static links only: frames need a topic or a dynamic link to run along"
+        ));
     }
-    let mut aligned: Vec<Aligned> = Vec::new();
-    for t in &frame_topics {
-        let s = topics.get(*t).ok_or_else(|| missing_topic(t, rec))?;
-        aligned.push(
-            Aligned::new(s, number_paths.get(t).map(Vec::as_slice).unwrap_or(&[]))
-                .map_err(|e| format!("{rec}: {e}"))?,
-        );
-    }
-    let index_of = |t: &str| frame_topics.iter().position(|x| *x == t).expect("frame topic");
     let mut out = RecordingFrames {
-        topics: frame_topics
+        topics: plan
+            .streams
             .iter()
-            .map(|t| TopicStats {
-                topic: t.to_string(),
+            .zip(&units)
+            .zip(&prepared)
+            .map(|((d, us), p)| TopicStats {
+                topic: d.name.clone(),
+                links: match p {
+                    Prepared::Tf(_) => us
+                        .iter()
+                        .map(|u| LinkStats {
+                            link: u.name.clone(),
+                            topic: u.topic.clone(),
+                            ..Default::default()
+                        })
+                        .collect(),
+                    Prepared::Topic(_) => Vec::new(),
+                },
                 ..Default::default()
             })
             .collect(),
         ..Default::default()
     };
     for (k, span) in episode_spans(map, topics, rec)?.into_iter().enumerate() {
-        let ranges: Vec<_> = aligned.iter().map(|a| a.range(span.0, span.1)).collect();
-        if let Some(i) = ranges.iter().position(|r| r.is_empty()) {
-            out.empty_episodes.push(format!(
-                "{rec}: episode {k}: topic `{}` has no samples in it; no frames",
-                frame_topics[i]
+        // Per stream, per unit: its samples in the episode.
+        let ranges: Vec<Vec<std::ops::Range<usize>>> = units
+            .iter()
+            .map(|us| us.iter().map(|u| in_range(u.times, span.0, span.1)).collect())
+            .collect();
+        let diag = |kept: usize, stale: &[(String, u64)], grid: usize| {
+            let ranges: Vec<UnitRange> = units
+                .iter()
+                .zip(&ranges)
+                .flat_map(|(us, rs)| us.iter().zip(rs))
+                .map(|(u, r)| UnitRange {
+                    name: u.name.clone(),
+                    first_last: (!r.is_empty()).then(|| (u.times[r.start], u.times[r.end - 1])),
+                    count: r.len(),
+                    header_times: u.header_times,
+                })
+                .collect();
+            diagnose(&ranges, stale, map.clock, kept, grid)
+        };
+        let empty_unit = units
+            .iter()
+            .zip(&ranges)
+            .flat_map(|(us, rs)| us.iter().zip(rs))
+            .find(|(_, r)| r.is_empty());
+        if let Some((u, _)) = empty_unit {
+            out.empty += 1;
+            out.warnings.push(format!(
+                "{rec}: episode {k}: `{}` has no samples in it; no frames{}",
+                u.name,
+                diag(0, &[], 0)
             ));
             continue;
         }
-        let start = aligned
+        let firsts = units
             .iter()
             .zip(&ranges)
-            .map(|(a, r)| a.times[r.start])
-            .max()
-            .expect("topics");
-        let end = aligned
-            .iter()
-            .zip(&ranges)
-            .map(|(a, r)| a.times[r.end - 1])
-            .min()
-            .expect("topics");
+            .flat_map(|(us, rs)| us.iter().zip(rs).map(|(u, r)| (u.times[r.start], u.times[r.end - 1])));
+        let (start, end) = firsts.fold((i64::MIN, i64::MAX), |(s, e), (a, b)| (s.max(a), e.min(b)));
         let grid = frame_grid(start, end, map.fps);
         if grid.is_empty() {
-            out.empty_episodes.push(format!(
-                "{rec}: episode {k}: the mapped topics never overlap in time (one ends before another starts); no frames"
+            out.empty += 1;
+            out.warnings.push(format!(
+                "{rec}: episode {k}: the mapped topics never overlap in time (one ends before another starts); no frames{}",
+                diag(0, &[], 0)
             ));
             continue;
         }
-        // Picks per topic, relative to the topic's range.
-        let picks: Vec<Vec<Option<Pick>>> = aligned
+        // Picks per stream, per unit, relative to the unit's range.
+        let picks: Vec<Vec<Vec<Option<Pick>>>> = plan
+            .streams
             .iter()
+            .zip(&units)
             .zip(&ranges)
-            .map(|(a, r)| pick(&a.times[r.clone()], &grid, map.align, map.max_staleness_ns))
+            .enumerate()
+            .map(|(i, ((d, us), rs))| {
+                let started = std::time::Instant::now();
+                let p = us
+                    .iter()
+                    .zip(rs)
+                    .map(|(u, r)| pick(&u.times[r.clone()], &grid, d.align, d.max_staleness_ns))
+                    .collect();
+                timed(&mut tf_s, is_tf[i], started);
+                p
+            })
             .collect();
-        let keep: Vec<bool> = (0..grid.len()).map(|f| picks.iter().all(|p| p[f].is_some())).collect();
-        for (i, (a, r)) in aligned.iter().zip(&ranges).enumerate() {
+        let fresh: Vec<Vec<bool>> = picks
+            .iter()
+            .map(|ps| (0..grid.len()).map(|f| ps.iter().all(|p| p[f].is_some())).collect())
+            .collect();
+        let keep: Vec<bool> = (0..grid.len()).map(|f| fresh.iter().all(|s| s[f])).collect();
+        let mut stale: Vec<(String, u64)> = Vec::new();
+        for (i, d) in plan.streams.iter().enumerate() {
             let st = &mut out.topics[i];
-            let times = &a.times[r.clone()];
-            st.samples += times.iter().filter(|&&t| t >= start && t <= end).count() as u64;
-            st.dropped_frames += picks[i].iter().filter(|p| p.is_none()).count() as u64;
-            let (g, longest) = gaps(times, start, end, map.max_staleness_ns);
-            st.gaps += g;
-            st.longest_gap_s = st.longest_gap_s.max(longest as f64 / 1e9);
+            let dropped = fresh[i].iter().filter(|x| !**x).count() as u64;
+            st.dropped_frames += dropped;
+            for (j, (u, r)) in units[i].iter().zip(&ranges[i]).enumerate() {
+                let times = &u.times[r.clone()];
+                let samples = times.iter().filter(|&&t| t >= start && t <= end).count() as u64;
+                let (g, longest) = gaps(times, start, end, d.max_staleness_ns);
+                st.samples += samples;
+                st.gaps += g;
+                st.longest_gap_s = st.longest_gap_s.max(longest as f64 / 1e9);
+                let unit_dropped = picks[i][j].iter().filter(|p| p.is_none()).count() as u64;
+                if let Some(l) = st.links.get_mut(j) {
+                    l.samples += samples;
+                    l.dropped_frames += unit_dropped;
+                    l.gaps += g;
+                    l.longest_gap_s = l.longest_gap_s.max(longest as f64 / 1e9);
+                }
+                let name = if st.links.is_empty() {
+                    d.name.clone()
+                } else {
+                    format!("{} ({})", d.name, u.name)
+                };
+                stale.push((name, unit_dropped));
+            }
         }
         out.dropped_frames += keep.iter().filter(|k| !**k).count() as u64;
         let frames: Vec<usize> = (0..grid.len()).filter(|&f| keep[f]).collect();
+        // What the episode's length allows: its topics' whole span at the frame rate.
+        let (lo, hi) = units
+            .iter()
+            .zip(&ranges)
+            .flat_map(|(us, rs)| us.iter().zip(rs).map(|(u, r)| (u.times[r.start], u.times[r.end - 1])))
+            .fold((i64::MAX, i64::MIN), |(s, e), (a, b)| (s.min(a), e.max(b)));
+        let allowed = (hi.saturating_sub(lo) as f64 * map.fps / 1e9).floor() as usize + 1;
         if frames.is_empty() {
-            out.empty_episodes.push(format!(
-                "{rec}: episode {k}: every frame was dropped as stale (max_staleness too small for the topics' rates?)"
+            out.empty += 1;
+            out.warnings.push(format!(
+                "{rec}: episode {k}: every frame was dropped as stale (max_staleness too small for the topics' rates?){}",
+                diag(0, &stale, grid.len())
             ));
             continue;
         }
-        let vector = |parts: &[super::map::VectorPart]| -> Vec<f32> {
-            // Resolve every element to (topic, its values) once, not once per frame.
-            let aligned = &aligned;
-            let elements: Vec<(usize, &[f64])> = parts
-                .iter()
-                .flat_map(|part| {
-                    let i = index_of(&part.topic);
-                    part.fields.iter().map(move |f| (i, &aligned[i].numbers[f][..]))
-                })
-                .collect();
+        if frames.len() * 2 < allowed {
+            out.warnings.push(format!(
+                "{rec}: episode {k}: {} frame(s), fewer than half of the {allowed} its {:.3} s allow{}",
+                frames.len(),
+                hi.saturating_sub(lo) as f64 / 1e9,
+                diag(frames.len(), &stale, grid.len())
+            ));
+        }
+        // Each stream's picks at the kept frames, per unit, relative to the whole series.
+        let kept_picks: Vec<Vec<Vec<Pick>>> = picks
+            .iter()
+            .zip(&ranges)
+            .map(|(ps, rs)| {
+                ps.iter()
+                    .zip(rs)
+                    .map(|(p, r)| frames.iter().map(|&f| shift(p[f].expect("kept"), r.start)).collect())
+                    .collect()
+            })
+            .collect();
+        let numbers: Vec<Vec<Vec<f64>>> = plan
+            .streams
+            .iter()
+            .zip(&prepared)
+            .zip(&kept_picks)
+            .enumerate()
+            .map(|(i, ((d, p), kp))| {
+                let started = std::time::Instant::now();
+                let n = p.numbers(d, kp, frames.len());
+                timed(&mut tf_s, is_tf[i], started);
+                n
+            })
+            .collect();
+        let vector = |elements: &[(usize, usize)]| -> Vec<f32> {
+            let columns: Vec<&[f64]> = elements.iter().map(|&(s, n)| &numbers[s][n][..]).collect();
             let mut v = Vec::with_capacity(frames.len() * elements.len());
-            for &f in &frames {
-                for &(i, values) in &elements {
-                    let p = shift(picks[i][f].expect("kept"), ranges[i].start);
-                    v.push(p.value(values) as f32);
-                }
+            for f in 0..frames.len() {
+                v.extend(columns.iter().map(|c| c[f] as f32));
             }
             v
         };
-        let state = vector(&map.state);
-        let action = vector(&map.action);
+        let state = vector(&plan.state);
+        let action = vector(&plan.action);
         let mut columns = Vec::new();
-        for c in &map.columns {
-            let i = index_of(&c.source.topic);
-            let a = &aligned[i];
-            let base = ranges[i].start;
-            let picked: Vec<Pick> = frames
-                .iter()
-                .map(|&f| shift(picks[i][f].expect("kept"), base))
-                .collect();
-            columns.push(column_values(a, &c.source.field, &picked, map.align).map_err(|e| {
-                format!(
-                    "{rec}: column `{}` from `{}:{}`: {e}",
-                    c.name, c.source.topic, c.source.field
-                )
-            })?);
+        for (c, r) in map.columns.iter().zip(&plan.columns) {
+            let what = |e: String| format!("{rec}: column `{}` from `{}:{}`: {e}", c.name, c.topic, c.field);
+            let col = match *r {
+                ColumnRef::Field { stream, field } => {
+                    let t = prepared[stream].topic().expect("a topic stream");
+                    let d = &plan.streams[stream];
+                    column_values(t, &d.fields[field], &kept_picks[stream][0], d.align).map_err(what)?
+                }
+                ColumnRef::Number { stream, number } => {
+                    Arc::new(Float64Array::from(numbers[stream][number].clone())) as ArrayRef
+                }
+                ColumnRef::TfStruct { stream, rotation } => {
+                    let started = std::time::Instant::now();
+                    let c = tf_struct(
+                        &prepared[stream].transforms(&kept_picks[stream], frames.len()),
+                        rotation,
+                    );
+                    timed(&mut tf_s, true, started);
+                    c
+                }
+            };
+            columns.push(col);
         }
         out.episodes.push(EpisodeFrames {
             label: episode_label(map, topics, span, file_labels(k), rec)?,
@@ -384,7 +470,12 @@ pub fn build(
             columns,
         });
     }
+    out.tf_s = tf_s;
     Ok(out)
+}
+
+fn in_range(times: &[i64], from: i64, to: i64) -> std::ops::Range<usize> {
+    times.partition_point(|&t| t < from)..times.partition_point(|&t| t < to)
 }
 
 fn shift(p: Pick, base: usize) -> Pick {
@@ -394,9 +485,14 @@ fn shift(p: Pick, base: usize) -> Pick {
     }
 }
 
+fn numbers_of(array: &ArrayRef, what: &str) -> Result<Float64Array, String> {
+    let f = arrow::compute::cast(array, &DataType::Float64).map_err(|e| format!("`{what}`: {e}"))?;
+    Ok(f.as_primitive::<Float64Type>().clone())
+}
+
 /// An extra column's value per frame: floats interpolate under `linear`, everything else
 /// (integers, labels, lists, structs) is taken as-of.
-fn column_values(a: &Aligned, field: &FieldPath, picks: &[Pick], align: Align) -> Result<ArrayRef, String> {
+fn column_values(a: &TopicStream, field: &FieldPath, picks: &[Pick], align: Align) -> Result<ArrayRef, String> {
     let col = a.samples.column(field);
     let float = matches!(
         col.data_type(),
@@ -423,4 +519,197 @@ fn column_values(a: &Aligned, field: &FieldPath, picks: &[Pick], align: Align) -
     }
     let rows: UInt32Array = picks.iter().map(|p| Some(a.row(p.at_or_before()))).collect();
     arrow::compute::take(col.as_ref(), &rows, None).map_err(|e| e.to_string())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::fieldpath::Seen;
+    use super::*;
+    use arrow::array::{Float64Builder, ListBuilder, RecordBatch, StringBuilder, StructArray};
+    use arrow::datatypes::{Field, Schema};
+    use std::path::Path;
+
+    /// A topic's samples as collect() makes them: `paths` extracted from `batch`.
+    fn samples(topic: &str, batch: &RecordBatch, times: Vec<i64>, paths: &[&str]) -> TopicSamples {
+        let paths: Vec<FieldPath> = paths.iter().map(|p| FieldPath::parse(p).unwrap()).collect();
+        let mut seen = vec![Seen::default(); paths.len()];
+        let values = paths
+            .iter()
+            .zip(&mut seen)
+            .map(|(p, s)| p.extract_seen(batch, s).unwrap())
+            .collect();
+        TopicSamples {
+            topic: topic.into(),
+            times,
+            values,
+            paths,
+            header_times: false,
+            seen,
+        }
+    }
+
+    /// JointState-like messages: per message, (name, position) pairs in its own order.
+    fn joints(messages: &[Vec<(&str, f64)>]) -> RecordBatch {
+        let mut names = ListBuilder::new(StringBuilder::new());
+        let mut pos = ListBuilder::new(Float64Builder::new());
+        for m in messages {
+            for (n, p) in m {
+                names.values().append_value(n);
+                pos.values().append_value(*p);
+            }
+            names.append(true);
+            pos.append(true);
+        }
+        let (names, pos) = (names.finish(), pos.finish());
+        let schema = Schema::new(vec![
+            Field::new("name", names.data_type().clone(), true),
+            Field::new("position", pos.data_type().clone(), true),
+        ]);
+        RecordBatch::try_new(Arc::new(schema), vec![Arc::new(names), Arc::new(pos)]).unwrap()
+    }
+
+    fn scalar(v: Vec<f64>) -> RecordBatch {
+        let a = Arc::new(Float64Array::from(v)) as ArrayRef;
+        RecordBatch::try_new(
+            Arc::new(Schema::new(vec![Field::new("data", DataType::Float64, false)])),
+            vec![a],
+        )
+        .unwrap()
+    }
+
+    const MS: i64 = 1_000_000;
+
+    #[test]
+    fn a_selected_joint_samples_only_the_messages_holding_it() {
+        let map = |joint: &str| {
+            TrajectoryMap::parse(
+                &format!("fps = 10\nmax_staleness = 0.05\n[state]\n\"/joints\" = ['position[name=\"{joint}\"]']\n[action]\n\"/cmd\" = [\"data\"]\n"),
+                Path::new("m.toml"),
+            )
+            .unwrap()
+        };
+        let j = joints(&[
+            vec![("elbow", 1.0), ("wrist", 9.0)],
+            vec![("wrist", 9.1), ("/elbow", 1.1), ("shoulder", 5.0)],
+            vec![("wrist", 9.2)],
+            vec![("shoulder", 5.3), ("elbow", 1.3)],
+        ]);
+        let times = vec![0, 100 * MS, 200 * MS, 300 * MS];
+        let mut topics = HashMap::new();
+        topics.insert(
+            "/joints".to_string(),
+            samples(
+                "/joints",
+                &j,
+                times.clone(),
+                &["position[name=\"elbow\"]", "position[name=\"knee\"]"],
+            ),
+        );
+        topics.insert(
+            "/cmd".to_string(),
+            samples("/cmd", &scalar(vec![0.0, 0.1, 0.2, 0.3]), times, &["data"]),
+        );
+        let out = build(&map("elbow"), &topics, None, "r.bag", &|_| None).unwrap();
+        let e = &out.episodes[0];
+        // The message at 200 ms has no elbow: that frame is stale, not a sample of 9.2.
+        assert_eq!(e.frame_index, vec![0, 1, 3]);
+        assert_eq!(e.state, vec![1.0, 1.1, 1.3]);
+        assert_eq!(out.topics[0].topic, "/joints:position[name=\"elbow\"]");
+        assert_eq!(out.topics[0].dropped_frames, 1);
+        let err = build(&map("knee"), &topics, None, "r.bag", &|_| None).err().unwrap();
+        assert!(
+            err.contains("r.bag: topic `/joints`")
+                && err.contains("name = \"knee\"")
+                && err.contains("the names present are elbow, shoulder, wrist"),
+            "{err}"
+        );
+    }
+
+    /// Orientations turning about z at 1 rad per 100 ms, as a quaternion struct column.
+    fn orientations(n: usize) -> RecordBatch {
+        let f = |v: Vec<f64>| Arc::new(Float64Array::from(v)) as ArrayRef;
+        let yaw: Vec<f64> = (0..n).map(|i| i as f64).collect();
+        let q = StructArray::from(vec![
+            (Arc::new(Field::new("x", DataType::Float64, false)), f(vec![0.0; n])),
+            (Arc::new(Field::new("y", DataType::Float64, false)), f(vec![0.0; n])),
+            (
+                Arc::new(Field::new("z", DataType::Float64, false)),
+                f(yaw.iter().map(|y| (y / 2.0).sin()).collect()),
+            ),
+            (
+                Arc::new(Field::new("w", DataType::Float64, false)),
+                f(yaw.iter().map(|y| (y / 2.0).cos()).collect()),
+            ),
+        ]);
+        let schema = Schema::new(vec![Field::new("orientation", q.data_type().clone(), false)]);
+        RecordBatch::try_new(Arc::new(schema), vec![Arc::new(q)]).unwrap()
+    }
+
+    #[test]
+    fn yaw_unwraps_and_slerps_and_a_slow_topic_has_its_own_staleness() {
+        let map = TrajectoryMap::parse(
+            "fps = 20\nmax_staleness = 0.1\nalign = \"linear\"\n[state]\n\"/pose\" = [\"yaw(orientation)\", \"unwrap(yaw(orientation))\"]\n\"/slow\" = { fields = [\"data\"], max_staleness = 1.0, align = \"asof\" }\n[action]\n\"/cmd\" = [\"data\"]\n",
+            Path::new("m.toml"),
+        )
+        .unwrap();
+        let n = 8;
+        let times: Vec<i64> = (0..n as i64).map(|i| i * 100 * MS).collect();
+        let mut topics = HashMap::new();
+        topics.insert(
+            "/pose".to_string(),
+            samples("/pose", &orientations(n), times.clone(), &["orientation"]),
+        );
+        topics.insert(
+            "/cmd".to_string(),
+            samples("/cmd", &scalar(vec![0.0; n]), times.clone(), &["data"]),
+        );
+        topics.insert(
+            "/slow".to_string(),
+            samples("/slow", &scalar(vec![7.0, 8.0]), vec![0, 500 * MS], &["data"]),
+        );
+        let out = build(&map, &topics, None, "r", &|_| None).unwrap();
+        let e = &out.episodes[0];
+        // From 0 to 500 ms (the slow topic's last sample), every 50 ms; nothing stale.
+        assert_eq!(e.frame_index, (0..11).collect::<Vec<_>>());
+        for (f, s) in e.state.chunks(3).enumerate() {
+            let turned = f as f64 * 0.5; // rad, halfway frames slerped
+            let wrapped = (turned + std::f64::consts::PI).rem_euclid(2.0 * std::f64::consts::PI) - std::f64::consts::PI;
+            assert!((s[0] as f64 - wrapped).abs() < 1e-6, "frame {f}: {s:?}");
+            assert!((s[1] as f64 - turned).abs() < 1e-6, "frame {f}: {s:?}");
+            assert_eq!(s[2], if f < 10 { 7.0 } else { 8.0 }, "as-of on its own");
+        }
+        assert!(out.warnings.is_empty(), "{:?}", out.warnings);
+    }
+
+    #[test]
+    fn few_frames_are_diagnosed() {
+        let map = TrajectoryMap::parse(
+            "fps = 10\nmax_staleness = 0.15\n[state]\n\"/amcl\" = [\"data\"]\n[action]\n\"/cmd\" = [\"data\"]\n",
+            Path::new("m.toml"),
+        )
+        .unwrap();
+        let fast: Vec<i64> = (0..=100).map(|i| i * 100 * MS).collect();
+        let mut topics = HashMap::new();
+        topics.insert(
+            "/cmd".to_string(),
+            samples("/cmd", &scalar(vec![0.0; 101]), fast, &["data"]),
+        );
+        topics.insert(
+            "/amcl".to_string(),
+            samples(
+                "/amcl",
+                &scalar(vec![1.0; 11]),
+                (0..=10).map(|i| i * 1000 * MS).collect(),
+                &["data"],
+            ),
+        );
+        let out = build(&map, &topics, None, "r.bag", &|_| None).unwrap();
+        let w = out.warnings.join("\n");
+        assert!(
+            w.contains("r.bag: episode 0: 21 frame(s), fewer than half of the 101"),
+            "{w}"
+        );
+        assert!(w.contains("`/amcl` made most frames stale (80 of 101"), "{w}");
+        assert!(w.contains("1970-01-01T00:00:10.000Z"), "{w}");
+    }
 }

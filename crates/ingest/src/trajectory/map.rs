@@ -1,7 +1,8 @@
 //! The map file: how recordings become trajectories (which topic fields make the state and
 //! the action, at what rate, how episodes are split and labelled). README "Trajectories".
 
-use super::fieldpath::FieldPath;
+use super::expr::{Expr, Func};
+use super::fieldpath::{normalize_name, FieldPath, Step};
 use std::path::{Path, PathBuf};
 
 /// Which time a sample is placed at.
@@ -30,18 +31,83 @@ pub struct TopicField {
     pub field: FieldPath,
 }
 
-/// The fields of one topic that fill part of a vector (state or action), in order.
-#[derive(Debug, Clone, PartialEq)]
-pub struct VectorPart {
-    pub topic: String,
-    pub fields: Vec<FieldPath>,
+/// Where a map key's values come from: a topic, or a TF lookup `tf(PARENT, CHILD)` composed
+/// from the TF topics.
+#[derive(Debug, Clone, PartialEq, Eq, Hash)]
+pub enum Source {
+    Topic(String),
+    /// The transform of `child` in `parent`'s frame (names without a leading `/`).
+    Tf {
+        parent: String,
+        child: String,
+    },
 }
 
-/// An extra frames column taken from one topic field (`observation.people`, `subtask_index`).
+impl Source {
+    /// A key as written: `tf(PARENT, CHILD)` is a lookup, anything else a topic.
+    fn parse(key: &str) -> Result<Source, String> {
+        let Some(inner) = key.trim().strip_prefix("tf(") else {
+            return Ok(Source::Topic(key.to_string()));
+        };
+        let shape = || format!("`{key}`: a TF lookup is written \"tf(PARENT, CHILD)\", e.g. \"tf(odom, base_link)\"");
+        let inner = inner.strip_suffix(')').ok_or_else(shape)?;
+        let (parent, child) = inner.split_once(',').ok_or_else(shape)?;
+        let (parent, child) = (normalize_name(parent.trim()), normalize_name(child.trim()));
+        let ok = |s: &str| !s.is_empty() && !s.contains([',', '(', ')', ' ']);
+        if !ok(parent) || !ok(child) {
+            return Err(shape());
+        }
+        if parent == child {
+            return Err(format!(
+                "`{key}`: a frame's transform to itself is the identity; name two frames"
+            ));
+        }
+        Ok(Source::Tf {
+            parent: parent.to_string(),
+            child: child.to_string(),
+        })
+    }
+
+    pub fn topic(&self) -> Option<&str> {
+        match self {
+            Source::Topic(t) => Some(t),
+            Source::Tf { .. } => None,
+        }
+    }
+}
+
+impl std::fmt::Display for Source {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Source::Topic(t) => f.write_str(t),
+            Source::Tf { parent, child } => write!(f, "tf({parent}, {child})"),
+        }
+    }
+}
+
+/// The fields of one topic (or TF lookup) that fill part of a vector (state or action), in
+/// order, with how that key is aligned.
+#[derive(Debug, Clone, PartialEq)]
+pub struct VectorPart {
+    /// The key as written in the map.
+    pub topic: String,
+    pub source: Source,
+    pub fields: Vec<Expr>,
+    pub align: Align,
+    pub max_staleness_ns: i64,
+}
+
+/// An extra frames column taken from one topic field (`observation.people`, `subtask_index`)
+/// or TF lookup field.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ExtraColumn {
     pub name: String,
-    pub source: TopicField,
+    /// `topic` as written and the field's path (a function of a field becomes a float64 column).
+    pub topic: String,
+    pub source: Source,
+    pub field: Expr,
+    pub align: Align,
+    pub max_staleness_ns: i64,
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -86,6 +152,17 @@ pub struct TrajectoryMap {
     pub split: Split,
     pub label: LabelSource,
     pub sketch: SketchSource,
+    /// Topics the TF tree is read from (tf2_msgs/TFMessage); a topic whose name ends in
+    /// `tf_static` holds static links.
+    pub tf_topics: Vec<String>,
+}
+
+/// The fields a TF lookup has.
+pub const TF_FIELDS: &str = "translation.x, translation.y, translation.z and rotation (rotation.x … rotation.w, canonical with w ≥ 0, or yaw(rotation), pitch(rotation), roll(rotation))";
+
+/// Whether a topic of `[tf] topics` holds static links.
+pub fn is_static_tf_topic(topic: &str) -> bool {
+    topic.ends_with("tf_static")
 }
 
 /// A problem with a map file, naming the file, the key and what to write instead.
@@ -136,6 +213,7 @@ impl TrajectoryMap {
             "action_names",
             "columns",
             "episode",
+            "tf",
         ];
         if let Some(k) = t.keys().find(|k| !KEYS.contains(&k.as_str())) {
             return Err(err(format!("unknown key `{k}`; a map has {}", KEYS.join(", "))));
@@ -169,22 +247,21 @@ impl TrajectoryMap {
             Some(Some("linear")) => Align::Linear,
             _ => return Err(err("`align` must be \"asof\" or \"linear\"".into())),
         };
-        let max_staleness = match t.get("max_staleness") {
-            None => 2.5 / fps,
-            Some(toml::Value::Integer(i)) => *i as f64,
-            Some(toml::Value::Float(f)) => *f,
-            Some(_) => return Err(err("`max_staleness` must be a number of seconds, e.g. 0.25".into())),
+        let max_staleness_ns = match t.get("max_staleness") {
+            None => seconds_ns(2.5 / fps),
+            Some(v) => staleness(v, "max_staleness").map_err(err)?,
         };
-        if !(0.0..1e9).contains(&max_staleness) {
-            return Err(err(format!(
-                "`max_staleness` must be a non-negative number of seconds, got {max_staleness}"
-            )));
-        }
-        let state = vector_parts(t, "state", &err)?;
-        let action = vector_parts(t, "action", &err)?;
+        let defaults = Defaults {
+            align,
+            max_staleness_ns,
+        };
+        let state = vector_parts(t, "state", defaults, &err)?;
+        let action = vector_parts(t, "action", defaults, &err)?;
         let state_names = names(t, "state_names", &state, &err)?;
         let action_names = names(t, "action_names", &action, &err)?;
-        let columns = extra_columns(t, &err)?;
+        let columns = extra_columns(t, defaults, &err)?;
+        let tf_topics = tf_topics(t, &err)?;
+        same_settings_per_source(&state, &action, &columns).map_err(err)?;
         let episode = match t.get("episode") {
             None => toml::Table::new(),
             Some(toml::Value::Table(e)) => e.clone(),
@@ -251,7 +328,7 @@ impl TrajectoryMap {
             fps,
             clock,
             align,
-            max_staleness_ns: (max_staleness * 1e9).round() as i64,
+            max_staleness_ns,
             state,
             action,
             state_names,
@@ -260,19 +337,39 @@ impl TrajectoryMap {
             split,
             label,
             sketch,
+            tf_topics,
         })
     }
 
+    /// The TF lookups of the map, each once: (parent, child).
+    pub fn lookups(&self) -> Vec<(&str, &str)> {
+        let mut out: Vec<(&str, &str)> = Vec::new();
+        let sources = self
+            .state
+            .iter()
+            .chain(&self.action)
+            .map(|p| &p.source)
+            .chain(self.columns.iter().map(|c| &c.source));
+        for s in sources {
+            if let Source::Tf { parent, child } = s {
+                if !out.contains(&(parent.as_str(), child.as_str())) {
+                    out.push((parent, child));
+                }
+            }
+        }
+        out
+    }
+
     /// Every topic the frames are built from (state, action and extra columns), each once,
-    /// in the order they first appear.
+    /// in the order they first appear (not the TF topics of lookups).
     pub fn frame_topics(&self) -> Vec<&str> {
         let mut out: Vec<&str> = Vec::new();
         let all = self
             .state
             .iter()
             .chain(&self.action)
-            .map(|p| p.topic.as_str())
-            .chain(self.columns.iter().map(|c| c.source.topic.as_str()));
+            .filter_map(|p| p.source.topic())
+            .chain(self.columns.iter().filter_map(|c| c.source.topic()));
         for t in all {
             if !out.contains(&t) {
                 out.push(t);
@@ -281,9 +378,17 @@ impl TrajectoryMap {
         out
     }
 
-    /// Every topic the map reads, frames and episode markers alike.
+    /// Every topic the map reads, frames and episode markers alike (the TF topics when the map
+    /// has a lookup).
     pub fn all_topics(&self) -> Vec<&str> {
         let mut out = self.frame_topics();
+        if !self.lookups().is_empty() {
+            for t in &self.tf_topics {
+                if !out.contains(&t.as_str()) {
+                    out.push(t);
+                }
+            }
+        }
         let extra = [
             match &self.split {
                 Split::Marker(tf) => Some(tf.topic.as_str()),
@@ -307,9 +412,84 @@ impl TrajectoryMap {
     }
 }
 
-fn vector_parts(t: &toml::Table, key: &str, err: &dyn Fn(String) -> MapError) -> Result<Vec<VectorPart>, MapError> {
+/// The global alignment settings, which a key's own table may override.
+#[derive(Debug, Clone, Copy)]
+struct Defaults {
+    align: Align,
+    max_staleness_ns: i64,
+}
+
+fn seconds_ns(s: f64) -> i64 {
+    (s * 1e9).round() as i64
+}
+
+fn staleness(v: &toml::Value, key: &str) -> Result<i64, String> {
+    let s = match v {
+        toml::Value::Integer(i) => *i as f64,
+        toml::Value::Float(f) => *f,
+        _ => return Err(format!("`{key}` must be a number of seconds, e.g. 0.25")),
+    };
+    if !(0.0..1e9).contains(&s) {
+        return Err(format!("`{key}` must be a non-negative number of seconds, got {s}"));
+    }
+    Ok(seconds_ns(s))
+}
+
+fn align_of(v: &toml::Value, key: &str) -> Result<Align, String> {
+    match v.as_str() {
+        Some("asof") => Ok(Align::AsOf),
+        Some("linear") => Ok(Align::Linear),
+        _ => Err(format!("`{key}` must be \"asof\" or \"linear\"")),
+    }
+}
+
+/// A key's own `align` and `max_staleness`, over the defaults.
+fn settings(t: &toml::Table, key: &str, d: Defaults) -> Result<(Align, i64), String> {
+    let align = match t.get("align") {
+        None => d.align,
+        Some(v) => align_of(v, &format!("{key}.align"))?,
+    };
+    let stale = match t.get("max_staleness") {
+        None => d.max_staleness_ns,
+        Some(v) => staleness(v, &format!("{key}.max_staleness"))?,
+    };
+    Ok((align, stale))
+}
+
+/// A TF lookup's field: translation.x|y|z, rotation.x|y|z|w, a function of rotation; under
+/// [columns] also translation and rotation themselves.
+fn check_tf_field(e: &Expr, column: bool) -> Result<(), String> {
+    let names: Vec<&str> = e
+        .path
+        .steps
+        .iter()
+        .map(|s| match s {
+            Step::Field(n) => n.as_str(),
+            _ => "[",
+        })
+        .collect();
+    let ok = match (e.func, names.as_slice()) {
+        (Func::Value, ["translation", "x" | "y" | "z"]) => true,
+        (Func::Value, ["rotation", "x" | "y" | "z" | "w"]) => !e.unwrap,
+        (Func::Value, ["translation" | "rotation"]) => column && !e.unwrap,
+        (_, ["rotation"]) => true,
+        _ => false,
+    };
+    if ok {
+        Ok(())
+    } else {
+        Err(format!("field `{e}`: a TF lookup has {TF_FIELDS}"))
+    }
+}
+
+fn vector_parts(
+    t: &toml::Table,
+    key: &str,
+    d: Defaults,
+    err: &dyn Fn(String) -> MapError,
+) -> Result<Vec<VectorPart>, MapError> {
     let example = if key == "state" {
-        "[state]\n\"/odom\" = [\"pose.pose.position.x\", \"pose.pose.position.y\"]"
+        "[state]\n\"/odom\" = [\"pose.pose.position.x\", \"yaw(pose.pose.orientation)\"]\n\"/amcl_pose\" = { fields = [\"pose.pose.position.x\"], max_staleness = 2.0, align = \"linear\" }"
     } else {
         "[action]\n\"/cmd_vel\" = [\"linear.x\", \"angular.z\"]"
     };
@@ -327,27 +507,134 @@ fn vector_parts(t: &toml::Table, key: &str, err: &dyn Fn(String) -> MapError) ->
         }
     };
     let mut parts = Vec::new();
-    for (topic, fields) in table {
+    for (topic, value) in table {
+        let at = format!("{key}.\"{topic}\"");
+        let (fields, align, max_staleness_ns) = match value {
+            toml::Value::Table(own) => {
+                if let Some(k) = own
+                    .keys()
+                    .find(|k| !["fields", "max_staleness", "align"].contains(&k.as_str()))
+                {
+                    return Err(err(format!(
+                        "`{at}.{k}`: a topic's table has fields, max_staleness and align, e.g.\n{example}"
+                    )));
+                }
+                let (align, stale) = settings(own, &at, d).map_err(err)?;
+                let fields = own.get("fields").ok_or_else(|| {
+                    err(format!(
+                        "`{at}` needs `fields`, the list of field paths, e.g.\n{example}"
+                    ))
+                })?;
+                (fields, align, stale)
+            }
+            v => (v, d.align, d.max_staleness_ns),
+        };
         let list = fields.as_array().filter(|a| !a.is_empty()).ok_or_else(|| {
             err(format!(
-                "`{key}.\"{topic}\"` must be a non-empty list of field paths, e.g.\n{example}"
+                "`{at}` must be a non-empty list of field paths, e.g.\n{example}"
             ))
         })?;
-        let mut paths = Vec::new();
+        let source = Source::parse(topic).map_err(err)?;
+        let mut exprs = Vec::new();
         for f in list {
-            let s = f.as_str().ok_or_else(|| {
-                err(format!(
-                    "`{key}.\"{topic}\"`: field paths are strings like \"pose.pose.position.x\""
-                ))
-            })?;
-            paths.push(FieldPath::parse(s).map_err(|m| err(format!("`{key}.\"{topic}\"`: field `{s}`: {m}")))?);
+            let s = f
+                .as_str()
+                .ok_or_else(|| err(format!("`{at}`: field paths are strings like \"pose.pose.position.x\"")))?;
+            let e = Expr::parse(s).map_err(|m| err(format!("`{at}`: field `{s}`: {m}")))?;
+            if matches!(source, Source::Tf { .. }) {
+                check_tf_field(&e, false).map_err(|m| err(format!("`{at}`: {m}")))?;
+            }
+            exprs.push(e);
         }
         parts.push(VectorPart {
             topic: topic.clone(),
-            fields: paths,
+            source,
+            fields: exprs,
+            align,
+            max_staleness_ns,
         });
     }
     Ok(parts)
+}
+
+/// Every use of one topic (or lookup) is aligned the same way: a topic is one set of samples.
+fn same_settings_per_source(
+    state: &[VectorPart],
+    action: &[VectorPart],
+    columns: &[ExtraColumn],
+) -> Result<(), String> {
+    let mut seen: Vec<(&Source, Align, i64, String)> = Vec::new();
+    let uses = state
+        .iter()
+        .map(|p| {
+            (
+                &p.source,
+                p.align,
+                p.max_staleness_ns,
+                format!("[state] \"{}\"", p.topic),
+            )
+        })
+        .chain(action.iter().map(|p| {
+            (
+                &p.source,
+                p.align,
+                p.max_staleness_ns,
+                format!("[action] \"{}\"", p.topic),
+            )
+        }))
+        .chain(columns.iter().map(|c| {
+            (
+                &c.source,
+                c.align,
+                c.max_staleness_ns,
+                format!("[columns] \"{}\"", c.name),
+            )
+        }));
+    let show = |a: Align, s: i64| {
+        format!(
+            "align = \"{}\", max_staleness = {} s",
+            if a == Align::AsOf { "asof" } else { "linear" },
+            s as f64 / 1e9
+        )
+    };
+    for (src, align, stale, at) in uses {
+        match seen.iter().find(|(s, ..)| *s == src) {
+            Some((_, a, st, first)) if (*a, *st) != (align, stale) => {
+                return Err(format!(
+                    "`{src}` is aligned with {} in {first} but with {} in {at}; a topic is aligned one way: give every key of it the same align and max_staleness",
+                    show(*a, *st),
+                    show(align, stale)
+                ))
+            }
+            Some(_) => {}
+            None => seen.push((src, align, stale, at)),
+        }
+    }
+    Ok(())
+}
+
+fn tf_topics(t: &toml::Table, err: &dyn Fn(String) -> MapError) -> Result<Vec<String>, MapError> {
+    let shape = || err("`tf` must be a table: [tf] topics = [\"/tf\", \"/tf_static\"]".into());
+    let Some(v) = t.get("tf") else {
+        return Ok(vec!["/tf".into(), "/tf_static".into()]);
+    };
+    let table = v.as_table().ok_or_else(shape)?;
+    if let Some(k) = table.keys().find(|k| *k != "topics") {
+        return Err(err(format!(
+            "unknown key `tf.{k}`; [tf] has topics (the tf2_msgs/TFMessage topics, e.g. [\"/tf\", \"/tf_static\"]; names ending in tf_static hold static links)"
+        )));
+    }
+    let topics = table
+        .get("topics")
+        .and_then(|v| v.as_array())
+        .and_then(|a| {
+            a.iter()
+                .map(|s| s.as_str().map(str::to_string))
+                .collect::<Option<Vec<_>>>()
+        })
+        .filter(|a| !a.is_empty())
+        .ok_or_else(shape)?;
+    Ok(topics)
 }
 
 fn names(
@@ -380,7 +667,7 @@ fn names(
     }
 }
 
-fn extra_columns(t: &toml::Table, err: &dyn Fn(String) -> MapError) -> Result<Vec<ExtraColumn>, MapError> {
+fn extra_columns(t: &toml::Table, d: Defaults, err: &dyn Fn(String) -> MapError) -> Result<Vec<ExtraColumn>, MapError> {
     let table = match t.get("columns") {
         None => return Ok(Vec::new()),
         Some(toml::Value::Table(c)) => c,
@@ -400,9 +687,33 @@ fn extra_columns(t: &toml::Table, err: &dyn Fn(String) -> MapError) -> Result<Ve
                 EXTRA_COLUMNS.join(", ")
             )));
         }
+        let at = format!("columns.\"{name}\"");
+        let shape = || {
+            err(format!(
+                "`{at}` must be {{ topic = \"/topic\", field = \"path.to.field\" }} (optionally with max_staleness and align), or a TF lookup {{ topic = \"tf(odom, base_link)\", field = \"translation.x\" }}"
+            ))
+        };
+        let c = v.as_table().ok_or_else(shape)?;
+        if c.keys()
+            .any(|k| !["topic", "field", "max_staleness", "align"].contains(&k.as_str()))
+        {
+            return Err(shape());
+        }
+        let topic = c.get("topic").and_then(|x| x.as_str()).ok_or_else(shape)?;
+        let field = c.get("field").and_then(|x| x.as_str()).ok_or_else(shape)?;
+        let source = Source::parse(topic).map_err(err)?;
+        let field = Expr::parse(field).map_err(|m| err(format!("`{at}`: field `{field}`: {m}")))?;
+        if matches!(source, Source::Tf { .. }) {
+            check_tf_field(&field, true).map_err(|m| err(format!("`{at}`: {m}")))?;
+        }
+        let (align, max_staleness_ns) = settings(c, &at, d).map_err(err)?;
         out.push(ExtraColumn {
             name: name.clone(),
-            source: topic_field(v, &format!("columns.\"{name}\""), err)?,
+            topic: topic.to_string(),
+            source,
+            field,
+            align,
+            max_staleness_ns,
         });
     }
     Ok(out)
@@ -487,5 +798,110 @@ sketch = ["go_red", "go_blue"]
         assert!(e.contains("observation.<name>"), "{e}");
         let e = bad("fps = 10\nfsp = 3\n");
         assert!(e.contains("unknown key `fsp`"), "{e}");
+    }
+
+    #[test]
+    fn per_topic_tables_lookups_and_functions() {
+        let m = TrajectoryMap::parse(
+            r#"
+fps = 30
+max_staleness = 0.1
+[state]
+"/odom" = ["pose.pose.position.x", "unwrap(yaw(pose.pose.orientation))"]
+"/amcl_pose" = { fields = ["pose.pose.position.x"], max_staleness = 2.0, align = "linear" }
+"tf(/odom, base_link)" = ["translation.x", "yaw(rotation)", "rotation.w"]
+[action]
+"/cmd_vel" = ["linear.x"]
+[tf]
+topics = ["/robot/tf", "/robot/tf_static"]
+"#,
+            Path::new("m.toml"),
+        )
+        .unwrap();
+        assert_eq!(m.state.len(), 3);
+        assert_eq!(m.state[1].topic, "/amcl_pose", "keys in the order written");
+        let amcl = &m.state[1];
+        assert_eq!((amcl.align, amcl.max_staleness_ns), (Align::Linear, 2_000_000_000));
+        let odom = m.state.iter().find(|p| p.topic == "/odom").unwrap();
+        assert_eq!((odom.align, odom.max_staleness_ns), (Align::AsOf, 100_000_000));
+        assert_eq!(odom.fields[1].to_string(), "unwrap(yaw(pose.pose.orientation))");
+        let tf = m.state.iter().find(|p| p.topic.starts_with("tf(")).unwrap();
+        assert_eq!(
+            tf.source,
+            Source::Tf {
+                parent: "odom".into(),
+                child: "base_link".into()
+            }
+        );
+        assert!(m
+            .state_names
+            .contains(&"tf(/odom, base_link):yaw(rotation)".to_string()));
+        assert_eq!(m.lookups(), vec![("odom", "base_link")]);
+        assert!(m.all_topics().contains(&"/robot/tf_static"));
+        assert!(is_static_tf_topic("/robot/tf_static") && !is_static_tf_topic("/tf"));
+        assert!(!m.frame_topics().iter().any(|t| t.starts_with("tf(")));
+    }
+
+    #[test]
+    fn bad_tables_lookups_and_conflicts_are_named() {
+        let bad = |state: &str| {
+            let text = format!("fps = 10\n[state]\n{state}\n[action]\n\"/cmd_vel\" = [\"linear.x\"]\n");
+            TrajectoryMap::parse(&text, Path::new("m.toml"))
+                .unwrap_err()
+                .to_string()
+        };
+        let cases = [
+            (
+                r#""/a" = { fields = ["x"], staleness = 2 }"#,
+                "`state.\"/a\".staleness`",
+            ),
+            (r#""/a" = { max_staleness = 2 }"#, "needs `fields`"),
+            (
+                r#""/a" = { fields = ["x"], align = "cubic" }"#,
+                "`state.\"/a\".align` must be",
+            ),
+            (r#""/a" = { fields = ["x"], max_staleness = -1 }"#, "non-negative"),
+            (r#""tf(odom)" = ["translation.x"]"#, "tf(PARENT, CHILD)"),
+            (r#""tf(a, a)" = ["translation.x"]"#, "identity"),
+            (
+                r#""tf(odom, base_link)" = ["translation.w"]"#,
+                "a TF lookup has translation.x",
+            ),
+            (r#""tf(odom, base_link)" = ["rotation"]"#, "a TF lookup has"),
+            (r#""tf(odom, base_link)" = ["yaw(translation)"]"#, "a TF lookup has"),
+            (r#""/a" = ["heading(q)"]"#, "unknown function `heading`"),
+            (r#""/a" = ['p[name="x"']"#, "expected `]`"),
+        ];
+        for (state, says) in cases {
+            let e = bad(state);
+            assert!(e.contains(says) && e.starts_with("m.toml: "), "{state}: {e}");
+        }
+        let e = TrajectoryMap::parse(
+            "fps = 10\n[state]\n\"/a\" = { fields = [\"x\"], max_staleness = 2 }\n[action]\n\"/a\" = [\"y\"]\n",
+            Path::new("m.toml"),
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.contains("`/a` is aligned with") && e.contains("[state]") && e.contains("[action]"),
+            "{e}"
+        );
+        let e = TrajectoryMap::parse(
+            "fps = 10\n[state]\n\"/a\" = [\"x\"]\n[action]\n\"/b\" = [\"y\"]\n[tf]\ntopic = \"/tf\"\n",
+            Path::new("m.toml"),
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("unknown key `tf.topic`"), "{e}");
+        let e = TrajectoryMap::parse(
+            "fps = 10\n[state]\n\"/a\" = [\"x\"]\n[action]\n\"/b\" = [\"y\"]\n[columns]\n\"observation.q\" = { topic = \"tf(a, b)\", field = \"rotation.v\" }\n",
+            Path::new("m.toml"),
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.contains("columns.\"observation.q\"") && e.contains("a TF lookup has"),
+            "{e}"
+        );
     }
 }

@@ -2,16 +2,25 @@
 //! `DIR/frames.parquet` and `DIR/episodes.parquet` (README "Trajectories").
 //!
 //! Per recording (in parallel): decode only the mapped topics, keep only the mapped fields
-//! ([`collect`]), split into episodes and align every topic onto each episode's frame grid
-//! ([`frames`], over [`align`]). Then number episodes and frames in input order and write
+//! ([`collect`]) and the TF links the lookups need ([`tf`]), split into episodes and align every
+//! stream (a topic, a selection by value, a TF lookup: [`streams`]) onto each episode's frame
+//! grid ([`frames`], over [`align`]). Then number episodes and frames in input order and write
 //! both tables, each atomically. What was dropped, and every gap, is counted per topic, in the
 //! frames' file metadata (`lfdpipe.alignment`) and in the returned summary.
 
 mod align;
 pub mod collect;
+mod diagnose;
+mod expr;
 mod fieldpath;
 mod frames;
 pub mod map;
+mod rotation;
+mod streams;
+pub mod tf;
+mod tree;
+
+pub use tree::{tf_tree, TfTree, TreeLink};
 
 use crate::run::Input;
 use crate::IngestError;
@@ -57,6 +66,9 @@ pub struct Timings {
     /// Writing frames.parquet and episodes.parquet.
     pub write: f64,
     pub total: f64,
+    /// Of read and align, the time spent on TF lookups: taking the transforms out of the
+    /// decoded TF messages, aligning the links and composing them.
+    pub tf: f64,
 }
 
 #[derive(Debug, Clone, Default, serde::Serialize)]
@@ -132,6 +144,7 @@ struct RecordingResult {
     warnings: Vec<String>,
     read_s: f64,
     align_s: f64,
+    tf_s: f64,
 }
 
 fn one_recording(
@@ -144,15 +157,30 @@ fn one_recording(
     let format = formats::detect(&input.path)?;
     let paths = collect::requested_paths(map);
     let started = std::time::Instant::now();
+    let lookups = map.lookups();
+    let tf = (!lookups.is_empty()).then(|| tf::TfBuffer::new(&lookups));
     let (digest, collected) = rayon::join(
         || formats::digest(&input.path, format),
-        || collect::collect(&input.path, format, &paths, map.clock, recover, progress),
+        || {
+            collect::collect(
+                &input.path,
+                format,
+                &paths,
+                map.clock,
+                recover,
+                progress,
+                tf,
+                &map.tf_topics,
+            )
+        },
     );
     let (digest, collected) = (digest?, collected?);
     let read_s = started.elapsed().as_secs_f64();
     let started = std::time::Instant::now();
-    let frames = frames::build(map, &collected.topics, &input.display, &|k| labels.label(input, k))
-        .map_err(IngestError::Input)?;
+    let frames = frames::build(map, &collected.topics, collected.tf.as_ref(), &input.display, &|k| {
+        labels.label(input, k)
+    })
+    .map_err(IngestError::Input)?;
     let align_s = started.elapsed().as_secs_f64();
     let mut warnings = collected.report.skipped;
     if map.clock == map::Clock::Header {
@@ -174,14 +202,22 @@ fn one_recording(
             ));
         }
     }
+    if let Some(tf) = collected.tf.as_ref().filter(|t| t.invalid > 0) {
+        warnings.push(format!(
+            "{}: {} transform(s) on the TF topics have a zero or non-finite quaternion; they are no samples",
+            input.display, tf.invalid
+        ));
+    }
     warnings.extend(collected.skipped);
-    warnings.extend(frames.empty_episodes.iter().cloned());
+    warnings.extend(frames.warnings.iter().cloned());
+    let tf_s = frames.tf_s + collected.tf.as_ref().map_or(0.0, |t| t.seconds);
     Ok(RecordingResult {
         frames,
         digest,
         warnings,
         read_s,
         align_s,
+        tf_s,
     })
 }
 
@@ -280,17 +316,13 @@ pub fn ingest_trajectories(
     for (input, r) in inputs.iter().zip(results) {
         seconds.read += r.read_s;
         seconds.align += r.align_s;
+        seconds.tf += r.tf_s;
         frames.sources.push((input.display.clone(), r.digest.clone()));
         warnings.extend(r.warnings);
         dropped += r.frames.dropped_frames;
         for t in r.frames.topics {
             match topics.iter_mut().find(|s| s.topic == t.topic) {
-                Some(s) => {
-                    s.samples += t.samples;
-                    s.dropped_frames += t.dropped_frames;
-                    s.gaps += t.gaps;
-                    s.longest_gap_s = s.longest_gap_s.max(t.longest_gap_s);
-                }
+                Some(s) => s.add(&t),
                 None => topics.push(t),
             }
         }
@@ -358,8 +390,17 @@ pub fn ingest_trajectories(
     };
     if frames.is_empty() {
         let mut msg = format!("no frames: none of the {} recording(s) gave a frame", inputs.len());
-        if let Some(w) = summary.warnings.first() {
-            msg.push_str(&format!(" ({w})"));
+        // The first episode's diagnosis says why (and the clock warning, if any, how).
+        let why = summary
+            .warnings
+            .iter()
+            .find(|w| w.contains("no frames"))
+            .or(summary.warnings.first());
+        if let Some(w) = why {
+            msg.push_str(&format!(":\n{w}"));
+        }
+        if let Some(w) = summary.warnings.iter().find(|w| w.starts_with("clock = ")) {
+            msg.push_str(&format!("\n{w}"));
         }
         return Err(IngestError::Input(msg));
     }
