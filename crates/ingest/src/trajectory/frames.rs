@@ -441,7 +441,9 @@ pub fn build(
             let what = |e: String| format!("{rec}: column `{}` from `{}:{}`: {e}", c.name, c.topic, c.field);
             let col = match *r {
                 ColumnRef::Field { stream, field } => {
-                    let t = prepared[stream].topic().expect("a topic stream");
+                    let t = prepared[stream].topic().ok_or_else(|| {
+                        what("its stream is a TF lookup, not a topic (a bug in the map's plan)".into())
+                    })?;
                     let d = &plan.streams[stream];
                     column_values(t, &d.fields[field], &kept_picks[stream][0], d.align).map_err(what)?
                 }

@@ -218,13 +218,10 @@ fn quats_of(array: &ArrayRef, what: &str, func: &str) -> Result<Vec<Option<Quat>
 
 /// Why a selection found no message: the names present at each of its selections.
 fn missing_selection(s: &TopicSamples, def: &StreamDef, sel: &FieldPath, rec: &str) -> String {
-    let path = def
-        .numbers
-        .iter()
-        .map(|e| &e.path)
-        .chain(&def.fields)
-        .next()
-        .expect("a stream has a field");
+    let path = def.numbers.iter().map(|e| &e.path).chain(&def.fields).next();
+    let Some(path) = path else {
+        return format!("{rec}: `{sel}` selects nothing, and its stream has no field to report on");
+    };
     let seen = &s.seen[s.path_index(path)];
     for (k, (array, key, value)) in sel.selections().into_iter().enumerate() {
         let names = seen.names.get(k).cloned().unwrap_or_default();
