@@ -64,15 +64,11 @@ topics = ["/nav2/tf", "/nav2/tf_static"]
 "#;
 
 fn script() -> std::path::PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/peers/tf_reference.py")
+    common::peer_script("tf_reference.py")
 }
 
 fn lfdpipe(dir: &Path, args: &[&str]) -> Output {
-    Command::new(common::bin())
-        .args(args)
-        .current_dir(dir)
-        .output()
-        .unwrap()
+    common::run_in(dir, args)
 }
 
 /// The recordings, written by rosbags into a temporary folder (None: no peers, skipped).

@@ -41,15 +41,11 @@ label = { file = "labels.csv" }
 "#;
 
 fn script() -> std::path::PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/peers/align_reference.py")
+    common::peer_script("align_reference.py")
 }
 
 fn lfdpipe(dir: &Path, args: &[&str]) -> Output {
-    Command::new(common::bin())
-        .args(args)
-        .current_dir(dir)
-        .output()
-        .unwrap()
+    common::run_in(dir, args)
 }
 
 #[test]

@@ -13,6 +13,20 @@ pub fn bin() -> &'static str {
     env!("CARGO_BIN_EXE_lfdpipe")
 }
 
+/// `lfdpipe ARGS` run in `dir`, to the end.
+pub fn run_in(dir: &Path, args: &[&str]) -> Output {
+    Command::new(bin())
+        .args(args)
+        .current_dir(dir)
+        .output()
+        .expect("run lfdpipe")
+}
+
+/// A Python peer script of `tests/peers/`.
+pub fn peer_script(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/peers").join(name)
+}
+
 pub struct Workspace {
     pub dir: tempfile::TempDir,
 }
