@@ -119,7 +119,7 @@ fn demonstrations_to_rewards_agree_with_numpy() {
     let out = Command::new("python3")
         .arg(script)
         .arg(ws.path("out"))
-        .arg("0.9")
+        .args(["0.9", "15"])
         .output()
         .unwrap();
     let said = String::from_utf8_lossy(&out.stdout);
@@ -372,4 +372,147 @@ init_scale = 0.0
         gap < 1e-3,
         "IRL matches numpy's soft-optimal expert: ‖μ^π − μ̃‖ = {gap}, {model:?} vs {empirical:?}"
     );
+}
+
+/// Recorded gridworld demonstrations → ingest → the world's MDP → feature expectations → irl,
+/// every learning setting at its default (`label` overrides the map's labels when given).
+fn default_chain(fe_params: &str, irl_params: &str, label: Option<&str>) -> common::Workspace {
+    let map = match label {
+        Some(l) => format!(
+            "fps = 1\nclock = \"log_time\"\nalign = \"asof\"\nmax_staleness = 1.5\nstate_names = [\"rx\", \"ry\", \"ox\", \"oy\", \"dir\"]\naction_names = [\"action\"]\n[state]\n\"/irlf/state\" = [\"vars[0]\", \"vars[1]\", \"vars[2]\", \"vars[3]\", \"vars[4]\"]\n[action]\n\"/irlf/action\" = [\"index\"]\n[episode]\nsplit = \"recording\"\nlabel = \"{l}\"\n"
+        ),
+        None => String::new(),
+    };
+    let (map_path, demo_deps) = if label.is_some() {
+        ("map.toml", r#"["out/rec", "map.toml"]"#)
+    } else {
+        ("out/rec/map.toml", r#"["out/rec"]"#)
+    };
+    let ws = common::Workspace::new(&format!(
+        r#"
+[stages.rec]
+kind = "synth"
+outs = ["out/rec"]
+[stages.rec.params]
+world = "irlf-gridworld-contrasting"
+episodes = 30
+seed = 4
+format = "mcap"
+
+[stages.demos]
+kind = "ingest"
+deps = {demo_deps}
+outs = ["out/demos"]
+[stages.demos.params]
+map = "{map_path}"
+
+[stages.world-mdp]
+kind = "mdp"
+outs = ["out/world-mdp"]
+[stages.world-mdp.params]
+world = "irlf-gridworld"
+
+[stages.fe]
+kind = "feature-expectations"
+deps = ["out/demos", "out/world-mdp"]
+outs = ["out/fe"]
+[stages.fe.params]
+{fe_params}
+
+[stages.irl]
+kind = "irl"
+deps = ["out/world-mdp", "out/fe"]
+outs = ["out/irl"]
+[stages.irl.params]
+{irl_params}
+"#
+    ));
+    if label.is_some() {
+        ws.write("map.toml", &map);
+    }
+    ws
+}
+
+/// Issue 24: with every setting at its default the chain converges on recorded demonstrations
+/// (it used to stop at a gradient of 1 % of its start, or never converge when the feature
+/// expectations summed whole demonstrations while irl planned over 15 steps).
+#[test]
+fn the_irl_chain_at_its_defaults_converges_on_ingested_recordings() {
+    let ws = default_chain("", "", None);
+    let (code, st, v) = ws.run(&[]);
+    assert_eq!(code, 0, "{v}");
+    assert!(st.values().all(|s| s == "ran"), "{st:?}");
+    let curve = lfdpipe_table::MetricsTable::read(&ws.path("out/irl/curve.parquet")).unwrap();
+    let g = curve.number("grad_norm").unwrap();
+    let (first, last) = (g[0].unwrap(), g[g.len() - 1].unwrap());
+    assert!(
+        last < 0.01 * first,
+        "gradient norm {first} → {last} in {} iterations",
+        g.len()
+    );
+    assert!(g.len() < 1000, "stopped at the tolerance: {} iterations", g.len());
+    let sets = lfdpipe_table::read_expectations(&ws.path("out/irl/expectations.parquet")).unwrap();
+    let get = |kind: &str| {
+        sets.iter()
+            .find(|e| e.dataset == "success" && e.kind == kind)
+            .unwrap()
+            .values
+            .clone()
+    };
+    let gap = get("model")
+        .iter()
+        .zip(get("empirical"))
+        .map(|(m, e)| (m - e).abs())
+        .fold(0.0, f64::max);
+    assert!(gap < 1e-3, "the learned policy's feature expectations are off by {gap}");
+}
+
+/// Issue 24: a horizon or discount that differs between feature-expectations and irl is
+/// refused before learning, naming both values and where each was set; an irlf method without
+/// failed demonstrations is refused naming the labels.
+#[test]
+fn the_irl_chain_refuses_settings_that_disagree() {
+    let cases = [
+        (
+            "horizon = 0",
+            "",
+            "whole demonstrations (horizon = 0), set by param `horizon` of stage `fe`",
+            "plans over horizon = 15, set by the default of stage `irl`",
+        ),
+        (
+            "",
+            "horizon = 10",
+            "horizon = 15, set by the default of stage `fe`",
+            "horizon = 10, set by param `horizon` of stage `irl`",
+        ),
+        (
+            "discount = 0.9",
+            "",
+            "discount = 0.9, set by param `discount` of stage `fe`",
+            "discount = 1, set by the default of stage `irl`",
+        ),
+    ];
+    for (fe, irl, theirs, ours) in cases {
+        let ws = default_chain(fe, irl, None);
+        let out = ws.cmd(&["run"]);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "fe `{fe}`, irl `{irl}`: {err}");
+        assert!(
+            err.contains(theirs) && err.contains(ours),
+            "fe `{fe}`, irl `{irl}`: {err}"
+        );
+        assert!(!ws.path("out/irl").exists(), "nothing written: {err}");
+    }
+    let ws = default_chain("", "method = \"irlf\"", Some("success"));
+    let out = ws.cmd(&["run"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("method `irlf` learns from failed demonstrations too") && err.contains("labelled `failure`"),
+        "{err}"
+    );
+    // The same chain with the default method (irl) runs on successes alone.
+    ws.set_pipeline(&ws.read("lfdpipe.toml").replace("method = \"irlf\"", ""));
+    let (code, _, v) = ws.run(&[]);
+    assert_eq!(code, 0, "{v}");
 }

@@ -580,7 +580,13 @@ fn run(quiet: bool, args: RunArgs, registry: &lfdpipe_pipeline::Registry) -> Res
         return Ok(EXIT_INTERRUPTED);
     }
     print::run(&report, args.json, quiet);
-    Ok(if report.failed() { EXIT_STAGE_FAILED } else { 0 })
+    Ok(if report.only_refusals() {
+        EXIT_BAD_INPUT
+    } else if report.failed() {
+        EXIT_STAGE_FAILED
+    } else {
+        0
+    })
 }
 
 fn schema(write: Option<PathBuf>, check: Option<PathBuf>, table: Option<String>) -> Result<i32> {

@@ -210,6 +210,7 @@ pub fn run(
                 lambda_min: p.lambda_min,
                 init_scale: p.init_scale,
                 tolerance: 0.0,
+                adaptive_step: false,
             };
             let mut out = Vec::with_capacity(p.iterations);
             let mut failed = None;

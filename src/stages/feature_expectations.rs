@@ -12,7 +12,7 @@ use lfdpipe_algo::mdp::{empirical_feature_expectations, initial_distribution};
 use lfdpipe_pipeline::{KindDoc, ParamDecl, ParamDefault as D, ParamType as T, StageResultExt};
 use lfdpipe_pipeline::{Stage, StageContext, StageError, StageSpec};
 use lfdpipe_table::{read_episodes, Frames, Label};
-use lfdpipe_table::{write_expectations, write_initial, Expectation, MdpInfo};
+use lfdpipe_table::{write_expectations, write_initial, ChainSettings, Expectation, MdpInfo};
 
 pub struct FeatureExpectations;
 
@@ -21,23 +21,56 @@ type Trajectory = Vec<(usize, usize)>;
 
 #[rustfmt::skip]
 const PARAMS: &[ParamDecl] = &[
-    ParamDecl::new("discount", T::Number, D::Value("1"), "the discount γ of the expectations (thesis eq 2.7); 1 is undiscounted"),
-    ParamDecl::new("horizon", T::Int, D::Value("0"), "cut each demonstration to its first this many steps; 0 keeps them whole"),
+    ParamDecl::new("discount", T::Number, D::Value("1"), "the discount γ of the expectations (thesis eq 2.7); 1 is undiscounted. The irl stage that reads them must plan with the same (its default is also 1)"),
+    ParamDecl::new("horizon", T::Int, D::Value("15"), "sum each demonstration's first this many steps; 0 keeps them whole. The irl stage that reads them must plan over the same horizon (its default is also 15)"),
 ];
+
+/// The irl stage's defaults, so that the chain agrees when neither stage sets them.
+const DEFAULT_HORIZON: usize = 15;
+const DEFAULT_DISCOUNT: f64 = 1.0;
 
 #[derive(Debug)]
 pub(super) struct FeatureExpectationsConfig {
     discount: f64,
     horizon: usize,
+    /// Whether each was set by a param (else the default).
+    discount_set: bool,
+    horizon_set: bool,
 }
 
 impl FeatureExpectationsConfig {
     pub(super) fn from_params(params: &toml::Table) -> Result<Self, StageError> {
         let p = Params::new(params, "feature-expectations", PARAMS)?;
+        let discount = p.f64("discount", DEFAULT_DISCOUNT)?;
+        if !(0.0..=1.0).contains(&discount) {
+            return Err(StageError::new(format!(
+                "param `discount` of the feature-expectations stage must be in [0, 1], e.g. discount = 0.9; it is {discount}"
+            ))
+            .with_param("discount"));
+        }
         Ok(FeatureExpectationsConfig {
-            discount: p.f64("discount", 1.0)?,
-            horizon: p.usize("horizon", 0)?,
+            discount,
+            horizon: p.usize("horizon", DEFAULT_HORIZON)?,
+            discount_set: p.has("discount"),
+            horizon_set: p.has("horizon"),
         })
+    }
+
+    /// The settings as written with the expectations, each with where it was set.
+    fn chain(&self, stage: &str) -> ChainSettings {
+        let from = |name: &str, set: bool| {
+            if set {
+                format!("param `{name}` of stage `{stage}`")
+            } else {
+                format!("the default of stage `{stage}` (kind feature-expectations)")
+            }
+        };
+        ChainSettings {
+            horizon: self.horizon,
+            discount: self.discount,
+            horizon_from: from("horizon", self.horizon_set),
+            discount_from: from("discount", self.discount_set),
+        }
     }
 }
 
@@ -68,7 +101,8 @@ impl Stage for FeatureExpectations {
         "feature-expectations"
     }
     fn version(&self) -> u32 {
-        1
+        // 2: defaults changed (one horizon and discount for the chain; irl runs to convergence).
+        2
     }
     fn summary(&self) -> &'static str {
         "empirical feature expectations and initial-state distributions of the success and failure demonstrations (frames + episodes + an mdp's tables)"
@@ -100,7 +134,8 @@ impl Stage for FeatureExpectations {
     }
 
     fn run(&self, ctx: &StageContext) -> Result<(), StageError> {
-        let FeatureExpectationsConfig { discount, horizon } = FeatureExpectationsConfig::from_params(ctx.params)?;
+        let config = FeatureExpectationsConfig::from_params(ctx.params)?;
+        let (discount, horizon) = (config.discount, config.horizon);
         let (info, mdp) = mdp_from_inputs(ctx.inputs)?;
         let find = |name: &str| {
             ctx.inputs
@@ -170,7 +205,7 @@ impl Stage for FeatureExpectations {
         write_expectations(
             &out.join("expectations.parquet"),
             &info.feature_names,
-            discount,
+            &config.chain(ctx.name),
             &sets,
             counts.into(),
         )

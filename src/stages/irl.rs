@@ -15,7 +15,8 @@ use lfdpipe_pipeline::{KindDoc, ParamDecl, ParamDefault as D, ParamType as T, St
 use lfdpipe_pipeline::{Stage, StageContext, StageError, StageSpec};
 use lfdpipe_table::Metrics;
 use lfdpipe_table::{
-    read_expectations, read_initial, write_expectations, write_policy, write_reward, write_weights, Expectation,
+    read_expectation_settings, read_expectations, read_initial, write_expectations, write_policy, write_reward,
+    write_weights, ChainSettings, Expectation,
 };
 
 pub struct Irl;
@@ -25,24 +26,34 @@ type CurvePoint = (usize, f64, Option<f64>, Option<(f64, f64)>);
 
 #[rustfmt::skip]
 const PARAMS: &[ParamDecl] = &[
-    ParamDecl::new("method", T::Text, D::Value("\"irlf-annealed\""), "\"irl\" (successes only), \"irlf\" (failures too, constant λ) or \"irlf-annealed\" (λ annealed)"),
-    ParamDecl::new("learning_rate", T::Number, D::Value("0.08"), "α: the gradient step on w^D"),
-    ParamDecl::new("iterations", T::Int, D::Value("60"), "gradient iterations"),
+    ParamDecl::new("method", T::Text, D::Value("\"irl\""), "\"irl\" (successes only), \"irlf\" (failures too, constant λ) or \"irlf-annealed\" (λ annealed); the irlf methods need failed demonstrations"),
+    ParamDecl::new("learning_rate", T::Number, D::Value("0.5"), "α: the gradient step on w^D, or its start with step = \"adaptive\" (the thesis' experiments use 0.08, fixed, for 60 iterations)"),
+    ParamDecl::new("iterations", T::Int, D::Value("1000"), "gradient iterations at most (see `tolerance`)"),
     ParamDecl::new("seed", T::Int, D::Value("0"), "seeds the initial w^D"),
-    ParamDecl::new("horizon", T::Int, D::Value("15"), "the policy's horizon, steps"),
-    ParamDecl::new("discount", T::Number, D::Value("1"), "discount in [0, 1] for planning and feature expectations (1: the thesis' undiscounted horizon)"),
+    ParamDecl::new("horizon", T::Int, D::Value("15"), "the policy's horizon, steps; must be the horizon the feature expectations were summed over (the feature-expectations stage's default is also 15)"),
+    ParamDecl::new("discount", T::Number, D::Value("1"), "discount in [0, 1] for planning and feature expectations (1: the thesis' undiscounted horizon); must be the feature expectations' discount"),
     ParamDecl::new("lambda", T::Number, D::Described("1.4285714285714286 (1/0.7) for irlf, else 5"), "λ of irlf, λ_0 of irlf-annealed (irl ignores it)"),
     ParamDecl::new("lambda_decay", T::Number, D::Value("0.96"), "α_λ: the annealed λ's factor per iteration"),
     ParamDecl::new("lambda_min", T::Number, D::Value("1.4285714285714286"), "λ_min (1/0.7): the annealed λ's floor"),
     ParamDecl::new("init_scale", T::Number, D::Value("1"), "w^D starts uniform in [−init_scale, init_scale] (from `seed`); 0 starts at zero"),
-    ParamDecl::new("tolerance", T::Number, D::Value("0"), "stop once ‖μ^π|_D − μ̃^D‖ < tolerance; 0 runs every iteration"),
+    ParamDecl::new("step", T::Text, D::Value("\"adaptive\""), "\"adaptive\": α starts at `learning_rate`, grows ×1.1 while the gradient shrinks and halves when it grows; \"fixed\": α stays `learning_rate` (the thesis' rule)"),
+    ParamDecl::new("tolerance", T::Number, D::Value("0.0001"), "stop once ‖μ^π|_D − μ̃^D‖ < tolerance; 0 runs every iteration"),
     ParamDecl::new("world", T::Text, D::Unset, "with `scenario`: the tabular world whose ground truth scores the curve (v_d_test, v_f_test)"),
     ParamDecl::new("scenario", T::Text, D::Unset, "with `world`: the scenario giving that ground truth"),
 ];
 
+/// The stage's defaults run to convergence on a user's data, where the thesis' (0.08, 60
+/// iterations; `irlf-experiment` keeps them) stop at a gradient of about 1 % of its start.
+const STAGE_LEARNING_RATE: f64 = 0.5;
+const STAGE_ITERATIONS: usize = 1000;
+const STAGE_TOLERANCE: f64 = 1e-4;
+
 #[derive(Debug)]
 pub(super) struct IrlConfig {
     learn: Config,
+    /// Whether `horizon` and `discount` were set by params (else the defaults).
+    horizon_set: bool,
+    discount_set: bool,
     /// The ground truth (world, scenario) that scores the curve, if given.
     truth: Option<(String, String)>,
 }
@@ -50,12 +61,12 @@ pub(super) struct IrlConfig {
 impl IrlConfig {
     pub(super) fn from_params(params: &toml::Table) -> Result<Self, StageError> {
         let p = Params::new(params, "irl", PARAMS)?;
-        let method = parse_method(&p.string("method", Some("irlf-annealed"))?)?;
+        let method = parse_method(&p.string("method", Some("irl"))?)?;
         let d = Config::thesis(method, 0);
         let learn = Config {
             method,
-            learning_rate: p.f64("learning_rate", d.learning_rate)?,
-            iterations: p.usize("iterations", d.iterations)?,
+            learning_rate: p.f64("learning_rate", STAGE_LEARNING_RATE)?,
+            iterations: p.usize("iterations", STAGE_ITERATIONS)?,
             seed: p.u64("seed", 0)?,
             horizon: p.usize("horizon", d.horizon)?,
             discount: p.f64("discount", d.discount)?,
@@ -63,7 +74,17 @@ impl IrlConfig {
             lambda_decay: p.f64("lambda_decay", d.lambda_decay)?,
             lambda_min: p.f64("lambda_min", d.lambda_min)?,
             init_scale: p.f64("init_scale", d.init_scale)?,
-            tolerance: p.f64("tolerance", 0.0)?,
+            tolerance: p.f64("tolerance", STAGE_TOLERANCE)?,
+            adaptive_step: match p.string("step", Some("adaptive"))?.as_str() {
+                "adaptive" => true,
+                "fixed" => false,
+                other => {
+                    return Err(StageError::new(format!(
+                        "param `step` of the irl stage must be \"adaptive\" or \"fixed\", not \"{other}\""
+                    ))
+                    .with_param("step"))
+                }
+            },
         };
         let truth = match (p.has("world"), p.has("scenario")) {
             (true, true) => {
@@ -79,8 +100,61 @@ impl IrlConfig {
                 )
             }
         };
-        Ok(IrlConfig { learn, truth })
+        Ok(IrlConfig {
+            learn,
+            horizon_set: p.has("horizon"),
+            discount_set: p.has("discount"),
+            truth,
+        })
     }
+}
+
+/// Refuse expectations summed over another horizon or discount than this stage plans with:
+/// IRL's gradient is their difference from the policy's expectations, which then never
+/// vanishes (on a user's frames: a gradient norm stuck at 634 and weights of 200–900).
+fn check_chain(
+    chain: &ChainSettings,
+    config: &IrlConfig,
+    stage: &str,
+    path: &std::path::Path,
+) -> Result<(), StageError> {
+    let from = |name: &str, set: bool| {
+        if set {
+            format!("param `{name}` of stage `{stage}`")
+        } else {
+            format!("the default of stage `{stage}` (kind irl)")
+        }
+    };
+    let cfg = &config.learn;
+    if chain.horizon != cfg.horizon {
+        let theirs = if chain.horizon == 0 {
+            "whole demonstrations (horizon = 0)".to_string()
+        } else {
+            format!("horizon = {}", chain.horizon)
+        };
+        return Err(StageError::new(format!(
+            "the feature expectations in {} were summed over {theirs}, set by {}, but stage `{stage}` plans over horizon = {}, set by {}; IRL matches the two, so they must be equal: give both stages the same `horizon`",
+            path.display(),
+            chain.horizon_from,
+            cfg.horizon,
+            from("horizon", config.horizon_set),
+        ))
+        .with_param("horizon")
+        .refusal());
+    }
+    if (chain.discount - cfg.discount).abs() > 1e-12 {
+        return Err(StageError::new(format!(
+            "the feature expectations in {} were computed with discount = {}, set by {}, but stage `{stage}` plans with discount = {}, set by {}; give both stages the same `discount`",
+            path.display(),
+            chain.discount,
+            chain.discount_from,
+            cfg.discount,
+            from("discount", config.discount_set),
+        ))
+        .with_param("discount")
+        .refusal());
+    }
+    Ok(())
 }
 
 fn demos_of(expectations: &[Expectation], initial: &[(usize, f64, String)], n: usize, set: &str) -> Option<Demos> {
@@ -142,7 +216,8 @@ impl Stage for Irl {
         "irl"
     }
     fn version(&self) -> u32 {
-        1
+        // 2: defaults changed (one horizon and discount for the chain; irl runs to convergence).
+        2
     }
     fn summary(&self) -> &'static str {
         "maximum causal entropy IRL or IRLF on an MDP's tables and feature expectations → weights, reward, policy, model expectations, learning curve"
@@ -173,13 +248,17 @@ impl Stage for Irl {
     }
 
     fn run(&self, ctx: &StageContext) -> Result<(), StageError> {
-        let IrlConfig { learn: cfg, truth } = IrlConfig::from_params(ctx.params)?;
+        let config = IrlConfig::from_params(ctx.params)?;
         let (info, mdp) = mdp_from_inputs(ctx.inputs)?;
         let fe_path = one_input(
             ctx.inputs,
             "expectations",
             "add a feature-expectations stage's out directory to deps",
         )?;
+        if let Some(chain) = read_expectation_settings(&fe_path).stage_err()? {
+            check_chain(&chain, &config, ctx.name, &fe_path)?;
+        }
+        let IrlConfig { learn: cfg, truth, .. } = config;
         let expectations = read_expectations(&fe_path).stage_err()?;
         let mut initial = Vec::new();
         for p in inputs_of_kind(ctx.inputs, "initial") {
@@ -190,11 +269,13 @@ impl Stage for Irl {
             .ok_or("no empirical expectations of `success` demonstrations among the deps")?;
         let f = demos_of(&expectations, &initial, n, "failure");
         if cfg.method != Method::Irl && f.is_none() {
-            return Err(format!(
-                "method `{}` learns from failed demonstrations too, but there are none; use method = \"irl\"",
-                method_name(cfg.method)
-            )
-            .into());
+            return Err(StageError::new(format!(
+                "method `{}` learns from failed demonstrations too, but {} has none (no episode labelled `failure`): label the failed episodes at ingest ([episode] label in the map), or use method = \"irl\"",
+                method_name(cfg.method),
+                fe_path.display()
+            ))
+            .with_param("method")
+            .refusal());
         }
         let truth = truth
             .map(|(w, s)| scenario(&w, &s))
@@ -258,7 +339,12 @@ impl Stage for Irl {
         write_expectations(
             &out.join("expectations.parquet"),
             &info.feature_names,
-            cfg.discount,
+            &ChainSettings {
+                horizon: cfg.horizon,
+                discount: cfg.discount,
+                horizon_from: format!("stage `{}`", ctx.name),
+                discount_from: format!("stage `{}`", ctx.name),
+            },
             &sets,
             serde_json::json!({}),
         )

@@ -1,7 +1,8 @@
 """Recompute, with numpy/pandas from the Parquet tables alone, what lfdpipe's IRL data path
 wrote for the IRLF gridworld: the empirical feature expectations and initial distributions of
 the success and failure demonstrations (thesis eq 2.7), the reward table (wᵀφ), and that every
-policy row is a distribution. Usage: check_irl_tables.py OUT_DIR DISCOUNT. Exit 0 when all agree.
+policy row is a distribution. Usage: check_irl_tables.py OUT_DIR DISCOUNT HORIZON (the steps
+summed per demonstration; 0: all). Exit 0 when all agree.
 """
 
 import sys
@@ -21,7 +22,7 @@ def gridworld_features(rx, ry, ox, oy):
     return f
 
 
-def main(out, discount):
+def main(out, discount, horizon):
     out = Path(out)
     frames = pq.read_table(out / "demos/frames.parquet").to_pandas()
     episodes = pq.read_table(out / "demos/episodes.parquet").to_pandas()
@@ -35,7 +36,7 @@ def main(out, discount):
             rows = frames[frames.episode_index == e.episode_index].sort_values("frame_index")
             states = np.stack(rows["observation.state"].to_numpy()).astype(int)
             firsts.append(states[0] @ np.array([1, 5, 25, 125, 625]))
-            for t, (rx, ry, ox, oy, _dir) in enumerate(states):
+            for t, (rx, ry, ox, oy, _dir) in enumerate(states[:horizon] if horizon else states):
                 total += discount**t * gridworld_features(rx, ry, ox, oy)
         want_mu[label] = total / len(eps)
         counts = pd.Series(firsts).value_counts()
@@ -70,4 +71,4 @@ def main(out, discount):
 
 
 if __name__ == "__main__":
-    sys.exit(main(sys.argv[1], float(sys.argv[2])))
+    sys.exit(main(sys.argv[1], float(sys.argv[2]), int(sys.argv[3])))

@@ -79,6 +79,9 @@ pub struct StageReport {
     /// The log of the failed run, relative to the pipeline's directory.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub log: Option<String>,
+    /// The stage failed because what it was given cannot work ([`StageError::refusal`]).
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub refused: bool,
 }
 
 impl StageReport {
@@ -92,6 +95,22 @@ impl StageReport {
             reason,
             failed_at: None,
             log: None,
+            refused: false,
+        }
+    }
+}
+
+/// Why a stage did not finish: the words shown, and whether it refused what it was given.
+struct StageFailure {
+    message: String,
+    refused: bool,
+}
+
+impl From<String> for StageFailure {
+    fn from(message: String) -> Self {
+        StageFailure {
+            message,
+            refused: false,
         }
     }
 }
@@ -110,6 +129,16 @@ pub struct RunReport {
 impl RunReport {
     pub fn failed(&self) -> bool {
         self.stages.iter().any(|s| s.status == Status::Failed)
+    }
+
+    /// Some stage failed, and every one that failed refused what it was given.
+    pub fn only_refusals(&self) -> bool {
+        self.failed()
+            && self
+                .stages
+                .iter()
+                .filter(|s| s.status == Status::Failed)
+                .all(|s| s.refused)
     }
 
     /// For an interrupted run, one line: what was interrupted, what finished, and that a rerun
@@ -732,7 +761,7 @@ fn execute(
     let st = engine.stage(i);
     let started = Instant::now();
     let mut report = StageReport::new(&st.name, &st.kind, Status::Failed, None, String::new());
-    let outcome = (|| -> Result<(Status, String), String> {
+    let outcome = (|| -> Result<(Status, String), StageFailure> {
         let lock_id = lock_name(&engine.spec.dir, &st.name);
         let _lock = match engine
             .store
@@ -778,7 +807,8 @@ fn execute(
             return Err(format!(
                 "--single does not run this stage, and the cache cannot give its outputs ({})",
                 restore_failed.unwrap_or_else(|| engine.why_stale(&st.name, &prep))
-            ));
+            )
+            .into());
         }
         let reason = restore_failed
             .map(|e| format!("{e}; running it again"))
@@ -804,9 +834,10 @@ fn execute(
             report.status = status;
             report.reason = reason;
         }
-        Err(msg) => {
+        Err(f) => {
             report.status = Status::Failed;
-            report.reason = msg;
+            report.reason = f.message;
+            report.refused = f.refused;
         }
     }
     report.seconds = started.elapsed().as_secs_f64();
@@ -828,7 +859,7 @@ fn run_and_record(
     prep: &Prepared,
     progress: &dyn Progress,
     started: Instant,
-) -> Result<(), String> {
+) -> Result<(), StageFailure> {
     let st = engine.stage(i);
     let kind = engine
         .registry
@@ -862,7 +893,12 @@ fn run_and_record(
     let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| kind.run(&ctx)));
     match result {
         Ok(Ok(())) => {}
-        Ok(Err(e)) => return Err(e.to_string()),
+        Ok(Err(e)) => {
+            return Err(StageFailure {
+                message: e.to_string(),
+                refused: e.is_refusal(),
+            })
+        }
         Err(panic) => {
             let msg = panic
                 .downcast_ref::<String>()
@@ -871,7 +907,8 @@ fn run_and_record(
                 .unwrap_or_default();
             return Err(format!(
                 "the stage crashed ({msg}); this is a bug in lfdpipe, please report it with the pipeline file"
-            ));
+            )
+            .into());
         }
     }
     let mut out_records = Vec::new();

@@ -40,6 +40,8 @@ pub struct StageError {
     param: Option<String>,
     file: Option<PathBuf>,
     cause: Option<BoxError>,
+    /// The stage's input or settings cannot work (see [`StageError::refusal`]).
+    refused: bool,
 }
 
 impl StageError {
@@ -50,6 +52,7 @@ impl StageError {
             param: None,
             file: None,
             cause: None,
+            refused: false,
         }
     }
 
@@ -63,6 +66,7 @@ impl StageError {
                 param: None,
                 file: None,
                 cause: Some(cause),
+                refused: false,
             },
         }
     }
@@ -92,6 +96,24 @@ impl StageError {
         let mut e = if self.file.is_some() { self.wrapped() } else { self };
         e.file = Some(path.as_ref().to_path_buf());
         e
+    }
+
+    /// Marks the failure as a refusal: what the stage was given cannot work (settings that
+    /// disagree along a chain, data that lacks what a method needs), as opposed to the stage
+    /// failing at its work. `lfdpipe run` exits 2 when every failed stage refused.
+    pub fn refusal(mut self) -> Self {
+        self.refused = true;
+        self
+    }
+
+    /// Whether this failure, or one it wraps, is a refusal.
+    pub fn is_refusal(&self) -> bool {
+        self.refused
+            || self
+                .cause
+                .as_deref()
+                .and_then(|c| c.downcast_ref::<StageError>())
+                .is_some_and(StageError::is_refusal)
     }
 
     /// The stage's own words, if any (without the context and the cause).
@@ -132,6 +154,7 @@ impl StageError {
             param: None,
             file: None,
             cause: Some(Box::new(self)),
+            refused: false,
         }
     }
 

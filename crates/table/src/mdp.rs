@@ -169,10 +169,23 @@ pub struct Expectation {
     pub values: Vec<f64>,
 }
 
+/// The horizon and discount that feature expectations were computed with, and where each was
+/// set (e.g. "param `horizon` of stage `fe`"). IRL's gradient compares them with expectations
+/// of a policy planned over its own horizon and discount; when the two differ the gradient
+/// never vanishes and the weights grow without meaning, so a stage that plans refuses them.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct ChainSettings {
+    /// Steps summed per demonstration; 0: whole demonstrations.
+    pub horizon: usize,
+    pub discount: f64,
+    pub horizon_from: String,
+    pub discount_from: String,
+}
+
 pub fn write_expectations(
     path: &Path,
     names: &[String],
-    discount: f64,
+    chain: &ChainSettings,
     sets: &[Expectation],
     demonstrations: serde_json::Value,
 ) -> Result<(), TableError> {
@@ -190,8 +203,11 @@ pub fn write_expectations(
         strs(&|(_, k)| names.get(*k).cloned().unwrap_or_else(|| format!("f{k}"))),
         floats(rows.iter().map(|(e, k)| e.values[*k])),
     ];
+    let chain_json = serde_json::to_string(chain).map_err(|e| invalid(path, format!("the chain settings: {e}")))?;
     let meta = vec![
-        ("discount".into(), discount.to_string()),
+        ("discount".into(), chain.discount.to_string()),
+        ("horizon".into(), chain.horizon.to_string()),
+        ("chain".into(), chain_json),
         ("demonstrations".into(), demonstrations.to_string()),
     ];
     write(path, tables::expectations(), cols, meta)
@@ -324,6 +340,19 @@ pub fn read_initial(path: &Path) -> Result<Vec<(usize, f64, String)>, TableError
         }));
     }
     Ok(rows)
+}
+
+/// The horizon and discount an expectations table was computed with (its `chain` metadata);
+/// None for a table written by another tool without it.
+pub fn read_expectation_settings(path: &Path) -> Result<Option<ChainSettings>, TableError> {
+    let r = read(path, &tables::expectations())?;
+    r.metadata
+        .get("chain")
+        .map(|text| {
+            serde_json::from_str(text)
+                .map_err(|e| invalid(path, format!("the `chain` file metadata is not valid: {e}")))
+        })
+        .transpose()
 }
 
 pub fn read_expectations(path: &Path) -> Result<Vec<Expectation>, TableError> {

@@ -52,6 +52,11 @@ pub struct Config {
     pub init_scale: f64,
     /// Stop early once ‖μ^π|_D − μ̃^D‖ < tolerance; 0 = run all iterations.
     pub tolerance: f64,
+    /// Adapt α from `learning_rate` as the run goes ("bold driver"): ×1.1 after an iteration
+    /// whose gradient is smaller than the last, ×0.5 after one whose gradient grew. A fixed α
+    /// that suits one dataset's feature scale overshoots or crawls on another (sums over a
+    /// 15-step horizon of one-hot bins); the thesis' runs use the fixed α.
+    pub adaptive_step: bool,
 }
 
 impl Config {
@@ -70,6 +75,7 @@ impl Config {
             lambda_min: 1.0 / 0.7,
             init_scale: 1.0,
             tolerance: 0.0,
+            adaptive_step: false,
         }
     }
 
@@ -217,6 +223,7 @@ pub(crate) fn learn_with_line_13_sign(
     // One policy, planned into again every iteration: its memory (452 MB at thesis scale) is
     // reused instead of freed and faulted in afresh.
     let mut policy = SoftPolicy::default();
+    let (mut step, mut last_grad_norm) = (cfg.learning_rate, f64::INFINITY);
     for i in 0..cfg.iterations {
         let w: Vec<f64> = w_d.iter().zip(&w_f).map(|(a, b)| a + b).collect();
         let reward = mdp.compact_reward(&w).map_err(|e| AlgoError::Diverged {
@@ -251,9 +258,13 @@ pub(crate) fn learn_with_line_13_sign(
         let converged = cfg.tolerance > 0.0 && grad_norm < cfg.tolerance;
         let done = converged || i + 1 == cfg.iterations;
         if !done {
+            if cfg.adaptive_step && i > 0 {
+                step *= if grad_norm < last_grad_norm { 1.1 } else { 0.5 };
+            }
+            last_grad_norm = grad_norm;
             // Line 12 (descent on the convex dual), then line 13 and the λ schedule.
             for (w, g) in w_d.iter_mut().zip(&grad) {
-                *w -= cfg.learning_rate * g;
+                *w -= step * g;
             }
             if let (Some(f), Some(mu_f)) = (f, &it.mu_f) {
                 for ((w, m), e) in w_f.iter_mut().zip(mu_f).zip(&f.feature_expectations) {

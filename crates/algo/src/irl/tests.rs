@@ -31,7 +31,37 @@ fn config(method: Method) -> Config {
         lambda_min: 1.0 / 0.7,
         init_scale: 0.5,
         tolerance: 0.0,
+        adaptive_step: false,
     }
+}
+
+/// The adaptive step reaches the tolerance from a step far too large for the fixed rule
+/// (which then oscillates without converging) and from one far too small.
+#[test]
+fn adaptive_step_converges_where_a_fixed_step_does_not() {
+    let mdp = random_mdp(11, 8, 3, 4, 3, false);
+    let d = expert(&mdp, &random_vec(12, 4, 1.5), random_distribution(13, 8), 6, 1.0);
+    let run = |rate: f64, adaptive: bool| {
+        let mut cfg = config(Method::Irl);
+        cfg.learning_rate = rate;
+        cfg.iterations = 2000;
+        cfg.tolerance = 1e-6;
+        cfg.adaptive_step = adaptive;
+        let learned = learn(&mdp, &d, None, &cfg, |_, _| {}).expect("learn");
+        let last = learned.history.last().expect("history").grad_norm;
+        (last, learned.history.len())
+    };
+    let (fixed_big, _) = run(50.0, false);
+    assert!(fixed_big > 1e-3, "α = 50 fixed should not converge here: {fixed_big}");
+    for rate in [50.0, 1e-3] {
+        let (last, iterations) = run(rate, true);
+        assert!(
+            last < 1e-6,
+            "adaptive from α = {rate}: ‖μ^π − μ̃‖ = {last} after {iterations}"
+        );
+    }
+    let (fixed_small, _) = run(1e-3, false);
+    assert!(fixed_small > 1e-3, "α = 0.001 fixed crawls: {fixed_small}");
 }
 
 fn dual(mdp: &Mdp, d: &Demos, w: &[f64], h: usize) -> f64 {
