@@ -157,6 +157,16 @@ fn check_chain(
     Ok(())
 }
 
+/// The horizon and discount this stage's model expectations were computed with.
+fn planned_with(cfg: &Config, stage: &str) -> ChainSettings {
+    ChainSettings {
+        horizon: cfg.horizon,
+        discount: cfg.discount,
+        horizon_from: format!("stage `{stage}`"),
+        discount_from: format!("stage `{stage}`"),
+    }
+}
+
 fn demos_of(expectations: &[Expectation], initial: &[(usize, f64, String)], n: usize, set: &str) -> Option<Demos> {
     let mu = expectations
         .iter()
@@ -339,12 +349,7 @@ impl Stage for Irl {
         write_expectations(
             &out.join("expectations.parquet"),
             &info.feature_names,
-            &ChainSettings {
-                horizon: cfg.horizon,
-                discount: cfg.discount,
-                horizon_from: format!("stage `{}`", ctx.name),
-                discount_from: format!("stage `{}`", ctx.name),
-            },
+            &planned_with(&cfg, ctx.name),
             &sets,
             serde_json::json!({}),
         )

@@ -4,6 +4,7 @@
 use super::dag::Dag;
 use super::plan::{iso8601_utc, Engine, Failure, OutsCheck, Prepared};
 use super::spec::{absolute, PipelineSpec};
+use super::stage::StageError;
 use super::stage::{Progress, StageContext};
 use super::store::{ActionRecord, FileRecord, OutRecord, RECORD_VERSION};
 use super::{PipelineError, Registry};
@@ -111,6 +112,15 @@ impl From<String> for StageFailure {
         StageFailure {
             message,
             refused: false,
+        }
+    }
+}
+
+impl From<StageError> for StageFailure {
+    fn from(e: StageError) -> Self {
+        StageFailure {
+            message: e.to_string(),
+            refused: e.is_refusal(),
         }
     }
 }
@@ -893,12 +903,7 @@ fn run_and_record(
     let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| kind.run(&ctx)));
     match result {
         Ok(Ok(())) => {}
-        Ok(Err(e)) => {
-            return Err(StageFailure {
-                message: e.to_string(),
-                refused: e.is_refusal(),
-            })
-        }
+        Ok(Err(e)) => return Err(e.into()),
         Err(panic) => {
             let msg = panic
                 .downcast_ref::<String>()
