@@ -2,8 +2,8 @@
 case of issue 23 (tests/bc_peers.rs, benches/bc_vs_peers.rs).
 
     unicycle_bags.py write DIR [--episodes N] [--seed S] [--storage sqlite3|mcap]
-    unicycle_bags.py features DATASET OUT_DIR [--history T] [--test-fraction F]
-                              [--validation-fraction F] [--seed S]
+    unicycle_bags.py features DATASET OUT_DIR [--model gbr|mlp|lstm] [--history T]
+                              [--test-fraction F] [--validation-fraction F] [--seed S] [...]
 
 `write` simulates N episodes of a unicycle driven to a goal and writes them with rosbags'
 writers, twice, with the same messages at the same log times:
@@ -43,7 +43,7 @@ without noise), and the label, all float64 before the frames' float32 rounding. 
 learner can do on the recorded actions is the noise: MSE ≈ SIGMA² per element.
 
 `features` makes, by hand from an ingested dataset (frames.parquet + episodes.parquet), a bc
-out dir's features.parquet (split, episode_index, frame_index, x_0.., y_0.., metadata
+(--model gbr|mlp|lstm, its params from the flags) out dir's features.parquet (split, episode_index, frame_index, x_0.., y_0.., metadata
 `bc.params` and `bc.inputs`) and metrics.parquet, so that tests/peers/check_bc.py and
 benches/peers/bc_torch.py can be run before the `bc` stage exists. Layout chosen here (the
 stage's own may differ; the peers do not depend on it): x is `history` blocks of the state,
@@ -383,9 +383,10 @@ def cmd_features(a):
         rows_x.append(np.concatenate(blocks))
     x = np.array(rows_x)
     split = np.array([split_of[e] for e in ep.tolist()])
-    params = {"model": "gbr", "history": a.history, "inputs": [], "test_fraction": a.test_fraction,
+    learning_rate = a.learning_rate if a.learning_rate is not None else (0.1 if a.model == "gbr" else 1e-3)
+    params = {"model": a.model, "history": a.history, "inputs": [], "test_fraction": a.test_fraction,
               "validation_fraction": a.validation_fraction, "split_seed": a.seed,
-              "iterations": a.iterations, "learning_rate": a.learning_rate, "max_depth": a.max_depth,
+              "iterations": a.iterations, "learning_rate": learning_rate, "max_depth": a.max_depth,
               "min_leaf_size": a.min_leaf_size, "epochs": a.epochs, "hidden": a.hidden,
               "batch_size": a.batch_size}
     cols = {"split": pa.array(split.tolist(), pa.string()),
@@ -441,7 +442,8 @@ def main():
     f.add_argument("--validation-fraction", type=float, default=0.1)
     f.add_argument("--seed", type=int, default=1)
     f.add_argument("--iterations", type=int, default=200)
-    f.add_argument("--learning-rate", type=float, default=0.1)
+    f.add_argument("--model", choices=["gbr", "mlp", "lstm"], default="gbr")
+    f.add_argument("--learning-rate", type=float, default=None, help="default: 0.1 for gbr, 1e-3 for mlp and lstm")
     f.add_argument("--max-depth", type=int, default=6)
     f.add_argument("--min-leaf-size", type=int, default=20)
     f.add_argument("--epochs", type=int, default=30)
