@@ -193,6 +193,7 @@ fn main() {
             episodes.clone(),
             "--storage".into(),
             "mcap".into(),
+            "--no-ros1".into(),
         ],
     )
     .unwrap_or_else(|e| panic!("the recordings: {e}"));

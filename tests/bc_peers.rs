@@ -31,12 +31,13 @@ fn script(name: &str) -> PathBuf {
 }
 
 /// `unicycle_bags.py write DIR …`: the recordings, map files and truth.json; its summary line.
-fn write_recordings(dir: &Path, episodes: usize, storage: &str) -> Value {
+fn write_recordings(dir: &Path, episodes: usize, storage: &str, extra: &[&str]) -> Value {
     let out = Command::new("python3")
         .arg(script("unicycle_bags.py"))
         .arg("write")
         .arg(dir)
         .args(["--episodes", &episodes.to_string(), "--storage", storage])
+        .args(extra)
         .output()
         .expect("run python3");
     assert!(
@@ -145,7 +146,7 @@ fn unicycle_recordings_ingest_to_the_frames_the_controller_saw_ros1_and_ros2() {
     const EPISODES: usize = 12;
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
-    let summary = write_recordings(d, EPISODES, "sqlite3");
+    let summary = write_recordings(d, EPISODES, "sqlite3", &[]);
     let truth: Value = serde_json::from_str(&std::fs::read_to_string(d.join("truth.json")).unwrap()).unwrap();
     assert_eq!(truth["sigma"].as_f64(), Some(SIGMA), "the script's noise is the test's");
     let frames_total = summary["frames"].as_u64().unwrap();
@@ -200,14 +201,88 @@ fn unicycle_recordings_ingest_to_the_frames_the_controller_saw_ros1_and_ros2() {
     }
 }
 
+/// Episodes of the bc check: enough that every model can get within 1.5 σ² (LightGBM at the
+/// gbr params below: 1.67 σ² with 60 episodes, 1.18 σ² with 100, 1.10 σ² with 200).
+const BC_EPISODES: usize = 100;
+
+/// The premise of the bc check, before the stage exists: at BC_EPISODES and the gbr params of
+/// BC_PIPELINE, LightGBM and scikit-learn (tests/peers/check_bc.py) get within 1.5 σ² on a
+/// features.parquet made by hand in the stage's layout (unicycle_bags.py features), and no lower
+/// than the noise on the test frames (the metrics' "oracle": the controller without its noise).
+#[test]
+fn the_bc_test_case_is_learnable_to_within_its_noise_by_lightgbm_and_sklearn() {
+    if !common::peers_available("rosbags, numpy, pyarrow, sklearn, lightgbm") {
+        eprintln!("SKIPPED: python peers not installed and LFDPIPE_SKIP_PEERS is set");
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    write_recordings(d, BC_EPISODES, "mcap", &["--no-ros1"]);
+    ingest_map(&d.join("ros2"), &d.join("map.toml"), &d.join("data"));
+    let run = Command::new("python3")
+        .arg(script("unicycle_bags.py"))
+        .arg("features")
+        .arg(d.join("data"))
+        .arg(d.join("bc"))
+        .args([
+            "--model",
+            "gbr",
+            "--history",
+            "1",
+            "--test-fraction",
+            "0.2",
+            "--validation-fraction",
+            "0.1",
+        ])
+        .args([
+            "--seed",
+            "1",
+            "--iterations",
+            "200",
+            "--learning-rate",
+            "0.1",
+            "--max-depth",
+            "6",
+        ])
+        .args(["--min-leaf-size", "20"])
+        .output()
+        .unwrap();
+    assert!(
+        run.status.success(),
+        "features: {}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let run = Command::new("python3")
+        .arg(script("check_bc.py"))
+        .arg(d.join("bc"))
+        .output()
+        .unwrap();
+    assert!(
+        run.status.success(),
+        "check_bc.py: {}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let peers: Value = serde_json::from_slice(&run.stdout).unwrap();
+    assert_eq!(peers["ours_model"], "oracle", "{peers}");
+    assert_eq!(peers["ours_test_frames"], peers["test_rows"], "{peers}");
+    let noise = peers["ours_test_mse"].as_f64().unwrap();
+    let sigma2 = SIGMA * SIGMA;
+    for peer in ["lightgbm", "sklearn"] {
+        let mse = peers[format!("{peer}_test_mse")].as_f64().unwrap();
+        eprintln!(
+            "{peer}: test MSE {mse:.5} = {:.3} σ² (noise on the test frames {noise:.5} = {:.3} σ²)",
+            mse / sigma2,
+            noise / sigma2
+        );
+        assert!(mse <= 1.5 * sigma2, "{peer}: {mse} > 1.5 σ²: {peers}");
+        assert!(mse >= 0.9 * noise, "{peer}: {mse} is below the noise {noise}: {peers}");
+    }
+}
+
 // ---------------------------------------------------------------------------------------------
 // The bc stage (issue 23). Written against the stage's out-directory contract; ignored until the
 // stage is on this branch.
 // ---------------------------------------------------------------------------------------------
-
-/// Episodes of the bc check: enough that every model can get within 1.5 σ² (LightGBM at the
-/// gbr params below: 1.67 σ² with 60 episodes, 1.18 σ² with 100, 1.10 σ² with 200).
-const BC_EPISODES: usize = 100;
 
 /// The pipeline: ingest the ROS 2 bag with map.toml, then one bc stage per model. The gbr,
 /// split and history params are the contract's; `hidden`'s shape and the mlp/lstm values are
@@ -509,7 +584,7 @@ fn bc_stage_clones_the_unicycle_controller_to_within_its_noise() {
         "the bc check needs its peers: pip install -r tests/peers/requirements.txt"
     );
     let ws = common::Workspace::new(BC_PIPELINE);
-    write_recordings(&ws.path("bags"), BC_EPISODES, "mcap");
+    write_recordings(&ws.path("bags"), BC_EPISODES, "mcap", &["--no-ros1"]);
     let truth: Value = serde_json::from_str(&ws.read("bags/truth.json")).unwrap();
     let (code, statuses, json) = ws.run(&[]);
     assert_eq!(code, 0, "{json}");

@@ -1,14 +1,15 @@
 """Demonstrations of a known controller, recorded as a robot would: the behaviour-cloning test
 case of issue 23 (tests/bc_peers.rs, benches/bc_vs_peers.rs).
 
-    unicycle_bags.py write DIR [--episodes N] [--seed S] [--storage sqlite3|mcap]
+    unicycle_bags.py write DIR [--episodes N] [--seed S] [--storage sqlite3|mcap] [--no-ros1]
     unicycle_bags.py features DATASET OUT_DIR [--model gbr|mlp|lstm] [--history T]
                               [--test-fraction F] [--validation-fraction F] [--seed S] [...]
 
 `write` simulates N episodes of a unicycle driven to a goal and writes them with rosbags'
 writers, twice, with the same messages at the same log times:
 
-- DIR/ros1/episode_NNN.bag: one ROS 1 bag per episode (as `rosbag record` per demonstration);
+- DIR/ros1/episode_NNN.bag: one ROS 1 bag per episode (as `rosbag record` per demonstration;
+  not with --no-ros1);
 - DIR/ros2/: one ROS 2 bag folder (rosbag2 version 8, sqlite3 or mcap storage) holding every
   episode, each one started by a marker on /episode;
 - DIR/map.toml: the map for `lfdpipe ingest DIR/ros1 --map DIR/map.toml` (and DIR/ros2);
@@ -321,12 +322,14 @@ def write_ros2(path, msgs, storage):
 
 def cmd_write(a):
     out = Path(a.dir)
-    (out / "ros1").mkdir(parents=True, exist_ok=True)
+    if a.ros1:
+        (out / "ros1").mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng(a.seed)
     every, truths, counts = [], [], {}
     for k in range(a.episodes):
         msgs, truth = episode(rng, k)
-        write_ros1(out / "ros1" / f"episode_{k:03}.bag", msgs)
+        if a.ros1:
+            write_ros1(out / "ros1" / f"episode_{k:03}.bag", msgs)
         every += msgs
         truths.append(truth)
         for m in msgs:
@@ -343,7 +346,7 @@ def cmd_write(a):
     }))
     print(json.dumps({"episodes": a.episodes, "frames": frames, "messages": counts, "sigma": SIGMA,
                       "storage": a.storage,
-                      "files": {"ros1": str(out / "ros1"), "ros2": str(out / "ros2"),
+                      "files": {"ros1": str(out / "ros1") if a.ros1 else None, "ros2": str(out / "ros2"),
                                 "map": str(out / "map.toml"), "map_world": str(out / "map_world.toml"),
                                 "truth": str(out / "truth.json")}}))
 
@@ -434,6 +437,7 @@ def main():
     w.add_argument("--episodes", type=int, default=8)
     w.add_argument("--seed", type=int, default=23)
     w.add_argument("--storage", choices=["sqlite3", "mcap"], default="sqlite3")
+    w.add_argument("--no-ros1", dest="ros1", action="store_false", help="write the ROS 2 bag only")
     f = sub.add_parser("features")
     f.add_argument("dataset")
     f.add_argument("out_dir")
