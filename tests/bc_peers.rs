@@ -3,8 +3,11 @@
 //! robot would (tests/peers/unicycle_bags.py: /odom, /tf, /goal, /cmd_vel, episode markers and
 //! outcomes; one ROS 1 bag per episode, and one ROS 2 bag folder holding them all).
 //!
-//! Now: `ingest --map` of both gives exactly the frames the script says the controller saw and
-//! commanded (count, times, state, action, labels), the same for ROS 1 and ROS 2.
+//! Now: `ingest --map` of both, with map.toml (state: the goal in the robot's frame, by a TF
+//! lookup) and map_world.toml (state: the odometry pose and the goal), gives exactly the frames
+//! the script says the controller saw and commanded (count, times, state, action, labels), the
+//! same for ROS 1 and ROS 2; and the case is learnable: LightGBM and scikit-learn get within
+//! 1.5 σ² on a features.parquet made by hand in the stage's layout.
 //!
 //! With the `bc` stage (ignored until it lands): each model (gbr, mlp, lstm) learns the
 //! controller to within its noise (test MSE ≤ 1.5 σ², and no lower than the noise itself could

@@ -12,7 +12,13 @@ writers, twice, with the same messages at the same log times:
   not with --no-ros1);
 - DIR/ros2/: one ROS 2 bag folder (rosbag2 version 8, sqlite3 or mcap storage) holding every
   episode, each one started by a marker on /episode;
-- DIR/map.toml: the map for `lfdpipe ingest DIR/ros1 --map DIR/map.toml` (and DIR/ros2);
+- DIR/map.toml, behaviour cloning's map (`lfdpipe ingest DIR/ros1 --map DIR/map.toml`, and
+  DIR/ros2): observation.state = [goal_forward, goal_left], the goal in the robot's frame by
+  the TF lookup tf(base_link, goal), and action = [v, omega];
+- DIR/map_world.toml, the poses as recorded in the odometry frame: observation.state =
+  [x, y, yaw, goal_x, goal_y] from /odom and /goal, the same action. Not the one to learn
+  from: LightGBM at 200 episodes gets a test MSE of 0.12 (48 σ²) from these five numbers (the
+  heading error is an atan2 of their differences), 1.10 σ² from map.toml's two;
 - DIR/truth.json: what the frames must hold (below).
 
 It prints one JSON line: {episodes, frames, messages: {topic: count}, sigma, files}.
@@ -22,7 +28,9 @@ each message up to ±4 ms off; the pose and the twist being executed), /goal
 geometry_msgs/PoseStamped at 2 Hz (a goal republisher), /cmd_vel geometry_msgs/Twist at 10 Hz
 (the controller), /episode std_msgs/Int32 (the episode number, once at its start), /outcome
 std_msgs/String (success when the robot ended within 0.2 m of the goal, else failure; once at
-the end). Log times equal header stamps.
+the end), /tf tf2_msgs/TFMessage (odom → base_link with every odometry message, as a
+diff-drive controller broadcasts it; odom → goal with every goal message). Log times equal
+header stamps.
 
 The controller (the expert being cloned): every 100 ms, 5 ms after the odometry sample it reads
 (the latest one at or before its tick), it commands
@@ -37,15 +45,15 @@ K_V·|sin e| < K_W·|e|, so the wrap's jump at ±π is never met). An episode's 
 the first half second after the robot is within 0.15 m of the goal (or at 20 s).
 
 Frames at 10 fps (as-of, log time) start at the first command and land on every command, so
-frame k holds the odometry sample the controller read at tick k, the goal, and its command:
-observation.state = [x, y, yaw, goal_x, goal_y], action = [v, omega]. truth.json holds, per
-episode, the frames' t_ns, state, action (noisy, as recorded) and clean_action (the controller
-without noise), and the label, all float64 before the frames' float32 rounding. The best any
+frame k holds the odometry sample the controller read at tick k, the goal, and its command.
+truth.json holds, per episode, the frames' t_ns, state (map.toml's), state_world
+(map_world.toml's), action (noisy, as recorded) and clean_action (the controller without
+noise), and the label, all float64 before the frames' float32 rounding. The best any
 learner can do on the recorded actions is the noise: MSE ≈ SIGMA² per element.
 
 `features` makes, by hand from an ingested dataset (frames.parquet + episodes.parquet), a bc
-(--model gbr|mlp|lstm, its params from the flags) out dir's features.parquet (split, episode_index, frame_index, x_0.., y_0.., metadata
-`bc.params` and `bc.inputs`) and metrics.parquet, so that tests/peers/check_bc.py and
+out dir's features.parquet (split, episode_index, frame_index, x_0.., y_0.., metadata
+`bc.params` and `bc.inputs`; the model and its params from the flags) and metrics.parquet, so that tests/peers/check_bc.py and
 benches/peers/bc_torch.py can be run before the `bc` stage exists. Layout chosen here (the
 stage's own may differ; the peers do not depend on it): x is `history` blocks of the state,
 oldest first, the episode's first state repeated before its start; y is the action; episodes
