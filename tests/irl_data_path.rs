@@ -516,3 +516,63 @@ fn the_irl_chain_refuses_settings_that_disagree() {
     let (code, _, v) = ws.run(&[]);
     assert_eq!(code, 0, "{v}");
 }
+
+/// Issue 24: held-out evaluation. feature-expectations holds out a seeded share of the
+/// episodes; irl scores its policy on the training and the held-out steps (mean ln π_t(a|s),
+/// the feature-expectation gap), and pandas recomputes the log-likelihoods from policy.parquet
+/// and steps.parquet alone.
+#[test]
+fn irl_scores_its_policy_on_held_out_demonstrations() {
+    let ws = default_chain("test_fraction = 0.3\nsplit_seed = 2", "", None);
+    let (code, _, v) = ws.run(&[]);
+    assert_eq!(code, 0, "{v}");
+    let eval = lfdpipe_table::MetricsTable::read(&ws.path("out/irl/evaluation.parquet")).unwrap();
+    let split = eval.text("split").unwrap();
+    let dataset = eval.text("dataset").unwrap();
+    let ll = eval.number("log_likelihood").unwrap();
+    let uniform = eval.number("uniform_log_likelihood").unwrap();
+    let gap = eval.number("fe_gap").unwrap();
+    let row = |s: &str, d: &str| {
+        (0..eval.rows)
+            .find(|&i| split[i] == s && dataset[i] == d)
+            .unwrap_or_else(|| panic!("no {s}/{d} row"))
+    };
+    let (train, test) = (row("train", "success"), row("test", "success"));
+    assert!((uniform[test].unwrap() + 5f64.ln()).abs() < 1e-12);
+    for i in [train, test] {
+        assert!(ll[i].unwrap() > uniform[i].unwrap(), "better than chance: {:?}", ll[i]);
+        assert!(gap[i].unwrap().is_finite());
+    }
+    assert!(gap[train].unwrap() < 1e-3, "trained to the tolerance: {:?}", gap[train]);
+    // The held-out episodes are not in the training expectations.
+    let fe = lfdpipe_table::read_expectations(&ws.path("out/fe/expectations.parquet")).unwrap();
+    assert!(fe.iter().any(|e| e.dataset == "success-test"));
+    if !common::peers_available("pandas, pyarrow, numpy") {
+        return;
+    }
+    let script = r#"
+import sys, json, numpy as np, pandas as pd
+policy = pd.read_parquet(sys.argv[1] + "/out/irl/policy.parquet")
+steps = pd.read_parquet(sys.argv[1] + "/out/fe/steps.parquet")
+m = steps.merge(policy, on=["t", "s", "a"], how="left").fillna({"p": 0.0})
+m["ll"] = np.log(np.maximum(m.p, np.finfo(np.float32).tiny))
+print(json.dumps({f"{k[0]}/{k[1]}": v for k, v in m.groupby(["split", "dataset"]).ll.mean().items()}))
+"#;
+    let out = std::process::Command::new("python3")
+        .args(["-c", script])
+        .arg(ws.path(""))
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let want: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    for i in 0..eval.rows {
+        let w = want[format!("{}/{}", split[i], dataset[i])].as_f64().unwrap();
+        assert!(
+            (w - ll[i].unwrap()).abs() < 1e-9,
+            "{}/{}: pandas {w}, lfdpipe {:?}",
+            split[i],
+            dataset[i],
+            ll[i]
+        );
+    }
+}

@@ -7,12 +7,13 @@
 use super::mdp::trajectories;
 use super::params::Params;
 use crate::data::tabular::mdp_from_inputs;
+use crate::experiments::social_split::test_episodes;
 use lfdpipe_algo::estimate::Discretizer;
-use lfdpipe_algo::mdp::{empirical_feature_expectations, initial_distribution};
+use lfdpipe_algo::mdp::{empirical_feature_expectations, initial_distribution, Mdp};
 use lfdpipe_pipeline::{KindDoc, ParamDecl, ParamDefault as D, ParamType as T, StageResultExt};
 use lfdpipe_pipeline::{Stage, StageContext, StageError, StageSpec};
 use lfdpipe_table::{read_episodes, Frames, Label};
-use lfdpipe_table::{write_expectations, write_initial, ChainSettings, Expectation, MdpInfo};
+use lfdpipe_table::{write_expectations, write_initial, write_steps, ChainSettings, Expectation, MdpInfo, Step};
 
 pub struct FeatureExpectations;
 
@@ -22,6 +23,8 @@ type Trajectory = Vec<(usize, usize)>;
 #[rustfmt::skip]
 const PARAMS: &[ParamDecl] = &[
     ParamDecl::new("discount", T::Number, D::Value("1"), "the discount γ of the expectations (thesis eq 2.7); 1 is undiscounted. The irl stage that reads them must plan with the same (its default is also 1)"),
+    ParamDecl::new("test_fraction", T::Number, D::Value("0"), "share of the labelled episodes held out (seeded by `split_seed`): their expectations and initial distribution are written as `success-test`/`failure-test`, and the irl stage scores its policy on them; 0 holds out none"),
+    ParamDecl::new("split_seed", T::Int, D::Value("0"), "seeds which episodes `test_fraction` holds out"),
     ParamDecl::new("horizon", T::Int, D::Value("15"), "sum each demonstration's first this many steps; 0 keeps them whole. The irl stage that reads them must plan over the same horizon (its default is also 15)"),
 ];
 
@@ -36,6 +39,8 @@ pub(super) struct FeatureExpectationsConfig {
     /// Whether each was set by a param (else the default).
     discount_set: bool,
     horizon_set: bool,
+    test_fraction: f64,
+    split_seed: u64,
 }
 
 impl FeatureExpectationsConfig {
@@ -48,7 +53,16 @@ impl FeatureExpectationsConfig {
             ))
             .with_param("discount"));
         }
+        let test_fraction = p.f64("test_fraction", 0.0)?;
+        if !(0.0..1.0).contains(&test_fraction) {
+            return Err(StageError::new(format!(
+                "param `test_fraction` of the feature-expectations stage must be in [0, 1), e.g. test_fraction = 0.2; it is {test_fraction}"
+            ))
+            .with_param("test_fraction"));
+        }
         Ok(FeatureExpectationsConfig {
+            test_fraction,
+            split_seed: p.u64("split_seed", 0)?,
             discount,
             horizon: p.usize("horizon", DEFAULT_HORIZON)?,
             discount_set: p.has("discount"),
@@ -96,6 +110,36 @@ pub fn discretizers(info: &MdpInfo) -> Result<(Discretizer, Discretizer), String
     ))
 }
 
+/// Expectations, initial distributions (s, p, group) and demonstration counts per group.
+type OfGroups = (
+    Vec<Expectation>,
+    Vec<(usize, f64, String)>,
+    serde_json::Map<String, serde_json::Value>,
+);
+
+/// The empirical expectations and initial distribution of each group of demonstrations.
+fn expectations_of(groups: &[(String, Vec<Trajectory>)], mdp: &Mdp, discount: f64) -> Result<OfGroups, StageError> {
+    let mut sets = Vec::new();
+    let mut initial = Vec::new();
+    let mut counts = serde_json::Map::new();
+    for (group, ts) in groups {
+        counts.insert(group.clone(), ts.len().into());
+        sets.push(Expectation {
+            dataset: group.clone(),
+            kind: "empirical".into(),
+            values: empirical_feature_expectations(mdp, ts, discount).stage_err()?,
+        });
+        let p0 = initial_distribution(mdp.n_states(), ts).stage_err()?;
+        initial.extend(
+            p0.iter()
+                .enumerate()
+                .filter(|(_, p)| **p > 0.0)
+                .map(|(s, p)| (s, *p, group.clone())),
+        );
+    }
+    Ok((sets, initial, counts))
+}
+
 impl Stage for FeatureExpectations {
     fn kind(&self) -> &'static str {
         "feature-expectations"
@@ -114,7 +158,7 @@ impl Stage for FeatureExpectations {
     fn doc(&self) -> KindDoc {
         KindDoc {
             deps: "the trajectory tables (frames.parquet, episodes.parquet: the label splits them) and an mdp stage's out directory (its bins map frames to states and actions)",
-            outs: "one directory: expectations.parquet and initial.parquet (per label)",
+            outs: "one directory: expectations.parquet and initial.parquet (per label, and per held-out label with `test_fraction`), steps.parquet (every demonstration step as state and action indices, with its split)",
             other_params: None,
         }
     }
@@ -157,10 +201,20 @@ impl Stage for FeatureExpectations {
             )
             .into());
         }
-        // Trajectories per episode (a frame hole splits one; the pieces keep their episode).
-        let mut by_label: Vec<(Label, Vec<Trajectory>)> =
-            vec![(Label::Success, Vec::new()), (Label::Failure, Vec::new())];
-        for e in &episodes {
+        let labelled: Vec<&lfdpipe_table::Episode> = episodes
+            .iter()
+            .filter(|e| matches!(e.label, Label::Success | Label::Failure))
+            .collect();
+        let held_out = if config.test_fraction > 0.0 {
+            test_episodes(labelled.len(), config.test_fraction, config.split_seed)?
+        } else {
+            vec![false; labelled.len()]
+        };
+        // Trajectories per (label, split) (a frame hole splits one; the pieces keep their
+        // episode), and every step for the irl stage's evaluation.
+        let mut groups: Vec<(String, Vec<Trajectory>)> = Vec::new();
+        let mut steps = Vec::new();
+        for (e, &test) in labelled.iter().zip(&held_out) {
             let from = e.dataset_from_index as usize;
             let to = (e.dataset_to_index as usize).min(frames.len());
             if from >= to {
@@ -170,31 +224,29 @@ impl Stage for FeatureExpectations {
             if horizon > 0 {
                 ts.iter_mut().for_each(|t| t.truncate(horizon));
             }
-            if let Some((_, v)) = by_label.iter_mut().find(|(l, _)| *l == e.label) {
-                v.extend(ts);
+            let split = if test { "test" } else { "train" };
+            for traj in &ts {
+                steps.extend(traj.iter().enumerate().map(|(t, &(s, a))| Step {
+                    split: split.into(),
+                    dataset: e.label.as_str().into(),
+                    episode_index: e.episode_index,
+                    t,
+                    s,
+                    a,
+                }));
+            }
+            let group = if test {
+                format!("{}-test", e.label.as_str())
+            } else {
+                e.label.as_str().to_string()
+            };
+            match groups.iter_mut().find(|(g, _)| *g == group) {
+                Some((_, v)) => v.extend(ts),
+                None => groups.push((group, ts)),
             }
         }
-        let mut sets = Vec::new();
-        let mut initial = Vec::new();
-        let mut counts = serde_json::Map::new();
-        for (label, ts) in &by_label {
-            counts.insert(label.as_str().into(), ts.len().into());
-            if ts.is_empty() {
-                continue;
-            }
-            sets.push(Expectation {
-                dataset: label.as_str().into(),
-                kind: "empirical".into(),
-                values: empirical_feature_expectations(&mdp, ts, discount).stage_err()?,
-            });
-            let p0 = initial_distribution(info.n_states, ts).stage_err()?;
-            initial.extend(
-                p0.iter()
-                    .enumerate()
-                    .filter(|(_, p)| **p > 0.0)
-                    .map(|(s, p)| (s, *p, label.as_str().to_string())),
-            );
-        }
+        groups.sort_by(|a, b| a.0.cmp(&b.0).reverse());
+        let (sets, initial, counts) = expectations_of(&groups, &mdp, discount)?;
         if sets.is_empty() {
             return Err(
                 "no episode is labelled success or failure; label them at ingest ([episode] label in the map)".into(),
@@ -211,6 +263,7 @@ impl Stage for FeatureExpectations {
         )
         .stage_err()?;
         write_initial(&out.join("initial.parquet"), &initial).stage_err()?;
+        write_steps(&out.join("steps.parquet"), &steps).stage_err()?;
         Ok(())
     }
 }

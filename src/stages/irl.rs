@@ -9,14 +9,14 @@
 use super::params::Params;
 use crate::data::tabular::{inputs_of_kind, mdp_from_inputs, one_input, scenario};
 use crate::experiments::irlf::{method_name, parse_method};
-use lfdpipe_algo::irl::{learn, Config, Demos, Method};
+use lfdpipe_algo::irl::{learn, Config, Demos, Learned, Method};
 use lfdpipe_algo::mdp::{model_feature_expectations, Mdp, SoftPolicy};
 use lfdpipe_pipeline::{KindDoc, ParamDecl, ParamDefault as D, ParamType as T, StageResultExt};
 use lfdpipe_pipeline::{Stage, StageContext, StageError, StageSpec};
 use lfdpipe_table::Metrics;
 use lfdpipe_table::{
-    read_expectation_settings, read_expectations, read_initial, write_expectations, write_policy, write_reward,
-    write_weights, ChainSettings, Expectation,
+    read_expectation_settings, read_expectations, read_initial, read_steps, write_expectations, write_policy,
+    write_reward, write_weights, ChainSettings, Expectation, MdpInfo, Step,
 };
 
 pub struct Irl;
@@ -210,6 +210,111 @@ fn expectation_sets(
     Ok(sets)
 }
 
+/// One row of evaluation.parquet: the learned policy on one split of one label's steps.
+struct Score {
+    split: &'static str,
+    dataset: String,
+    steps: usize,
+    log_likelihood: f64,
+    fe_gap: Option<f64>,
+}
+
+/// The learned policy scored on the demonstrations' steps (steps.parquet of the
+/// feature-expectations stage): mean log-likelihood per step on the training and the held-out
+/// episodes, and the distance between the model's feature expectations from each set's
+/// initial states and the set's own (`success-test` for the held-out successes).
+fn evaluate(
+    mdp: &Mdp,
+    policy: &SoftPolicy,
+    steps: &[Step],
+    expectations: &[Expectation],
+    initial: &[(usize, f64, String)],
+    discount: f64,
+) -> Result<Vec<Score>, StageError> {
+    let mut scores = Vec::new();
+    for split in ["train", "test"] {
+        for label in ["success", "failure"] {
+            let of_set = steps.iter().filter(|x| x.split == split && x.dataset == label);
+            let Some((log_likelihood, n)) = policy.mean_log_likelihood(of_set.map(|x| (x.t, x.s, x.a))) else {
+                continue;
+            };
+            let set = if split == "test" {
+                format!("{label}-test")
+            } else {
+                label.to_string()
+            };
+            let fe_gap = match demos_of(expectations, initial, mdp.n_states(), &set) {
+                Some(d) => {
+                    let mu = model_feature_expectations(mdp, policy, &d.initial, discount).stage_err()?;
+                    let gap = mu.iter().zip(&d.feature_expectations).map(|(m, e)| (m - e) * (m - e));
+                    Some(gap.sum::<f64>().sqrt())
+                }
+                None => None,
+            };
+            scores.push(Score {
+                split,
+                dataset: label.to_string(),
+                steps: n,
+                log_likelihood,
+                fe_gap,
+            });
+        }
+    }
+    Ok(scores)
+}
+
+fn evaluation_table(method: &str, n_actions: usize, scores: &[Score]) -> Metrics {
+    Metrics::new()
+        .text("method", scores.iter().map(|_| method.to_string()).collect())
+        .text("split", scores.iter().map(|r| r.split.to_string()).collect())
+        .text("dataset", scores.iter().map(|r| r.dataset.clone()).collect())
+        .int("steps", scores.iter().map(|r| r.steps as i64).collect())
+        .float(
+            "log_likelihood",
+            scores.iter().map(|r| Some(r.log_likelihood)).collect(),
+        )
+        .float(
+            "uniform_log_likelihood",
+            scores.iter().map(|_| Some(-(n_actions as f64).ln())).collect(),
+        )
+        .float("fe_gap", scores.iter().map(|r| r.fe_gap).collect())
+}
+
+/// weights.parquet, reward.parquet and policy.parquet of what was learned.
+fn write_learned(
+    out: &std::path::Path,
+    method: &str,
+    info: &MdpInfo,
+    mdp: &Mdp,
+    learned: &Learned,
+    discount: f64,
+) -> Result<(), StageError> {
+    write_weights(
+        &out.join("weights.parquet"),
+        method,
+        &info.feature_names,
+        &learned.w_d,
+        &learned.w_f,
+    )
+    .stage_err()?;
+    write_reward(
+        &out.join("reward.parquet"),
+        info.n_actions,
+        &mdp.reward(&learned.weights).stage_err()?,
+    )
+    .stage_err()?;
+    let pol = &learned.policy;
+    write_policy(
+        &out.join("policy.parquet"),
+        pol.horizon(),
+        info.n_states,
+        info.n_actions,
+        discount,
+        &|t, s, a| pol.prob(t, s, a),
+    )
+    .stage_err()
+}
+
 /// The learning curve: a row per iteration.
 fn curve_table(method: &str, curve: &[CurvePoint]) -> Metrics {
     Metrics::new()
@@ -239,7 +344,7 @@ impl Stage for Irl {
     fn doc(&self) -> KindDoc {
         KindDoc {
             deps: "an MDP's tables (an mdp stage's out, or transitions + features tables) and a feature-expectations stage's out",
-            outs: "one directory: weights.parquet, reward.parquet, policy.parquet, expectations.parquet, curve.parquet",
+            outs: "one directory: weights.parquet, reward.parquet, policy.parquet, expectations.parquet, curve.parquet, and evaluation.parquet (log-likelihood per step and feature-expectation gap on the training and held-out demonstrations) when the feature-expectations stage wrote steps.parquet",
             other_params: None,
         }
     }
@@ -321,30 +426,8 @@ impl Stage for Irl {
         let out = &ctx.outs[0];
         std::fs::create_dir_all(out).in_file(out)?;
         let name = method_name(cfg.method);
-        write_weights(
-            &out.join("weights.parquet"),
-            name,
-            &info.feature_names,
-            &learned.w_d,
-            &learned.w_f,
-        )
-        .stage_err()?;
-        write_reward(
-            &out.join("reward.parquet"),
-            info.n_actions,
-            &mdp.reward(&learned.weights).stage_err()?,
-        )
-        .stage_err()?;
+        write_learned(out, name, &info, &mdp, &learned, cfg.discount)?;
         let pol = &learned.policy;
-        write_policy(
-            &out.join("policy.parquet"),
-            pol.horizon(),
-            n,
-            info.n_actions,
-            cfg.discount,
-            &|t, s, a| pol.prob(t, s, a),
-        )
-        .stage_err()?;
         let sets = expectation_sets(&mdp, pol, &d, f.as_ref(), cfg.discount)?;
         write_expectations(
             &out.join("expectations.parquet"),
@@ -357,6 +440,13 @@ impl Stage for Irl {
         curve_table(name, &curve)
             .write(&out.join("curve.parquet"), ctx.name)
             .stage_err()?;
+        if let Some(steps_path) = inputs_of_kind(ctx.inputs, "steps").first() {
+            let steps = read_steps(steps_path).stage_err()?;
+            let scores = evaluate(&mdp, pol, &steps, &expectations, &initial, cfg.discount)?;
+            evaluation_table(name, info.n_actions, &scores)
+                .write(&out.join("evaluation.parquet"), ctx.name)
+                .stage_err()?;
+        }
         Ok(())
     }
 }

@@ -104,6 +104,57 @@ pub fn write_reward(path: &Path, n_actions: usize, r: &[f64]) -> Result<(), Tabl
     write(path, tables::reward(), cols, vec![])
 }
 
+/// One step of a demonstration, as the steps table holds it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Step {
+    pub split: String,
+    pub dataset: String,
+    pub episode_index: i64,
+    pub t: usize,
+    pub s: usize,
+    pub a: usize,
+}
+
+pub fn write_steps(path: &Path, rows: &[Step]) -> Result<(), TableError> {
+    let strs =
+        |f: &dyn Fn(&Step) -> &str| -> ArrayRef { Arc::new(rows.iter().map(|r| Some(f(r))).collect::<StringArray>()) };
+    let cols = vec![
+        strs(&|r| r.split.as_str()),
+        strs(&|r| r.dataset.as_str()),
+        Arc::new(rows.iter().map(|r| r.episode_index).collect::<Int64Array>()) as ArrayRef,
+        ints(rows.iter().map(|r| r.t)),
+        ints(rows.iter().map(|r| r.s)),
+        ints(rows.iter().map(|r| r.a)),
+    ];
+    write(path, tables::steps(), cols, vec![])
+}
+
+pub fn read_steps(path: &Path) -> Result<Vec<Step>, TableError> {
+    let r = read(path, &tables::steps())?;
+    let mut rows = Vec::new();
+    for b in &r.batches {
+        let text = |name: &str| b.column_by_name(name).expect("validated").as_string::<i32>().clone();
+        let (split, dataset) = (text("split"), text("dataset"));
+        let episode = b
+            .column_by_name("episode_index")
+            .expect("validated")
+            .as_primitive::<Int64Type>()
+            .clone();
+        let t = required(index_col(b, "t", path)?, "t", path)?;
+        let s = required(index_col(b, "s", path)?, "s", path)?;
+        let a = required(index_col(b, "a", path)?, "a", path)?;
+        rows.extend((0..b.num_rows()).map(|i| Step {
+            split: split.value(i).to_string(),
+            dataset: dataset.value(i).to_string(),
+            episode_index: episode.value(i),
+            t: t[i],
+            s: s[i],
+            a: a[i],
+        }));
+    }
+    Ok(rows)
+}
+
 /// A policy as `prob(t, s, a)`; rows with p = 0 are left out.
 pub fn write_policy(
     path: &Path,

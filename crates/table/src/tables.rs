@@ -339,6 +339,7 @@ fn mdp_table(
             "reward" => "\"reward\"",
             "policy" => "\"policy\"",
             "weights" => "\"weights\"",
+            "steps" => "\"steps\"",
             _ => "\"expectations\"",
         },
     )];
@@ -415,6 +416,30 @@ pub fn reward() -> TableSpec {
     )
 }
 
+pub fn steps() -> TableSpec {
+    mdp_table(
+        "steps",
+        "Demonstrations as MDP steps (state and action indices), for evaluating a learned policy on them.",
+        vec![
+            col(
+                "split",
+                DataType::Utf8,
+                "train (the expectations were computed from it) | test (held out).",
+            ),
+            col("dataset", DataType::Utf8, "The episode's label: success | failure."),
+            col("episode_index", DataType::Int64, "The episode in frames.parquet."),
+            col(
+                "t",
+                DataType::Int64,
+                "Step within the demonstration (a frame hole starts a new one at 0).",
+            ),
+            col("s", DataType::Int64, "State index."),
+            col("a", DataType::Int64, "Action index."),
+        ],
+        vec![],
+    )
+}
+
 pub fn policy() -> TableSpec {
     mdp_table(
         "policy",
@@ -482,6 +507,7 @@ pub fn all() -> Vec<TableSpec> {
         policy(),
         weights(),
         expectations(),
+        steps(),
     ]
 }
 

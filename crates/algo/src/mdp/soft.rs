@@ -61,6 +61,21 @@ impl SoftPolicy {
         }
     }
 
+    /// The mean of ln π_t(a|s) over demonstration steps (t, s, a) with t inside the horizon,
+    /// and how many steps that was; None when no step is inside. A probability that rounds to
+    /// 0 in f32 counts as the smallest positive f32 (ln ≈ −103), so one such step weighs as a
+    /// very unlikely action rather than making the mean −∞.
+    pub fn mean_log_likelihood(&self, steps: impl IntoIterator<Item = (usize, usize, usize)>) -> Option<(f64, usize)> {
+        let (mut total, mut n) = (0.0, 0usize);
+        for (t, s, a) in steps {
+            if t < self.horizon && s < self.n_states && a < self.n_actions {
+                total += self.prob(t, s, a).max(f64::from(f32::MIN_POSITIVE)).ln();
+                n += 1;
+            }
+        }
+        (n > 0).then(|| (total / n as f64, n))
+    }
+
     /// All probabilities of step t, indexed s·n_actions + a.
     pub(crate) fn step(&self, t: usize) -> &[f32] {
         let len = self.n_states * self.n_actions;

@@ -434,3 +434,18 @@ fn a_per_state_reward_plans_as_the_same_reward_per_pair() {
     let err = soft_value_iteration(&plain, &per_state, h, 1.0).unwrap_err();
     assert!(err.to_string().contains("reward[7] (state 7)"), "{err}");
 }
+
+/// The mean log-likelihood is the plain mean of ln π_t(a|s) over the steps inside the horizon
+/// (recomputed here from `prob`), and a zero probability counts as f32's smallest.
+#[test]
+fn mean_log_likelihood_of_demonstration_steps() {
+    let mdp = random_mdp(21, 4, 3, 3, 2, false);
+    let policy = soft_value_iteration(&mdp, &mdp.reward(&random_vec(22, 3, 1.0)).unwrap(), 3, 1.0).unwrap();
+    let steps = [(0, 1, 2), (1, 3, 0), (2, 0, 1), (3, 0, 0), (0, 9, 0)];
+    let inside = &steps[..3];
+    let want = inside.iter().map(|&(t, s, a)| policy.prob(t, s, a).ln()).sum::<f64>() / 3.0;
+    let (got, n) = policy.mean_log_likelihood(steps).unwrap();
+    assert_eq!(n, 3, "t = 3 is past the horizon, s = 9 is not a state");
+    assert!(close(got, want, 1e-12), "{got} vs {want}");
+    assert!(policy.mean_log_likelihood([(5, 0, 0)]).is_none());
+}
