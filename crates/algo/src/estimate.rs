@@ -82,6 +82,30 @@ impl Discretizer {
     }
 }
 
+impl Discretizer {
+    /// The interval of bin `bin` of element `element`, [lo, hi). The two outer bins are open
+    /// (−∞ and +∞) in the binning; here they get the width of their inner neighbour (1 when
+    /// the element has a single edge), so that a plot or a table of bin centres has somewhere
+    /// finite to put them. None when the element or bin does not exist.
+    pub fn bin_bounds(&self, element: usize, bin: usize) -> Option<(f64, f64)> {
+        let e = self.edges.get(element)?;
+        if bin > e.len() {
+            return None;
+        }
+        let width = |i: usize| if e.len() >= 2 { e[i + 1] - e[i] } else { 1.0 };
+        Some(match bin {
+            0 => (e[0] - width(0), e[0]),
+            b if b == e.len() => (e[b - 1], e[b - 1] + width(e.len().saturating_sub(2))),
+            b => (e[b - 1], e[b]),
+        })
+    }
+
+    /// The middle of [`Discretizer::bin_bounds`].
+    pub fn bin_centre(&self, element: usize, bin: usize) -> Option<f64> {
+        self.bin_bounds(element, bin).map(|(lo, hi)| 0.5 * (lo + hi))
+    }
+}
+
 /// P(s' | s, a) from the steps of `trajectories` (consecutive (s, a) pairs). A pair never
 /// seen keeps its state (P(s | s, a) = 1): the documented prior. With `prior > 0`, seen pairs
 /// also get `prior` pseudo-counts of staying.
@@ -170,6 +194,26 @@ pub fn onehot_state_features(d: &Discretizer, names: &[String]) -> (Vec<Vec<(u32
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn bin_bounds_and_centres_with_open_outer_bins_given_their_neighbours_width() {
+        let d = Discretizer::new(vec![vec![0.0, 1.0, 3.0], vec![5.0]]).unwrap();
+        assert_eq!(d.bin_bounds(0, 0), Some((-1.0, 0.0)));
+        assert_eq!(d.bin_bounds(0, 1), Some((0.0, 1.0)));
+        assert_eq!(d.bin_bounds(0, 2), Some((1.0, 3.0)));
+        assert_eq!(d.bin_bounds(0, 3), Some((3.0, 5.0)));
+        assert_eq!(d.bin_centre(0, 2), Some(2.0));
+        assert_eq!(d.bin_bounds(1, 0), Some((4.0, 5.0)));
+        assert_eq!(d.bin_bounds(1, 1), Some((5.0, 6.0)));
+        assert_eq!(d.bin_bounds(0, 4), None);
+        assert_eq!(d.bin_bounds(2, 0), None);
+        // Every value binned by `index` lies in its bin's bounds (the outer ones, near the edges).
+        for v in [-0.5, 0.0, 0.5, 1.0, 2.9, 3.0, 4.5] {
+            let b = d.bins(d.index(&[v, 5.5]).unwrap())[0];
+            let (lo, hi) = d.bin_bounds(0, b).unwrap();
+            assert!(lo <= v && v < hi, "{v} in bin {b} = [{lo}, {hi})");
+        }
+    }
 
     #[test]
     fn bins_follow_the_mixed_radix_convention() {
