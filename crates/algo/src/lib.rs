@@ -19,7 +19,11 @@
 //!   (thesis chapter 4).
 //! - [`gbr`]: gradient-boosted regression trees (forust-ml), the GBR baseline of chapter 5.
 //! - [`social`]: tracked people and the learners' inputs for social behaviour cloning (chapter 5).
+//! - [`cloning`]: behaviour cloning on any trajectory dataset (gbr, mlp or lstm regressors of the
+//!   action on windows of the observations), with splits, standardisation and metrics.
 
+#[cfg(feature = "nn")]
+pub mod cloning;
 mod error;
 pub mod estimate;
 pub mod gbr;

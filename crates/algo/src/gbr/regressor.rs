@@ -78,6 +78,26 @@ impl Regressor {
         self.booster.predict(&matrix, true)
     }
 
+    /// Calls `f(i, predictions)` after each tree `i` (0-based) with the predictions of the
+    /// first `i + 1` trees for every row of `x`, summed in the order [`Regressor::predict`]
+    /// sums them: the learning curve of the ensemble.
+    pub fn for_each_stage(&self, x: &Features, mut f: impl FnMut(usize, &[f64])) {
+        let matrix = Matrix::new(x.column_major(), x.rows(), x.cols());
+        let mut p = vec![self.booster.base_score; x.rows()];
+        for (i, tree) in self.booster.trees.iter().enumerate() {
+            for (acc, v) in p.iter_mut().zip(tree.predict(&matrix, true, &self.booster.missing)) {
+                *acc += v;
+            }
+            f(i, &p);
+        }
+    }
+
+    /// Keeps the first `trees` trees only (early stopping).
+    pub fn truncate(&mut self, trees: usize) {
+        self.booster.trees.truncate(trees);
+        self.booster.prediction_iteration = None;
+    }
+
     /// Number of trees in the ensemble.
     pub fn trees(&self) -> usize {
         self.booster.trees.len()

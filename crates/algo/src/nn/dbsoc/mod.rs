@@ -16,7 +16,7 @@
 //!   across the successive chunks of an episode.
 //! - [`stream`]: whole-episode prediction and a one-frame-at-a-time predictor for the robot.
 
-mod lstm;
+pub(crate) mod lstm;
 mod pool;
 pub(crate) mod stream;
 #[cfg(test)]

@@ -7,7 +7,7 @@ use burn::module::Module;
 use burn::tensor::{Tensor, TensorData};
 
 use super::lstm::State;
-use super::train::{batch, lanes, Episodes};
+use super::train::{batch, lanes, Episodes, Recurrent, Sequences};
 use super::Dbsoc;
 use crate::nn::policy::to_vec;
 use crate::{AlgoError, Result};
@@ -21,11 +21,17 @@ const PREDICT_LANES: usize = 16;
 /// (v, ω) for every step of every episode, `Σ lengths × 2` in the order of `data.inputs`
 /// (`data.targets` is ignored and may be empty). Runs on the CPU without gradients.
 pub fn predict(model: &Dbsoc, data: &Episodes) -> Result<Vec<f32>> {
+    predict_sequences(model, &data.sequences())
+}
+
+/// [`predict`] for any [`Recurrent`] network: `Σ lengths × output_len` values. Deterministic:
+/// the same network and the same episodes give the same bits, whatever ran before.
+pub(crate) fn predict_sequences<M: Recurrent>(model: &M, data: &Sequences) -> Result<Vec<f32>> {
     data.check(model, false)?;
     let model = model.valid();
     let device = crate::nn::cpu();
     let model = model.to_device(&device);
-    let no_targets = Episodes { targets: &[], ..*data };
+    let no_targets = Sequences { targets: &[], ..*data };
     let starts = data.starts();
     let order: Vec<usize> = (0..data.lengths.len()).collect();
     let lanes = lanes(
@@ -35,7 +41,8 @@ pub fn predict(model: &Dbsoc, data: &Episodes) -> Result<Vec<f32>> {
         PREDICT_CHUNK,
     );
     let rounds = lanes.iter().map(Vec::len).max().unwrap_or(0);
-    let mut out = vec![0.0f32; 2 * data.steps()];
+    let m = model.output_len();
+    let mut out = vec![0.0f32; m * data.steps()];
     let mut state = model.initial_state(lanes.len(), &device);
     for k in 0..rounds {
         let b = batch(&no_targets, &starts, &lanes, k, PREDICT_CHUNK, &device);
@@ -46,7 +53,7 @@ pub fn predict(model: &Dbsoc, data: &Episodes) -> Result<Vec<f32>> {
             let Some(c) = chunks.get(k) else { continue };
             let row = starts[c.episode] + c.offset;
             let at = lane * PREDICT_CHUNK;
-            out[row * 2..(row + c.len) * 2].copy_from_slice(&pred[at * 2..(at + c.len) * 2]);
+            out[row * m..(row + c.len) * m].copy_from_slice(&pred[at * m..(at + c.len) * m]);
         }
         state = end;
     }

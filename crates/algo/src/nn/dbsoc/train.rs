@@ -9,7 +9,14 @@
 //! episode. So training sees the same long-running state the streaming predictor carries on the
 //! robot, and each image passes through the CNN once per epoch: all `batch_size × T` steps of a
 //! gradient step go through it as one batch before being reshaped to `[batch, T, features]`.
+//!
+//! The loop is written once for any network with LSTM state ([`Recurrent`]) and any number of
+//! outputs per step ([`Sequences`]); DBSoC is one such network, behaviour cloning's LSTM
+//! regressor (`crate::cloning`) another.
 
+use std::ops::ControlFlow;
+
+use burn::module::Module;
 use burn::optim::{AdamConfig, AdamWConfig, GradientsParams, ModuleOptimizer};
 use burn::tensor::{Device, Tensor, TensorData};
 use rand::seq::SliceRandom;
@@ -30,7 +37,64 @@ pub struct Episodes<'a> {
     pub lengths: &'a [usize],
 }
 
-impl Episodes<'_> {
+impl<'a> Episodes<'a> {
+    pub fn steps(&self) -> usize {
+        self.lengths.iter().sum()
+    }
+
+    /// The same rows as [`Sequences`] with DBSoC's two outputs per step.
+    pub(crate) fn sequences(&self) -> Sequences<'a> {
+        Sequences {
+            inputs: self.inputs,
+            input_len: self.input_len,
+            targets: self.targets,
+            target_len: 2,
+            lengths: self.lengths,
+        }
+    }
+}
+
+/// A network whose state runs along an episode: a stack of LSTM layers and whatever comes
+/// before and after them, mapping `[B, T, input_len]` to `[B, T, output_len]`.
+pub(crate) trait Recurrent: Module {
+    /// Values per step of the input rows.
+    fn input_len(&self) -> usize;
+    /// Values per step of the output rows.
+    fn output_len(&self) -> usize;
+    /// The state of a fresh episode for `batch` of them (one per LSTM layer).
+    fn initial_state(&self, batch: usize, device: &Device) -> Vec<State>;
+    /// `[B, T, input_len]` from `state` (zeros when `None`) → `[B, T, output_len]` and the
+    /// state after the last step.
+    fn forward(&self, x: Tensor<3>, state: Option<Vec<State>>) -> (Tensor<3>, Vec<State>);
+}
+
+impl Recurrent for Dbsoc {
+    fn input_len(&self) -> usize {
+        Dbsoc::input_len(self)
+    }
+    fn output_len(&self) -> usize {
+        2
+    }
+    fn initial_state(&self, batch: usize, device: &Device) -> Vec<State> {
+        Dbsoc::initial_state(self, batch, device)
+    }
+    fn forward(&self, x: Tensor<3>, state: Option<Vec<State>>) -> (Tensor<3>, Vec<State>) {
+        Dbsoc::forward(self, x, state)
+    }
+}
+
+/// Episodes laid end to end with any number of targets per step: `inputs` is
+/// `Σ lengths × input_len`, `targets` `Σ lengths × target_len` (or empty, to predict).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Sequences<'a> {
+    pub inputs: &'a [f32],
+    pub input_len: usize,
+    pub targets: &'a [f32],
+    pub target_len: usize,
+    pub lengths: &'a [usize],
+}
+
+impl Sequences<'_> {
     pub fn steps(&self) -> usize {
         self.lengths.iter().sum()
     }
@@ -47,7 +111,7 @@ impl Episodes<'_> {
             .collect()
     }
 
-    pub(crate) fn check(&self, model: &Dbsoc, with_targets: bool) -> Result<()> {
+    pub(crate) fn check<M: Recurrent>(&self, model: &M, with_targets: bool) -> Result<()> {
         if self.input_len != model.input_len() {
             return Err(AlgoError::input(format!(
                 "episodes have {} input values per step, the network takes {}",
@@ -70,14 +134,16 @@ impl Episodes<'_> {
             return Err(AlgoError::input("inputs must be finite"));
         }
         if with_targets {
-            if self.targets.len() != 2 * n {
+            let m = self.target_len;
+            if m != model.output_len() || self.targets.len() != m * n {
                 return Err(AlgoError::input(format!(
-                    "{} target values are not 2 per step for {n} steps",
-                    self.targets.len()
+                    "{} target values are not {} per step for {n} steps",
+                    self.targets.len(),
+                    model.output_len()
                 )));
             }
             if self.targets.iter().any(|x| !x.is_finite()) {
-                return Err(AlgoError::input("targets (v, ω) must be finite"));
+                return Err(AlgoError::input("targets must be finite"));
             }
         }
         Ok(())
@@ -149,7 +215,7 @@ pub(crate) fn lanes(lengths: &[usize], order: &[usize], lanes: usize, chunk: usi
     out
 }
 
-/// Gradient step `k` of `lanes`: inputs `[B, T, d]`, targets `[B, T, 2]`, the loss mask
+/// Gradient step `k` of `lanes`: inputs `[B, T, d]`, targets `[B, T, m]`, the loss mask
 /// `[B, T, 1]` (1 on real steps), `keep` `[B, 1]` (0 where a lane starts an episode) and the
 /// number of real steps.
 pub(crate) struct Batch {
@@ -161,7 +227,7 @@ pub(crate) struct Batch {
 }
 
 pub(crate) fn batch(
-    data: &Episodes,
+    data: &Sequences,
     starts: &[usize],
     lanes: &[Vec<Chunk>],
     k: usize,
@@ -170,8 +236,9 @@ pub(crate) fn batch(
 ) -> Batch {
     let b = lanes.len();
     let d = data.input_len;
+    let m = data.target_len;
     let mut inputs = vec![0.0f32; b * t * d];
-    let mut targets = vec![0.0f32; b * t * 2];
+    let mut targets = vec![0.0f32; b * t * m];
     let mut mask = vec![0.0f32; b * t];
     let mut keep = vec![0.0f32; b];
     let mut steps = 0;
@@ -182,14 +249,14 @@ pub(crate) fn batch(
         let at = lane * t;
         inputs[at * d..(at + c.len) * d].copy_from_slice(&data.inputs[row * d..(row + c.len) * d]);
         if !data.targets.is_empty() {
-            targets[at * 2..(at + c.len) * 2].copy_from_slice(&data.targets[row * 2..(row + c.len) * 2]);
+            targets[at * m..(at + c.len) * m].copy_from_slice(&data.targets[row * m..(row + c.len) * m]);
         }
         mask[at..at + c.len].fill(1.0);
         steps += c.len;
     }
     Batch {
         inputs: Tensor::from_data(TensorData::new(inputs, [b, t, d]), device),
-        targets: Tensor::from_data(TensorData::new(targets, [b, t, 2]), device),
+        targets: Tensor::from_data(TensorData::new(targets, [b, t, m]), device),
         mask: Tensor::from_data(TensorData::new(mask, [b, t, 1]), device),
         keep: Tensor::from_data(TensorData::new(keep, [b, 1]), device),
         steps,
@@ -213,6 +280,23 @@ pub fn train(
     device: &Device,
     progress: &mut dyn FnMut(usize, f64, &Dbsoc),
 ) -> Result<Trained> {
+    let (model, epoch_loss) = train_recurrent(model, &data.sequences(), config, device, &mut |e, l, m| {
+        progress(e, l, m);
+        ControlFlow::Continue(())
+    })?;
+    Ok(Trained { model, epoch_loss })
+}
+
+/// The loop of [`train`] for any [`Recurrent`] network: the trained network and the training
+/// MSE per epoch run. `progress` may end the training after any epoch with
+/// `ControlFlow::Break` (early stopping).
+pub(crate) fn train_recurrent<M: Recurrent>(
+    model: M,
+    data: &Sequences,
+    config: &TrainConfig,
+    device: &Device,
+    progress: &mut dyn FnMut(usize, f64, &M) -> ControlFlow<()>,
+) -> Result<(M, Vec<f64>)> {
     config.validate()?;
     data.check(&model, true)?;
     if !device.is_autodiff() {
@@ -228,20 +312,21 @@ pub fn train(
     })
 }
 
-fn train_seeded(
-    model: Dbsoc,
-    data: &Episodes,
+fn train_seeded<M: Recurrent>(
+    model: M,
+    data: &Sequences,
     config: &TrainConfig,
     device: &Device,
-    progress: &mut dyn FnMut(usize, f64, &Dbsoc),
+    progress: &mut dyn FnMut(usize, f64, &M) -> ControlFlow<()>,
     mut optimizer: ModuleOptimizer,
-) -> Result<Trained> {
+) -> Result<(M, Vec<f64>)> {
     let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
     let mut model = model;
     let starts = data.starts();
     let mut order: Vec<usize> = (0..data.lengths.len()).collect();
     let mut epoch_loss = Vec::with_capacity(config.epochs);
     let t = config.chunk;
+    let m = data.target_len;
     for epoch in 0..config.epochs {
         order.shuffle(&mut rng);
         let lanes = lanes(data.lengths, &order, config.batch_size, t);
@@ -253,17 +338,19 @@ fn train_seeded(
             let start = state.into_iter().map(|s| s.masked(&b.keep)).collect();
             let (pred, end) = model.forward(b.inputs, Some(start));
             let diff = (pred - b.targets) * b.mask;
-            let loss = (diff.clone() * diff).sum().div_scalar((2 * b.steps) as f64);
+            let loss = (diff.clone() * diff).sum().div_scalar((m * b.steps) as f64);
             sum += f64::from(super::super::policy::to_vec(loss.clone())[0]) * b.steps as f64;
             let grads = GradientsParams::from_grads(loss.backward(), &model);
             model = optimizer.step(config.learning_rate, model, grads);
             state = end.into_iter().map(State::detach).collect();
         }
         let mean = sum / data.steps() as f64;
-        progress(epoch, mean, &model);
         epoch_loss.push(mean);
+        if progress(epoch, mean, &model).is_break() {
+            break;
+        }
     }
-    Ok(Trained { model, epoch_loss })
+    Ok((model, epoch_loss))
 }
 
 #[cfg(test)]
