@@ -4,6 +4,7 @@
 // Tests unwrap: a panic is the test failing, with its message (clippy.toml allows it only in #[test] fns).
 #![allow(clippy::unwrap_used)]
 
+mod bc_stages;
 mod cli_read;
 mod common;
 mod dbsoc_stages;

@@ -28,7 +28,8 @@ Start here:
   lfdpipe dag pipelines/thesis.toml     the stages and their edges
   lfdpipe inspect out/frames.parquet    look inside a table
   lfdpipe kinds                         the stage kinds a pipeline can use
-  lfdpipe kinds mdp                     a kind's params (type, default, meaning), deps and outs";
+  lfdpipe kinds mdp                     a kind's params (type, default, meaning), deps and outs
+  lfdpipe predict MODEL_DIR DATASET --out DIR   apply a trained bc model to a dataset";
 
 const RUN_EXAMPLES: &str = "\
 Examples:
@@ -195,6 +196,36 @@ enum Command {
         /// List the worlds and what they simulate.
         #[arg(long, conflicts_with_all = ["world", "out"])]
         list: bool,
+    },
+    /// Apply a trained behaviour-cloning model (a `bc` stage's out directory) to a trajectory dataset.
+    #[command(
+        long_about = "Apply a trained behaviour-cloning model to a trajectory dataset: the action of every frame \
+        of every episode, from the same inputs and history window the model was trained on, written to \
+        OUT/predictions.parquet (split, episode_index, frame_index, action, action_pred; split \"all\"), and its MSE, \
+        MAE and R² against the dataset's actions per action element and overall to OUT/metrics.parquet.\n\n\
+        MODEL_DIR is the out directory of a `bc` stage (model.json with weights.safetensors or gbr_<j>.json). \
+        DATASET is a directory with frames.parquet and episodes.parquet (what `lfdpipe ingest --map` writes). A \
+        dataset whose fps, state or action names or sizes, or input columns differ from the model's is refused, \
+        naming the difference. On the dataset the model was trained on, the predictions are the bc stage's own, \
+        bit for bit.\n\nExit code: 0 success, 2 a model or dataset that cannot be read, or that do not fit.",
+        after_help = "Examples:\n  lfdpipe predict out/bc-mlp data/other-robot --out out/pred\n  \
+        lfdpipe predict out/bc-gbr data/test --out out/pred --json | jq '.metrics[] | select(.element == \"all\")'\n\n\
+        In a pipeline: kind = \"predict\", deps = [MODEL_DIR, DATASET], outs = [DIR] (lfdpipe kinds predict)."
+    )]
+    Predict {
+        /// The model: a `bc` stage's out directory (model.json + weights.safetensors or gbr_<j>.json).
+        #[arg(value_name = "MODEL_DIR")]
+        model: PathBuf,
+        /// The trajectory dataset: a directory with frames.parquet and episodes.parquet.
+        #[arg(value_name = "DATASET")]
+        dataset: PathBuf,
+        /// Output directory for predictions.parquet and metrics.parquet.
+        #[arg(long, value_name = "DIR")]
+        out: PathBuf,
+        /// Print one JSON object: {model, model_dir, dataset, out, episodes, frames, predictions,
+        /// metrics: [{split, element, mse, mae, r2, frames}]}.
+        #[arg(long)]
+        json: bool,
     },
     /// List the stage kinds a pipeline can use, or show one kind's params, deps and outs.
     #[command(
@@ -455,6 +486,18 @@ fn dispatch(cli: Cli) -> Result<i32> {
                 format: format.into(),
             };
             synth(&opts, &out, json, cli.quiet)
+        }
+        Command::Predict {
+            model,
+            dataset,
+            out,
+            json,
+        } => {
+            crate::memory::keep_freed_memory();
+            let summary =
+                crate::stages::predict::predict_dirs(&model, &dataset, &out, "predict", &lfdpipe_pipeline::NoProgress)?;
+            print::predict(&summary, &model, &dataset, json, cli.quiet);
+            Ok(0)
         }
         Command::Kinds { kind, json } => {
             match kind {

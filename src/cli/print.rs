@@ -576,3 +576,59 @@ mod tests {
         );
     }
 }
+
+/// `lfdpipe predict`: what was predicted, and the scores against the dataset's actions.
+pub fn predict(
+    s: &crate::stages::predict::PredictSummary,
+    model_dir: &Path,
+    dataset: &Path,
+    as_json: bool,
+    quiet: bool,
+) {
+    let element = |e: &str| -> String {
+        e.parse::<usize>()
+            .ok()
+            .and_then(|j| s.action_names.get(j).cloned())
+            .unwrap_or_else(|| e.to_string())
+    };
+    if as_json {
+        let metrics: Vec<serde_json::Value> = s
+            .scores
+            .iter()
+            .map(|r| {
+                json!({"split": r.split, "element": element(&r.element), "mse": r.score.mse, "mae": r.score.mae,
+                       "r2": r.score.r2, "frames": r.score.rows})
+            })
+            .collect();
+        println!(
+            "{}",
+            json!({
+                "model": s.model, "model_dir": model_dir.display().to_string(),
+                "dataset": dataset.display().to_string(), "out": s.out.display().to_string(),
+                "episodes": s.episodes, "frames": s.frames,
+                "predictions": s.out.join("predictions.parquet").display().to_string(),
+                "metrics": metrics,
+            })
+        );
+        return;
+    }
+    if quiet {
+        return;
+    }
+    println!(
+        "predicted {} frame(s) of {} episode(s) with the {} model → {}",
+        s.frames,
+        s.episodes,
+        s.model,
+        s.out.join("predictions.parquet").display()
+    );
+    for r in &s.scores {
+        let r2 = r.score.r2.map_or("-".to_string(), |v| format!("{v:.4}"));
+        println!(
+            "  {:<12} MSE {:.6}  MAE {:.6}  R² {r2}",
+            element(&r.element),
+            r.score.mse,
+            r.score.mae
+        );
+    }
+}

@@ -4,6 +4,7 @@
 //! tables into one algorithm's inputs (or, for `taco_model`, a trained model's files back
 //! into its networks).
 
+pub mod bc;
 pub mod rlt;
 pub mod social;
 pub mod tabular;

@@ -1,6 +1,7 @@
 //! The thesis' experiment protocols: worlds (`sim`) and algorithms (`algo`) combined into rows
 //! of results. Pure, like both: no files; stages write what these return.
 
+pub mod bc;
 pub mod dbsoc;
 mod error;
 pub mod irlf;

@@ -2,6 +2,7 @@
 //! write outputs.
 //! Adding a kind = one file here and one line in [`registry`].
 
+mod bc;
 mod command;
 mod dbsoc;
 mod demos;
@@ -13,6 +14,7 @@ mod irlf_experiment;
 mod mdp;
 mod params;
 mod plot;
+pub(crate) mod predict;
 mod rlt;
 mod rlt_costmap;
 mod rlt_experiment;
@@ -29,6 +31,7 @@ use lfdpipe_pipeline::{Registry, StageError};
 /// Every built-in stage kind.
 pub fn registry() -> Registry {
     let mut r = Registry::new();
+    r.register(Box::new(bc::Bc));
     r.register(Box::new(command::Command));
     r.register(Box::new(dbsoc::Dbsoc));
     r.register(Box::new(demos::Demos));
@@ -39,6 +42,7 @@ pub fn registry() -> Registry {
     r.register(Box::new(irlf_experiment::IrlfExperiment));
     r.register(Box::new(mdp::MdpStage));
     r.register(Box::new(plot::Plot));
+    r.register(Box::new(predict::Predict));
     r.register(Box::new(rlt::Rlt));
     r.register(Box::new(rlt_costmap::RltCostmap));
     r.register(Box::new(rlt_experiment::RltExperiment));
@@ -72,6 +76,11 @@ mod tests {
         }
         Ok(match kind {
             "command" => String::new(),
+            "bc" => debug(bc::BcConfig::from_params(params)?),
+            "predict" => {
+                params::Params::new(params, "predict", &[])?;
+                String::new()
+            }
             "dbsoc" => debug(dbsoc::DbsocConfig::from_params(params)?),
             "demos" => debug(demos::DemosConfig::from_params(params)?),
             "feature-expectations" => debug(feature_expectations::FeatureExpectationsConfig::from_params(params)?),
@@ -98,6 +107,14 @@ mod tests {
     fn examples(kind: &str) -> &'static [&'static str] {
         match kind {
             "command" => &["", "word = \"hi\"\nrows = 3"],
+            "bc" => &[
+                "model = \"gbr\"",
+                "model = \"gbr\"\ninputs = [\"observation.state\", \"observation.goal\"]\nhistory = 3\ntest_fraction = 0.3\n\
+                 validation_fraction = 0.2\nsplit_seed = 2\nearly_stopping_patience = 5\nseed = 1\nlearning_rate = 0.2\n\
+                 iterations = 10\nmax_depth = 3\nmin_leaf_size = 5\nsubsample = 0.8\nl2 = 1.0",
+                "model = \"mlp\"\nhidden = [8, 8]\nactivation = \"tanh\"\nepochs = 3\nbatch_size = 16\nweight_decay = 0.1",
+                "model = \"lstm\"\nbptt = 5\ntrain_episodes = [0, 1]\nvalidation_episodes = [2]\ntest_episodes = [3]",
+            ],
             "dbsoc" => &[
                 "task = \"group\"",
                 "variant = \"lstm\"\ntask = \"follow\"\nseed = 2\nsplit_seed = 1\ntest_fraction = 0.25\nepochs = 2\n\
@@ -138,6 +155,7 @@ mod tests {
                 "world = \"irlf-gridworld\"",
                 "state_edges = [[0.5, 1.5], [0.0]]\naction_edges = [[0.5]]\nprior = 0.5\nstate_names = [\"x\", \"y\"]",
             ],
+            "predict" => &[""],
             "plot" => &[
                 "y = \"v_d_test\"",
                 "x = \"budget\"\ny = [\"a\", \"b\"]\npanel = \"scenario\"\ngroup = \"robot\"\nby = \"budget\"\n\

@@ -1,0 +1,120 @@
+//! `kind = "predict"` (and `lfdpipe predict`): a trained behaviour-cloning model (a `bc` stage's
+//! out directory) applied to another trajectory dataset. Deps: the model directory, then the
+//! dataset directory. A dataset whose fps, state or action names or sizes, or input columns
+//! differ from the model's is refused, naming the difference. Writes into the one out
+//! directory: predictions.parquet (as the bc stage's, split "all") and metrics.parquet (the bc
+//! stage's columns, split "all"). On the training dataset the predictions are the bc stage's own,
+//! bit for bit: both go through [`crate::experiments::bc::predict`] with the model read from its
+//! files.
+
+use std::path::{Path, PathBuf};
+
+use crate::experiments::bc::{check_compatible, predict, split_scores, ScoreRow};
+use lfdpipe_pipeline::{KindDoc, ParamDecl, Progress, StageResultExt};
+use lfdpipe_pipeline::{Stage, StageContext, StageError, StageSpec};
+
+pub struct Predict;
+
+/// What a prediction run did.
+#[derive(Debug)]
+pub struct PredictSummary {
+    pub model: String,
+    pub episodes: usize,
+    pub frames: usize,
+    pub scores: Vec<ScoreRow>,
+    pub action_names: Vec<String>,
+    pub out: PathBuf,
+}
+
+/// Applies the model in `model_dir` to the dataset in `dataset`, writing into `out`.
+pub fn predict_dirs(
+    model_dir: &Path,
+    dataset: &Path,
+    out: &Path,
+    stage: &str,
+    progress: &dyn Progress,
+) -> Result<PredictSummary, StageError> {
+    let m = crate::data::bc::read_model(model_dir)?;
+    let columns: Vec<String> = m.shape.inputs.iter().map(|i| i.column.clone()).collect();
+    let (shape, data) = crate::data::bc::read(dataset, &columns)
+        .map_err(|e| e.context(format!("the model in {} does not fit", model_dir.display())))?;
+    check_compatible(&m.shape, &shape).map_err(|e| {
+        StageError::new(format!(
+            "{} does not fit the model in {}: {e}",
+            dataset.display(),
+            model_dir.display()
+        ))
+    })?;
+    let kind = m.model.kind().name().to_string();
+    progress.message(&format!(
+        "{kind} model on {} episodes, {} frames",
+        data.lengths.len(),
+        data.episode_index.len()
+    ));
+    let (_, predictions) = predict(&m.model, &data, m.history)?;
+    std::fs::create_dir_all(out).in_file(out)?;
+    let n = data.episode_index.len();
+    let split = vec!["all"; n];
+    let meta = vec![
+        ("bc.model".to_string(), kind.clone()),
+        ("bc.model_dir".to_string(), model_dir.display().to_string()),
+        ("stage".to_string(), stage.to_string()),
+    ];
+    crate::data::bc::write_predictions(
+        &out.join("predictions.parquet"),
+        &split,
+        &data,
+        &shape.action_names,
+        &predictions,
+        &meta,
+    )?;
+    let scores = split_scores(&predictions, &data.y, data.outputs, &vec![true; n], "all");
+    super::bc::write_metrics(&out.join("metrics.parquet"), stage, &kind, &scores, &shape.action_names)?;
+    Ok(PredictSummary {
+        model: kind,
+        episodes: data.lengths.len(),
+        frames: n,
+        scores,
+        action_names: shape.action_names,
+        out: out.to_path_buf(),
+    })
+}
+
+impl Stage for Predict {
+    fn kind(&self) -> &'static str {
+        "predict"
+    }
+    fn version(&self) -> u32 {
+        1
+    }
+    fn summary(&self) -> &'static str {
+        "a trained bc model applied to another trajectory dataset (refused if its fps, state, action or inputs differ) → predictions, metrics (as `lfdpipe predict`)"
+    }
+    fn params(&self) -> &'static [ParamDecl] {
+        &[]
+    }
+    fn doc(&self) -> KindDoc {
+        KindDoc {
+            deps: "two directories, in this order: a bc stage's out directory (model.json …), then a trajectory dataset directory (frames.parquet + episodes.parquet)",
+            outs: "one directory: predictions.parquet (split \"all\"), metrics.parquet (MSE, MAE, R² per action element and overall)",
+            other_params: None,
+        }
+    }
+
+    fn check(&self, spec: &StageSpec) -> Result<(), StageError> {
+        super::params::Params::new(&spec.params, "predict", &[])?;
+        if spec.outs.len() != 1 {
+            return Err("needs exactly one out: the directory for predictions.parquet and metrics.parquet".into());
+        }
+        if spec.deps.len() != 2 {
+            return Err("needs two deps: the model directory (a bc stage's out), then the dataset directory".into());
+        }
+        Ok(())
+    }
+
+    fn run(&self, ctx: &StageContext) -> Result<(), StageError> {
+        crate::memory::keep_freed_memory();
+        predict_dirs(&ctx.deps[0], &ctx.deps[1], &ctx.outs[0], ctx.name, ctx.progress)?;
+        Ok(())
+    }
+}
