@@ -163,97 +163,8 @@ fn each_model_clones_a_noisy_unicycle_and_predict_reproduces_it() {
     let n = episodes * len;
     let sigma2 = SIGMA * SIGMA;
     for (model, bound) in [("gbr", 1.5), ("mlp", 1.5), ("lstm", 1.5)] {
-        let dir = ws.path(&format!("out/{model}"));
-        let pred = table(&dir.join("predictions.parquet"));
-        assert_eq!(pred.num_rows(), n, "{model}: a prediction per frame");
-        let split = texts(&pred, "split");
-        let episode = ints(&pred, "episode_index");
-        assert_eq!(ints(&pred, "frame_index")[..3], [0, 1, 2]);
-        // Whole episodes per split: 20 test, 10 validation, 70 train.
-        let mut of: std::collections::BTreeMap<i64, &str> = Default::default();
-        for (e, s) in episode.iter().zip(&split) {
-            assert_eq!(
-                *of.entry(*e).or_insert(s),
-                s.as_str(),
-                "{model}: episode {e} in two splits"
-            );
-        }
-        let count = |w: &str| of.values().filter(|s| **s == w).count();
-        assert_eq!(
-            (count("train"), count("validation"), count("test")),
-            (70, 10, 20),
-            "{model}"
-        );
-        let (w, action) = vectors(&pred, "action");
-        let (_, action_pred) = vectors(&pred, "action_pred");
-        assert_eq!((w, action.len(), action_pred.len()), (2, 2 * n, 2 * n));
-        let m = MetricsTable::read(&dir.join("metrics.parquet")).unwrap();
-        assert_eq!(m.rows, 9, "{model}: 3 splits × (v, w, all)");
-        for c in ["method", "model", "split", "element", "mse", "mae", "r2", "frames"] {
-            assert!(m.names.iter().any(|x| x == c), "{model}: no column {c}");
-        }
-        assert!(m.text("model").unwrap().iter().all(|x| x == model));
-        // The metrics are the predictions' own (recomputed here).
-        let test_rows: Vec<usize> = (0..n).filter(|&i| split[i] == "test").collect();
-        let mse: f64 = test_rows
-            .iter()
-            .flat_map(|&i| [2 * i, 2 * i + 1])
-            .map(|k| f64::from(action_pred[k] - action[k]).powi(2))
-            .sum::<f64>()
-            / (2 * test_rows.len()) as f64;
-        let reported = metric(&m, "test", "all", "mse");
-        assert!((mse - reported).abs() < 1e-9, "{model}: {mse} vs {reported}");
-        assert_eq!(metric(&m, "test", "v", "frames") as usize, test_rows.len());
-        eprintln!(
-            "{model}: test MSE {reported:.5} = {:.2} σ² (v {:.5}, w {:.5}; R² {:.4})",
-            reported / sigma2,
-            metric(&m, "test", "v", "mse"),
-            metric(&m, "test", "w", "mse"),
-            metric(&m, "test", "all", "r2")
-        );
-        assert!(
-            reported < bound * sigma2,
-            "{model}: test MSE {reported} against σ² = {sigma2}"
-        );
-        // The learning curve: one row per epoch or iteration run, validation scored.
-        let curve = MetricsTable::read(&dir.join("curve.parquet")).unwrap();
-        let epochs = curve.number("epoch").unwrap();
-        let json: serde_json::Value = serde_json::from_str(&ws.read(&format!("out/{model}/model.json"))).unwrap();
-        match model {
-            "gbr" => assert_eq!(curve.rows, 150),
-            "lstm" => assert_eq!(curve.rows, 40),
-            // Early stopping: 10 epochs past the best, or all 80.
-            _ => assert!(curve.rows > 10 && curve.rows <= 80, "{}", curve.rows),
-        }
-        assert_eq!(epochs[0], Some(1.0));
-        assert!(curve.number("validation_loss").unwrap().iter().all(Option::is_some));
-        let kept = json["kept_epoch"].as_u64().unwrap() as usize;
-        let val = metric(&m, "validation", "all", "mse");
-        let curve_val = curve.number("validation_loss").unwrap()[kept - 1].unwrap();
-        assert!(
-            (val - curve_val).abs() < 1e-9,
-            "{model}: kept epoch {kept}: {val} vs {curve_val}"
-        );
-        // model.json: the contract a peer and `predict` read.
-        assert_eq!(json["format"], "lfdpipe-bc");
-        assert_eq!(json["model"], model);
-        assert_eq!(json["state_names"], serde_json::json!(STATE));
-        assert_eq!(json["action_names"], serde_json::json!(["v", "w"]));
-        assert_eq!(json["fps"], 10.0);
-        assert_eq!(json["inputs"][1]["column"], "observation.goal");
-        assert_eq!(json["split"]["test"].as_array().unwrap().len(), 20);
-        assert_eq!(
-            json["normalisation"]["mean"].as_array().unwrap().len(),
-            7 * json["history"].as_u64().unwrap() as usize
-        );
-        let weights = if model == "gbr" {
-            "gbr_1.json"
-        } else {
-            "weights.safetensors"
-        };
-        assert!(dir.join(weights).is_file(), "{model}: {weights}");
+        check_outputs(&ws, model, n, bound * sigma2);
     }
-
     // features.parquet: the exact un-normalised matrix (history 2: the previous frame first).
     let f = lfdpipe_table::read_parquet(&ws.path("out/gbr/features.parquet")).unwrap();
     let inputs: Vec<String> = serde_json::from_str(&f.metadata["bc.inputs"]).unwrap();
@@ -287,7 +198,107 @@ fn each_model_clones_a_noisy_unicycle_and_predict_reproduces_it() {
         assert_eq!(y1[row], frames.action_of(row)[1]);
     }
 
-    // `lfdpipe predict` on the training dataset: the stage's test predictions, bit for bit.
+    check_predict(&ws, n);
+    check_refusals(&ws);
+}
+
+/// One bc stage's outs: shapes, splits, metrics recomputed, the test MSE under `bound`, the
+/// curve, model.json.
+fn check_outputs(ws: &common::Workspace, model: &str, n: usize, bound: f64) {
+    let sigma2 = SIGMA * SIGMA;
+    let dir = ws.path(&format!("out/{model}"));
+    let pred = table(&dir.join("predictions.parquet"));
+    assert_eq!(pred.num_rows(), n, "{model}: a prediction per frame");
+    let split = texts(&pred, "split");
+    let episode = ints(&pred, "episode_index");
+    assert_eq!(ints(&pred, "frame_index")[..3], [0, 1, 2]);
+    // Whole episodes per split: 20 test, 10 validation, 70 train.
+    let mut of: std::collections::BTreeMap<i64, &str> = Default::default();
+    for (e, s) in episode.iter().zip(&split) {
+        assert_eq!(
+            *of.entry(*e).or_insert(s),
+            s.as_str(),
+            "{model}: episode {e} in two splits"
+        );
+    }
+    let count = |w: &str| of.values().filter(|s| **s == w).count();
+    assert_eq!(
+        (count("train"), count("validation"), count("test")),
+        (70, 10, 20),
+        "{model}"
+    );
+    let (w, action) = vectors(&pred, "action");
+    let (_, action_pred) = vectors(&pred, "action_pred");
+    assert_eq!((w, action.len(), action_pred.len()), (2, 2 * n, 2 * n));
+    let m = MetricsTable::read(&dir.join("metrics.parquet")).unwrap();
+    assert_eq!(m.rows, 9, "{model}: 3 splits × (v, w, all)");
+    for c in ["method", "model", "split", "element", "mse", "mae", "r2", "frames"] {
+        assert!(m.names.iter().any(|x| x == c), "{model}: no column {c}");
+    }
+    assert!(m.text("model").unwrap().iter().all(|x| x == model));
+    // The metrics are the predictions' own (recomputed here).
+    let test_rows: Vec<usize> = (0..n).filter(|&i| split[i] == "test").collect();
+    let mse: f64 = test_rows
+        .iter()
+        .flat_map(|&i| [2 * i, 2 * i + 1])
+        .map(|k| f64::from(action_pred[k] - action[k]).powi(2))
+        .sum::<f64>()
+        / (2 * test_rows.len()) as f64;
+    let reported = metric(&m, "test", "all", "mse");
+    assert!((mse - reported).abs() < 1e-9, "{model}: {mse} vs {reported}");
+    assert_eq!(metric(&m, "test", "v", "frames") as usize, test_rows.len());
+    eprintln!(
+        "{model}: test MSE {reported:.5} = {:.2} σ² (v {:.5}, w {:.5}; R² {:.4})",
+        reported / sigma2,
+        metric(&m, "test", "v", "mse"),
+        metric(&m, "test", "w", "mse"),
+        metric(&m, "test", "all", "r2")
+    );
+    assert!(
+        reported < bound,
+        "{model}: test MSE {reported} against the bound {bound} (σ² = {sigma2})"
+    );
+    // The learning curve: one row per epoch or iteration run, validation scored.
+    let curve = MetricsTable::read(&dir.join("curve.parquet")).unwrap();
+    let epochs = curve.number("epoch").unwrap();
+    let json: serde_json::Value = serde_json::from_str(&ws.read(&format!("out/{model}/model.json"))).unwrap();
+    match model {
+        "gbr" => assert_eq!(curve.rows, 150),
+        "lstm" => assert_eq!(curve.rows, 40),
+        // Early stopping: 10 epochs past the best, or all 80.
+        _ => assert!(curve.rows > 10 && curve.rows <= 80, "{}", curve.rows),
+    }
+    assert_eq!(epochs[0], Some(1.0));
+    assert!(curve.number("validation_loss").unwrap().iter().all(Option::is_some));
+    let kept = json["kept_epoch"].as_u64().unwrap() as usize;
+    let val = metric(&m, "validation", "all", "mse");
+    let curve_val = curve.number("validation_loss").unwrap()[kept - 1].unwrap();
+    assert!(
+        (val - curve_val).abs() < 1e-9,
+        "{model}: kept epoch {kept}: {val} vs {curve_val}"
+    );
+    // model.json: the contract a peer and `predict` read.
+    assert_eq!(json["format"], "lfdpipe-bc");
+    assert_eq!(json["model"], model);
+    assert_eq!(json["state_names"], serde_json::json!(STATE));
+    assert_eq!(json["action_names"], serde_json::json!(["v", "w"]));
+    assert_eq!(json["fps"], 10.0);
+    assert_eq!(json["inputs"][1]["column"], "observation.goal");
+    assert_eq!(json["split"]["test"].as_array().unwrap().len(), 20);
+    assert_eq!(
+        json["normalisation"]["mean"].as_array().unwrap().len(),
+        7 * json["history"].as_u64().unwrap() as usize
+    );
+    let weights = if model == "gbr" {
+        "gbr_1.json"
+    } else {
+        "weights.safetensors"
+    };
+    assert!(dir.join(weights).is_file(), "{model}: {weights}");
+}
+
+/// `lfdpipe predict` on the training dataset: the stage's test predictions, bit for bit.
+fn check_predict(ws: &common::Workspace, n: usize) {
     for model in ["gbr", "mlp", "lstm"] {
         let out = ws.cmd(&[
             "predict",
@@ -306,10 +317,11 @@ fn each_model_clones_a_noisy_unicycle_and_predict_reproduces_it() {
         let split = texts(&staged, "split");
         let (_, a) = vectors(&staged, "action_pred");
         let (_, b) = vectors(&again, "action_pred");
-        for i in (0..n).filter(|&i| split[i] == "test") {
-            for k in [2 * i, 2 * i + 1] {
-                assert_eq!(a[k].to_bits(), b[k].to_bits(), "{model}: row {i}");
-            }
+        // Every row, the test rows among them.
+        assert!(split.iter().filter(|s| *s == "test").count() > 0);
+        assert_eq!((a.len(), b.len()), (2 * n, 2 * n));
+        for (k, (x, y)) in a.iter().zip(&b).enumerate() {
+            assert_eq!(x.to_bits(), y.to_bits(), "{model}: row {} ({})", k / 2, split[k / 2]);
         }
         let m = MetricsTable::read(&ws.path(&format!("out/p-{model}/metrics.parquet"))).unwrap();
         assert_eq!(m.rows, 3);
@@ -318,8 +330,10 @@ fn each_model_clones_a_noisy_unicycle_and_predict_reproduces_it() {
     let (_, a) = vectors(&table(&ws.path("out/apply/predictions.parquet")), "action_pred");
     let (_, b) = vectors(&table(&ws.path("out/p-mlp/predictions.parquet")), "action_pred");
     assert_eq!(a, b);
+}
 
-    // A dataset that differs is refused, naming the difference.
+/// A dataset that differs, or a directory that is no model, is refused (exit 2), naming why.
+fn check_refusals(ws: &common::Workspace) {
     let mut renamed = STATE;
     renamed[2] = "theta";
     write_dataset(&ws.path("other"), 3, 20, 2, renamed, FPS);
@@ -362,6 +376,10 @@ fn bad_params_and_missing_columns_are_refused() {
             "param `bptt` does not apply to model = \"gbr\"",
         ),
         ("model = \"mlp\"\nhistory = 0", "param `history`"),
+        (
+            "model = \"mlp\"\ninputs = [\"action\"]",
+            "`action` is a key or the target",
+        ),
         ("model = \"mlp\"\ntest_fraction = 1.0", "param `test_fraction`"),
         ("model = \"lstm\"\nhidden = [0]", "param `hidden`"),
         ("model = \"mlp\"\nepochs = 0", "param `epochs`"),

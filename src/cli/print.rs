@@ -531,52 +531,6 @@ pub fn recording(info: &RecordingInfo, as_json: bool) {
     }
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    /// `lfdpipe kinds KIND` shows every declared param with its type, default and meaning, and
-    /// the kind's deps and outs; `--json` has the same params, defaults as values.
-    #[test]
-    fn a_kind_shows_each_param_its_deps_and_outs() {
-        let registry = crate::stages::registry();
-        for stage in registry.kinds() {
-            let text = kind_text(stage);
-            let doc = stage.doc();
-            assert!(text.contains(doc.deps) && text.contains(doc.outs), "{text}");
-            for p in stage.params() {
-                let line = format!(
-                    "  {}: {}, {}\n      {}\n",
-                    p.name,
-                    p.ty.name(),
-                    default_text(p.default),
-                    p.meaning
-                );
-                assert!(text.contains(&line), "{}: no {line:?} in\n{text}", stage.kind());
-            }
-            let v = kind_json(stage);
-            let names: Vec<&str> = v["params"]
-                .as_array()
-                .map(|a| a.iter().filter_map(|p| p["name"].as_str()).collect())
-                .unwrap_or_default();
-            assert_eq!(names, stage.params().iter().map(|p| p.name).collect::<Vec<_>>());
-            for (p, j) in stage.params().iter().zip(v["params"].as_array().into_iter().flatten()) {
-                let is_value = matches!(p.default, ParamDefault::Value(_));
-                assert_eq!(!j["default"].is_null(), is_value, "{}.{}: {j}", stage.kind(), p.name);
-            }
-        }
-        let mdp = kind_text(registry.get("mdp").expect("mdp"));
-        assert!(mdp.starts_with("mdp (version 1): a tabular MDP"), "{mdp}");
-        assert!(mdp.contains("  prior: number, default 0\n"), "{mdp}");
-        assert!(mdp.contains("  world: string, optional\n"), "{mdp}");
-        let command = kind_text(registry.get("command").expect("command"));
-        assert!(
-            command.contains("cmd:  required") && command.contains("other params: any"),
-            "{command}"
-        );
-    }
-}
-
 /// `lfdpipe predict`: what was predicted, and the scores against the dataset's actions.
 pub fn predict(
     s: &crate::stages::predict::PredictSummary,
@@ -629,6 +583,52 @@ pub fn predict(
             element(&r.element),
             r.score.mse,
             r.score.mae
+        );
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `lfdpipe kinds KIND` shows every declared param with its type, default and meaning, and
+    /// the kind's deps and outs; `--json` has the same params, defaults as values.
+    #[test]
+    fn a_kind_shows_each_param_its_deps_and_outs() {
+        let registry = crate::stages::registry();
+        for stage in registry.kinds() {
+            let text = kind_text(stage);
+            let doc = stage.doc();
+            assert!(text.contains(doc.deps) && text.contains(doc.outs), "{text}");
+            for p in stage.params() {
+                let line = format!(
+                    "  {}: {}, {}\n      {}\n",
+                    p.name,
+                    p.ty.name(),
+                    default_text(p.default),
+                    p.meaning
+                );
+                assert!(text.contains(&line), "{}: no {line:?} in\n{text}", stage.kind());
+            }
+            let v = kind_json(stage);
+            let names: Vec<&str> = v["params"]
+                .as_array()
+                .map(|a| a.iter().filter_map(|p| p["name"].as_str()).collect())
+                .unwrap_or_default();
+            assert_eq!(names, stage.params().iter().map(|p| p.name).collect::<Vec<_>>());
+            for (p, j) in stage.params().iter().zip(v["params"].as_array().into_iter().flatten()) {
+                let is_value = matches!(p.default, ParamDefault::Value(_));
+                assert_eq!(!j["default"].is_null(), is_value, "{}.{}: {j}", stage.kind(), p.name);
+            }
+        }
+        let mdp = kind_text(registry.get("mdp").expect("mdp"));
+        assert!(mdp.starts_with("mdp (version 1): a tabular MDP"), "{mdp}");
+        assert!(mdp.contains("  prior: number, default 0\n"), "{mdp}");
+        assert!(mdp.contains("  world: string, optional\n"), "{mdp}");
+        let command = kind_text(registry.get("command").expect("command"));
+        assert!(
+            command.contains("cmd:  required") && command.contains("other params: any"),
+            "{command}"
         );
     }
 }

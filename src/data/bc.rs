@@ -23,7 +23,7 @@ pub const FORMAT: &str = "lfdpipe-bc";
 pub const VERSION: u64 = 1;
 
 /// Columns that are keys or the target, never inputs.
-const NOT_INPUTS: &[&str] = &["episode_index", "frame_index", "index", "timestamp", "t_ns", "action"];
+pub const NOT_INPUTS: &[&str] = &["episode_index", "frame_index", "index", "timestamp", "t_ns", "action"];
 
 /// Reads the dataset in `dir` (frames.parquet + episodes.parquet) as rows of `inputs` (frame
 /// column names) and the action, episode by episode in the episodes table's order.

@@ -9,7 +9,7 @@
 
 use super::error::{ExperimentError, Result};
 use lfdpipe_algo::cloning::{fit, scores, split_episodes, windows, CurvePoint, FitConfig, Model, Rows, Score};
-use lfdpipe_algo::cloning::{Split, SplitPlan};
+use lfdpipe_algo::cloning::{Files, Split, SplitPlan};
 use serde_json::{json, Value};
 
 /// One input column: its name, and one name per element (the state's names for
@@ -83,7 +83,7 @@ pub struct Outcome {
     pub model: Model,
     /// The regressor's header (`Model::to_parts`) and files.
     pub header: Value,
-    pub files: Vec<(String, Vec<u8>)>,
+    pub files: Files,
     /// The split of each episode, in order.
     pub splits: Vec<Split>,
     /// The split of each row.
@@ -138,7 +138,7 @@ impl Owned {
 }
 
 /// `model` saved to its parts and loaded back.
-fn round_trip(model: &Model) -> Result<(Model, Value, Vec<(String, Vec<u8>)>)> {
+fn round_trip(model: &Model) -> Result<(Model, Value, Files)> {
     let (header, files) = model.to_parts()?;
     let text = header.to_string();
     let parsed: Value = serde_json::from_str(&text)

@@ -84,6 +84,15 @@ impl BcConfig {
             )
             .with_param("inputs"));
         }
+        if let Some(key) = inputs
+            .iter()
+            .find(|c| crate::data::bc::NOT_INPUTS.contains(&c.as_str()))
+        {
+            return Err(StageError::new(format!(
+                "param `inputs`: `{key}` is a key or the target, not an input; name observation columns, e.g. inputs = [\"observation.state\"]"
+            ))
+            .with_param("inputs"));
+        }
         if let Some(dup) = inputs.iter().enumerate().find(|(i, c)| inputs[..*i].contains(c)) {
             return Err(StageError::new(format!("param `inputs` names `{}` twice", dup.1)).with_param("inputs"));
         }
@@ -265,6 +274,72 @@ pub(super) fn write_metrics(
         .stage_err()
 }
 
+/// model.json: what the model is (format, version, kind), what it was trained on (fps, state
+/// and action names, input columns, history, x column names, split), its normalisation, every
+/// param, the epoch kept, and the regressor's own header (`network`).
+fn model_json(
+    c: &BcConfig,
+    shape: &crate::experiments::bc::Shape,
+    data: &crate::experiments::bc::Frames,
+    outcome: &crate::experiments::bc::Outcome,
+    x_names: &[String],
+) -> serde_json::Value {
+    let split_list = |which: Split| -> Vec<i64> {
+        data.episodes
+            .iter()
+            .zip(&outcome.splits)
+            .filter(|(_, s)| **s == which)
+            .map(|(e, _)| *e)
+            .collect()
+    };
+    json!({
+        "format": crate::data::bc::FORMAT,
+        "version": crate::data::bc::VERSION,
+        "model": c.settings.fit.kind.name(),
+        "fps": shape.fps,
+        "state_names": shape.state_names,
+        "action_names": shape.action_names,
+        "inputs": inputs_json(&shape.inputs),
+        "history": c.settings.history,
+        "x_names": x_names,
+        "normalisation": outcome.header["normalisation"],
+        "params": c.params_json,
+        "split": {
+            "train": split_list(Split::Train),
+            "validation": split_list(Split::Validation),
+            "test": split_list(Split::Test),
+            "unused": split_list(Split::Unused),
+        },
+        "kept_epoch": outcome.kept,
+        "network": outcome.header,
+    })
+}
+
+/// curve.parquet: `method` ("bc"), `model`, `epoch` (the boosting iteration for gbr; from 1),
+/// `train_loss`, `validation_loss` (MSE over all rows and action elements; null without
+/// validation episodes); file metadata `bc.kept_epoch`.
+fn write_curve(
+    path: &std::path::Path,
+    stage: &str,
+    kind: &str,
+    outcome: &crate::experiments::bc::Outcome,
+) -> Result<(), StageError> {
+    use lfdpipe_pipeline::StageResultExt;
+    let n = outcome.curve.len();
+    Metrics::new()
+        .text("method", vec!["bc".into(); n])
+        .text("model", vec![kind.into(); n])
+        .int("epoch", outcome.curve.iter().map(|p| p.epoch as i64).collect())
+        .float("train_loss", outcome.curve.iter().map(|p| Some(p.train_loss)).collect())
+        .float(
+            "validation_loss",
+            outcome.curve.iter().map(|p| p.validation_loss).collect(),
+        )
+        .meta("bc.kept_epoch", outcome.kept.to_string())
+        .write(path, stage)
+        .stage_err()
+}
+
 impl Stage for Bc {
     fn kind(&self) -> &'static str {
         "bc"
@@ -336,35 +411,7 @@ impl Stage for Bc {
         let out = &ctx.outs[0];
         let keys: Vec<String> = shape.inputs.iter().flat_map(|i| i.element_keys()).collect();
         let x_names = window_names(&keys, s.history);
-        let split_list = |which: Split| -> Vec<i64> {
-            data.episodes
-                .iter()
-                .zip(&outcome.splits)
-                .filter(|(_, s)| **s == which)
-                .map(|(e, _)| *e)
-                .collect()
-        };
-        let header = json!({
-            "format": crate::data::bc::FORMAT,
-            "version": crate::data::bc::VERSION,
-            "model": kind,
-            "fps": shape.fps,
-            "state_names": shape.state_names,
-            "action_names": shape.action_names,
-            "inputs": inputs_json(&shape.inputs),
-            "history": s.history,
-            "x_names": x_names,
-            "normalisation": outcome.header["normalisation"],
-            "params": c.params_json,
-            "split": {
-                "train": split_list(Split::Train),
-                "validation": split_list(Split::Validation),
-                "test": split_list(Split::Test),
-                "unused": split_list(Split::Unused),
-            },
-            "kept_epoch": outcome.kept,
-            "network": outcome.header,
-        });
+        let header = model_json(&c, &shape, &data, &outcome, &x_names);
         crate::data::bc::write_model(out, &header, &outcome.files)?;
         let split: Vec<&str> = outcome.row_split.iter().map(|s| s.name()).collect();
         let meta = vec![
@@ -386,20 +433,7 @@ impl Stage for Bc {
             &outcome.scores,
             &shape.action_names,
         )?;
-        let n = outcome.curve.len();
-        use lfdpipe_pipeline::StageResultExt;
-        Metrics::new()
-            .text("method", vec!["bc".into(); n])
-            .text("model", vec![kind.into(); n])
-            .int("epoch", outcome.curve.iter().map(|p| p.epoch as i64).collect())
-            .float("train_loss", outcome.curve.iter().map(|p| Some(p.train_loss)).collect())
-            .float(
-                "validation_loss",
-                outcome.curve.iter().map(|p| p.validation_loss).collect(),
-            )
-            .meta("bc.kept_epoch", outcome.kept.to_string())
-            .write(&out.join("curve.parquet"), ctx.name)
-            .stage_err()?;
+        write_curve(&out.join("curve.parquet"), ctx.name, kind, &outcome)?;
         crate::data::bc::write_features(
             &out.join("features.parquet"),
             &split,

@@ -374,7 +374,7 @@ mod tests {
     fn an_unknown_kind_is_named_with_the_known_ones() {
         let e = registry().lookup("nosuch").err().unwrap_or_default();
         assert!(
-            e.starts_with("unknown kind `nosuch`; known kinds: command, dbsoc,"),
+            e.starts_with("unknown kind `nosuch`; known kinds: bc, command, dbsoc,"),
             "{e}"
         );
         assert!(registry().lookup("mdp").is_ok());

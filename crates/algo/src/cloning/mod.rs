@@ -22,7 +22,7 @@ mod tests;
 mod window;
 
 pub use metrics::{scores, Score};
-pub use model::{fit, gbr_file, CurvePoint, FitConfig, Fitted, Model, ModelKind, Rows, WEIGHTS_FILE};
+pub use model::{fit, gbr_file, CurvePoint, Files, FitConfig, Fitted, Model, ModelKind, Rows, WEIGHTS_FILE};
 pub use split::{split_episodes, Split, SplitPlan};
 pub use standardize::Standardizer;
 pub use window::{lagged_name, window_names, windows};

@@ -202,12 +202,12 @@ pub struct Fitted {
 enum Net {
     Gbr(Vec<Regressor>),
     Mlp {
-        net: Mlp,
+        net: Box<Mlp>,
         hidden: Vec<usize>,
         activation: Nonlinearity,
     },
     Lstm {
-        net: LstmNet,
+        net: Box<LstmNet>,
         hidden: Vec<usize>,
     },
 }
@@ -451,7 +451,7 @@ fn fit_mlp(
             standardizer,
             outputs: train.outputs,
             net: Net::Mlp {
-                net,
+                net: Box::new(net),
                 hidden: config.hidden.clone(),
                 activation: config.activation,
             },
@@ -532,7 +532,7 @@ fn fit_lstm(
             standardizer,
             outputs: train.outputs,
             net: Net::Lstm {
-                net,
+                net: Box::new(net),
                 hidden: config.hidden.clone(),
             },
         },
@@ -547,6 +547,9 @@ fn activation_name(a: Nonlinearity) -> &'static str {
         Nonlinearity::Tanh => "tanh",
     }
 }
+
+/// Named files of a saved model: (file name, bytes).
+pub type Files = Vec<(String, Vec<u8>)>;
 
 /// The name of the weights file of the networks.
 pub const WEIGHTS_FILE: &str = "weights.safetensors";
@@ -600,7 +603,7 @@ impl Model {
             }
             Net::Mlp { net, .. } => Ok(super::mlp::predict(net, &z, rows.width)),
             Net::Lstm { net, .. } => predict_sequences(
-                net,
+                net.as_ref(),
                 &Sequences {
                     inputs: &z,
                     input_len: rows.width,
@@ -615,7 +618,7 @@ impl Model {
     /// The model as a JSON header and named files (bytes): `weights.safetensors` for the
     /// networks, `gbr_<j>.json` (forust's format) per action element for GBR. The header holds
     /// the kind, the shape, the normalisation and the file names.
-    pub fn to_parts(&self) -> Result<(Value, Vec<(String, Vec<u8>)>)> {
+    pub fn to_parts(&self) -> Result<(Value, Files)> {
         let mut header = json!({
             "kind": self.kind().name(),
             "inputs": self.width(),
@@ -639,11 +642,11 @@ impl Model {
             } => {
                 header["hidden"] = json!(hidden);
                 header["activation"] = json!(activation_name(*activation));
-                vec![(WEIGHTS_FILE.to_string(), to_safetensors(net, &meta("mlp"))?)]
+                vec![(WEIGHTS_FILE.to_string(), to_safetensors(net.as_ref(), &meta("mlp"))?)]
             }
             Net::Lstm { net, hidden } => {
                 header["hidden"] = json!(hidden);
-                vec![(WEIGHTS_FILE.to_string(), to_safetensors(net, &meta("lstm"))?)]
+                vec![(WEIGHTS_FILE.to_string(), to_safetensors(net.as_ref(), &meta("lstm"))?)]
             }
         };
         header["files"] = json!(files.iter().map(|(n, _)| n.clone()).collect::<Vec<_>>());
@@ -720,7 +723,7 @@ impl Model {
                 let mut net = crate::nn::seeded(&device, 0, || shape.init(&device))?;
                 load_safetensors(&mut net, read(WEIGHTS_FILE)?)?;
                 Net::Mlp {
-                    net,
+                    net: Box::new(net),
                     hidden,
                     activation,
                 }
@@ -729,7 +732,10 @@ impl Model {
                 let hidden = hidden()?;
                 let mut net = crate::nn::seeded(&device, 0, || LstmNet::new(inputs, &hidden, outputs, &device))?;
                 load_safetensors(&mut net, read(WEIGHTS_FILE)?)?;
-                Net::Lstm { net, hidden }
+                Net::Lstm {
+                    net: Box::new(net),
+                    hidden,
+                }
             }
         };
         Ok(Model {
