@@ -5,6 +5,7 @@
 #![allow(clippy::unwrap_used)]
 
 mod bc_peers;
+mod bc_stages;
 mod cli_read;
 mod common;
 mod dbsoc_stages;
