@@ -381,16 +381,14 @@ fn read(path: &Path) -> (RecordBatch, BTreeMap<String, String>) {
     (t.concat().unwrap(), t.metadata.clone())
 }
 
-/// model.json's episode lists per split: `{"splits": {"train": [..], ..}}` or
-/// `{"train_episodes": [..], ..}` (the contract names the lists, not their keys).
+/// model.json's episode lists per split: `{"split": {"train": [..], "validation": [..], ..}}`.
 fn split_episodes(model: &Value) -> BTreeMap<String, BTreeSet<i64>> {
     let list = |v: &Value| -> BTreeSet<i64> { v.as_array().unwrap().iter().map(|e| e.as_i64().unwrap()).collect() };
     let mut out = BTreeMap::new();
     for s in ["train", "validation", "test"] {
         let v = model
-            .get("splits")
+            .get("split")
             .and_then(|x| x.get(s))
-            .or_else(|| model.get(format!("{s}_episodes")))
             .unwrap_or_else(|| panic!("model.json has no episode list for `{s}`: {model}"));
         out.insert(s.to_string(), list(v));
     }
@@ -576,7 +574,6 @@ fn bc_is_a_kind() -> bool {
 }
 
 #[test]
-#[ignore = "needs the bc stage (issue 23)"]
 fn bc_stage_clones_the_unicycle_controller_to_within_its_noise() {
     assert!(
         bc_is_a_kind(),

@@ -398,9 +398,9 @@ fn bad_params_and_missing_columns_are_refused() {
         assert_eq!(out.status.code(), Some(2), "{params}: {err}");
         assert!(err.contains(expected), "{params}: {err}");
     }
-    // An input column the frames lack, and an episode list naming an episode there is not, fail
-    // the stage when it reads the dataset (exit 1, as every stage that fails at run time),
-    // naming the column and what there is; nothing is written.
+    // An input column the frames lack, and an episode list naming an episode there is not, are
+    // refused when the stage reads the dataset (exit 2: the pipeline must change), naming the
+    // column and what there is; nothing is written.
     for (params, expected) in [
         (
             "model = \"mlp\"\ninputs = [\"observation.state\", \"observation.velocity\"]",
@@ -414,7 +414,7 @@ fn bad_params_and_missing_columns_are_refused() {
         write_dataset(&ws.path("data"), 3, 10, 3, STATE, FPS);
         let out = ws.cmd(&["run"]);
         let err = String::from_utf8_lossy(&out.stderr);
-        assert_eq!(out.status.code(), Some(1), "{err}");
+        assert_eq!(out.status.code(), Some(2), "{err}");
         assert!(err.contains(expected), "{err}");
         assert!(!ws.path("out/t/model.json").exists());
     }

@@ -157,7 +157,7 @@ enum Command {
         #[arg(long, value_name = "DIR")]
         check: Option<PathBuf>,
         /// One table only: frames, episodes, messages, segments, metrics, stats, inventory,
-        /// transitions, features, initial, reward, policy, weights or expectations.
+        /// transitions, features, initial, reward, policy, weights, expectations or steps.
         #[arg(value_name = "TABLE")]
         table: Option<String>,
     },

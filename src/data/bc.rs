@@ -33,7 +33,12 @@ pub fn read(dir: &Path, inputs: &[String]) -> Result<(Shape, Frames), StageError
     let file = &ds.frames_path;
     let mut columns: Vec<(Input, Vec<f32>)> = Vec::with_capacity(inputs.len());
     for name in inputs {
-        columns.push(input_column(f, name).in_file(file)?);
+        // A column that is not there, or not numbers, cannot be learned from: refused (exit 2).
+        columns.push(
+            input_column(f, name)
+                .map_err(|e| StageError::new(e).refusal())
+                .in_file(file)?,
+        );
     }
     let width: usize = columns.iter().map(|(i, _)| i.size()).sum();
     let m = f.action_names.len();

@@ -5,7 +5,7 @@
 //! indices). Writes expectations.parquet and initial.parquet into the one out directory.
 
 use super::mdp::trajectories;
-use super::params::Params;
+use super::params::{Params, SetByParam};
 use crate::data::tabular::mdp_from_inputs;
 use crate::experiments::social_split::test_episodes;
 use lfdpipe_algo::estimate::Discretizer;
@@ -37,8 +37,8 @@ pub(super) struct FeatureExpectationsConfig {
     discount: f64,
     horizon: usize,
     /// Whether each was set by a param (else the default).
-    discount_set: bool,
-    horizon_set: bool,
+    discount_set: SetByParam,
+    horizon_set: SetByParam,
     test_fraction: f64,
     split_seed: u64,
 }
@@ -65,8 +65,8 @@ impl FeatureExpectationsConfig {
             split_seed: p.u64("split_seed", 0)?,
             discount,
             horizon: p.usize("horizon", DEFAULT_HORIZON)?,
-            discount_set: p.has("discount"),
-            horizon_set: p.has("horizon"),
+            discount_set: SetByParam(p.has("discount")),
+            horizon_set: SetByParam(p.has("horizon")),
         })
     }
 
@@ -82,8 +82,8 @@ impl FeatureExpectationsConfig {
         ChainSettings {
             horizon: self.horizon,
             discount: self.discount,
-            horizon_from: from("horizon", self.horizon_set),
-            discount_from: from("discount", self.discount_set),
+            horizon_from: from("horizon", self.horizon_set.0),
+            discount_from: from("discount", self.discount_set.0),
         }
     }
 }

@@ -6,7 +6,7 @@
 //! each dataset's initial states) and curve.parquet (iteration, grad_norm, lambda, and
 //! v_d_test / v_f_test when params `world` and `scenario` give the ground truth).
 
-use super::params::Params;
+use super::params::{Params, SetByParam};
 use crate::data::tabular::{inputs_of_kind, mdp_from_inputs, one_input, scenario};
 use crate::experiments::irlf::{method_name, parse_method};
 use lfdpipe_algo::irl::{learn, Config, Demos, Learned, Method};
@@ -52,8 +52,8 @@ const STAGE_TOLERANCE: f64 = 1e-4;
 pub(super) struct IrlConfig {
     learn: Config,
     /// Whether `horizon` and `discount` were set by params (else the defaults).
-    horizon_set: bool,
-    discount_set: bool,
+    horizon_set: SetByParam,
+    discount_set: SetByParam,
     /// The ground truth (world, scenario) that scores the curve, if given.
     truth: Option<(String, String)>,
 }
@@ -102,8 +102,8 @@ impl IrlConfig {
         };
         Ok(IrlConfig {
             learn,
-            horizon_set: p.has("horizon"),
-            discount_set: p.has("discount"),
+            horizon_set: SetByParam(p.has("horizon")),
+            discount_set: SetByParam(p.has("discount")),
             truth,
         })
     }
@@ -137,7 +137,7 @@ fn check_chain(
             path.display(),
             chain.horizon_from,
             cfg.horizon,
-            from("horizon", config.horizon_set),
+            from("horizon", config.horizon_set.0),
         ))
         .with_param("horizon")
         .refusal());
@@ -149,7 +149,7 @@ fn check_chain(
             chain.discount,
             chain.discount_from,
             cfg.discount,
-            from("discount", config.discount_set),
+            from("discount", config.discount_set.0),
         ))
         .with_param("discount")
         .refusal());

@@ -56,9 +56,23 @@ pub fn registry() -> Registry {
 }
 
 /// A stage that runs an experiment fails with the experiment's error as its cause, shown as it.
+/// Settings out of range and data that does not fit the experiment are refusals (the run exits
+/// 2): rerunning cannot help, the pipeline or the data must change.
 impl From<ExperimentError> for StageError {
     fn from(e: ExperimentError) -> Self {
-        StageError::caused_by(e)
+        use lfdpipe_algo::AlgoError;
+        let refused = matches!(
+            e,
+            ExperimentError::Config(_)
+                | ExperimentError::Input(_)
+                | ExperimentError::Algo(AlgoError::Config(_) | AlgoError::Input(_))
+        );
+        let error = StageError::caused_by(e);
+        if refused {
+            error.refusal()
+        } else {
+            error
+        }
     }
 }
 
@@ -126,7 +140,7 @@ mod tests {
                 "world = \"irlf-gridworld\"\nscenario = \"contrasting\"\nsuccess = 3\nfailure = 2\nhorizon = 5\n\
                  discount = 0.8\nseed = 1",
             ],
-            "feature-expectations" => &["", "discount = 0.9\nhorizon = 10"],
+            "feature-expectations" => &["", "discount = 0.9\nhorizon = 10\ntest_fraction = 0.25\nsplit_seed = 3"],
             "gbr" => &[
                 "task = \"group\"",
                 "task = \"follow\"\nk = 2\nt = 3\ntest_fraction = 0.3\nsplit_seed = 1\niterations = 10\n\
@@ -142,7 +156,7 @@ mod tests {
                 "",
                 "method = \"irlf\"\nlearning_rate = 0.1\niterations = 5\nseed = 1\nhorizon = 10\ndiscount = 0.9\n\
                  lambda = 2.0\nlambda_decay = 0.9\nlambda_min = 1.0\ninit_scale = 0.5\ntolerance = 0.001\n\
-                 world = \"irlf-gridworld\"\nscenario = \"contrasting\"",
+                 step = \"fixed\"\nworld = \"irlf-gridworld\"\nscenario = \"contrasting\"",
             ],
             "irlf-experiment" => &[
                 "world = \"factory\"",

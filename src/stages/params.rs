@@ -119,3 +119,16 @@ impl<'a> Params<'a> {
         self.get(name, None)
     }
 }
+
+/// Whether a param was set in the pipeline file (else its default was taken), kept to say where
+/// a value came from. Its `Debug` shows nothing: where a value came from is not part of the
+/// value, and stage configs compare by their `Debug` (a default given explicitly is the same
+/// config as the default left out).
+#[derive(Clone, Copy, PartialEq, Eq)]
+pub struct SetByParam(pub bool);
+
+impl std::fmt::Debug for SetByParam {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("_")
+    }
+}
