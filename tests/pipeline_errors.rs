@@ -141,7 +141,10 @@ fn kinds_shows_a_kinds_params_and_refuses_an_unknown_kind() {
     let out = w.cmd(&["kinds", "nosuch"]);
     assert_eq!(out.status.code(), Some(2));
     let e = String::from_utf8_lossy(&out.stderr);
-    assert!(e.contains("unknown kind `nosuch`; known kinds: bc, command, dbsoc"), "{e}");
+    assert!(
+        e.contains("unknown kind `nosuch`; known kinds: bc, command, dbsoc"),
+        "{e}"
+    );
     assert!(e.contains("mdp") && e.contains("taco-eval"), "{e}");
 }
 

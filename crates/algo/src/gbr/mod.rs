@@ -6,6 +6,7 @@
 //! - [`regressor`]: fit, predict, and forust's own JSON format for a fitted model.
 
 mod features;
+mod flat;
 mod params;
 pub(crate) mod regressor;
 

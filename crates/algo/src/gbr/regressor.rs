@@ -2,6 +2,7 @@
 //! squared loss; serialized in forust's own JSON format, so forust (Rust or its Python package)
 //! loads it as it is.
 
+use super::flat::FlatTrees;
 use super::{Features, GbrParams};
 use crate::{AlgoError, Result};
 use forust_ml::objective::ObjectiveType;
@@ -15,6 +16,8 @@ const BINS: u16 = 256;
 /// A fitted GBR model for one output.
 pub struct Regressor {
     booster: GradientBooster,
+    /// The booster's trees for prediction (see `flat`).
+    flat: FlatTrees,
 }
 
 impl std::fmt::Debug for Regressor {
@@ -69,33 +72,37 @@ impl Regressor {
                 context: "GBR fit (forust)",
                 source,
             })?;
-        Ok(Regressor { booster })
+        Ok(Regressor::wrap(booster))
+    }
+
+    fn wrap(booster: GradientBooster) -> Regressor {
+        // The trees forust predicts with: the first `prediction_iteration` if set, else all.
+        let n = booster
+            .prediction_iteration
+            .unwrap_or(booster.trees.len())
+            .min(booster.trees.len());
+        let flat = FlatTrees::new(&booster.trees[..n], booster.base_score, booster.missing);
+        Regressor { booster, flat }
     }
 
     /// One prediction per row of `x`; `x` must have the columns the model was fitted on.
+    /// Equal, bit for bit, to forust's `GradientBooster::predict`.
     pub fn predict(&self, x: &Features) -> Vec<f64> {
-        let matrix = Matrix::new(x.column_major(), x.rows(), x.cols());
-        self.booster.predict(&matrix, true)
+        self.flat.predict(x.column_major(), x.rows())
     }
 
     /// Calls `f(i, predictions)` after each tree `i` (0-based) with the predictions of the
     /// first `i + 1` trees for every row of `x`, summed in the order [`Regressor::predict`]
     /// sums them: the learning curve of the ensemble.
-    pub fn for_each_stage(&self, x: &Features, mut f: impl FnMut(usize, &[f64])) {
-        let matrix = Matrix::new(x.column_major(), x.rows(), x.cols());
-        let mut p = vec![self.booster.base_score; x.rows()];
-        for (i, tree) in self.booster.trees.iter().enumerate() {
-            for (acc, v) in p.iter_mut().zip(tree.predict(&matrix, true, &self.booster.missing)) {
-                *acc += v;
-            }
-            f(i, &p);
-        }
+    pub fn for_each_stage(&self, x: &Features, f: impl FnMut(usize, &[f64])) {
+        self.flat.for_each_stage(x.column_major(), x.rows(), f);
     }
 
     /// Keeps the first `trees` trees only (early stopping).
     pub fn truncate(&mut self, trees: usize) {
         self.booster.trees.truncate(trees);
         self.booster.prediction_iteration = None;
+        self.flat.truncate(trees);
     }
 
     /// Number of trees in the ensemble.
@@ -114,7 +121,7 @@ impl Regressor {
     /// A model written by [`Regressor::to_json`] (or by forust itself).
     pub fn from_json(json: &str) -> Result<Regressor> {
         GradientBooster::from_json(json)
-            .map(|booster| Regressor { booster })
+            .map(Regressor::wrap)
             .map_err(|source| AlgoError::Gbr {
                 context: "GBR model from JSON",
                 source,
@@ -245,6 +252,59 @@ mod tests {
             "same data, params and seed → same model"
         );
         assert_eq!(Regressor::from_json(&json).unwrap().predict(&x), pred);
+    }
+
+    /// The flattened trees predict what forust's own predict does, bit for bit, on the training
+    /// rows and rows the fit never saw, after truncation and through JSON.
+    #[test]
+    fn predictions_equal_forusts_own_bit_for_bit() {
+        let mut rng = 0x9E37_79B9_7F4A_7C15u64;
+        let mut next = move || {
+            rng ^= rng << 13;
+            rng ^= rng >> 7;
+            rng ^= rng << 17;
+            (rng >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let rows: Vec<Vec<f32>> = (0..3000)
+            .map(|_| (0..4).map(|_| (next() * 4.0 - 2.0) as f32).collect())
+            .collect();
+        let y: Vec<f64> = rows
+            .iter()
+            .map(|r| (f64::from(r[0]) * 1.3).sin() + f64::from(r[1] * r[2]) + 0.1 * next())
+            .collect();
+        let x = Features::from_rows(&rows).unwrap();
+        let params = GbrParams {
+            iterations: 40,
+            max_depth: 5,
+            min_leaf_size: 5,
+            ..GbrParams::default()
+        };
+        let mut model = Regressor::fit(&x, &y, &params).unwrap();
+        // Features are finite (`Features::from_rows` refuses NaN), so no row takes a missing branch.
+        let fresh: Vec<Vec<f32>> = (0..2000)
+            .map(|_| (0..4).map(|_| (next() * 5.0 - 2.5) as f32).collect())
+            .collect();
+        let fresh = Features::from_rows(&fresh).unwrap();
+        let forust = |m: &Regressor, x: &Features| {
+            m.booster
+                .predict(&Matrix::new(x.column_major(), x.rows(), x.cols()), false)
+        };
+        let bits = |v: Vec<f64>| v.into_iter().map(f64::to_bits).collect::<Vec<_>>();
+        for data in [&x, &fresh] {
+            assert_eq!(bits(model.predict(data)), bits(forust(&model, data)));
+        }
+        let mut last = Vec::new();
+        model.for_each_stage(&fresh, |i, p| {
+            if i + 1 == model.trees() {
+                last = p.to_vec();
+            }
+        });
+        assert_eq!(bits(last), bits(forust(&model, &fresh)));
+        model.truncate(13);
+        assert_eq!(bits(model.predict(&fresh)), bits(forust(&model, &fresh)));
+        let back = Regressor::from_json(&model.to_json().unwrap()).unwrap();
+        assert_eq!(back.trees(), 13);
+        assert_eq!(bits(back.predict(&fresh)), bits(forust(&model, &fresh)));
     }
 
     #[test]
