@@ -26,7 +26,7 @@
 //! Run: `cargo bench --bench bc_vs_peers` (needs the bc stage and `lfdpipe predict`; the bench
 //! says so and stops when `lfdpipe kinds` has no `bc`).
 //!
-//! Not measured yet: the stage is not on this branch (the integrator runs it).
+//! Last measured: the README, "Behaviour cloning" (two runs, with PyTorch 2.15 CPU from a venv).
 
 // A benchmark is a script: a failed step panics with its message, and main reads top to bottom.
 #![allow(clippy::unwrap_used, clippy::too_many_lines)]
@@ -48,8 +48,7 @@ fn repo(rel: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join(rel)
 }
 
-/// The stages of the bench. The params beyond the contract's (`hidden`'s shape, `batch_size`)
-/// are this bench's guess; the integrator aligns them with `lfdpipe kinds bc`.
+/// The stages of the bench (params as `lfdpipe kinds bc` documents them).
 fn pipeline() -> String {
     r#"
 [stages.data]

@@ -9,7 +9,7 @@
 //! same for ROS 1 and ROS 2; and the case is learnable: LightGBM and scikit-learn get within
 //! 1.5 σ² on a features.parquet made by hand in the stage's layout.
 //!
-//! With the `bc` stage (ignored until it lands): each model (gbr, mlp, lstm) learns the
+//! With the `bc` stage: each model (gbr, mlp, lstm) learns the
 //! controller to within its noise (test MSE ≤ 1.5 σ², and no lower than the noise itself could
 //! allow: a leak of the targets into the inputs would show), its out directory keeps the
 //! contract (model.json, predictions, metrics, features), `lfdpipe predict` gives the stage's
@@ -283,13 +283,11 @@ fn the_bc_test_case_is_learnable_to_within_its_noise_by_lightgbm_and_sklearn() {
 }
 
 // ---------------------------------------------------------------------------------------------
-// The bc stage (issue 23). Written against the stage's out-directory contract; ignored until the
-// stage is on this branch.
+// The bc stage (issue 23), against its out-directory contract.
 // ---------------------------------------------------------------------------------------------
 
-/// The pipeline: ingest the ROS 2 bag with map.toml, then one bc stage per model. The gbr,
-/// split and history params are the contract's; `hidden`'s shape and the mlp/lstm values are
-/// this test's guess (the integrator aligns them with the stage's `lfdpipe kinds bc`).
+/// The pipeline: ingest the ROS 2 bag with map.toml, then one bc stage per model (params as
+/// `lfdpipe kinds bc` documents them).
 const BC_PIPELINE: &str = r#"
 [stages.data]
 kind = "ingest"

@@ -9,8 +9,8 @@ bc.params' `model`. Settings from bc.params, with these defaults where a key is 
 `hidden` (a list of layer widths, or one int; [64, 64]), `epochs` (20), `batch_size` (64),
 `learning_rate` (1e-3), `history` (1), `seed` / `split_seed` (1).
 
-What is trained (choices the stage's own model must share for the throughput to compare; the
-integrator checks them against the bc stage):
+What is trained (the network and optimiser are the bc stage's; the stage standardises the
+inputs only, which does not change the work per step):
 - inputs and targets standardised by the train rows' mean and standard deviation (an element
   of std 0 is divided by 1), as model.json's `normalisation` records for the stage;
 - mlp: Linear(n, h1) -> ReLU -> ... -> Linear(h_k, m) on the whole row of n inputs;
