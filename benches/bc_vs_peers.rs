@@ -48,59 +48,10 @@ fn repo(rel: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join(rel)
 }
 
-/// The stages of the bench (params as `lfdpipe kinds bc` documents them).
-fn pipeline() -> String {
-    r#"
-[stages.data]
-kind = "ingest"
-deps = ["bags/ros2", "bags/map.toml"]
-outs = ["data"]
-[stages.data.params]
-map = "bags/map.toml"
-
-[stages.gbr]
-kind = "bc"
-deps = ["data"]
-outs = ["out/gbr"]
-[stages.gbr.params]
-model = "gbr"
-history = 1
-test_fraction = 0.2
-validation_fraction = 0.1
-split_seed = 1
-iterations = 200
-learning_rate = 0.1
-max_depth = 6
-min_leaf_size = 20
-
-[stages.mlp]
-kind = "bc"
-deps = ["data"]
-outs = ["out/mlp"]
-[stages.mlp.params]
-model = "mlp"
-history = 1
-test_fraction = 0.2
-validation_fraction = 0.1
-split_seed = 1
-epochs = 20
-hidden = [64, 64]
-
-[stages.lstm]
-kind = "bc"
-deps = ["data"]
-outs = ["out/lstm"]
-[stages.lstm.params]
-model = "lstm"
-history = 8
-test_fraction = 0.2
-validation_fraction = 0.1
-split_seed = 1
-epochs = 10
-hidden = [64]
-"#
-    .to_string()
-}
+/// The stages of the bench: the peer test's pipeline, with fewer epochs set on the command line
+/// (`EPOCHS`), so that the two do not drift apart.
+const PIPELINE: &str = include_str!("../tests/peers/bc_pipeline.toml");
+const EPOCHS: [&str; 4] = ["--set", "mlp.epochs=20", "--set", "lstm.epochs=10"];
 
 /// Stdout lines of a python3 peer as JSON, or why there are none.
 fn peer(script: &str, args: &[String]) -> Result<Vec<Value>, String> {
@@ -201,9 +152,10 @@ fn main() {
         written[0]["frames"],
         started.elapsed().as_secs_f64()
     );
-    std::fs::write(dir.join("lfdpipe.toml"), pipeline()).unwrap();
+    std::fs::write(dir.join("lfdpipe.toml"), PIPELINE).unwrap();
     let run = Command::new(bin())
         .args(["run", "--json", "--jobs", "1"])
+        .args(EPOCHS)
         .current_dir(&dir)
         .env_remove("LFDPIPE_CACHE")
         .output()

@@ -288,55 +288,7 @@ fn the_bc_test_case_is_learnable_to_within_its_noise_by_lightgbm_and_sklearn() {
 
 /// The pipeline: ingest the ROS 2 bag with map.toml, then one bc stage per model (params as
 /// `lfdpipe kinds bc` documents them).
-const BC_PIPELINE: &str = r#"
-[stages.data]
-kind = "ingest"
-deps = ["bags/ros2", "bags/map.toml"]
-outs = ["data"]
-[stages.data.params]
-map = "bags/map.toml"
-
-[stages.gbr]
-kind = "bc"
-deps = ["data"]
-outs = ["out/gbr"]
-[stages.gbr.params]
-model = "gbr"
-history = 1
-test_fraction = 0.2
-validation_fraction = 0.1
-split_seed = 1
-iterations = 200
-learning_rate = 0.1
-max_depth = 6
-min_leaf_size = 20
-
-[stages.mlp]
-kind = "bc"
-deps = ["data"]
-outs = ["out/mlp"]
-[stages.mlp.params]
-model = "mlp"
-history = 1
-test_fraction = 0.2
-validation_fraction = 0.1
-split_seed = 1
-epochs = 60
-hidden = [64, 64]
-
-[stages.lstm]
-kind = "bc"
-deps = ["data"]
-outs = ["out/lstm"]
-[stages.lstm.params]
-model = "lstm"
-history = 8
-test_fraction = 0.2
-validation_fraction = 0.1
-split_seed = 1
-epochs = 60
-hidden = [64]
-"#;
+const BC_PIPELINE: &str = include_str!("peers/bc_pipeline.toml");
 
 fn column<'a>(b: &'a RecordBatch, name: &str, file: &str) -> &'a Arc<dyn Array> {
     b.column_by_name(name).unwrap_or_else(|| {
