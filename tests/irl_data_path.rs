@@ -465,6 +465,29 @@ fn the_irl_chain_at_its_defaults_converges_on_ingested_recordings() {
         .map(|(m, e)| (m - e).abs())
         .fold(0.0, f64::max);
     assert!(gap < 1e-3, "the learned policy's feature expectations are off by {gap}");
+    // The reward per state in the state's own units: each state's variables (the world's
+    // integer values) and the mean over actions of reward.parquet's rows.
+    let by_state = lfdpipe_table::MetricsTable::read(&ws.path("out/irl/reward_by_state.parquet")).unwrap();
+    assert_eq!(by_state.rows, 3125);
+    let (_, reward) = lfdpipe_table::read_parquet(&ws.path("out/irl/reward.parquet"))
+        .map(|t| ((), t.concat().unwrap()))
+        .unwrap();
+    let r_sa = reward
+        .column_by_name("r")
+        .unwrap()
+        .as_any()
+        .downcast_ref::<arrow::array::Float64Array>()
+        .unwrap()
+        .clone();
+    let r = by_state.number("r").unwrap();
+    let rx = by_state.number("rx").unwrap();
+    let dir = by_state.number("dir").unwrap();
+    for s in [0usize, 1, 7, 624, 3124] {
+        let (x, _, _, _, d) = gridworld::decode(s);
+        assert_eq!((rx[s], dir[s]), (Some(x as f64), Some(d as f64)), "state {s}");
+        let mean = (0..5).map(|a| r_sa.value(s * 5 + a)).sum::<f64>() / 5.0;
+        assert!((r[s].unwrap() - mean).abs() < 1e-12, "state {s}: {:?} vs {mean}", r[s]);
+    }
 }
 
 /// Issue 24: a horizon or discount that differs between feature-expectations and irl is

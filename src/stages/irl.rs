@@ -315,6 +315,41 @@ fn write_learned(
     .stage_err()
 }
 
+/// reward_by_state.parquet: per state, the centre of each state variable's bin (the integer
+/// value for a world's variables) and the reward averaged over the actions, so that the learned
+/// reward can be read (or plotted) in the state's own units.
+fn write_reward_by_state(
+    out: &std::path::Path,
+    method: &str,
+    info: &MdpInfo,
+    reward: &[f64],
+    stage: &str,
+) -> Result<(), StageError> {
+    let (states, _) = super::feature_expectations::discretizers(info)?;
+    let n_actions = info.n_actions.max(1);
+    let names: Vec<String> = (0..states.edges().len())
+        .map(|i| {
+            info.state_vars
+                .get(i)
+                .map_or_else(|| format!("x{i}"), |(name, _)| name.clone())
+        })
+        .collect();
+    let bins: Vec<Vec<usize>> = (0..info.n_states).map(|s| states.bins(s)).collect();
+    let mut table = Metrics::new()
+        .text("method", vec![method.to_string(); info.n_states])
+        .int("s", (0..info.n_states as i64).collect());
+    for (i, name) in names.iter().enumerate() {
+        table = table.float(name, bins.iter().map(|b| states.bin_centre(i, b[i])).collect());
+    }
+    let r_mean = (0..info.n_states)
+        .map(|s| Some(reward[s * n_actions..(s + 1) * n_actions].iter().sum::<f64>() / n_actions as f64))
+        .collect();
+    table
+        .float("r", r_mean)
+        .write(&out.join("reward_by_state.parquet"), stage)
+        .stage_err()
+}
+
 /// The learning curve: a row per iteration.
 fn curve_table(method: &str, curve: &[CurvePoint]) -> Metrics {
     Metrics::new()
@@ -344,7 +379,7 @@ impl Stage for Irl {
     fn doc(&self) -> KindDoc {
         KindDoc {
             deps: "an MDP's tables (an mdp stage's out, or transitions + features tables) and a feature-expectations stage's out",
-            outs: "one directory: weights.parquet, reward.parquet, policy.parquet, expectations.parquet, curve.parquet, and evaluation.parquet (log-likelihood per step and feature-expectation gap on the training and held-out demonstrations) when the feature-expectations stage wrote steps.parquet",
+            outs: "one directory: weights.parquet, reward.parquet, reward_by_state.parquet (each state's bin centres and its reward averaged over actions), policy.parquet, expectations.parquet, curve.parquet, and evaluation.parquet (log-likelihood per step and feature-expectation gap on the training and held-out demonstrations) when the feature-expectations stage wrote steps.parquet",
             other_params: None,
         }
     }
@@ -427,6 +462,7 @@ impl Stage for Irl {
         std::fs::create_dir_all(out).in_file(out)?;
         let name = method_name(cfg.method);
         write_learned(out, name, &info, &mdp, &learned, cfg.discount)?;
+        write_reward_by_state(out, name, &info, &mdp.reward(&learned.weights).stage_err()?, ctx.name)?;
         let pol = &learned.policy;
         let sets = expectation_sets(&mdp, pol, &d, f.as_ref(), cfg.discount)?;
         write_expectations(
