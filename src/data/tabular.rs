@@ -1,6 +1,7 @@
 //! Shared by the tabular stages (demos, mdp, feature-expectations, irl): worlds by name, and
 //! the MDP tables found among a stage's inputs by their table kind.
 
+use lfdpipe_algo::estimate::Discretizer;
 use lfdpipe_algo::mdp::{Features, Mdp, Transition};
 use lfdpipe_pipeline::StageError;
 use lfdpipe_pipeline::StageResultExt;
@@ -124,4 +125,26 @@ pub fn mdp_from_inputs(inputs: &[PathBuf]) -> Result<(MdpInfo, Mdp), StageError>
     let transitions = rows.iter().map(|&(s, a, next, p)| Transition { s, a, next, p });
     let mdp = Mdp::new(info.n_states, info.n_actions, transitions, features).in_file(&t)?;
     Ok((info, mdp))
+}
+
+/// Integer-valued variables with `n` values: edges between them.
+fn integer_bins(n: usize) -> Vec<f64> {
+    (1..n).map(|v| v as f64 - 0.5).collect()
+}
+
+/// The discretizers of an MDP: its own bins, or integer bins over its state variables and
+/// action indices (MDPs of worlds).
+pub fn discretizers(info: &MdpInfo) -> Result<(Discretizer, Discretizer), String> {
+    let states = match &info.state_edges {
+        Some(e) => e.clone(),
+        None => info.state_vars.iter().map(|(_, n)| integer_bins(*n)).collect(),
+    };
+    let actions = match &info.action_edges {
+        Some(e) => e.clone(),
+        None => vec![integer_bins(info.n_actions)],
+    };
+    Ok((
+        Discretizer::new(states).map_err(|e| e.to_string())?,
+        Discretizer::new(actions).map_err(|e| e.to_string())?,
+    ))
 }

@@ -4,6 +4,7 @@
 pub mod bc;
 pub mod dbsoc;
 mod error;
+pub mod irl_eval;
 pub mod irlf;
 pub mod rlt;
 pub mod social_gbr;

@@ -8,12 +8,11 @@ use super::mdp::trajectories;
 use super::params::{Params, SetByParam};
 use crate::data::tabular::mdp_from_inputs;
 use crate::experiments::social_split::test_episodes;
-use lfdpipe_algo::estimate::Discretizer;
 use lfdpipe_algo::mdp::{empirical_feature_expectations, initial_distribution, Mdp};
 use lfdpipe_pipeline::{KindDoc, ParamDecl, ParamDefault as D, ParamType as T, StageResultExt};
 use lfdpipe_pipeline::{Stage, StageContext, StageError, StageSpec};
 use lfdpipe_table::{read_episodes, Frames, Label};
-use lfdpipe_table::{write_expectations, write_initial, write_steps, ChainSettings, Expectation, MdpInfo, Step};
+use lfdpipe_table::{write_expectations, write_initial, write_steps, ChainSettings, Expectation, Step};
 
 pub struct FeatureExpectations;
 
@@ -86,28 +85,6 @@ impl FeatureExpectationsConfig {
             discount_from: from("discount", self.discount_set.0),
         }
     }
-}
-
-/// Integer-valued variables with `n` values: edges between them.
-fn integer_bins(n: usize) -> Vec<f64> {
-    (1..n).map(|v| v as f64 - 0.5).collect()
-}
-
-/// The discretizers of an MDP: its own bins, or integer bins over its state variables and
-/// action indices (MDPs of worlds).
-pub fn discretizers(info: &MdpInfo) -> Result<(Discretizer, Discretizer), String> {
-    let states = match &info.state_edges {
-        Some(e) => e.clone(),
-        None => info.state_vars.iter().map(|(_, n)| integer_bins(*n)).collect(),
-    };
-    let actions = match &info.action_edges {
-        Some(e) => e.clone(),
-        None => vec![integer_bins(info.n_actions)],
-    };
-    Ok((
-        Discretizer::new(states).map_err(|e| e.to_string())?,
-        Discretizer::new(actions).map_err(|e| e.to_string())?,
-    ))
 }
 
 /// Expectations, initial distributions (s, p, group) and demonstration counts per group.
@@ -190,7 +167,7 @@ impl Stage for FeatureExpectations {
         let frames_path = find("frames.parquet")?;
         let frames = Frames::read(frames_path).stage_err()?;
         let episodes = read_episodes(find("episodes.parquet")?).stage_err()?;
-        let (states, actions) = discretizers(&info)?;
+        let (states, actions) = crate::data::tabular::discretizers(&info)?;
         if states.size() != info.n_states || actions.size() != info.n_actions {
             return Err(format!(
                 "the MDP's bins give {} states × {} actions but it has {} × {}",

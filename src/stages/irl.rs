@@ -8,6 +8,7 @@
 
 use super::params::{Params, SetByParam};
 use crate::data::tabular::{inputs_of_kind, mdp_from_inputs, one_input, scenario};
+use crate::experiments::irl_eval::{demos_of, evaluate, Score};
 use crate::experiments::irlf::{method_name, parse_method};
 use lfdpipe_algo::irl::{learn, Config, Demos, Learned, Method};
 use lfdpipe_algo::mdp::{model_feature_expectations, Mdp, SoftPolicy};
@@ -16,7 +17,7 @@ use lfdpipe_pipeline::{Stage, StageContext, StageError, StageSpec};
 use lfdpipe_table::Metrics;
 use lfdpipe_table::{
     read_expectation_settings, read_expectations, read_initial, read_steps, write_expectations, write_policy,
-    write_reward, write_weights, ChainSettings, Expectation, MdpInfo, Step,
+    write_reward, write_weights, ChainSettings, Expectation, MdpInfo,
 };
 
 pub struct Irl;
@@ -167,22 +168,6 @@ fn planned_with(cfg: &Config, stage: &str) -> ChainSettings {
     }
 }
 
-fn demos_of(expectations: &[Expectation], initial: &[(usize, f64, String)], n: usize, set: &str) -> Option<Demos> {
-    let mu = expectations
-        .iter()
-        .find(|e| e.dataset == set && e.kind == "empirical")?;
-    let mut p = vec![0.0; n];
-    for (s, q, d) in initial {
-        if d == set && *s < n {
-            p[*s] += q;
-        }
-    }
-    Some(Demos {
-        feature_expectations: mu.values.clone(),
-        initial: p,
-    })
-}
-
 /// The model's feature expectations from each dataset's initial states, next to the empirical
 /// ones (success, then failure if there are failed demonstrations).
 fn expectation_sets(
@@ -208,59 +193,6 @@ fn expectation_sets(
         }
     }
     Ok(sets)
-}
-
-/// One row of evaluation.parquet: the learned policy on one split of one label's steps.
-struct Score {
-    split: &'static str,
-    dataset: String,
-    steps: usize,
-    log_likelihood: f64,
-    fe_gap: Option<f64>,
-}
-
-/// The learned policy scored on the demonstrations' steps (steps.parquet of the
-/// feature-expectations stage): mean log-likelihood per step on the training and the held-out
-/// episodes, and the distance between the model's feature expectations from each set's
-/// initial states and the set's own (`success-test` for the held-out successes).
-fn evaluate(
-    mdp: &Mdp,
-    policy: &SoftPolicy,
-    steps: &[Step],
-    expectations: &[Expectation],
-    initial: &[(usize, f64, String)],
-    discount: f64,
-) -> Result<Vec<Score>, StageError> {
-    let mut scores = Vec::new();
-    for split in ["train", "test"] {
-        for label in ["success", "failure"] {
-            let of_set = steps.iter().filter(|x| x.split == split && x.dataset == label);
-            let Some((log_likelihood, n)) = policy.mean_log_likelihood(of_set.map(|x| (x.t, x.s, x.a))) else {
-                continue;
-            };
-            let set = if split == "test" {
-                format!("{label}-test")
-            } else {
-                label.to_string()
-            };
-            let fe_gap = match demos_of(expectations, initial, mdp.n_states(), &set) {
-                Some(d) => {
-                    let mu = model_feature_expectations(mdp, policy, &d.initial, discount).stage_err()?;
-                    let gap = mu.iter().zip(&d.feature_expectations).map(|(m, e)| (m - e) * (m - e));
-                    Some(gap.sum::<f64>().sqrt())
-                }
-                None => None,
-            };
-            scores.push(Score {
-                split,
-                dataset: label.to_string(),
-                steps: n,
-                log_likelihood,
-                fe_gap,
-            });
-        }
-    }
-    Ok(scores)
 }
 
 fn evaluation_table(method: &str, n_actions: usize, scores: &[Score]) -> Metrics {
@@ -325,7 +257,7 @@ fn write_reward_by_state(
     reward: &[f64],
     stage: &str,
 ) -> Result<(), StageError> {
-    let (states, _) = super::feature_expectations::discretizers(info)?;
+    let (states, _) = crate::data::tabular::discretizers(info)?;
     let n_actions = info.n_actions.max(1);
     let names: Vec<String> = (0..states.edges().len())
         .map(|i| {

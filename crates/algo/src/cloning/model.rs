@@ -292,32 +292,19 @@ pub fn fit(
     let standardizer = Standardizer::fit(train.x, train.width)?;
     let z_train = standardizer.apply(train.x)?;
     let z_val = validation.map(|v| standardizer.apply(v.x)).transpose()?;
-    match config.kind {
-        ModelKind::Gbr => fit_gbr(
-            train,
-            &z_train,
-            validation.zip(z_val.as_deref()),
-            config,
-            standardizer,
-            progress,
-        ),
-        ModelKind::Mlp => fit_mlp(
-            train,
-            &z_train,
-            validation.zip(z_val.as_deref()),
-            config,
-            standardizer,
-            progress,
-        ),
-        ModelKind::Lstm => fit_lstm(
-            train,
-            &z_train,
-            validation.zip(z_val.as_deref()),
-            config,
-            standardizer,
-            progress,
-        ),
-    }
+    let fit_kind = match config.kind {
+        ModelKind::Gbr => fit_gbr,
+        ModelKind::Mlp => fit_mlp,
+        ModelKind::Lstm => fit_lstm,
+    };
+    fit_kind(
+        train,
+        &z_train,
+        validation.zip(z_val.as_deref()),
+        config,
+        standardizer,
+        progress,
+    )
 }
 
 /// Σ (p − t)² with each prediction rounded to f32 first, as [`Model::predict`] returns it.
