@@ -28,7 +28,8 @@ pub const NOT_INPUTS: &[&str] = &["episode_index", "frame_index", "index", "time
 /// Reads the dataset in `dir` (frames.parquet + episodes.parquet) as rows of `inputs` (frame
 /// column names) and the action, episode by episode in the episodes table's order.
 pub fn read(dir: &Path, inputs: &[String]) -> Result<(Shape, Frames), StageError> {
-    let ds = Dataset::open(dir).stage_err()?;
+    // Not a dataset directory: the dep is wrong, a refusal (exit 2).
+    let ds = Dataset::open(dir).stage_err().map_err(StageError::refusal)?;
     let f = &ds.frames;
     let file = &ds.frames_path;
     let mut columns: Vec<(Input, Vec<f32>)> = Vec::with_capacity(inputs.len());

@@ -34,16 +34,20 @@ pub fn predict_dirs(
     stage: &str,
     progress: &dyn Progress,
 ) -> Result<PredictSummary, StageError> {
-    let m = crate::data::bc::read_model(model_dir)?;
+    // A model or dataset that is not there, or that does not fit, is a refusal (exit 2).
+    let m = crate::data::bc::read_model(model_dir).map_err(StageError::refusal)?;
     let columns: Vec<String> = m.shape.inputs.iter().map(|i| i.column.clone()).collect();
-    let (shape, data) = crate::data::bc::read(dataset, &columns)
-        .map_err(|e| e.context(format!("the model in {} does not fit", model_dir.display())))?;
+    let (shape, data) = crate::data::bc::read(dataset, &columns).map_err(|e| {
+        e.context(format!("the dataset for the model in {}", model_dir.display()))
+            .refusal()
+    })?;
     check_compatible(&m.shape, &shape).map_err(|e| {
         StageError::new(format!(
             "{} does not fit the model in {}: {e}",
             dataset.display(),
             model_dir.display()
         ))
+        .refusal()
     })?;
     let kind = m.model.kind().name().to_string();
     progress.message(&format!(
