@@ -599,3 +599,163 @@ print(json.dumps({f"{k[0]}/{k[1]}": v for k, v in m.groupby(["split", "dataset"]
         );
     }
 }
+
+/// Recorded gridworld demonstrations whose state is (rx, ry, dir), with the object's x as an
+/// extra column → an MDP estimated from the frames with the features `features` → the chain at
+/// its defaults (irl drawing its heat map over `heatmap`).
+fn user_features_chain(features: &str, heatmap: &str) -> common::Workspace {
+    let ws = common::Workspace::new(&format!(
+        r#"
+[stages.rec]
+kind = "synth"
+outs = ["out/rec"]
+[stages.rec.params]
+world = "irlf-gridworld-contrasting"
+episodes = 30
+seed = 4
+format = "mcap"
+
+[stages.demos]
+kind = "ingest"
+deps = ["out/rec", "map.toml"]
+outs = ["out/demos"]
+[stages.demos.params]
+map = "map.toml"
+
+[stages.mdp]
+kind = "mdp"
+deps = ["out/demos/frames.parquet"]
+outs = ["out/mdp"]
+[stages.mdp.params]
+state_edges = [[0.5, 1.5, 2.5, 3.5], [0.5, 1.5, 2.5, 3.5], [0.5, 1.5, 2.5, 3.5]]
+action_edges = [[0.5, 1.5, 2.5, 3.5]]
+features = {features}
+
+[stages.fe]
+kind = "feature-expectations"
+deps = ["out/demos", "out/mdp"]
+outs = ["out/fe"]
+
+[stages.irl]
+kind = "irl"
+deps = ["out/mdp", "out/fe"]
+outs = ["out/irl"]
+[stages.irl.params]
+{heatmap}
+"#
+    ));
+    ws.write(
+        "map.toml",
+        "fps = 1\nclock = \"log_time\"\nalign = \"asof\"\nmax_staleness = 1.5\n\
+         state_names = [\"rx\", \"ry\", \"dir\"]\naction_names = [\"action\"]\n\
+         [state]\n\"/irlf/state\" = [\"vars[0]\", \"vars[1]\", \"vars[4]\"]\n\
+         [action]\n\"/irlf/action\" = [\"index\"]\n\
+         [columns]\n\"observation.object_x\" = { topic = \"/irlf/state\", field = \"vars[2]\" }\n\
+         [episode]\nsplit = \"recording\"\nlabel = { topic = \"/irlf/outcome\", field = \"data\" }\n",
+    );
+    ws
+}
+
+/// Issue 24: features the user names — one-hot over one element's bins, a bin centre, and a
+/// recorded column's mean per state — are what the estimated MDP carries (numpy recomputes
+/// the last two from frames.parquet); the chain converges on them at its defaults, and irl
+/// draws the learned reward over two chosen state variables.
+#[test]
+fn irl_learns_from_features_the_user_names() {
+    let ws = user_features_chain(
+        r#"["onehot:rx", "centre:ry", "column:observation.object_x"]"#,
+        r#"heatmap = ["rx", "dir"]"#,
+    );
+    let (code, st, v) = ws.run(&[]);
+    assert_eq!(code, 0, "{v}");
+    assert!(st.values().all(|s| s == "ran"), "{st:?}");
+    let info = lfdpipe_table::read_transitions(&ws.path("out/mdp/transitions.parquet"))
+        .unwrap()
+        .0;
+    assert_eq!(
+        info.feature_names,
+        [
+            "rx=bin0",
+            "rx=bin1",
+            "rx=bin2",
+            "rx=bin3",
+            "rx=bin4",
+            "centre(ry)",
+            "mean(observation.object_x)"
+        ]
+    );
+    let out = Command::new("python3")
+        .arg(common::peer_script("check_mdp_features.py"))
+        .arg(ws.path("out/demos/frames.parquet"))
+        .arg(ws.path("out/mdp"))
+        .args(["observation.object_x", "1"])
+        .output()
+        .expect("python3");
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let diffs: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    for (name, d) in diffs.as_object().unwrap() {
+        assert!(d.as_f64().unwrap() < 1e-9, "feature {name}: numpy differs by {d}");
+    }
+    let curve = lfdpipe_table::MetricsTable::read(&ws.path("out/irl/curve.parquet")).unwrap();
+    let g = curve.number("grad_norm").unwrap();
+    let (first, last) = (g[0].unwrap(), g[g.len() - 1].unwrap());
+    assert!(
+        last < 0.01 * first,
+        "gradient norm {first} → {last} in {} iterations",
+        g.len()
+    );
+    let sets = lfdpipe_table::read_expectations(&ws.path("out/irl/expectations.parquet")).unwrap();
+    let get = |kind: &str| {
+        sets.iter()
+            .find(|e| e.dataset == "success" && e.kind == kind)
+            .unwrap()
+            .values
+            .clone()
+    };
+    let gap = get("model")
+        .iter()
+        .zip(get("empirical"))
+        .map(|(m, e)| (m - e).abs())
+        .fold(0.0, f64::max);
+    assert!(gap < 1e-3, "the learned policy's feature expectations are off by {gap}");
+    assert!(std::fs::read(ws.path("out/irl/reward_heatmap.png"))
+        .unwrap()
+        .starts_with(b"\x89PNG"));
+    let svg = ws.read("out/irl/reward_heatmap.svg");
+    assert!(
+        svg.contains(">\nrx\n<") && svg.contains(">\ndir\n<"),
+        "the axes are named"
+    );
+}
+
+/// Issue 24: a feature or heat-map variable that names nothing is refused (exit 2) before
+/// anything is learned, naming what there is.
+#[test]
+fn user_features_that_name_nothing_are_refused() {
+    let cases = [
+        (
+            r#"["centre:speed"]"#,
+            "",
+            "names state element `speed`, but the state's elements are rx, ry, dir",
+        ),
+        (
+            r#"["column:observation.nope"]"#,
+            "",
+            "feature column `observation.nope`: the frames have no such column",
+        ),
+        (r#"["onehot", "bins:rx"]"#, "", "\"bins:rx\" is not a feature"),
+        (
+            r#"["onehot"]"#,
+            r#"heatmap = ["rx", "theta"]"#,
+            "the MDP has no state variable `theta`; its variables are rx, ry, dir",
+        ),
+    ];
+    for (features, heatmap, want) in cases {
+        let ws = user_features_chain(features, heatmap);
+        let out = ws.cmd(&["run"]);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{features} {heatmap}: {err}");
+        assert!(err.contains(want), "{features} {heatmap}: {err}");
+        assert!(!ws.path("out/irl/weights.parquet").exists());
+    }
+}

@@ -6,8 +6,8 @@
 use std::path::Path;
 use std::sync::Arc;
 
-use arrow::array::{Array, ArrayRef, AsArray, FixedSizeListArray, Float32Array, Int64Array, RecordBatch, StringArray};
-use arrow::datatypes::{DataType, Field, Float32Type, Float64Type, Schema};
+use arrow::array::{ArrayRef, FixedSizeListArray, Float32Array, Int64Array, RecordBatch, StringArray};
+use arrow::datatypes::{DataType, Field, Schema};
 use lfdpipe_algo::cloning::Model;
 use lfdpipe_pipeline::{StageError, StageResultExt};
 use lfdpipe_table::Dataset;
@@ -15,15 +15,12 @@ use serde_json::Value;
 
 use crate::experiments::bc::{Frames, Input, Shape};
 
-/// The state column's name.
-pub const STATE: &str = "observation.state";
+use super::columns;
+pub use super::columns::{NOT_INPUTS, STATE};
 /// What model.json's `format` says.
 pub const FORMAT: &str = "lfdpipe-bc";
 /// model.json's layout version.
 pub const VERSION: u64 = 1;
-
-/// Columns that are keys or the target, never inputs.
-pub const NOT_INPUTS: &[&str] = &["episode_index", "frame_index", "index", "timestamp", "t_ns", "action"];
 
 /// Reads the dataset in `dir` (frames.parquet + episodes.parquet) as rows of `inputs` (frame
 /// column names) and the action, episode by episode in the episodes table's order.
@@ -74,99 +71,16 @@ pub fn read(dir: &Path, inputs: &[String]) -> Result<(Shape, Frames), StageError
     Ok((shape, data))
 }
 
-/// The frame columns that could be inputs: the state and every numeric scalar or fixed-size list.
-fn numeric_columns(f: &lfdpipe_table::Frames) -> Vec<String> {
-    let mut out = vec![STATE.to_string()];
-    for (field, _) in &f.columns {
-        let numeric = match field.data_type() {
-            DataType::FixedSizeList(item, _) => item.data_type().is_floating(),
-            t => t.is_floating(),
-        };
-        if numeric && !NOT_INPUTS.contains(&field.name().as_str()) {
-            out.push(field.name().clone());
-        }
-    }
-    out
-}
-
 /// One input column's elements per frame (`len × size`), f32.
 fn input_column(f: &lfdpipe_table::Frames, name: &str) -> Result<(Input, Vec<f32>), String> {
-    if name == STATE {
-        return Ok((
-            Input {
-                column: STATE.into(),
-                names: Some(f.state_names.clone()),
-            },
-            f.state.clone(),
-        ));
-    }
-    let there = || numeric_columns(f).join(", ");
-    if NOT_INPUTS.contains(&name) {
-        return Err(format!(
-            "input column `{name}` is a key or the target, not an input; inputs (param `inputs`) can be: {}",
-            there()
-        ));
-    }
-    let (field, array) = f.columns.iter().find(|(fl, _)| fl.name() == name).ok_or_else(|| {
-        format!(
-            "input column `{name}`: the frames have no such column; inputs (param `inputs`) can be: {}",
-            there()
-        )
-    })?;
-    let refuse = |why: &str| {
-        format!(
-            "input column `{name}` {why}; inputs (param `inputs`) are float scalars or fixed-size float lists: {}",
-            there()
-        )
-    };
-    if array.null_count() > 0 {
-        return Err(refuse("has null values"));
-    }
-    let floats = |a: &dyn Array| -> Option<Vec<f32>> {
-        match a.data_type() {
-            DataType::Float32 => Some(a.as_primitive::<Float32Type>().values().to_vec()),
-            DataType::Float64 => Some(
-                a.as_primitive::<Float64Type>()
-                    .values()
-                    .iter()
-                    .map(|&v| v as f32)
-                    .collect(),
-            ),
-            _ => None,
-        }
-    };
-    match field.data_type() {
-        DataType::FixedSizeList(_, w) => {
-            let list = array.as_fixed_size_list();
-            let w = *w as usize;
-            let values = list.values();
-            if values.null_count() > 0 {
-                return Err(refuse("has null elements"));
-            }
-            let all = floats(values.as_ref()).ok_or_else(|| refuse("holds no floats"))?;
-            let start = list.offset() * w;
-            let names = lfdpipe_table::tables::element_names(field)
-                .filter(|n| n.len() == w)
-                .unwrap_or_else(|| (0..w).map(|i| format!("{name}[{i}]")).collect());
-            Ok((
-                Input {
-                    column: name.into(),
-                    names: Some(names),
-                },
-                all[start..start + list.len() * w].to_vec(),
-            ))
-        }
-        _ => {
-            let all = floats(array.as_ref()).ok_or_else(|| refuse(&format!("is {}", field.data_type())))?;
-            Ok((
-                Input {
-                    column: name.into(),
-                    names: None,
-                },
-                all,
-            ))
-        }
-    }
+    let c = columns::numeric_column(f, name, "input column", "inputs (param `inputs`)")?;
+    Ok((
+        Input {
+            column: name.into(),
+            names: c.names,
+        },
+        c.values,
+    ))
 }
 
 /// A fixed-size float32 list column named `name` with its element names, as the frames' action.

@@ -5,6 +5,7 @@
 //! into its networks).
 
 pub mod bc;
+pub mod columns;
 pub mod rlt;
 pub mod social;
 pub mod tabular;

@@ -6,6 +6,7 @@ pub mod dbsoc;
 mod error;
 pub mod irl_eval;
 pub mod irlf;
+pub mod reward_grid;
 pub mod rlt;
 pub mod social_gbr;
 pub mod social_split;

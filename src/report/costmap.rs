@@ -29,7 +29,7 @@ pub struct CostMap {
 pub const PATH_COLORS: [RGBColor; 3] = [RGBColor(0, 0, 0), RGBColor(31, 119, 180), RGBColor(214, 39, 40)];
 
 /// White (cheapest) through yellow to dark red (dearest), for t in [0, 1].
-fn heat(t: f64) -> RGBColor {
+pub(super) fn heat(t: f64) -> RGBColor {
     let t = t.clamp(0.0, 1.0);
     let lerp = |a: f64, b: f64, u: f64| (a + (b - a) * u).round() as u8;
     if t < 0.5 {

@@ -39,6 +39,7 @@ const PARAMS: &[ParamDecl] = &[
     ParamDecl::new("init_scale", T::Number, D::Value("1"), "w^D starts uniform in [−init_scale, init_scale] (from `seed`); 0 starts at zero"),
     ParamDecl::new("step", T::Text, D::Value("\"adaptive\""), "\"adaptive\": α starts at `learning_rate`, grows ×1.1 while the gradient shrinks and halves when it grows; \"fixed\": α stays `learning_rate` (the thesis' rule)"),
     ParamDecl::new("tolerance", T::Number, D::Value("0.0001"), "stop once ‖μ^π|_D − μ̃^D‖ < tolerance; 0 runs every iteration"),
+    ParamDecl::new("heatmap", T::Texts, D::Described("the first two state variables"), "the two state variables (x, then y) of reward_heatmap.png and .svg: the learned reward per pair of their bins, averaged over the actions and the other variables' bins; one name draws one row, [] draws none"),
     ParamDecl::new("world", T::Text, D::Unset, "with `scenario`: the tabular world whose ground truth scores the curve (v_d_test, v_f_test)"),
     ParamDecl::new("scenario", T::Text, D::Unset, "with `world`: the scenario giving that ground truth"),
 ];
@@ -57,6 +58,8 @@ pub(super) struct IrlConfig {
     discount_set: SetByParam,
     /// The ground truth (world, scenario) that scores the curve, if given.
     truth: Option<(String, String)>,
+    /// The heat map's state variables, by name (None: the first two).
+    heatmap: Option<Vec<String>>,
 }
 
 impl IrlConfig {
@@ -101,11 +104,24 @@ impl IrlConfig {
                 )
             }
         };
+        let heatmap = if p.has("heatmap") {
+            let names = p.strings("heatmap", &[])?;
+            if names.len() > 2 || (names.len() == 2 && names[0] == names[1]) {
+                return Err(StageError::new(format!(
+                    "param `heatmap` names the x and y state variables of the reward's heat map, e.g. heatmap = [\"x\", \"y\"]; it is {names:?}"
+                ))
+                .with_param("heatmap"));
+            }
+            Some(names)
+        } else {
+            None
+        };
         Ok(IrlConfig {
             learn,
             horizon_set: SetByParam(p.has("horizon")),
             discount_set: SetByParam(p.has("discount")),
             truth,
+            heatmap,
         })
     }
 }
@@ -256,16 +272,10 @@ fn write_reward_by_state(
     info: &MdpInfo,
     reward: &[f64],
     stage: &str,
-) -> Result<(), StageError> {
+) -> Result<Vec<f64>, StageError> {
     let (states, _) = crate::data::tabular::discretizers(info)?;
     let n_actions = info.n_actions.max(1);
-    let names: Vec<String> = (0..states.edges().len())
-        .map(|i| {
-            info.state_vars
-                .get(i)
-                .map_or_else(|| format!("x{i}"), |(name, _)| name.clone())
-        })
-        .collect();
+    let names = state_var_names(info, states.edges().len());
     let bins: Vec<Vec<usize>> = (0..info.n_states).map(|s| states.bins(s)).collect();
     let mut table = Metrics::new()
         .text("method", vec![method.to_string(); info.n_states])
@@ -273,13 +283,81 @@ fn write_reward_by_state(
     for (i, name) in names.iter().enumerate() {
         table = table.float(name, bins.iter().map(|b| states.bin_centre(i, b[i])).collect());
     }
-    let r_mean = (0..info.n_states)
-        .map(|s| Some(reward[s * n_actions..(s + 1) * n_actions].iter().sum::<f64>() / n_actions as f64))
+    let r_mean: Vec<f64> = (0..info.n_states)
+        .map(|s| reward[s * n_actions..(s + 1) * n_actions].iter().sum::<f64>() / n_actions as f64)
         .collect();
     table
-        .float("r", r_mean)
+        .float("r", r_mean.iter().copied().map(Some).collect())
         .write(&out.join("reward_by_state.parquet"), stage)
-        .stage_err()
+        .stage_err()?;
+    Ok(r_mean)
+}
+
+/// The state variables' names (`x0`, `x1`… where the MDP has none).
+fn state_var_names(info: &MdpInfo, n: usize) -> Vec<String> {
+    (0..n)
+        .map(|i| {
+            info.state_vars
+                .get(i)
+                .map_or_else(|| format!("x{i}"), |(name, _)| name.clone())
+        })
+        .collect()
+}
+
+/// The heat map's axes: the indices and names of param `heatmap`'s state variables (default the
+/// first two); None for `heatmap = []`. Checked before learning, so a wrong name costs nothing.
+type HeatmapAxes = Option<(usize, Option<usize>, Vec<String>)>;
+
+fn heatmap_axes(info: &MdpInfo, n_vars: usize, chosen: Option<&[String]>) -> Result<HeatmapAxes, StageError> {
+    let names = state_var_names(info, n_vars);
+    let axes: Vec<String> = match chosen {
+        Some(c) => c.to_vec(),
+        None => names.iter().take(2).cloned().collect(),
+    };
+    if axes.is_empty() {
+        return Ok(None);
+    }
+    let index = |n: &String| {
+        names.iter().position(|x| x == n).ok_or_else(|| {
+            StageError::new(format!(
+                "param `heatmap`: the MDP has no state variable `{n}`; its variables are {}",
+                names.join(", ")
+            ))
+            .with_param("heatmap")
+            .refusal()
+        })
+    };
+    let x = index(&axes[0])?;
+    let y = axes.get(1).map(index).transpose()?;
+    Ok(Some((x, y, axes)))
+}
+
+/// reward_heatmap.png and .svg: the per-state reward over the two state variables `axes`.
+fn write_reward_heatmap(
+    out: &std::path::Path,
+    method: &str,
+    info: &MdpInfo,
+    by_state: &[f64],
+    axes: &HeatmapAxes,
+) -> Result<(), StageError> {
+    let Some((x, y, names)) = axes else {
+        return Ok(());
+    };
+    let (states, _) = crate::data::tabular::discretizers(info)?;
+    let grid = crate::experiments::reward_grid::reward_grid(&states, by_state, *x, *y)?;
+    let map = crate::report::heatmap::HeatMap {
+        title: format!("learned reward ({method}), mean over actions and other variables"),
+        x_label: names[0].clone(),
+        y_label: names.get(1).cloned().unwrap_or_default(),
+        value_label: "reward".into(),
+        x_edges: grid.x_edges,
+        y_edges: grid.y_edges,
+        values: grid.values,
+    };
+    for ext in ["png", "svg"] {
+        crate::report::heatmap::write_heatmap(&out.join(format!("reward_heatmap.{ext}")), &map)?;
+    }
+    Ok(())
 }
 
 /// The learning curve: a row per iteration.
@@ -311,7 +389,7 @@ impl Stage for Irl {
     fn doc(&self) -> KindDoc {
         KindDoc {
             deps: "an MDP's tables (an mdp stage's out, or transitions + features tables) and a feature-expectations stage's out",
-            outs: "one directory: weights.parquet, reward.parquet, reward_by_state.parquet (each state's bin centres and its reward averaged over actions), policy.parquet, expectations.parquet, curve.parquet, and evaluation.parquet (log-likelihood per step and feature-expectation gap on the training and held-out demonstrations) when the feature-expectations stage wrote steps.parquet",
+            outs: "one directory: weights.parquet, reward.parquet, reward_by_state.parquet (each state's bin centres and its reward averaged over actions), reward_heatmap.png and .svg (that reward over two state variables, param `heatmap`), policy.parquet, expectations.parquet, curve.parquet, and evaluation.parquet (log-likelihood per step and feature-expectation gap on the training and held-out demonstrations) when the feature-expectations stage wrote steps.parquet",
             other_params: None,
         }
     }
@@ -340,7 +418,14 @@ impl Stage for Irl {
         if let Some(chain) = read_expectation_settings(&fe_path).stage_err()? {
             check_chain(&chain, &config, ctx.name, &fe_path)?;
         }
-        let IrlConfig { learn: cfg, truth, .. } = config;
+        let IrlConfig {
+            learn: cfg,
+            truth,
+            heatmap,
+            ..
+        } = config;
+        let (states, _) = crate::data::tabular::discretizers(&info)?;
+        let axes = heatmap_axes(&info, states.edges().len(), heatmap.as_deref())?;
         let expectations = read_expectations(&fe_path).stage_err()?;
         let mut initial = Vec::new();
         for p in inputs_of_kind(ctx.inputs, "initial") {
@@ -394,7 +479,9 @@ impl Stage for Irl {
         std::fs::create_dir_all(out).in_file(out)?;
         let name = method_name(cfg.method);
         write_learned(out, name, &info, &mdp, &learned, cfg.discount)?;
-        write_reward_by_state(out, name, &info, &mdp.reward(&learned.weights).stage_err()?, ctx.name)?;
+        let reward = mdp.reward(&learned.weights).stage_err()?;
+        let by_state = write_reward_by_state(out, name, &info, &reward, ctx.name)?;
+        write_reward_heatmap(out, name, &info, &by_state, &axes)?;
         let pol = &learned.policy;
         let sets = expectation_sets(&mdp, pol, &d, f.as_ref(), cfg.discount)?;
         write_expectations(

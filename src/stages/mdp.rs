@@ -3,11 +3,14 @@
 //! estimated from trajectory tables (deps: frames.parquet; params `state_edges`,
 //! `action_edges`): states and actions binned per element, transitions from the counts of
 //! observed steps (a pair never seen keeps its state; `prior` adds pseudo-counts of staying),
-//! features one-hot over the state bins.
+//! features as param `features` lists them (one-hot over the state bins by default; bins of
+//! chosen elements, bin centres, or a recorded column's mean per state).
 
 use super::params::Params;
 use crate::data::tabular::world;
-use lfdpipe_algo::estimate::{onehot_state_features, transitions_from_counts, Discretizer};
+use lfdpipe_algo::estimate::{
+    per_state_means, state_features, transitions_from_counts, Discretizer, StateFeature, StateFeatures,
+};
 use lfdpipe_pipeline::{KindDoc, ParamDecl, ParamDefault as D, ParamType as T, StageResultExt};
 use lfdpipe_pipeline::{Stage, StageContext, StageError, StageSpec};
 use lfdpipe_table::Frames;
@@ -23,7 +26,81 @@ const PARAMS: &[ParamDecl] = &[
     ParamDecl::new("action_edges", T::NumberLists, D::Unset, "bin edges per element of the action (with `state_edges`)"),
     ParamDecl::new("prior", T::Number, D::Value("0"), "estimating: pseudo-counts of staying added to every (state, action)"),
     ParamDecl::new("state_names", T::Texts, D::Described("the frames' state names"), "estimating: the state elements' names, for the features"),
+    ParamDecl::new("features", T::Texts, D::Value("[\"onehot\"]"), "estimating: the state features, in order: \"onehot\" (one indicator per bin of every element), \"onehot:x,y\" (one per joint bin of the named elements), \"centre:x\" (the centre of x's bin), \"column:NAME\" or \"column:NAME[i]\" (a numeric frames column's mean over the frames in each state; [i] an element by index or name). Centres and columns are standardised over the frames (mean 0, sd 1)"),
 ];
+
+/// One entry of param `features`, its names resolved to state elements.
+#[derive(Debug, Clone, PartialEq)]
+pub(super) enum FeatureSpec {
+    /// An indicator per bin of each element separately (the default: every element).
+    OnehotEach(Vec<usize>),
+    /// An indicator per joint bin of the elements.
+    OnehotJoint(Vec<usize>),
+    Centre(usize),
+    /// A frames column, all its elements or one (by index or name).
+    Column {
+        name: String,
+        element: Option<String>,
+    },
+}
+
+/// Parses param `features` against the state elements' `names`.
+fn feature_specs(texts: &[String], names: &[String]) -> Result<Vec<FeatureSpec>, String> {
+    let element = |n: &str, text: &str| {
+        names.iter().position(|x| x == n).ok_or_else(|| {
+            format!(
+                "param `features`: \"{text}\" names state element `{n}`, but the state's elements are {} (set `state_names` to rename them)",
+                names.join(", ")
+            )
+        })
+    };
+    let mut out = Vec::new();
+    for text in texts {
+        let (kind, arg) = text
+            .split_once(':')
+            .map_or((text.as_str(), None), |(k, a)| (k, Some(a.trim())));
+        let spec = match (kind.trim(), arg) {
+            ("onehot", None) => FeatureSpec::OnehotEach((0..names.len()).collect()),
+            ("onehot", Some(list)) => {
+                let elements = list
+                    .split(',')
+                    .map(|n| element(n.trim(), text))
+                    .collect::<Result<Vec<_>, _>>()?;
+                if elements.len() == 1 {
+                    FeatureSpec::OnehotEach(elements)
+                } else {
+                    FeatureSpec::OnehotJoint(elements)
+                }
+            }
+            ("centre" | "center", Some(n)) => FeatureSpec::Centre(element(n, text)?),
+            ("column", Some(c)) if !c.is_empty() => match c.strip_suffix(']').and_then(|c| c.split_once('[')) {
+                Some((name, el)) => FeatureSpec::Column {
+                    name: name.to_string(),
+                    element: Some(el.to_string()),
+                },
+                None => FeatureSpec::Column {
+                    name: c.to_string(),
+                    element: None,
+                },
+            },
+            _ => {
+                return Err(format!(
+                    "param `features`: \"{text}\" is not a feature; write \"onehot\", \"onehot:x,y\", \"centre:x\" or \"column:observation.NAME\""
+                ))
+            }
+        };
+        if out.contains(&spec) {
+            return Err(format!("param `features`: \"{text}\" is listed twice"));
+        }
+        out.push(spec);
+    }
+    if out.is_empty() {
+        return Err(
+            "param `features` is empty; the MDP needs at least one feature, e.g. features = [\"onehot\"]".into(),
+        );
+    }
+    Ok(out)
+}
 
 fn edges(params: &toml::Table, name: &str) -> Result<Vec<Vec<f64>>, String> {
     let bad =
@@ -53,6 +130,8 @@ pub(super) enum MdpConfig {
         actions: Discretizer,
         prior: f64,
         names: Vec<String>,
+        /// Param `features` as written (resolved once the state's names are known).
+        features: Vec<String>,
     },
 }
 
@@ -60,8 +139,8 @@ impl MdpConfig {
     pub(super) fn from_params(params: &toml::Table) -> Result<Self, StageError> {
         let p = Params::new(params, "mdp", PARAMS)?;
         if p.has("world") {
-            if p.has("state_edges") || p.has("action_edges") {
-                return Err("give either `world` (a world's model) or `state_edges` + `action_edges` (estimated from frames), not both".into());
+            if p.has("state_edges") || p.has("action_edges") || p.has("features") {
+                return Err("give either `world` (a world's model, with its own features) or `state_edges` + `action_edges` (estimated from frames, with `features`), not both".into());
             }
             let name = p.string("world", None)?;
             world(&name)?;
@@ -74,11 +153,25 @@ impl MdpConfig {
             Discretizer::new(edges(params, "state_edges")?).map_err(|e| format!("param `state_edges`: {e}"))?;
         let actions =
             Discretizer::new(edges(params, "action_edges")?).map_err(|e| format!("param `action_edges`: {e}"))?;
+        let names = p.strings("state_names", &[])?;
+        if !names.is_empty() && names.len() != states.edges().len() {
+            return Err(format!(
+                "param `state_names` names {} element(s) but `state_edges` bins {}",
+                names.len(),
+                states.edges().len()
+            )
+            .into());
+        }
+        let features = p.strings("features", &["onehot"])?;
+        if !names.is_empty() {
+            feature_specs(&features, &names)?;
+        }
         Ok(MdpConfig::Frames {
             states,
             actions,
             prior: p.f64("prior", 0.0)?,
-            names: p.strings("state_names", &[])?,
+            names,
+            features,
         })
     }
 }
@@ -163,6 +256,7 @@ impl Stage for MdpStage {
                 actions,
                 prior,
                 names,
+                features,
             } => {
                 let path = ctx
                     .inputs
@@ -178,7 +272,11 @@ impl Stage for MdpStage {
                 let trajectories = trajectories(&frames, 0..frames.len(), &states, &actions).in_file(path)?;
                 let transitions =
                     transitions_from_counts(states.size(), actions.size(), &trajectories, prior).stage_err()?;
-                let (rows, feature_names) = onehot_state_features(&states, &names);
+                let specs = feature_specs(&features, &names).map_err(|e| StageError::new(e).refusal())?;
+                let StateFeatures {
+                    rows,
+                    names: feature_names,
+                } = features_of(&frames, &states, &names, &specs).in_file(path)?;
                 let features: Vec<_> = rows
                     .iter()
                     .enumerate()
@@ -210,6 +308,74 @@ impl Stage for MdpStage {
         }
         Ok(())
     }
+}
+
+/// The state features `specs` ask for. Columns are read
+/// from the frames and averaged per state; every frame's state weighs the standardisation.
+fn features_of(
+    frames: &Frames,
+    states: &Discretizer,
+    names: &[String],
+    specs: &[FeatureSpec],
+) -> Result<StateFeatures, StageError> {
+    let to_f64 = |v: &[f32]| v.iter().map(|&x| x as f64).collect::<Vec<_>>();
+    let state_of: Vec<usize> = (0..frames.len())
+        .map(|row| {
+            states
+                .index(&to_f64(frames.state_of(row)))
+                .map_err(|e| format!("frame {row}: observation.state: {e}"))
+        })
+        .collect::<Result<_, _>>()?;
+    let mut visits = vec![0.0; states.size()];
+    for &s in &state_of {
+        visits[s] += 1.0;
+    }
+    let mut groups = Vec::new();
+    for spec in specs {
+        match spec {
+            FeatureSpec::OnehotEach(elements) => {
+                groups.extend(elements.iter().map(|&i| StateFeature::Onehot(vec![i])));
+            }
+            FeatureSpec::OnehotJoint(elements) => groups.push(StateFeature::Onehot(elements.clone())),
+            FeatureSpec::Centre(i) => groups.push(StateFeature::Centre(*i)),
+            FeatureSpec::Column { name, element } => {
+                let column = crate::data::columns::numeric_column(frames, name, "feature column", "column features")
+                    .map_err(|e| StageError::new(e).refusal())?;
+                let width = column.width();
+                let element_names = column.names.clone().unwrap_or_else(|| vec![name.clone()]);
+                let chosen: Vec<usize> = match element {
+                    None => (0..width).collect(),
+                    Some(e) => vec![e
+                        .parse::<usize>()
+                        .ok()
+                        .filter(|&i| i < width)
+                        .or_else(|| element_names.iter().position(|n| n == e))
+                        .ok_or_else(|| {
+                            StageError::new(format!(
+                                "param `features`: column `{name}` has no element `{e}`; its elements are {} (or 0..{width})",
+                                element_names.join(", ")
+                            ))
+                            .refusal()
+                        })?],
+                };
+                let values: Vec<f64> = column.values.iter().map(|&v| v as f64).collect();
+                let means = per_state_means(states.size(), &state_of, &values, width).stage_err()?;
+                for j in chosen {
+                    let label = if width == 1 {
+                        name.clone()
+                    } else {
+                        format!("{name}[{}]", element_names[j])
+                    };
+                    groups.push(StateFeature::Values {
+                        name: format!("mean({label})"),
+                        values: means[j].clone(),
+                    });
+                }
+            }
+        }
+    }
+    state_features(states, names, &groups, &visits)
+        .map_err(|e| StageError::new(format!("param `features`: {e}")).refusal())
 }
 
 /// Each episode's frames as (state index, action index) steps. A hole in `frame_index` (a

@@ -1,8 +1,11 @@
 //! Tabular MDPs estimated from demonstrations: a discretizer maps state and action vectors to
 //! indices (bins per element, mixed radix), transitions come from counts of observed steps,
-//! and features can be one-hot codes of the state bins.
+//! and features (see [`features`]) come from the bins, their centres or recorded columns.
 
 use crate::{AlgoError, Result};
+
+pub mod features;
+pub use features::{per_state_means, state_features, StateFeature, StateFeatures};
 
 /// Bins per vector element; element i has `edges[i].len() + 1` bins, bin b holding values in
 /// \[edges\[b−1\], edges\[b\]). The index of a vector is `b_0 + n_0·(b_1 + n_1·(b_2 + …))`, first
