@@ -227,6 +227,9 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Write a trajectory dataset in another tool's format (today: a LeRobot v3.0 dataset).
+    #[command(subcommand)]
+    Export(ExportCommand),
     /// List the stage kinds a pipeline can use, or show one kind's params, deps and outs.
     #[command(
         long_about = "List the stage kinds a pipeline can use (name, version, summary). With KIND, show that \
@@ -364,6 +367,49 @@ const EXIT_INTERRUPTED: i32 = 130;
 /// Exit code of an internal error (a bug): EX_SOFTWARE, never Rust's 101.
 const EXIT_BUG: i32 = 70;
 
+/// `lfdpipe export FORMAT …`.
+#[derive(Subcommand)]
+pub enum ExportCommand {
+    /// A trajectory dataset as a LeRobot v3.0 dataset, the directory lerobot's LeRobotDataset loads.
+    #[command(
+        long_about = "Write a trajectory dataset (a directory with frames.parquet and episodes.parquet, what \
+        `lfdpipe ingest --map` writes) as a LeRobot v3.0 dataset: meta/info.json (fps, features with dtype, shape \
+        and names, totals, paths), meta/stats.json (per feature min, max, mean, std, count and q01…q99, computed as \
+        lerobot 0.4.4 computes them), meta/tasks.parquet, meta/subtasks.parquet, meta/episodes/chunk-000/file-000.parquet \
+        (per episode its task, length, data file, frame range and stats) and data/chunk-XXX/file-YYY.parquet (one row \
+        group per episode; a file rolls over at 100 MB as lerobot's do).\n\n\
+        Each episode's task is its sketch's sub-task names joined with \", \" (its label when it has no sketch); the \
+        frames' subtask_index becomes lerobot's subtask_index (meta/subtasks.parquet), with sketch_position, label, \
+        source_episode_index and source_frame_index as features. LeRobot needs contiguous frames at k/fps: a hole \
+        left by a dropped frame splits the episode (--on-gap split, the default) or stops the export (--on-gap \
+        refuse). Numeric frame columns become features; others (lists of structs, text) are left out and listed. \
+        Camera images are not exported yet.\n\n\
+        Exit code: 0 success, 2 a dataset that cannot be read or exported (fps not whole, a hole under refuse, \
+        OUT not empty).",
+        after_help = "Examples:\n  lfdpipe export lerobot data/demos --out lerobot/demos --robot-type so100\n  \
+        python -c \"from lerobot.datasets.lerobot_dataset import LeRobotDataset as D; print(D('lab/demos', root='lerobot/demos'))\"\n\n\
+        In a pipeline: kind = \"lerobot\", deps = [DATASET], outs = [DIR] (lfdpipe kinds lerobot). Any stage that \
+        takes a dataset also takes a LeRobot v3 directory."
+    )]
+    Lerobot {
+        /// The trajectory dataset: a directory with frames.parquet and episodes.parquet.
+        #[arg(value_name = "DATASET")]
+        dataset: PathBuf,
+        /// The LeRobot dataset's directory (must not exist, or be empty).
+        #[arg(long, value_name = "DIR")]
+        out: PathBuf,
+        /// info.json's robot_type.
+        #[arg(long, value_name = "TYPE")]
+        robot_type: Option<String>,
+        /// A hole in an episode's frames: split it into episodes, or refuse.
+        #[arg(long, value_name = "split|refuse", default_value = "split")]
+        on_gap: String,
+        /// Print one JSON object: {out, episodes, frames, tasks, split, skipped, data_files, features}.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
 pub fn main() -> i32 {
     // A panic is a bug in lfdpipe, whatever the input: say so plainly, and exit with a code of
     // our own rather than Rust's 101. Stage panics are caught by the runner and reported.
@@ -499,11 +545,34 @@ fn dispatch(cli: Cli) -> Result<i32> {
             print::predict(&summary, &model, &dataset, json, cli.quiet);
             Ok(0)
         }
+        Command::Export(command) => export(command, cli.quiet),
         Command::Kinds { kind, json } => {
             match kind {
                 None => print::kinds(&registry, json),
                 Some(k) => print::kind(registry.lookup(&k).map_err(anyhow::Error::msg)?, json),
             }
+            Ok(0)
+        }
+    }
+}
+
+/// `lfdpipe export FORMAT`.
+fn export(command: ExportCommand, quiet: bool) -> Result<i32> {
+    match command {
+        ExportCommand::Lerobot {
+            dataset,
+            out,
+            robot_type,
+            on_gap,
+            json,
+        } => {
+            let opts = lfdpipe_table::lerobot::export::ExportOptions {
+                robot_type,
+                on_gap: crate::stages::lerobot::on_gap(&on_gap)?,
+                ..Default::default()
+            };
+            let report = crate::stages::lerobot::export_dir(&dataset, &out, &opts)?;
+            print::lerobot_export(&report, &out, json, quiet);
             Ok(0)
         }
     }

@@ -587,6 +587,40 @@ pub fn predict(
     }
 }
 
+/// What `lfdpipe export lerobot` wrote.
+pub fn lerobot_export(r: &lfdpipe_table::lerobot::export::ExportReport, out: &Path, as_json: bool, quiet: bool) {
+    if as_json {
+        println!(
+            "{}",
+            json!({
+                "out": out.display().to_string(), "episodes": r.episodes, "frames": r.frames, "tasks": r.tasks,
+                "split": r.split.iter().map(|(e, n)| json!({"source_episode": e, "episodes": n})).collect::<Vec<_>>(),
+                "skipped": r.skipped.iter().map(|(c, why)| json!({"column": c, "why": why})).collect::<Vec<_>>(),
+                "data_files": r.data_files, "features": r.features,
+            })
+        );
+        return;
+    }
+    if quiet {
+        return;
+    }
+    println!(
+        "{}: LeRobot v3.0 dataset, {} episodes, {} frames, {} task(s), {} data file(s)",
+        out.display(),
+        r.episodes,
+        r.frames,
+        r.tasks.len(),
+        r.data_files
+    );
+    println!("  features: {}", r.features.join(", "));
+    for (e, n) in &r.split {
+        println!("  episode {e} had holes in its frames: exported as {n} episodes");
+    }
+    for (c, why) in &r.skipped {
+        eprintln!("  note: column `{c}` not exported: {why}");
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -632,3 +666,4 @@ mod tests {
         );
     }
 }
+

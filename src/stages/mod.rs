@@ -11,6 +11,7 @@ mod gbr;
 mod ingest;
 mod irl;
 mod irlf_experiment;
+pub(crate) mod lerobot;
 mod mdp;
 mod params;
 mod plot;
@@ -40,6 +41,7 @@ pub fn registry() -> Registry {
     r.register(Box::new(ingest::Ingest));
     r.register(Box::new(irl::Irl));
     r.register(Box::new(irlf_experiment::IrlfExperiment));
+    r.register(Box::new(lerobot::LeRobot));
     r.register(Box::new(mdp::MdpStage));
     r.register(Box::new(plot::Plot));
     r.register(Box::new(predict::Predict));

@@ -16,8 +16,18 @@ pub struct Dataset {
 }
 
 impl Dataset {
-    /// Opens the dataset in `dir`; a missing table is named with what the dep should be.
+    /// Opens the dataset in `dir` — ours, or a LeRobot v3 dataset (its meta/info.json);
+    /// a missing table is named with what the dep should be.
     pub fn open(dir: &Path) -> Result<Dataset, TableError> {
+        if crate::lerobot::is_lerobot_dir(dir) {
+            let (frames, episodes) = crate::lerobot::read::read(dir)?;
+            return Ok(Dataset {
+                frames_path: dir.join("data"),
+                episodes_path: dir.join(crate::lerobot::EPISODES_DIR),
+                frames,
+                episodes,
+            });
+        }
         let frames_path = dir.join("frames.parquet");
         let episodes_path = dir.join("episodes.parquet");
         for p in [&frames_path, &episodes_path] {
@@ -25,7 +35,7 @@ impl Dataset {
                 return Err(TableError::Invalid {
                     path: p.clone(),
                     message:
-                        "not found; the dep must be a trajectory dataset directory (what `lfdpipe ingest --map` writes)"
+                        "not found; the dep must be a trajectory dataset directory (what `lfdpipe ingest --map` writes, or a LeRobot v3 dataset)"
                             .into(),
                 });
             }

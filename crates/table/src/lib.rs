@@ -19,6 +19,7 @@ mod predictions;
 mod segments;
 mod spec;
 mod stats;
+pub mod lerobot;
 pub mod tables;
 
 pub use dataset::Dataset;
