@@ -15,6 +15,7 @@ mod ingest_peers;
 mod ingest_undecodable;
 mod irl_data_path;
 mod irlf_stages;
+mod lerobot_export;
 mod mcap_conformance;
 mod pipeline_cache;
 mod pipeline_errors;

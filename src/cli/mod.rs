@@ -116,14 +116,15 @@ enum Command {
         after_help = "Examples:\n  lfdpipe ingest run1.mcap run2.bag bags/ --out tables/\n  lfdpipe ingest 'data/*.bag' --topics /odom,/cmd_vel --out tables/\n  lfdpipe ingest cut_short.bag --recover --out tables/ --json\n  lfdpipe ingest demos/ --map demos/map.toml --out frames/\n\nA map file:\n  fps = 10\n  align = \"asof\"            # or \"linear\"\n  max_staleness = 0.25       # seconds\n  [state]\n  \"/odom\" = [\"pose.pose.position.x\", \"pose.pose.position.y\"]\n  [action]\n  \"/cmd_vel\" = [\"linear.x\", \"angular.z\"]\n  [episode]\n  label = \"success\""
     )]
     Ingest(IngestArgs),
-    /// Show a Parquet file (schema, rows, statistics, first rows) or a recording (topics, types, counts, time range).
+    /// Show a Parquet file (schema, rows, statistics, first rows), a recording (topics, types, counts, time range) or a LeRobot dataset.
     #[command(
         long_about = "Show what a file holds, without changing it. A Parquet file (by its content, \
         whatever its name): its columns and types, row count, file metadata (fps, sources, …), statistics \
         of its numeric columns and its first rows; a table lfdpipe wrote is also checked against its \
         schema (`lfdpipe schema TABLE`). A recording (MCAP, ROS 1 bag, ROS 2 bag folder or .db3): its \
         topics, message types, encodings, message counts and time range, in ISO 8601 UTC and Unix \
-        time, read from an MCAP file's summary when it has one, else by reading it through.\n\nExit \
+        time, read from an MCAP file's summary when it has one, else by reading it through. A LeRobot v3 \
+        dataset directory: its version, robot type, fps, episodes, frames, tasks and features.\n\nExit \
         code: 0 success, 2 a file that is neither, or cannot be read.",
         after_help = "Examples:\n  lfdpipe inspect run1.mcap\n  lfdpipe inspect tables/run1/odom.parquet --head 20\n  \
         lfdpipe inspect dataset/frames.parquet --json | jq '.head[0]'"
@@ -498,7 +499,9 @@ fn dispatch(cli: Cli) -> Result<i32> {
             if tf {
                 return tf_tree::inspect(&file, json);
             }
-            if is_parquet(&file) {
+            if lfdpipe_table::lerobot::is_lerobot_dir(&file) {
+                print::lerobot_dataset(&lfdpipe_table::lerobot::summary(&file)?, &file, json);
+            } else if is_parquet(&file) {
                 let info = inspect_table(&file, head)?;
                 print::inspection(&info, json);
             } else {

@@ -621,6 +621,37 @@ pub fn lerobot_export(r: &lfdpipe_table::lerobot::export::ExportReport, out: &Pa
     }
 }
 
+/// A LeRobot dataset, as `lfdpipe inspect DIR` shows it.
+pub fn lerobot_dataset(s: &lfdpipe_table::lerobot::Summary, dir: &Path, as_json: bool) {
+    if as_json {
+        let features: Vec<serde_json::Value> = s
+            .features
+            .iter()
+            .map(|(n, d, sh)| json!({"name": n, "dtype": d, "shape": sh}))
+            .collect();
+        println!(
+            "{}",
+            json!({"path": dir.display().to_string(), "format": "lerobot", "codebase_version": s.codebase_version,
+                   "robot_type": s.robot_type, "fps": s.fps, "episodes": s.episodes, "frames": s.frames,
+                   "tasks": s.tasks, "features": features})
+        );
+        return;
+    }
+    println!(
+        "{}: LeRobot {} dataset ({}), {} fps, {} episodes, {} frames",
+        dir.display(),
+        s.codebase_version,
+        s.robot_type.as_deref().unwrap_or("robot type not given"),
+        s.fps,
+        s.episodes,
+        s.frames
+    );
+    println!("  tasks: {}", s.tasks.join(" | "));
+    for (name, dtype, shape) in &s.features {
+        println!("  {name:<24} {dtype:<8} {shape:?}");
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -666,4 +697,3 @@ mod tests {
         );
     }
 }
-

@@ -51,8 +51,9 @@ def main(root, source):
         r = row_of[(src_ep, src_frame)]
         state = np.asarray(frames["observation.state"][r], dtype=np.float32)
         action = np.asarray(frames["action"][r], dtype=np.float32)
-        assert np.array_equal(item["observation.state"].numpy(), state), (i, item["observation.state"], state)
-        assert np.array_equal(item["action"].numpy(), action), (i, item["action"], action)
+        # A shape-(1,) feature comes back a scalar (lerobot stores it as a plain column).
+        assert np.array_equal(item["observation.state"].numpy().reshape(-1), state), (i, item["observation.state"], state)
+        assert np.array_equal(item["action"].numpy().reshape(-1), action), (i, item["action"], action)
         k = int(item["frame_index"])
         assert int(item["index"]) == i
         assert float(item["timestamp"]) == np.float32(k / fps), (i, item["timestamp"], k)

@@ -12,6 +12,7 @@ mod error;
 mod frames;
 mod gbr_features;
 mod inspect;
+pub mod lerobot;
 mod mdp;
 mod metrics;
 mod parquet_io;
@@ -19,7 +20,6 @@ mod predictions;
 mod segments;
 mod spec;
 mod stats;
-pub mod lerobot;
 pub mod tables;
 
 pub use dataset::Dataset;

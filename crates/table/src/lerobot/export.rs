@@ -127,7 +127,10 @@ fn runs(ds: &Dataset, on_gap: OnGap) -> Result<Runs, TableError> {
                         ),
                     ));
                 }
-                out.push(Run { source: e, rows: start..r });
+                out.push(Run {
+                    source: e,
+                    rows: start..r,
+                });
                 pieces += 1;
                 start = r;
             }
@@ -156,7 +159,9 @@ fn feature_column(field: &Field, array: &ArrayRef, rows: &[usize]) -> Result<(Fe
     let (width, values, item) = match field.data_type() {
         DataType::FixedSizeList(item, w) => {
             let list = array.as_fixed_size_list();
-            let values = list.values().slice(list.offset() * *w as usize, list.len() * *w as usize);
+            let values = list
+                .values()
+                .slice(list.offset() * *w as usize, list.len() * *w as usize);
             (*w as usize, values, item.data_type().clone())
         }
         t if t.is_numeric() => (1, array.clone(), t.clone()),
@@ -296,7 +301,10 @@ fn stats_json(s: &FeatureStats) -> Value {
     m.insert("std".into(), s.elements.iter().map(|e| json!(e.std)).collect());
     m.insert("count".into(), json!([s.count]));
     for (k, (_, key)) in QUANTILES.iter().enumerate() {
-        m.insert((*key).into(), s.elements.iter().map(|e| json!(e.quantiles[k])).collect());
+        m.insert(
+            (*key).into(),
+            s.elements.iter().map(|e| json!(e.quantiles[k])).collect(),
+        );
     }
     Value::Object(m)
 }
@@ -312,7 +320,10 @@ pub fn export(ds: &Dataset, out: &Path, opts: &ExportOptions) -> Result<ExportRe
         ));
     }
     if out.exists() && fs::read_dir(out).map(|mut d| d.next().is_some()).unwrap_or(true) {
-        return Err(invalid(out, "already exists and is not empty; remove it or export to another --out"));
+        return Err(invalid(
+            out,
+            "already exists and is not empty; remove it or export to another --out",
+        ));
     }
     let (runs, split) = runs(ds, opts.on_gap)?;
     if runs.is_empty() {
@@ -379,7 +390,13 @@ type Built = (Vec<(Feature, Column)>, Vec<(String, String)>, Vec<f64>);
 
 /// Every feature's values over the exported `rows`, in lerobot's order: the data, then its
 /// bookkeeping columns.
-fn features_of(ds: &Dataset, runs: &[Run], rows: &[usize], run_task: &[i64], vocabulary: &[String]) -> Result<Built, TableError> {
+fn features_of(
+    ds: &Dataset,
+    runs: &[Run],
+    rows: &[usize],
+    run_task: &[i64],
+    vocabulary: &[String],
+) -> Result<Built, TableError> {
     let f = &ds.frames;
     let fps = f.fps;
     let mut features: Vec<(Feature, Column)> = Vec::new();
@@ -393,7 +410,11 @@ fn features_of(ds: &Dataset, runs: &[Run], rows: &[usize], run_task: &[i64], voc
                 shape: w,
                 names: Some(names.to_vec()),
             },
-            Column::F32(rows.iter().flat_map(|&r| values[r * w..(r + 1) * w].iter().copied()).collect()),
+            Column::F32(
+                rows.iter()
+                    .flat_map(|&r| values[r * w..(r + 1) * w].iter().copied())
+                    .collect(),
+            ),
         )
     };
     features.push(vector("observation.state", &f.state_names, &f.state));
@@ -505,7 +526,10 @@ fn subtask_features(
             k += 1;
         }
     }
-    Ok([(scalar("subtask_index"), Column::I64(global)), (scalar("sketch_position"), Column::I64(p))])
+    Ok([
+        (scalar("subtask_index"), Column::I64(global)),
+        (scalar("sketch_position"), Column::I64(p)),
+    ])
 }
 
 /// Everything under `dir`; returns the number of data files.
@@ -590,13 +614,13 @@ fn write_data(
             let s = if f.name == "timestamp" {
                 Some(episode_stats(Values::F64(&ts64[range.clone()]), 1))
             } else {
-                c.values().map(|v| episode_stats(slice(v, f.shape, range.clone()), f.shape))
+                c.values()
+                    .map(|v| episode_stats(slice(v, f.shape, range.clone()), f.shape))
             };
             stats.push(s);
         }
-        let schema = Arc::new(
-            Schema::new(fields).with_metadata(HashMap::from([("huggingface".to_string(), hf.to_string())])),
-        );
+        let schema =
+            Arc::new(Schema::new(fields).with_metadata(HashMap::from([("huggingface".to_string(), hf.to_string())])));
         let batch = RecordBatch::try_new(schema.clone(), arrays).map_err(|e| invalid(dir, e.to_string()))?;
         // Roll over as lerobot does: when the file's size plus this episode at the file's
         // average size per frame would reach the limit.
@@ -675,6 +699,61 @@ fn write_json(path: &Path, v: &Value) -> Result<(), TableError> {
     fs::write(path, text).map_err(io)
 }
 
+/// The `stats/NAME/…` columns of feature `k` (none for a text feature).
+fn stats_columns(name: &str, k: usize, run_stats: &[Vec<Option<FeatureStats>>]) -> Vec<(Field, ArrayRef)> {
+    let mut out = Vec::new();
+    let Some(first) = run_stats.first().and_then(|s| s[k].as_ref()) else {
+        return Vec::new();
+    };
+    let list = |get: &dyn Fn(&FeatureStats) -> Vec<f64>, integer: bool| -> ArrayRef {
+        if integer {
+            let mut b = ListBuilder::new(arrow::array::Int64Builder::new()).with_field(Arc::new(Field::new(
+                "element",
+                DataType::Int64,
+                true,
+            )));
+            for s in run_stats {
+                let s = s[k].as_ref().expect("stats of every run");
+                b.values()
+                    .append_slice(&get(s).iter().map(|&x| x as i64).collect::<Vec<_>>());
+                b.append(true);
+            }
+            Arc::new(b.finish())
+        } else {
+            let mut b = ListBuilder::new(arrow::array::Float64Builder::new()).with_field(Arc::new(Field::new(
+                "element",
+                DataType::Float64,
+                true,
+            )));
+            for s in run_stats {
+                let s = s[k].as_ref().expect("stats of every run");
+                b.values().append_slice(&get(s));
+                b.append(true);
+            }
+            Arc::new(b.finish())
+        }
+    };
+    let integer = first.integer;
+    let mut push = |stat: &str, a: ArrayRef| {
+        out.push((
+            Field::new(format!("stats/{name}/{stat}"), a.data_type().clone(), true),
+            a,
+        ));
+    };
+    push("min", list(&|s| s.elements.iter().map(|e| e.min).collect(), integer));
+    push("max", list(&|s| s.elements.iter().map(|e| e.max).collect(), integer));
+    push("mean", list(&|s| s.elements.iter().map(|e| e.mean).collect(), false));
+    push("std", list(&|s| s.elements.iter().map(|e| e.std).collect(), false));
+    push("count", list(&|s| vec![s.count as f64], true));
+    for (q, (_, key)) in QUANTILES.iter().enumerate() {
+        push(
+            key,
+            list(&|s| s.elements.iter().map(|e| e.quantiles[q]).collect(), false),
+        );
+    }
+    out
+}
+
 /// meta/episodes/chunk-000/file-000.parquet: a row per episode with its task, length, data
 /// file, frame range and per-feature stats (`stats/KEY/min` …), as lerobot writes them.
 fn write_episodes(
@@ -695,7 +774,8 @@ fn write_episodes(
         arrays.push(Arc::new(Int64Array::from(v)));
     };
     int("episode_index", (0..n as i64).collect(), &mut fields, &mut arrays);
-    let mut tb = ListBuilder::new(StringBuilder::new()).with_field(Arc::new(Field::new("element", DataType::Utf8, true)));
+    let mut tb =
+        ListBuilder::new(StringBuilder::new()).with_field(Arc::new(Field::new("element", DataType::Utf8, true)));
     for r in runs {
         tb.values().append_value(task_of(&ds.episodes[r.source]));
         tb.append(true);
@@ -705,8 +785,18 @@ fn write_episodes(
     arrays.push(Arc::new(tasks_array));
     let lengths: Vec<i64> = runs.iter().map(|r| r.rows.len() as i64).collect();
     int("length", lengths.clone(), &mut fields, &mut arrays);
-    int("data/chunk_index", placed.iter().map(|p| p.0 as i64).collect(), &mut fields, &mut arrays);
-    int("data/file_index", placed.iter().map(|p| p.1 as i64).collect(), &mut fields, &mut arrays);
+    int(
+        "data/chunk_index",
+        placed.iter().map(|p| p.0 as i64).collect(),
+        &mut fields,
+        &mut arrays,
+    );
+    int(
+        "data/file_index",
+        placed.iter().map(|p| p.1 as i64).collect(),
+        &mut fields,
+        &mut arrays,
+    );
     let mut from = Vec::with_capacity(n);
     let mut acc = 0i64;
     for l in &lengths {
@@ -714,50 +804,23 @@ fn write_episodes(
         acc += l;
     }
     int("dataset_from_index", from.clone(), &mut fields, &mut arrays);
-    int("dataset_to_index", from.iter().zip(&lengths).map(|(a, b)| a + b).collect(), &mut fields, &mut arrays);
+    int(
+        "dataset_to_index",
+        from.iter().zip(&lengths).map(|(a, b)| a + b).collect(),
+        &mut fields,
+        &mut arrays,
+    );
     for (k, (f, _)) in features.iter().enumerate() {
-        let Some(first) = run_stats.first().and_then(|s| s[k].as_ref()) else {
-            continue;
-        };
-        let list = |get: &dyn Fn(&FeatureStats) -> Vec<f64>, integer: bool| -> ArrayRef {
-            if integer {
-                let mut b = ListBuilder::new(arrow::array::Int64Builder::new())
-                    .with_field(Arc::new(Field::new("element", DataType::Int64, true)));
-                for s in run_stats {
-                    let s = s[k].as_ref().expect("stats of every run");
-                    b.values().append_slice(&get(s).iter().map(|&x| x as i64).collect::<Vec<_>>());
-                    b.append(true);
-                }
-                Arc::new(b.finish())
-            } else {
-                let mut b = ListBuilder::new(arrow::array::Float64Builder::new())
-                    .with_field(Arc::new(Field::new("element", DataType::Float64, true)));
-                for s in run_stats {
-                    let s = s[k].as_ref().expect("stats of every run");
-                    b.values().append_slice(&get(s));
-                    b.append(true);
-                }
-                Arc::new(b.finish())
-            }
-        };
-        let integer = first.integer;
-        let mut push = |stat: &str, a: ArrayRef| {
-            fields.push(Field::new(format!("stats/{}/{stat}", f.name), a.data_type().clone(), true));
-            arrays.push(a);
-        };
-        push("min", list(&|s| s.elements.iter().map(|e| e.min).collect(), integer));
-        push("max", list(&|s| s.elements.iter().map(|e| e.max).collect(), integer));
-        push("mean", list(&|s| s.elements.iter().map(|e| e.mean).collect(), false));
-        push("std", list(&|s| s.elements.iter().map(|e| e.std).collect(), false));
-        push("count", list(&|s| vec![s.count as f64], true));
-        for (q, (_, key)) in QUANTILES.iter().enumerate() {
-            push(key, list(&|s| s.elements.iter().map(|e| e.quantiles[q]).collect(), false));
+        for (field, array) in stats_columns(&f.name, k, run_stats) {
+            fields.push(field);
+            arrays.push(array);
         }
     }
     int("meta/episodes/chunk_index", vec![0; n], &mut fields, &mut arrays);
     int("meta/episodes/file_index", vec![0; n], &mut fields, &mut arrays);
     let _ = tasks;
-    let batch = RecordBatch::try_new(Arc::new(Schema::new(fields)), arrays).map_err(|e| invalid(&path, e.to_string()))?;
+    let batch =
+        RecordBatch::try_new(Arc::new(Schema::new(fields)), arrays).map_err(|e| invalid(&path, e.to_string()))?;
     write_one(&path, &[batch])
 }
 

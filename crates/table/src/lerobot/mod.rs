@@ -75,3 +75,65 @@ impl Feature {
         }
     }
 }
+
+/// What `lfdpipe inspect` shows of a LeRobot dataset: info.json's description and what the
+/// files hold (episodes and frames as read, tasks).
+#[derive(Debug, Clone)]
+pub struct Summary {
+    pub codebase_version: String,
+    pub robot_type: Option<String>,
+    pub fps: f64,
+    pub episodes: usize,
+    pub frames: usize,
+    pub tasks: Vec<String>,
+    /// (name, dtype, shape) per feature.
+    pub features: Vec<(String, String, Vec<u64>)>,
+}
+
+/// Reads the LeRobot dataset in `dir` and describes it.
+pub fn summary(dir: &Path) -> Result<Summary, crate::TableError> {
+    let info_path = dir.join(INFO_PATH);
+    let text = std::fs::read_to_string(&info_path).map_err(|source| crate::TableError::Io {
+        path: info_path.clone(),
+        source,
+    })?;
+    let info: Value = serde_json::from_str(&text).map_err(|e| crate::TableError::Invalid {
+        path: info_path.clone(),
+        message: e.to_string(),
+    })?;
+    let (frames, episodes) = read::read(dir)?;
+    let mut tasks: Vec<String> = Vec::new();
+    for e in &episodes {
+        let t = if e.sketch.is_empty() {
+            e.label.as_str().to_string()
+        } else {
+            e.sketch.join(", ")
+        };
+        if !tasks.contains(&t) {
+            tasks.push(t);
+        }
+    }
+    let features = info["features"]
+        .as_object()
+        .map(|m| {
+            m.iter()
+                .map(|(k, v)| {
+                    let shape = v["shape"]
+                        .as_array()
+                        .map(|a| a.iter().filter_map(Value::as_u64).collect())
+                        .unwrap_or_default();
+                    (k.clone(), v["dtype"].as_str().unwrap_or("").to_string(), shape)
+                })
+                .collect()
+        })
+        .unwrap_or_default();
+    Ok(Summary {
+        codebase_version: info["codebase_version"].as_str().unwrap_or("").to_string(),
+        robot_type: info["robot_type"].as_str().map(str::to_string),
+        fps: frames.fps,
+        episodes: episodes.len(),
+        frames: frames.len(),
+        tasks,
+        features,
+    })
+}

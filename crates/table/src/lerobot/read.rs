@@ -53,7 +53,10 @@ fn chunk_files(dir: &Path) -> Result<Vec<PathBuf>, TableError> {
     }
     out.sort();
     if out.is_empty() {
-        return Err(invalid(dir, "holds no chunk-*/file-*.parquet; not a LeRobot v3 dataset"));
+        return Err(invalid(
+            dir,
+            "holds no chunk-*/file-*.parquet; not a LeRobot v3 dataset",
+        ));
     }
     Ok(out)
 }
@@ -77,12 +80,21 @@ fn index_names(path: &Path) -> Result<Vec<String>, TableError> {
     let col = b
         .column_by_name("__index_level_0__")
         .or_else(|| b.column_by_name("task"))
-        .ok_or_else(|| invalid(path, "no index column (`__index_level_0__`): not written by pandas as lerobot writes it"))?;
+        .ok_or_else(|| {
+            invalid(
+                path,
+                "no index column (`__index_level_0__`): not written by pandas as lerobot writes it",
+            )
+        })?;
     let text = arrow::compute::cast(col, &DataType::Utf8).map_err(|source| TableError::Arrow {
         path: path.to_path_buf(),
         source,
     })?;
-    Ok(text.as_string::<i32>().iter().map(|s| s.unwrap_or("").to_string()).collect())
+    Ok(text
+        .as_string::<i32>()
+        .iter()
+        .map(|s| s.unwrap_or("").to_string())
+        .collect())
 }
 
 fn ints(b: &RecordBatch, name: &str, path: &Path) -> Result<Vec<i64>, TableError> {
@@ -103,9 +115,13 @@ fn names_of(feature: &Value, width: usize, key: &str) -> Vec<String> {
         Value::Object(m) => m.values().next().and_then(|v| v.as_array().cloned()),
         _ => None,
     };
-    list.map(|a| a.iter().map(|v| v.as_str().unwrap_or("").to_string()).collect::<Vec<_>>())
-        .filter(|n| n.len() == width)
-        .unwrap_or_else(|| (0..width).map(|i| format!("{key}[{i}]")).collect())
+    list.map(|a| {
+        a.iter()
+            .map(|v| v.as_str().unwrap_or("").to_string())
+            .collect::<Vec<_>>()
+    })
+    .filter(|n| n.len() == width)
+    .unwrap_or_else(|| (0..width).map(|i| format!("{key}[{i}]")).collect())
 }
 
 /// A float32 vector feature's values frame-major (a scalar column has width 1).
@@ -181,7 +197,10 @@ pub fn read(dir: &Path) -> Result<(Frames, Vec<Episode>), TableError> {
         fps,
         state_names,
         action_names,
-        t_ns: frame_index.iter().map(|&k| (k as f64 * 1e9 / fps).round() as i64).collect(),
+        t_ns: frame_index
+            .iter()
+            .map(|&k| (k as f64 * 1e9 / fps).round() as i64)
+            .collect(),
         episode_index,
         frame_index,
         state,
@@ -193,7 +212,9 @@ pub fn read(dir: &Path) -> Result<(Frames, Vec<Episode>), TableError> {
     let eps = concat(&chunk_files(&eps_dir)?)?;
     let tasks = index_names(&dir.join(TASKS_PATH))?;
     let task_index = ints(&data, "task_index", &data_dir)?;
-    let label_col = data.column_by_name("label").map(|c| arrow::compute::cast(c, &DataType::Utf8));
+    let label_col = data
+        .column_by_name("label")
+        .map(|c| arrow::compute::cast(c, &DataType::Utf8));
     let episodes = episodes_of(dir, &eps, &eps_dir, &frames, &tasks, &task_index, label_col)?;
     // Sketch positions: ours, or derived from lerobot's sub-task indices.
     let position = match data.column_by_name("sketch_position") {
@@ -231,9 +252,15 @@ fn episodes_of(
     let mut episodes = Vec::with_capacity(e_index.len());
     for k in 0..e_index.len() {
         let (f, t) = (from[k], to[k]);
-        let range = usize::try_from(f).ok().zip(usize::try_from(t).ok()).filter(|(f, t)| f < t && *t <= frames.len());
+        let range = usize::try_from(f)
+            .ok()
+            .zip(usize::try_from(t).ok())
+            .filter(|(f, t)| f < t && *t <= frames.len());
         let Some((f, t)) = range else {
-            return Err(invalid(eps_dir, format!("episode {}: frames {f}..{t} are not in the data", e_index[k])));
+            return Err(invalid(
+                eps_dir,
+                format!("episode {}: frames {f}..{t} are not in the data", e_index[k]),
+            ));
         };
         let task = tasks.get(task_index[f] as usize).cloned().unwrap_or_default();
         let label = match &label_col {

@@ -13,7 +13,13 @@
 use std::ops::{Add, Div, Mul, Sub};
 
 /// The quantiles lerobot stores, with their keys.
-pub const QUANTILES: [(f64, &str); 5] = [(0.01, "q01"), (0.10, "q10"), (0.50, "q50"), (0.90, "q90"), (0.99, "q99")];
+pub const QUANTILES: [(f64, &str); 5] = [
+    (0.01, "q01"),
+    (0.10, "q10"),
+    (0.50, "q50"),
+    (0.90, "q90"),
+    (0.99, "q99"),
+];
 const HISTOGRAM_BINS: usize = 5000;
 /// numpy's inner-loop buffer when a reduction casts (integers summed as float64).
 const NUMPY_BUFFER: usize = 8192;
@@ -136,27 +142,34 @@ fn histogram_edges<T: Lane>(start: T, stop: T) -> Vec<T> {
     edges
 }
 
-/// `np.histogram(values, bins=edges)` with explicit edges: bin i counts edges[i] ≤ v <
-/// edges[i + 1], the last bin also v = its right edge; values outside are not counted.
-fn histogram<T: Lane>(values: &[T], edges: &[T]) -> Vec<f64> {
+/// `np.histogram(values, bins=edges)` with explicit edges, as its cumulative counts: bin i
+/// counts edges[i] ≤ v < edges[i + 1], the last bin also v = its right edge; values outside
+/// are not counted. One pass over the sorted values and the edges.
+fn cumulative_histogram<T: Lane>(values: &[T], edges: &[T]) -> Vec<f64> {
     let mut sorted: Vec<T> = values.to_vec();
     sorted.sort_by(|a, b| a.partial_cmp(b).expect("finite values"));
-    let left = |e: T| sorted.partition_point(|v| *v < e);
-    let right = |e: T| sorted.partition_point(|v| *v <= e);
-    let mut cum: Vec<usize> = edges[..edges.len() - 1].iter().map(|&e| left(e)).collect();
-    cum.push(right(edges[edges.len() - 1]));
-    cum.windows(2).map(|w| (w[1] - w[0]) as f64).collect()
+    // below[i]: how many values are < edges[i] (searchsorted left), the last edge ≤ (right).
+    let last = edges.len() - 1;
+    let mut below = Vec::with_capacity(edges.len());
+    let mut k = 0;
+    for (i, &e) in edges.iter().enumerate() {
+        if i == last {
+            while k < sorted.len() && sorted[k] <= e {
+                k += 1;
+            }
+        } else {
+            while k < sorted.len() && sorted[k] < e {
+                k += 1;
+            }
+        }
+        below.push(k);
+    }
+    below[1..].iter().map(|&b| (b - below[0]) as f64).collect()
 }
 
-/// A quantile from the histogram: the bin where the cumulative count reaches `target`,
+/// A quantile from the histogram's cumulative counts: the bin where they reach `target`,
 /// interpolated linearly within it.
-fn quantile<T: Lane>(hist: &[f64], edges: &[T], target: f64) -> f64 {
-    let mut cumsum = Vec::with_capacity(hist.len());
-    let mut total = 0.0;
-    for &h in hist {
-        total += h;
-        cumsum.push(total);
-    }
+fn quantile<T: Lane>(cumsum: &[f64], edges: &[T], target: f64) -> f64 {
     let idx = cumsum.partition_point(|c| *c < target);
     if idx == 0 {
         return edges[0].to_f64();
@@ -204,10 +217,10 @@ fn element_stats<T: Lane>(column: &[T], squares: &[T], width: usize, buffered: b
     let var = mean_sq - mean * mean;
     let std = if var > T::ZERO { var.sqrt() } else { T::ZERO };
     let edges = histogram_edges(lo - offset, hi + offset);
-    let hist = histogram(column, &edges);
+    let cumsum = cumulative_histogram(column, &edges);
     let mut quantiles = [0.0; 5];
     for (q, (p, _)) in quantiles.iter_mut().zip(QUANTILES) {
-        *q = quantile(&hist, &edges, p * n as f64);
+        *q = quantile(&cumsum, &edges, p * n as f64);
     }
     ElementStats {
         min: lo.to_f64(),
