@@ -86,6 +86,11 @@ method = "taco"
 epochs = 2
 hidden = [8]
 
+[stages.export-segmented]
+kind = "lerobot"
+deps = ["out/data", "out/taco-ours"]
+outs = ["out/lerobot-segmented"]
+
 [stages.taco-lerobot]
 kind = "taco"
 deps = ["out/lerobot"]
@@ -132,6 +137,38 @@ fn exported_datasets_load_in_lerobot_and_train_the_same_taco_model() {
             .collect::<Vec<_>>()
     };
     assert_eq!(seg("taco-ours"), seg("taco-lerobot"), "the segments differ");
+    // With a taco stage's out as a second dep, the sub-tasks are its decoded segments.
+    let segmented = Dataset::open(&ws.path("out/lerobot-segmented")).unwrap();
+    let seg = lfdpipe_table::read_parquet(&ws.path("out/taco-ours/segments.parquet"))
+        .unwrap()
+        .concat()
+        .unwrap();
+    let col = |b: &arrow::array::RecordBatch, name: &str| {
+        arrow::compute::cast(b.column_by_name(name).unwrap(), &arrow::datatypes::DataType::Int64)
+            .unwrap()
+            .as_any()
+            .downcast_ref::<arrow::array::Int64Array>()
+            .unwrap()
+            .values()
+            .to_vec()
+    };
+    let decoded: std::collections::HashMap<(i64, i64), i64> = col(&seg, "episode_index")
+        .into_iter()
+        .zip(col(&seg, "frame_index"))
+        .zip(col(&seg, "sketch_position"))
+        .collect();
+    let got = segmented.frames.column("subtask_index").expect("sub-tasks exported");
+    let got = arrow::compute::cast(got, &arrow::datatypes::DataType::Int64).unwrap();
+    let got = got.as_any().downcast_ref::<arrow::array::Int64Array>().unwrap();
+    let f = &segmented.frames;
+    let source_frame = f.column("source_frame_index").expect("source frames kept");
+    let source_frame = source_frame.as_any().downcast_ref::<arrow::array::Int64Array>().unwrap();
+    let source_episode = f.column("source_episode_index").unwrap();
+    let source_episode = source_episode.as_any().downcast_ref::<arrow::array::Int64Array>().unwrap();
+    for r in 0..f.len() {
+        let key = (source_episode.value(r), source_frame.value(r));
+        assert_eq!(Some(&got.value(r)), decoded.get(&key), "frame {key:?}");
+    }
     // `lfdpipe inspect` describes the LeRobot directory.
     let out = ws.cmd(&["inspect", "out/lerobot"]);
     let text = String::from_utf8_lossy(&out.stdout);

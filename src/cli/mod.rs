@@ -388,6 +388,7 @@ pub enum ExportCommand {
         Exit code: 0 success, 2 a dataset that cannot be read or exported (fps not whole, a hole under refuse, \
         OUT not empty).",
         after_help = "Examples:\n  lfdpipe export lerobot data/demos --out lerobot/demos --robot-type so100\n  \
+        lfdpipe export lerobot data/demos --segments out/taco --out lerobot/demos-segmented\n  \
         python -c \"from lerobot.datasets.lerobot_dataset import LeRobotDataset as D; print(D('lab/demos', root='lerobot/demos'))\"\n\n\
         In a pipeline: kind = \"lerobot\", deps = [DATASET], outs = [DIR] (lfdpipe kinds lerobot). Any stage that \
         takes a dataset also takes a LeRobot v3 directory."
@@ -402,6 +403,10 @@ pub enum ExportCommand {
         /// info.json's robot_type.
         #[arg(long, value_name = "TYPE")]
         robot_type: Option<String>,
+        /// The frames' sub-tasks from a TACO segmentation (a taco stage's segments.parquet, or
+        /// its out directory) instead of the dataset's subtask_index.
+        #[arg(long, value_name = "FILE")]
+        segments: Option<PathBuf>,
         /// A hole in an episode's frames: split it into episodes, or refuse.
         #[arg(long, value_name = "split|refuse", default_value = "split")]
         on_gap: String,
@@ -566,6 +571,7 @@ fn export(command: ExportCommand, quiet: bool) -> Result<i32> {
             dataset,
             out,
             robot_type,
+            segments,
             on_gap,
             json,
         } => {
@@ -574,7 +580,7 @@ fn export(command: ExportCommand, quiet: bool) -> Result<i32> {
                 on_gap: crate::stages::lerobot::on_gap(&on_gap)?,
                 ..Default::default()
             };
-            let report = crate::stages::lerobot::export_dir(&dataset, &out, &opts)?;
+            let report = crate::stages::lerobot::export_dir(&dataset, segments.as_deref(), &out, &opts)?;
             print::lerobot_export(&report, &out, json, quiet);
             Ok(0)
         }

@@ -1,11 +1,12 @@
 //! `kind = "lerobot"` (and `lfdpipe export lerobot`): a trajectory dataset written as a
 //! LeRobot v3.0 dataset directory, the layout lerobot's `LeRobotDataset` loads (see
-//! [`lfdpipe_table::lerobot`]). Deps: the dataset directory. Params: `robot_type`, `on_gap`.
+//! [`lfdpipe_table::lerobot`]). Deps: the dataset directory, and optionally a taco stage's out
+//! (its segments.parquet then gives the sub-task of every frame). Params: `robot_type`, `on_gap`.
 
 use super::params::Params;
 use lfdpipe_pipeline::{KindDoc, ParamDecl, ParamDefault as D, ParamType as T, StageResultExt};
 use lfdpipe_pipeline::{Stage, StageContext, StageError, StageSpec};
-use lfdpipe_table::lerobot::export::{export, ExportOptions, ExportReport, OnGap};
+use lfdpipe_table::lerobot::export::{export, use_segments, ExportOptions, ExportReport, OnGap};
 use lfdpipe_table::Dataset;
 use std::path::Path;
 
@@ -33,8 +34,23 @@ pub fn on_gap(name: &str) -> Result<OnGap, StageError> {
 /// Exports the dataset in `dataset` into `out`. A dataset that cannot be read or written as
 /// LeRobot's (a whole fps, contiguous frames under `refuse`, an `out` that is not empty) is a
 /// refusal: exit 2.
-pub fn export_dir(dataset: &Path, out: &Path, opts: &ExportOptions) -> Result<ExportReport, StageError> {
-    let ds = Dataset::open(dataset).stage_err().map_err(StageError::refusal)?;
+/// With `segments` (a segments.parquet, or the taco stage's out holding one), the frames'
+/// sub-tasks are the decoded ones.
+pub fn export_dir(
+    dataset: &Path,
+    segments: Option<&Path>,
+    out: &Path,
+    opts: &ExportOptions,
+) -> Result<ExportReport, StageError> {
+    let mut ds = Dataset::open(dataset).stage_err().map_err(StageError::refusal)?;
+    if let Some(s) = segments {
+        let file = if s.is_dir() {
+            s.join("segments.parquet")
+        } else {
+            s.to_path_buf()
+        };
+        use_segments(&mut ds, &file).stage_err().map_err(StageError::refusal)?;
+    }
     export(&ds, out, opts).stage_err().map_err(StageError::refusal)
 }
 
@@ -62,20 +78,21 @@ impl Stage for LeRobot {
     }
     fn doc(&self) -> KindDoc {
         KindDoc {
-            deps: "one trajectory dataset directory (frames.parquet + episodes.parquet)",
+            deps: "a trajectory dataset directory (frames.parquet + episodes.parquet, or a LeRobot one), and optionally a taco stage's out directory: its segments.parquet becomes the frames' sub-tasks",
             outs: "one directory: the LeRobot dataset",
             other_params: None,
         }
     }
     fn check(&self, spec: &StageSpec) -> Result<(), StageError> {
         options(&spec.params)?;
-        if spec.outs.len() != 1 || spec.deps.len() != 1 {
-            return Err("needs one dep (the dataset directory) and one out (the LeRobot dataset's directory)".into());
+        if spec.outs.len() != 1 || spec.deps.is_empty() || spec.deps.len() > 2 {
+            return Err("needs one dep (the dataset directory; a taco stage's out as a second for its segments) and one out (the LeRobot dataset's directory)".into());
         }
         Ok(())
     }
     fn run(&self, ctx: &StageContext) -> Result<(), StageError> {
-        let report = export_dir(&ctx.deps[0], &ctx.outs[0], &options(ctx.params)?)?;
+        let segments = ctx.deps.get(1).map(|p| p.as_path());
+        let report = export_dir(&ctx.deps[0], segments, &ctx.outs[0], &options(ctx.params)?)?;
         ctx.progress.message(&format!(
             "{} episodes, {} frames, {} tasks",
             report.episodes,

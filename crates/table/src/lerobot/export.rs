@@ -102,6 +102,46 @@ fn invalid(path: &Path, message: impl Into<String>) -> TableError {
     }
 }
 
+/// Replaces the frames' sub-task positions (`subtask_index`) with a segmentation's: TACO's
+/// decoded `sketch_position` per (episode_index, frame_index) of a segments.parquet. Every
+/// frame must have one.
+pub fn use_segments(ds: &mut Dataset, segments: &Path) -> Result<(), TableError> {
+    let t = crate::parquet_io::read_parquet(segments)?.concat()?;
+    let ints = |name: &str| -> Result<Vec<i64>, TableError> {
+        let c = t
+            .column_by_name(name)
+            .ok_or_else(|| invalid(segments, format!("no `{name}` column; a segments table (a taco stage's segments.parquet) has episode_index, frame_index and sketch_position")))?;
+        let c = arrow::compute::cast(c, &DataType::Int64).map_err(|source| TableError::Arrow {
+            path: segments.to_path_buf(),
+            source,
+        })?;
+        Ok(c.as_primitive::<Int64Type>().values().to_vec())
+    };
+    let (e, f, p) = (ints("episode_index")?, ints("frame_index")?, ints("sketch_position")?);
+    let at: HashMap<(i64, i64), i64> = e.into_iter().zip(f).zip(p).collect();
+    let frames = &mut ds.frames;
+    let positions = (0..frames.len())
+        .map(|r| {
+            let key = (frames.episode_index[r], frames.frame_index[r]);
+            at.get(&key).copied().ok_or_else(|| {
+                invalid(
+                    segments,
+                    format!(
+                        "has no segment for episode {} frame {}: segment the same dataset (the taco stage's deps)",
+                        key.0, key.1
+                    ),
+                )
+            })
+        })
+        .collect::<Result<Vec<i64>, _>>()?;
+    frames.columns.retain(|(f, _)| f.name() != "subtask_index");
+    frames.columns.push((
+        Field::new("subtask_index", DataType::Int64, false),
+        Arc::new(Int64Array::from(positions)),
+    ));
+    Ok(())
+}
+
 /// The contiguous runs of each episode's frames (in the episodes table's order).
 /// The runs, and the source episodes cut at holes with how many runs each became.
 type Runs = (Vec<Run>, Vec<(i64, usize)>);
