@@ -8,7 +8,7 @@
 //! ground truth, CTC-BC on its aligner's) is the same step with each demonstration's path in
 //! place of the posteriors ([`path_posteriors`]), see [`train_on_paths`].
 
-use super::align::{decode, path_posteriors, posteriors, Inputs};
+use super::align::{decode, forward, path_posteriors, posteriors, Inputs};
 pub use super::align::{Decode, Segmentation};
 use crate::nn::bc::{dropout_at, posterior_weights, Weights};
 use crate::nn::policy::{to_vec, Actions, StepLogProbs, SubPolicy, SubPolicyConfig};
@@ -299,21 +299,48 @@ fn step(
     Ok(nll)
 }
 
-/// Each demonstration's segmentation under the sub-policies (TACO's alignment of it).
-pub fn align_demos(policies: &[SubPolicy], demos: &[Demo], state_dim: usize, how: Decode) -> Result<Vec<Segmentation>> {
+/// Each demonstration's alignment inputs under the sub-policies (every sub-policy scores every
+/// step once), in order.
+fn alignment_inputs(policies: &[SubPolicy], demos: &[Demo], state_dim: usize) -> Result<Vec<Inputs>> {
     let device = crate::nn::cpu();
     use burn::module::Module;
     let valid: Vec<SubPolicy> = policies.iter().map(|p| p.valid()).collect();
     let mut out = Vec::with_capacity(demos.len());
     for (i, demo) in demos.iter().enumerate() {
         let (t, a) = demo.shape(state_dim).map_err(|e| e.in_demonstration(i))?;
+        if demo.sketch.iter().any(|&b| b >= valid.len()) {
+            return Err(AlgoError::input(format!(
+                "its sketch names a sub-task beyond the {} sub-policies",
+                valid.len()
+            ))
+            .in_demonstration(i));
+        }
         let s = Tensor::<2>::from_data(TensorData::new(demo.states.clone(), [t, state_dim]), &device);
         let acts = Actions::Continuous(Tensor::<2>::from_data(
             TensorData::new(demo.actions.clone(), [t, a]),
             &device,
         ));
         let scores = score_all(&valid, &s, &acts)?;
-        out.push(decode(&inputs_of(demo, 0, t, &scores), how).map_err(|e| e.in_demonstration(i))?);
+        out.push(inputs_of(demo, 0, t, &scores));
     }
     Ok(out)
+}
+
+/// Each demonstration's segmentation under the sub-policies (TACO's alignment of it).
+pub fn align_demos(policies: &[SubPolicy], demos: &[Demo], state_dim: usize, how: Decode) -> Result<Vec<Segmentation>> {
+    alignment_inputs(policies, demos, state_dim)?
+        .iter()
+        .enumerate()
+        .map(|(i, x)| decode(x, how).map_err(|e| e.in_demonstration(i)))
+        .collect()
+}
+
+/// Each demonstration's log p(τ, a | s) under the sub-policies: TACO's objective, the action
+/// densities and STOP decisions summed over every alignment with the sketch (−∞ where none
+/// is possible).
+pub fn log_likelihoods(policies: &[SubPolicy], demos: &[Demo], state_dim: usize) -> Result<Vec<f64>> {
+    alignment_inputs(policies, demos, state_dim)?
+        .iter()
+        .map(|x| Ok(forward(x)?.log_likelihood))
+        .collect()
 }
