@@ -29,7 +29,7 @@ Start here:
   lfdpipe inspect out/frames.parquet    look inside a table
   lfdpipe kinds                         the stage kinds a pipeline can use
   lfdpipe kinds mdp                     a kind's params (type, default, meaning), deps and outs
-  lfdpipe predict MODEL_DIR DATASET --out DIR   apply a trained bc model to a dataset";
+  lfdpipe predict MODEL_DIR DATASET --out DIR   apply a trained bc or taco model to a dataset";
 
 const RUN_EXAMPLES: &str = "\
 Examples:
@@ -197,33 +197,45 @@ enum Command {
         #[arg(long, conflicts_with_all = ["world", "out"])]
         list: bool,
     },
-    /// Apply a trained behaviour-cloning model (a `bc` stage's out directory) to a trajectory dataset.
+    /// Apply a trained model (a `bc` or `taco` stage's out directory) to a trajectory dataset.
     #[command(
-        long_about = "Apply a trained behaviour-cloning model to a trajectory dataset: the action of every frame \
-        of every episode, from the same inputs and history window the model was trained on, written to \
-        OUT/predictions.parquet (split, episode_index, frame_index, action, action_pred; split \"all\"), and its MSE, \
-        MAE and R² against the dataset's actions per action element and overall to OUT/metrics.parquet.\n\n\
-        MODEL_DIR is the out directory of a `bc` stage (model.json with weights.safetensors or gbr_<j>.json). \
-        DATASET is a directory with frames.parquet and episodes.parquet (what `lfdpipe ingest --map` writes). A \
-        dataset whose fps, state or action names or sizes, or input columns differ from the model's is refused, \
-        naming the difference. On the dataset the model was trained on, the predictions are the bc stage's own, \
-        bit for bit.\n\nExit code: 0 success, 2 a model or dataset that cannot be read, or that do not fit.",
+        long_about = "Apply a trained model to a trajectory dataset.\n\n\
+        A behaviour-cloning model (the out directory of a `bc` stage: model.json with weights.safetensors or \
+        gbr_<j>.json): the action of every frame of every episode, from the same inputs and history window the \
+        model was trained on, written to OUT/predictions.parquet (split, episode_index, frame_index, action, \
+        action_pred; split \"all\"), and its MSE, MAE and R² against the dataset's actions per action element and \
+        overall to OUT/metrics.parquet. A dataset whose fps, state or action names or sizes, or input columns \
+        differ from the model's is refused, naming the difference. On the dataset the model was trained on, the \
+        predictions are the bc stage's own, bit for bit.\n\n\
+        A TACO model (the out directory of a `taco` stage: manifest.json, policies.safetensors): every episode \
+        segmented into its sketch's sub-tasks, decoded as the taco stage decoded, written to OUT/segments.parquet \
+        (the taco stage's table), and the offline scores to OUT/metrics.parquet (as `kind = \"taco-offline-eval\"`: \
+        held-out log-likelihood per frame, per-sub-policy action MSE, and where the frames have `subtask_index` \
+        alignment accuracy and STOP precision/recall/F1 within ±1 frame; null without it). A dataset whose state or \
+        action columns or sketch sub-tasks do not fit the model is refused, naming the difference. On the dataset \
+        the model was trained on, the segments are the taco stage's own.\n\n\
+        DATASET is a directory with frames.parquet and episodes.parquet (what `lfdpipe ingest --map` writes).\n\n\
+        Exit code: 0 success, 2 a model or dataset that cannot be read, or that do not fit.",
         after_help = "Examples:\n  lfdpipe predict out/bc-mlp data/other-robot --out out/pred\n  \
-        lfdpipe predict out/bc-gbr data/test --out out/pred --json | jq '.metrics[] | select(.element == \"all\")'\n\n\
+        lfdpipe predict out/bc-gbr data/test --out out/pred --json | jq '.metrics[] | select(.element == \"all\")'\n  \
+        lfdpipe predict out/taco data/held-out --out out/seg --json | jq '.metrics.alignment_acc'\n\n\
         In a pipeline: kind = \"predict\", deps = [MODEL_DIR, DATASET], outs = [DIR] (lfdpipe kinds predict)."
     )]
     Predict {
-        /// The model: a `bc` stage's out directory (model.json + weights.safetensors or gbr_<j>.json).
+        /// The model: a `bc` stage's out directory (model.json + weights.safetensors or gbr_<j>.json), or a
+        /// `taco` stage's (manifest.json + policies.safetensors).
         #[arg(value_name = "MODEL_DIR")]
         model: PathBuf,
         /// The trajectory dataset: a directory with frames.parquet and episodes.parquet.
         #[arg(value_name = "DATASET")]
         dataset: PathBuf,
-        /// Output directory for predictions.parquet and metrics.parquet.
+        /// Output directory for predictions.parquet (taco: segments.parquet) and metrics.parquet.
         #[arg(long, value_name = "DIR")]
         out: PathBuf,
-        /// Print one JSON object: {model, model_dir, dataset, out, episodes, frames, predictions,
-        /// metrics: [{split, element, mse, mae, r2, frames}]}.
+        /// Print one JSON object: bc {model, model_dir, dataset, out, episodes, frames, predictions,
+        /// metrics: [{split, element, mse, mae, r2, frames}]}; taco {model: "taco", method, decode, model_dir,
+        /// dataset, out, episodes, frames, segments, ground_truth, metrics: {log_likelihood_per_frame, action_mse,
+        /// alignment_acc, stop_precision, stop_recall, stop_f1, boundaries_*}, subtasks: [{subtask, frames, action_mse}]}.
         #[arg(long)]
         json: bool,
     },

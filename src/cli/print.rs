@@ -532,7 +532,87 @@ pub fn recording(info: &RecordingInfo, as_json: bool) {
 }
 
 /// `lfdpipe predict`: what was predicted, and the scores against the dataset's actions.
-pub fn predict(
+pub fn predict(p: &crate::stages::predict::Predicted, model_dir: &Path, dataset: &Path, as_json: bool, quiet: bool) {
+    use crate::stages::predict::Predicted;
+    match p {
+        Predicted::Bc(s) => predict_bc(s, model_dir, dataset, as_json, quiet),
+        Predicted::Taco(s) => predict_taco(s, model_dir, dataset, as_json, quiet),
+    }
+}
+
+fn predict_taco(s: &crate::stages::predict::TacoSummary, model_dir: &Path, dataset: &Path, as_json: bool, quiet: bool) {
+    let o = &s.offline;
+    let b = o.truth.map(|t| t.boundaries);
+    if as_json {
+        let subtasks: Vec<serde_json::Value> = s
+            .subtasks
+            .iter()
+            .enumerate()
+            .map(|(k, name)| json!({"subtask": name, "frames": o.subtasks[k].frames, "action_mse": o.action_mse(k)}))
+            .collect();
+        println!(
+            "{}",
+            json!({
+                "model": "taco", "method": s.method, "decode": s.decode,
+                "model_dir": model_dir.display().to_string(), "dataset": dataset.display().to_string(),
+                "out": s.out.display().to_string(), "episodes": o.episodes, "frames": o.frames,
+                "segments": s.out.join("segments.parquet").display().to_string(),
+                "ground_truth": o.truth.is_some(),
+                "metrics": {
+                    "log_likelihood_per_frame": o.log_likelihood_per_frame(),
+                    "action_mse": o.overall_action_mse(),
+                    "alignment_acc": o.alignment_accuracy(),
+                    "stop_precision": b.and_then(|b| b.precision()),
+                    "stop_recall": b.and_then(|b| b.recall()),
+                    "stop_f1": b.and_then(|b| b.f1()),
+                    "boundaries_predicted": o.predicted_boundaries,
+                    "boundaries_true": b.map(|b| b.truth),
+                    "boundaries_matched": b.map(|b| b.matched),
+                },
+                "subtasks": subtasks,
+            })
+        );
+        return;
+    }
+    if quiet {
+        return;
+    }
+    println!(
+        "segmented {} frame(s) of {} episode(s) with the {} model ({} decoding) → {}",
+        o.frames,
+        o.episodes,
+        s.method,
+        s.decode,
+        s.out.join("segments.parquet").display()
+    );
+    println!(
+        "  log-likelihood {:.4} per frame, action MSE {:.6}",
+        o.log_likelihood_per_frame(),
+        o.overall_action_mse()
+    );
+    let ratio = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.4}"));
+    match (o.alignment_accuracy(), b) {
+        (Some(acc), Some(b)) => println!(
+            "  alignment accuracy {acc:.4}; STOP precision {} recall {} F1 {} ({} of {} decoded boundaries within ±1 frame of the {} true)",
+            ratio(b.precision()),
+            ratio(b.recall()),
+            ratio(b.f1()),
+            b.matched,
+            b.predicted,
+            b.truth
+        ),
+        _ => println!("  no ground truth (the frames have no subtask_index): alignment accuracy and STOP precision/recall not measured"),
+    }
+    for (k, name) in s.subtasks.iter().enumerate() {
+        println!(
+            "  {name:<12} {:>6} frame(s)  action MSE {}",
+            o.subtasks[k].frames,
+            o.action_mse(k).map_or("-".to_string(), |v| format!("{v:.6}"))
+        );
+    }
+}
+
+fn predict_bc(
     s: &crate::stages::predict::PredictSummary,
     model_dir: &Path,
     dataset: &Path,

@@ -286,7 +286,7 @@ pub fn read_model(dir: &Path) -> Result<ModelDir, StageError> {
     let path = dir.join("model.json");
     if !path.is_file() {
         return Err(StageError::new(format!(
-            "{}: not found; MODEL_DIR must be the out directory of a `bc` stage",
+            "{}: not found; MODEL_DIR must be the out directory of a `bc` stage (or of a `taco` stage: manifest.json)",
             path.display()
         )));
     }

@@ -3,12 +3,14 @@
 //! carry a `subtask_index` column (the sketch position per frame) — the ground-truth
 //! segmentation. Sub-tasks are indexed by name, sorted, unless a trained model fixes them.
 
+use crate::data::taco_model::Manifest;
 use arrow::array::AsArray;
 use arrow::datatypes::{DataType, Int64Type};
-use lfdpipe_algo::taco::Demo;
+use lfdpipe_algo::taco::{Demo, Segmentation};
 use lfdpipe_pipeline::StageError;
 use lfdpipe_pipeline::StageResultExt;
 use lfdpipe_table::Dataset as TableDataset;
+use lfdpipe_table::Segments;
 use std::collections::BTreeSet;
 use std::path::Path;
 
@@ -42,6 +44,61 @@ impl Dataset {
     }
 }
 
+impl Dataset {
+    /// The segments rows of the first `decoded.len()` demonstrations: per frame, the decoded
+    /// sub-task, its sketch position and its probability.
+    pub fn segments(&self, decoded: &[Segmentation]) -> Segments {
+        let mut out = Segments::default();
+        for (i, seg) in decoded.iter().enumerate() {
+            for (t, (&l, &p)) in seg.positions.iter().zip(&seg.probability).enumerate() {
+                out.episode_index.push(self.episode_index[i]);
+                out.frame_index.push(self.frame_index[i][t]);
+                out.subtask.push(self.subtasks[self.demos[i].sketch[l]].clone());
+                out.sketch_position.push(l as i64);
+                out.posterior.push(p);
+            }
+        }
+        out
+    }
+}
+
+/// Read the dataset in `dir` for the trained model `manifest` describes, its sketches indexed by
+/// the model's sub-tasks. Every problem is a refusal (the dataset must change, or the model):
+/// tables that do not read, sketches naming a sub-task the model lacks, and state or action
+/// columns that differ from the model's in size or names, each named.
+pub fn load_for_model(dir: &Path, manifest: &Manifest, model_dir: &Path) -> Result<Dataset, StageError> {
+    let data = load(dir, Some(&manifest.subtasks)).map_err(StageError::refusal)?;
+    for (what, model, dataset) in [
+        ("state", &manifest.state_names, &data.state_names),
+        ("action", &manifest.action_names, &data.action_names),
+    ] {
+        let difference = if model.len() != dataset.len() {
+            format!(
+                "the model takes {} {what} values [{}], the dataset has {} [{}]",
+                model.len(),
+                model.join(", "),
+                dataset.len(),
+                dataset.join(", ")
+            )
+        } else if model != dataset {
+            format!(
+                "{what} names differ: model has [{}], dataset has [{}]",
+                model.join(", "),
+                dataset.join(", ")
+            )
+        } else {
+            continue;
+        };
+        return Err(StageError::new(format!(
+            "{} does not fit the model in {}: {difference}",
+            dir.display(),
+            model_dir.display()
+        ))
+        .refusal());
+    }
+    Ok(data)
+}
+
 /// Read the dataset in `dir`. With `subtasks`, sketches must use those names (a trained
 /// model's); otherwise the names found, sorted, become the sub-tasks.
 pub fn load(dir: &Path, subtasks: Option<&[String]>) -> Result<Dataset, StageError> {
@@ -49,7 +106,24 @@ pub fn load(dir: &Path, subtasks: Option<&[String]>) -> Result<Dataset, StageErr
     let (frames, episodes) = (&dataset.frames, &dataset.episodes);
     let (frames_path, episodes_path) = (&dataset.frames_path, &dataset.episodes_path);
     let names: Vec<String> = match subtasks {
-        Some(s) => s.to_vec(),
+        Some(s) => {
+            let unknown: BTreeSet<&String> = episodes
+                .iter()
+                .flat_map(|e| &e.sketch)
+                .filter(|n| !s.contains(n))
+                .collect();
+            if !unknown.is_empty() {
+                let unknown: Vec<&str> = unknown.iter().map(|n| n.as_str()).collect();
+                return Err(StageError::new(format!(
+                    "{}: the sketches name sub-task(s) {} that the model has no sub-policy for; the model's are {}",
+                    episodes_path.display(),
+                    unknown.join(", "),
+                    s.join(", ")
+                ))
+                .refusal());
+            }
+            s.to_vec()
+        }
         None => {
             let found: BTreeSet<&String> = episodes.iter().flat_map(|e| &e.sketch).collect();
             found.into_iter().cloned().collect()

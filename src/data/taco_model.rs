@@ -3,6 +3,7 @@
 //! `subtasks.K.{action,stop}.layers.I.{weight,bias}`, K indexing `subtasks` in the manifest)
 //! and, for CTC-BC, `aligner.safetensors`. Files are written temp + rename.
 
+use crate::experiments::taco::{Fitted, Method};
 use lfdpipe_algo::nn::Nonlinearity;
 use lfdpipe_algo::nn::{load_policies, to_safetensors, PolicySet};
 use lfdpipe_algo::nn::{ActionSpace, SubPolicy, SubPolicyConfig};
@@ -37,6 +38,15 @@ pub struct Manifest {
     pub aligner: Option<(String, usize, usize)>,
     pub train_seconds: f64,
     pub final_nll: f64,
+    /// How the taco stage read its segments.parquet off the alignment: "filtered" or "viterbi"
+    /// (`lfdpipe predict` decodes new demonstrations the same way). Models written before
+    /// the field existed used the default, "filtered".
+    #[serde(default = "filtered")]
+    pub decode: String,
+}
+
+fn filtered() -> String {
+    "filtered".into()
 }
 
 pub const FORMAT: &str = "lfdpipe.taco/1";
@@ -117,6 +127,23 @@ pub fn read(dir: &Path) -> Result<(Manifest, Vec<SubPolicy>), StageError> {
     let bytes = std::fs::read(&weights).in_file(&weights)?;
     let policies = load_policies(bytes, &manifest.policy_config()?, manifest.subtasks.len()).in_file(&weights)?;
     Ok((manifest, policies))
+}
+
+/// A model directory read back as the trained method (sub-policies, and CTC-BC's aligner). A
+/// directory that is not a TACO model, or whose files do not read, is a refusal: the dep or
+/// MODEL_DIR names the wrong directory.
+pub fn read_fitted(dir: &Path) -> Result<(Manifest, Fitted), StageError> {
+    let (manifest, policies) = read(dir).map_err(StageError::refusal)?;
+    let method = Method::parse(&manifest.method)
+        .map_err(|e| StageError::new(format!("{}: {e}", dir.join(MANIFEST).display())).refusal())?;
+    let fitted = Fitted {
+        method,
+        policies,
+        aligner: read_aligner(dir, &manifest).map_err(StageError::refusal)?,
+        state_dim: manifest.state_names.len(),
+        epoch_nll: Vec::new(),
+    };
+    Ok((manifest, fitted))
 }
 
 /// CTC-BC's aligner, when the model has one.

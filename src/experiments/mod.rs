@@ -10,5 +10,6 @@ pub mod rlt;
 pub mod social_gbr;
 pub mod social_split;
 pub mod taco;
+pub mod taco_offline;
 
 pub use error::{ExperimentError, Result};

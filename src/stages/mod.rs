@@ -24,6 +24,7 @@ mod synth;
 mod taco;
 mod taco_claims;
 mod taco_eval;
+mod taco_offline_eval;
 
 use crate::experiments::ExperimentError;
 use lfdpipe_pipeline::{Registry, StageError};
@@ -52,6 +53,7 @@ pub fn registry() -> Registry {
     r.register(Box::new(taco::Taco));
     r.register(Box::new(taco_claims::TacoClaims));
     r.register(Box::new(taco_eval::TacoEval));
+    r.register(Box::new(taco_offline_eval::TacoOfflineEval));
     r
 }
 
@@ -113,6 +115,7 @@ mod tests {
             "taco" => debug(taco::TacoConfig::from_params(params)?),
             "taco-claims" => debug(taco_claims::TacoClaimsConfig::from_params(params)?),
             "taco-eval" => debug(taco_eval::TacoEvalConfig::from_params(params)?),
+            "taco-offline-eval" => debug(taco_offline_eval::TacoOfflineEvalConfig::from_params(params)?),
             other => panic!("no config for kind `{other}`: add it to config_of and examples"),
         })
     }
@@ -210,6 +213,7 @@ mod tests {
                 "",
                 "world = \"navworld\"\nrollouts = 12\nzero_shot_length = 3\nseed = 2\ndecode = \"viterbi\"",
             ],
+            "taco-offline-eval" => &["", "decode = \"viterbi\"\ntolerance = 2"],
             other => panic!("no examples for kind `{other}`: add them"),
         }
     }

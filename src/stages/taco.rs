@@ -7,16 +7,15 @@
 //! epoch, a metrics table).
 
 use super::params::Params;
-use crate::data::taco::{self as taco_data, Dataset};
+use crate::data::taco as taco_data;
 use crate::data::taco_model::{self, nonlinearity, Manifest};
-use crate::experiments::taco::{fit, Fitted, Method, Settings};
+use crate::experiments::taco::{fit, Method, Settings};
 use lfdpipe_algo::nn::Nonlinearity;
 use lfdpipe_algo::nn::{ActionSpace, SubPolicyConfig};
 use lfdpipe_algo::taco::{Decode, TacoConfig as TacoTrainConfig};
 use lfdpipe_pipeline::{KindDoc, ParamDecl, ParamDefault as D, ParamType as T, StageResultExt};
 use lfdpipe_pipeline::{Stage, StageContext, StageError, StageSpec};
 use lfdpipe_table::Metrics;
-use lfdpipe_table::Segments;
 
 pub struct Taco;
 
@@ -154,28 +153,29 @@ impl TacoConfig {
     }
 }
 
-/// The segments rows of `data`'s first demonstrations under `fitted`.
-fn segments(fitted: &Fitted, data: &Dataset, n: usize, decode: Decode) -> Result<Segments, StageError> {
-    let decoded = fitted.align(&data.demos[..n], decode)?;
-    let mut out = Segments::default();
-    for (i, seg) in decoded.iter().enumerate() {
-        for (t, (&l, &p)) in seg.positions.iter().zip(&seg.probability).enumerate() {
-            out.episode_index.push(data.episode_index[i]);
-            out.frame_index.push(data.frame_index[i][t]);
-            out.subtask.push(data.subtasks[data.demos[i].sketch[l]].clone());
-            out.sketch_position.push(l as i64);
-            out.posterior.push(p);
-        }
+/// The words for `decode` in segments.parquet's metadata.
+pub(super) fn decoder_words(decode: Decode) -> &'static str {
+    match decode {
+        Decode::Filtered => "filtered: argmax of the forward variables",
+        Decode::Viterbi => "viterbi: the most likely path; posterior = smoothed marginal",
     }
-    Ok(out)
+}
+
+/// The name `decode_of` reads.
+pub(super) fn decode_name(decode: Decode) -> &'static str {
+    match decode {
+        Decode::Filtered => "filtered",
+        Decode::Viterbi => "viterbi",
+    }
 }
 
 impl Stage for Taco {
     fn kind(&self) -> &'static str {
         "taco"
     }
+    /// 2: the manifest records `decode` (for `lfdpipe predict`).
     fn version(&self) -> u32 {
-        1
+        2
     }
     fn summary(&self) -> &'static str {
         "sub-policies from demonstrations with task sketches (TACO, CTC-BC with MLP or GRU, GT-BC) → safetensors model + manifest, segments, training curve"
@@ -256,6 +256,7 @@ impl Stage for Taco {
             },
             train_seconds,
             final_nll: fitted.epoch_nll.last().copied().unwrap_or(f64::NAN),
+            decode: decode_name(s.decode).into(),
         };
         let aligner = match &fitted.aligner {
             Some(ctc) => {
@@ -265,12 +266,9 @@ impl Stage for Taco {
             None => None,
         };
         taco_model::write(out, &manifest, &fitted.policies, aligner)?;
-        let decoder = match s.decode {
-            Decode::Filtered => "filtered: argmax of the forward variables",
-            Decode::Viterbi => "viterbi: the most likely path; posterior = smoothed marginal",
-        };
-        segments(&fitted, &data, demos.len(), s.decode)?
-            .write(&out.join("segments.parquet"), decoder)
+        let decoded = fitted.align(&demos, s.decode)?;
+        data.segments(&decoded)
+            .write(&out.join("segments.parquet"), decoder_words(s.decode))
             .stage_err()?;
         let epochs = fitted.epoch_nll.len();
         Metrics::new()

@@ -10,7 +10,7 @@ use super::taco::decode_of;
 use crate::data::taco as taco_data;
 use crate::data::taco_model;
 use crate::experiments::taco::{
-    evaluate, pooled_alignment_accuracy, positions, sketches_of_length, training_sketches, Fitted, Learned, Method,
+    evaluate, pooled_alignment_accuracy, positions, sketches_of_length, training_sketches, Fitted, Learned,
 };
 use lfdpipe_pipeline::{KindDoc, ParamDecl, ParamDefault as D, ParamType as T, StageResultExt};
 use lfdpipe_pipeline::{Stage, StageContext, StageError, StageSpec};
@@ -21,7 +21,7 @@ pub struct TacoEval;
 
 #[rustfmt::skip]
 const PARAMS: &[ParamDecl] = &[
-    ParamDecl::new("world", T::Text, D::Value("\"navworld\""), "the simulator: navworld (the only one)"),
+    ParamDecl::new("world", T::Text, D::Value("\"navworld\""), "the simulator: navworld (the only one; without a simulator, use kind taco-offline-eval)"),
     ParamDecl::new("rollouts", T::Int, D::Value("108"), "rollouts per sketch set, about (each sketch ceil(rollouts / sketches) times), at least 1"),
     ParamDecl::new("zero_shot_length", T::Int, D::Value("4"), "the zero-shot set: every sketch of this length, at least 1"),
     ParamDecl::new("seed", T::Int, D::Value("1"), "seeds the rollouts: the worlds, their noise and the sampled STOPs"),
@@ -41,7 +41,11 @@ impl TacoEvalConfig {
         let p = Params::new(params, "taco-eval", PARAMS)?;
         let world = p.string("world", Some("navworld"))?;
         if world != "navworld" {
-            return Err(format!("param `world` = \"{world}\": the TACO simulator here is navworld").into());
+            return Err(format!(
+                "param `world` = \"{world}\": the TACO simulator here is navworld; to score a model on a \
+                 dataset without a simulator use kind = \"taco-offline-eval\""
+            )
+            .into());
         }
         let s = TacoEvalConfig {
             rollouts: p.usize("rollouts", 108)?,
@@ -66,7 +70,12 @@ fn by_landmark(manifest: &taco_model::Manifest, fitted: &Fitted) -> Result<Learn
                 .iter()
                 .position(|s| *s == name)
                 .map(|k| fitted.policies[k].clone())
-                .ok_or_else(|| format!("the model has no sub-policy `{name}`; Nav-World needs landmark_0..landmark_3"))
+                .ok_or_else(|| {
+                    format!(
+                        "the model has no sub-policy `{name}`; Nav-World needs landmark_0..landmark_3 \
+                         (a model of another task: kind = \"taco-offline-eval\" scores it on held-out data)"
+                    )
+                })
         })
         .collect::<Result<Vec<_>, String>>()?;
     Ok(Learned::new(&ordered)?)
@@ -115,15 +124,7 @@ impl Stage for TacoEval {
     fn run(&self, ctx: &StageContext) -> Result<(), StageError> {
         let s = TacoEvalConfig::from_params(ctx.params)?;
         let model_dir = &ctx.deps[0];
-        let (manifest, policies) = taco_model::read(model_dir)?;
-        let method = Method::parse(&manifest.method)?;
-        let fitted = Fitted {
-            method,
-            policies,
-            aligner: taco_model::read_aligner(model_dir, &manifest)?,
-            state_dim: manifest.state_names.len(),
-            epoch_nll: Vec::new(),
-        };
+        let (manifest, fitted) = taco_model::read_fitted(model_dir)?;
         let alignment = match ctx.deps.get(1) {
             Some(dir) => {
                 let data = taco_data::load(dir, Some(&manifest.subtasks))?;

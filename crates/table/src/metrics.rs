@@ -33,6 +33,13 @@ impl Metrics {
         self
     }
 
+    /// An integer column with nulls: a count that is absent for some rows (not 0).
+    pub fn optional_int(mut self, name: &str, values: Vec<Option<i64>>) -> Metrics {
+        self.fields.push(Field::new(name, DataType::Int64, true));
+        self.columns.push(Arc::new(Int64Array::from(values)));
+        self
+    }
+
     pub fn float(mut self, name: &str, values: Vec<Option<f64>>) -> Metrics {
         self.fields.push(Field::new(name, DataType::Float64, true));
         self.columns.push(Arc::new(Float64Array::from(values)));
