@@ -25,6 +25,7 @@ mod rosbag2_corpus;
 mod social_recordings;
 mod synth_recordings;
 mod tables;
+mod taco_offline;
 mod taco_stages;
 mod tf_lookups;
 mod thesis_pipeline;
