@@ -85,6 +85,11 @@ pub fn requested_paths(map: &TrajectoryMap) -> HashMap<String, Vec<FieldPath>> {
             add(topic, &c.field.path);
         }
     }
+    if let Some(p) = &map.people {
+        for path in p.paths() {
+            add(&p.topic, &path);
+        }
+    }
     use super::map::{LabelSource, SketchSource, Split};
     if let Split::Marker(tf) = &map.split {
         add(&tf.topic, &tf.field);

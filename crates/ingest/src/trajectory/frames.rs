@@ -9,6 +9,7 @@ use super::collect::TopicSamples;
 use super::diagnose::{diagnose, UnitRange};
 use super::fieldpath::FieldPath;
 use super::map::{Align, LabelSource, SketchSource, Split, TopicField, TrajectoryMap};
+use super::people::PeopleTracks;
 use super::streams::{tf_struct, ColumnRef, Plan, Prepared, TopicStream};
 use super::tf::TfBuffer;
 use arrow::array::{Array, ArrayRef, AsArray, Float64Array, UInt32Array};
@@ -249,6 +250,18 @@ pub fn build(
         .iter()
         .map(|d| Prepared::new(d, topics, tf, rec, &|t| missing_topic(t, rec)))
         .collect::<Result<_, _>>()?;
+    // The tracker's people, per message, once per recording (the rates from tracks need the
+    // messages around each one, episode or not).
+    let people: Option<(usize, PeopleTracks)> = match (&map.people, plan.people) {
+        (Some(spec), Some(s)) => {
+            let samples = prepared[s]
+                .topic()
+                .map(|t| t.samples)
+                .ok_or_else(|| format!("{rec}: the people stream is not a topic (a bug in the map's plan)"))?;
+            Some((s, PeopleTracks::new(spec, samples, tf, rec)?))
+        }
+        _ => None,
+    };
     let units: Vec<_> = prepared.iter().map(Prepared::units).collect();
     if units.iter().all(Vec::is_empty) {
         return Err(format!(
@@ -328,7 +341,7 @@ pub fn build(
             continue;
         }
         // Picks per stream, per unit, relative to the unit's range.
-        let picks: Vec<Vec<Vec<Option<Pick>>>> = plan
+        let mut picks: Vec<Vec<Vec<Option<Pick>>>> = plan
             .streams
             .iter()
             .zip(&units)
@@ -345,6 +358,17 @@ pub fn build(
                 p
             })
             .collect();
+        if let Some((s, tracks)) = &people {
+            // A tracker message without a transform for its time is no sample: the frames that
+            // would take it are stale on the people topic.
+            let (stream, base) = (prepared[*s].topic(), ranges[*s][0].start);
+            for p in picks[*s][0].iter_mut() {
+                let row = (*p).zip(stream).map(|(p, t)| t.row(p.at_or_before() + base) as usize);
+                if row.is_some_and(|r| !tracks.usable(r)) {
+                    *p = None;
+                }
+            }
+        }
         let fresh: Vec<Vec<bool>> = picks
             .iter()
             .map(|ps| (0..grid.len()).map(|f| ps.iter().all(|p| p[f].is_some())).collect())
@@ -461,6 +485,14 @@ pub fn build(
                 }
             };
             columns.push(col);
+        }
+        if let (Some((s, tracks)), Some(spec)) = (&people, &map.people) {
+            let stream = prepared[*s].topic();
+            let rows: Vec<usize> = kept_picks[*s][0]
+                .iter()
+                .filter_map(|p| stream.map(|t| t.row(p.at_or_before()) as usize))
+                .collect();
+            columns.push(tracks.column(&rows, &spec.primary));
         }
         out.episodes.push(EpisodeFrames {
             label: episode_label(map, topics, span, file_labels(k), rec)?,

@@ -3,6 +3,7 @@
 
 use super::expr::{Expr, Func};
 use super::fieldpath::{normalize_name, FieldPath, Step};
+use super::people::{self, PeopleSpec};
 use std::path::{Path, PathBuf};
 
 /// Which time a sample is placed at.
@@ -155,6 +156,8 @@ pub struct TrajectoryMap {
     /// Topics the TF tree is read from (tf2_msgs/TFMessage); a topic whose name ends in
     /// `tf_static` holds static links.
     pub tf_topics: Vec<String>,
+    /// `[people]`: the tracker topic that makes `observation.people`.
+    pub people: Option<PeopleSpec>,
 }
 
 /// The fields a TF lookup has.
@@ -214,6 +217,7 @@ impl TrajectoryMap {
             "columns",
             "episode",
             "tf",
+            "people",
         ];
         if let Some(k) = t.keys().find(|k| !KEYS.contains(&k.as_str())) {
             return Err(err(format!("unknown key `{k}`; a map has {}", KEYS.join(", "))));
@@ -262,6 +266,14 @@ impl TrajectoryMap {
         let columns = extra_columns(t, defaults, &err)?;
         let tf_topics = tf_topics(t, &err)?;
         same_settings_per_source(&state, &action, &columns).map_err(err)?;
+        let people = t
+            .get("people")
+            .map(|v| PeopleSpec::from_value(v, max_staleness_ns))
+            .transpose()
+            .map_err(err)?;
+        if let Some(p) = &people {
+            people_apart(p, &state, &action, &columns).map_err(err)?;
+        }
         let episode = match t.get("episode") {
             None => toml::Table::new(),
             Some(toml::Value::Table(e)) => e.clone(),
@@ -338,7 +350,18 @@ impl TrajectoryMap {
             label,
             sketch,
             tf_topics,
+            people,
         })
+    }
+
+    /// The extra frames columns, in the order the frames hold them: `[columns]`, then the
+    /// people column of `[people]`.
+    pub fn column_names(&self) -> Vec<&str> {
+        let mut out: Vec<&str> = self.columns.iter().map(|c| c.name.as_str()).collect();
+        if self.people.is_some() {
+            out.push(people::COLUMN);
+        }
+        out
     }
 
     /// The TF lookups of the map, each once: (parent, child).
@@ -357,6 +380,11 @@ impl TrajectoryMap {
                 }
             }
         }
+        if let Some(l) = self.people.as_ref().and_then(PeopleSpec::lookup) {
+            if !out.contains(&l) {
+                out.push(l);
+            }
+        }
         out
     }
 
@@ -369,7 +397,8 @@ impl TrajectoryMap {
             .iter()
             .chain(&self.action)
             .filter_map(|p| p.source.topic())
-            .chain(self.columns.iter().filter_map(|c| c.source.topic()));
+            .chain(self.columns.iter().filter_map(|c| c.source.topic()))
+            .chain(self.people.iter().map(|p| p.topic.as_str()));
         for t in all {
             if !out.contains(&t) {
                 out.push(t);
@@ -423,7 +452,7 @@ fn seconds_ns(s: f64) -> i64 {
     (s * 1e9).round() as i64
 }
 
-fn staleness(v: &toml::Value, key: &str) -> Result<i64, String> {
+pub(super) fn staleness(v: &toml::Value, key: &str) -> Result<i64, String> {
     let s = match v {
         toml::Value::Integer(i) => *i as f64,
         toml::Value::Float(f) => *f,
@@ -613,6 +642,36 @@ fn same_settings_per_source(
     Ok(())
 }
 
+/// The `[people]` topic is read by that section alone (its stream is a list taken as-of), and
+/// it is the only source of `observation.people`.
+fn people_apart(
+    p: &PeopleSpec,
+    state: &[VectorPart],
+    action: &[VectorPart],
+    columns: &[ExtraColumn],
+) -> Result<(), String> {
+    if let Some(c) = columns.iter().find(|c| c.name == people::COLUMN) {
+        return Err(format!(
+            "`columns.\"{}\"` and [people] both make `{}`; keep one (the [people] section computes it from a tracker's positions)",
+            c.name,
+            people::COLUMN
+        ));
+    }
+    let elsewhere = state
+        .iter()
+        .map(|v| (&v.source, "state"))
+        .chain(action.iter().map(|v| (&v.source, "action")))
+        .chain(columns.iter().map(|c| (&c.source, "columns")))
+        .find(|(s, _)| s.topic() == Some(p.topic.as_str()));
+    if let Some((_, section)) = elsewhere {
+        return Err(format!(
+            "`{}` is the [people] topic and also read in [{section}]; a tracker topic is read by [people] only",
+            p.topic
+        ));
+    }
+    Ok(())
+}
+
 fn tf_topics(t: &toml::Table, err: &dyn Fn(String) -> MapError) -> Result<Vec<String>, MapError> {
     let shape = || err("`tf` must be a table: [tf] topics = [\"/tf\", \"/tf_static\"]".into());
     let Some(v) = t.get("tf") else {
@@ -798,6 +857,31 @@ sketch = ["go_red", "go_blue"]
         assert!(e.contains("observation.<name>"), "{e}");
         let e = bad("fps = 10\nfsp = 3\n");
         assert!(e.contains("unknown key `fsp`"), "{e}");
+    }
+
+    #[test]
+    fn a_people_section_adds_its_topic_lookup_and_column_and_stands_alone() {
+        let head =
+            "fps = 10\n[state]\n\"/odom\" = [\"twist.twist.linear.x\"]\n[action]\n\"/cmd_vel\" = [\"linear.x\"]\n";
+        let people = "[people]\ntopic = \"/people\"\nids = \"people[].name\"\nposition = \"people[].position\"\nframe = \"base_link\"\ntracker_frame = \"odom\"\n";
+        let m = TrajectoryMap::parse(&format!("{head}{people}"), Path::new("m.toml")).unwrap();
+        assert_eq!(m.frame_topics(), vec!["/odom", "/cmd_vel", "/people"]);
+        assert_eq!(m.lookups(), vec![("base_link", "odom")]);
+        assert_eq!(m.column_names(), vec!["observation.people"]);
+        assert!(m.all_topics().contains(&"/tf"), "the lookup reads the TF topics");
+        let bad = |text: String| {
+            TrajectoryMap::parse(&text, Path::new("m.toml"))
+                .unwrap_err()
+                .to_string()
+        };
+        let e = bad(format!(
+            "{head}[columns]\n\"observation.people\" = {{ topic = \"/people\", field = \"people\" }}\n{people}"
+        ));
+        assert!(e.contains("both make `observation.people`"), "{e}");
+        let e = bad(format!("{head}{people}").replace("\"/odom\"", "\"/people\""));
+        assert!(e.contains("also read in [state]"), "{e}");
+        let e = bad(format!("{head}[people]\ntopic = \"/people\"\n"));
+        assert!(e.starts_with("m.toml: ") && e.contains("needs `position`"), "{e}");
     }
 
     #[test]

@@ -15,6 +15,7 @@ mod expr;
 mod fieldpath;
 mod frames;
 pub mod map;
+pub mod people;
 mod rotation;
 mod streams;
 pub mod tf;
@@ -307,7 +308,8 @@ pub fn ingest_trajectories(
         ..Default::default()
     };
     let mut episodes: Vec<Episode> = Vec::new();
-    let mut column_parts: Vec<Vec<ArrayRef>> = vec![Vec::new(); map.columns.len()];
+    let column_names = map.column_names();
+    let mut column_parts: Vec<Vec<ArrayRef>> = vec![Vec::new(); column_names.len()];
     let mut topics: Vec<TopicStats> = Vec::new();
     let mut warnings = Vec::new();
     let mut dropped = 0;
@@ -361,10 +363,10 @@ pub fn ingest_trajectories(
     // One line per distinct warning (the header-less topics are the same in every recording).
     let mut seen = std::collections::HashSet::new();
     warnings.retain(|w| seen.insert(w.clone()));
-    for (c, parts) in map.columns.iter().zip(column_parts) {
+    for (name, parts) in column_names.iter().zip(column_parts) {
         frames
             .columns
-            .push(assemble_column(&c.name, parts).map_err(IngestError::Batch)?);
+            .push(assemble_column(name, parts).map_err(IngestError::Batch)?);
     }
     let mut summary = TrajectorySummary {
         frames_path: out.join("frames.parquet"),

@@ -58,6 +58,8 @@ pub struct Plan {
     pub state: Vec<(usize, usize)>,
     pub action: Vec<(usize, usize)>,
     pub columns: Vec<ColumnRef>,
+    /// The stream of the `[people]` tracker topic (its people array taken as-of).
+    pub people: Option<usize>,
 }
 
 impl Plan {
@@ -67,6 +69,7 @@ impl Plan {
             state: Vec::new(),
             action: Vec::new(),
             columns: Vec::new(),
+            people: None,
         };
         for (parts, vector) in [(&map.state, 0), (&map.action, 1)] {
             for part in parts {
@@ -102,6 +105,18 @@ impl Plan {
                 },
             };
             plan.columns.push(r);
+        }
+        if let Some(p) = &map.people {
+            // A list per frame: as-of whatever the map's align (the map refuses the topic in
+            // other sections, so this stream is the people section's own).
+            let array = Expr {
+                func: Func::Value,
+                path: p.array.clone(),
+                unwrap: false,
+            };
+            let s = plan.stream(&Source::Topic(p.topic.clone()), &array, Align::AsOf, p.max_staleness_ns);
+            plan.streams[s].fields = p.paths();
+            plan.people = Some(s);
         }
         plan
     }
@@ -358,6 +373,22 @@ impl<'a> TfStream<'a> {
     /// The dynamic links of the path (index into the path's steps).
     fn dynamic(&self) -> impl Iterator<Item = usize> + '_ {
         (0..self.links.len()).filter(|&k| !self.links[k].is_static)
+    }
+
+    /// The transform at each of `times` (sorted), every dynamic link interpolated between its
+    /// samples around the time as tf2 does; `None` where a link has no sample within
+    /// `max_staleness_ns` on either side.
+    pub fn at_times(&self, times: &[i64], max_staleness_ns: i64) -> Vec<Option<Transform>> {
+        let picks: Vec<Vec<Option<Pick>>> = self
+            .dynamic()
+            .map(|k| super::align::pick(&self.links[k].times, times, Align::Linear, max_staleness_ns))
+            .collect();
+        (0..times.len())
+            .map(|f| {
+                let at: Option<Vec<Pick>> = picks.iter().map(|p| p[f]).collect();
+                at.map(|at| self.at(&at))
+            })
+            .collect()
     }
 
     /// The transform at a frame, given the pick of each dynamic link (in `dynamic()` order).
