@@ -112,7 +112,7 @@ impl PeopleSpec {
             .ok_or_else(|| format!("[people] needs `topic`, the tracker's topic, e.g.\n{EXAMPLE}"))?
             .to_string();
         let position = text("position")?.ok_or_else(|| {
-            format!("[people] needs `position`, the people's positions, e.g. \"people[].position\" (people_msgs/People) or \"poses[].position\" (geometry_msgs/PoseArray)")
+            "[people] needs `position`, the people's positions, e.g. \"people[].position\" (people_msgs/People) or \"poses[].position\" (geometry_msgs/PoseArray)".to_string()
         })?;
         let (array, position) = element_path("position", position)?;
         let same_array = |key: &str| -> Result<Option<FieldPath>, String> {

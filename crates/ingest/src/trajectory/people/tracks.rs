@@ -200,8 +200,10 @@ impl PeopleTracks {
         for (r, t) in transforms.iter().enumerate() {
             let Some(t) = t else { continue };
             let mut here = Vec::new();
-            for e in offsets[r]..offsets[r + 1] {
-                let (Some(x), Some(y), Some(z)) = (position[0][e], position[1][e], position[2][e]) else {
+            let span = offsets[r]..offsets[r + 1];
+            let [xs, ys, zs] = [0, 1, 2].map(|k| &position[k][span.clone()]);
+            for (e, ((x, y), z)) in span.zip(xs.iter().zip(ys).zip(zs)) {
+                let (Some(x), Some(y), Some(z)) = (*x, *y, *z) else {
                     continue;
                 };
                 let p = t.rotation.rotate([x, y, z]);
