@@ -16,6 +16,7 @@ mod ingest_undecodable;
 mod irl_data_path;
 mod irlf_stages;
 mod mcap_conformance;
+mod people_tracks;
 mod pipeline_cache;
 mod pipeline_errors;
 mod python_peers;
