@@ -17,6 +17,7 @@ mod irl_data_path;
 mod irlf_stages;
 mod lerobot_export;
 mod mcap_conformance;
+mod people_tracks;
 mod pipeline_cache;
 mod pipeline_errors;
 mod python_peers;
