@@ -313,10 +313,13 @@ pub fn build(
             ));
             continue;
         }
-        let firsts = units
-            .iter()
-            .zip(&ranges)
-            .flat_map(|(us, rs)| us.iter().zip(rs).map(|(u, r)| (u.times[r.start], u.times[r.end - 1])));
+        // A latched stream (only `once` columns read it) starts the frames but does not end them.
+        let firsts = units.iter().zip(&ranges).zip(&plan.streams).flat_map(|((us, rs), d)| {
+            us.iter().zip(rs).map(|(u, r)| {
+                let last = if d.latched { i64::MAX } else { u.times[r.end - 1] };
+                (u.times[r.start], last)
+            })
+        });
         let (start, end) = firsts.fold((i64::MIN, i64::MAX), |(s, e), (a, b)| (s.max(a), e.min(b)));
         let grid = frame_grid(start, end, map.fps);
         if grid.is_empty() {
@@ -445,7 +448,10 @@ pub fn build(
                         what("its stream is a TF lookup, not a topic (a bug in the map's plan)".into())
                     })?;
                     let d = &plan.streams[stream];
-                    column_values(t, &d.fields[field], &kept_picks[stream][0], d.align).map_err(what)?
+                    let picks = &kept_picks[stream][0];
+                    // A `once` column: the first frame's pick only; the rest null.
+                    let picks = if c.once { &picks[..1] } else { &picks[..] };
+                    column_values(t, &d.fields[field], picks, d.align).map_err(what)?
                 }
                 ColumnRef::Number { stream, number } => {
                     Arc::new(Float64Array::from(numbers[stream][number].clone())) as ArrayRef
@@ -459,6 +465,11 @@ pub fn build(
                     timed(&mut tf_s, true, started);
                     c
                 }
+            };
+            let col = if c.once {
+                first_only(&col.slice(0, 1), frames.len()).map_err(what)?
+            } else {
+                col
             };
             columns.push(col);
         }
@@ -521,6 +532,12 @@ fn column_values(a: &TopicStream, field: &FieldPath, picks: &[Pick], align: Alig
     }
     let rows: UInt32Array = picks.iter().map(|p| Some(a.row(p.at_or_before()))).collect();
     arrow::compute::take(col.as_ref(), &rows, None).map_err(|e| e.to_string())
+}
+
+/// `first` (one value) at the first of `n` frames, null at the others.
+fn first_only(first: &ArrayRef, n: usize) -> Result<ArrayRef, String> {
+    let rows: UInt32Array = (0..n).map(|f| (f == 0).then_some(0)).collect();
+    arrow::compute::take(first.as_ref(), &rows, None).map_err(|e| e.to_string())
 }
 
 #[cfg(test)]
@@ -713,5 +730,41 @@ mod tests {
         );
         assert!(w.contains("`/amcl` made most frames stale (80 of 101"), "{w}");
         assert!(w.contains("1970-01-01T00:00:10.000Z"), "{w}");
+    }
+
+    /// A latched topic (one message, at the start) under `once = true`: the frames run on past
+    /// its only sample, and its value is at the first frame only; without `once` that one
+    /// sample would end the frames there.
+    #[test]
+    fn a_once_column_is_at_the_first_frame_only_and_does_not_end_the_frames() {
+        let map = |once: &str| {
+            TrajectoryMap::parse(
+                &format!("fps = 10\nmax_staleness = 0.15\n[state]\n\"/x\" = [\"data\"]\n[action]\n\"/cmd\" = [\"data\"]\n[columns]\n\"observation.map\" = {{ topic = \"/map\", field = \"data\"{once} }}\n"),
+                Path::new("m.toml"),
+            )
+            .unwrap()
+        };
+        let times: Vec<i64> = (0..6).map(|i| i * 100 * MS).collect();
+        let mut topics = HashMap::new();
+        for t in ["/x", "/cmd"] {
+            topics.insert(
+                t.to_string(),
+                samples(t, &scalar(vec![1.0; 6]), times.clone(), &["data"]),
+            );
+        }
+        topics.insert(
+            "/map".to_string(),
+            samples("/map", &scalar(vec![42.0]), vec![0], &["data"]),
+        );
+        let out = build(&map(", once = true"), &topics, None, "r", &|_| None).unwrap();
+        let e = &out.episodes[0];
+        assert_eq!(e.frame_index, (0..6).collect::<Vec<_>>());
+        let col = e.columns[0].as_primitive::<Float64Type>();
+        assert_eq!(
+            col.iter().collect::<Vec<_>>(),
+            vec![Some(42.0), None, None, None, None, None]
+        );
+        let plain = build(&map(""), &topics, None, "r", &|_| None).unwrap();
+        assert_eq!(plain.episodes[0].frame_index, vec![0]);
     }
 }

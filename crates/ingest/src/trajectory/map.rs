@@ -108,7 +108,15 @@ pub struct ExtraColumn {
     pub field: Expr,
     pub align: Align,
     pub max_staleness_ns: i64,
+    /// `once = true`: the value only at each episode's first frame, null at the others. For a
+    /// latched topic (a map, published once as a recording starts) that would otherwise be
+    /// copied into every frame; its samples never go stale unless `max_staleness` says so, and
+    /// it does not end the frames (they run on past its last sample).
+    pub once: bool,
 }
+
+/// The staleness of a `once` column's topic without its own `max_staleness`: never stale.
+pub const LATCHED_STALENESS_NS: i64 = i64::MAX / 4;
 
 #[derive(Debug, Clone, PartialEq)]
 pub enum Split {
@@ -690,12 +698,12 @@ fn extra_columns(t: &toml::Table, d: Defaults, err: &dyn Fn(String) -> MapError)
         let at = format!("columns.\"{name}\"");
         let shape = || {
             err(format!(
-                "`{at}` must be {{ topic = \"/topic\", field = \"path.to.field\" }} (optionally with max_staleness and align), or a TF lookup {{ topic = \"tf(odom, base_link)\", field = \"translation.x\" }}"
+                "`{at}` must be {{ topic = \"/topic\", field = \"path.to.field\" }} (optionally with max_staleness, align and once = true), or a TF lookup {{ topic = \"tf(odom, base_link)\", field = \"translation.x\" }}"
             ))
         };
         let c = v.as_table().ok_or_else(shape)?;
         if c.keys()
-            .any(|k| !["topic", "field", "max_staleness", "align"].contains(&k.as_str()))
+            .any(|k| !["topic", "field", "max_staleness", "align", "once"].contains(&k.as_str()))
         {
             return Err(shape());
         }
@@ -706,7 +714,21 @@ fn extra_columns(t: &toml::Table, d: Defaults, err: &dyn Fn(String) -> MapError)
         if matches!(source, Source::Tf { .. }) {
             check_tf_field(&field, true).map_err(|m| err(format!("`{at}`: {m}")))?;
         }
-        let (align, max_staleness_ns) = settings(c, &at, d).map_err(err)?;
+        let once = match c.get("once") {
+            None => false,
+            Some(toml::Value::Boolean(b)) => *b,
+            Some(_) => return Err(err(format!("`{at}.once` must be true or false"))),
+        };
+        if once && matches!(source, Source::Tf { .. }) {
+            return Err(err(format!(
+                "`{at}`: once = true is for a latched topic (a map); a TF lookup changes along the episode"
+            )));
+        }
+        let latched = Defaults {
+            max_staleness_ns: LATCHED_STALENESS_NS,
+            ..d
+        };
+        let (align, max_staleness_ns) = settings(c, &at, if once { latched } else { d }).map_err(err)?;
         out.push(ExtraColumn {
             name: name.clone(),
             topic: topic.to_string(),
@@ -714,6 +736,7 @@ fn extra_columns(t: &toml::Table, d: Defaults, err: &dyn Fn(String) -> MapError)
             field,
             align,
             max_staleness_ns,
+            once,
         });
     }
     Ok(out)

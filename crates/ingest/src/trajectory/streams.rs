@@ -37,6 +37,9 @@ pub struct StreamDef {
     pub numbers: Vec<Expr>,
     /// Fields taken as they are into extra columns.
     pub fields: Vec<FieldPath>,
+    /// Only `once = true` columns read it (a latched topic): its last sample does not end the
+    /// episode's frames.
+    pub latched: bool,
 }
 
 /// Where an extra column comes from.
@@ -48,6 +51,16 @@ pub enum ColumnRef {
     Number { stream: usize, number: usize },
     /// A lookup's translation (x, y, z) or rotation (x, y, z, w) as a struct.
     TfStruct { stream: usize, rotation: bool },
+}
+
+impl ColumnRef {
+    pub fn stream(&self) -> usize {
+        match *self {
+            ColumnRef::Field { stream, .. } | ColumnRef::Number { stream, .. } | ColumnRef::TfStruct { stream, .. } => {
+                stream
+            }
+        }
+    }
 }
 
 /// The streams of a map and where each vector element and column takes its value.
@@ -103,6 +116,17 @@ impl Plan {
             };
             plan.columns.push(r);
         }
+        for (i, s) in plan.streams.iter_mut().enumerate() {
+            let in_vectors = plan.state.iter().chain(&plan.action).any(|&(st, _)| st == i);
+            let once: Vec<bool> = map
+                .columns
+                .iter()
+                .zip(&plan.columns)
+                .filter(|(_, r)| r.stream() == i)
+                .map(|(c, _)| c.once)
+                .collect();
+            s.latched = !in_vectors && !once.is_empty() && once.iter().all(|&o| o);
+        }
         plan
     }
 
@@ -130,6 +154,7 @@ impl Plan {
             max_staleness_ns,
             numbers: Vec::new(),
             fields: Vec::new(),
+            latched: false,
         });
         self.streams.len() - 1
     }
