@@ -1,10 +1,14 @@
 //! The obstacle map: a rectangular room with disc and box obstacles, inflated by the robot's
-//! radius. Analytic shapes rather than an occupancy grid, because the obstacle feature needs
-//! the distance to the nearest obstacle at every integration step of every steered edge, and
-//! here that is a handful of closed-form distances.
+//! radius, or a recorded occupancy grid. The obstacle feature needs the distance to the nearest
+//! obstacle at every integration step of every steered edge: for shapes (simulated scenes) that
+//! is a handful of closed-form distances; for a grid it is a lookup in its distance transform,
+//! computed once per scene (`occupancy`). A map without a grid runs exactly the closed forms it
+//! always did.
 
+use super::occupancy::DistanceGrid;
 use super::pose::Pose;
 use crate::{AlgoError, Result};
+use std::sync::Arc;
 
 /// An axis-aligned rectangle [x0, x1] × [y0, y1].
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -52,6 +56,8 @@ pub struct ObstacleMap {
     /// The robot's radius: a pose is free when its centre is at least this far from every
     /// obstacle and wall.
     pub clearance: f64,
+    /// Occupied cells of a recorded map, as distances (shared: scenes are cloned per split).
+    pub grid: Option<Arc<DistanceGrid>>,
 }
 
 impl ObstacleMap {
@@ -77,6 +83,16 @@ impl ObstacleMap {
             discs,
             boxes,
             clearance,
+            grid: None,
+        })
+    }
+
+    /// A recorded map: the grid's occupied cells are the obstacles, its extent the room.
+    pub fn from_grid(grid: DistanceGrid, clearance: f64) -> Result<ObstacleMap> {
+        let map = ObstacleMap::new(grid.extent(), Vec::new(), Vec::new(), clearance)?;
+        Ok(ObstacleMap {
+            grid: Some(Arc::new(grid)),
+            ..map
         })
     }
 
@@ -88,7 +104,10 @@ impl ObstacleMap {
     /// Distance from (x, y) to the nearest obstacle surface (walls excluded: they bound the
     /// room, they are not what the obstacle feature is about); 0 inside one, +∞ with none.
     pub fn obstacle_distance(&self, x: f64, y: f64) -> f64 {
-        let mut nearest = f64::INFINITY;
+        let mut nearest = match &self.grid {
+            Some(g) => g.distance(x, y),
+            None => f64::INFINITY,
+        };
         for d in &self.discs {
             let (dx, dy) = (x - d.x, y - d.y);
             nearest = nearest.min(((dx * dx + dy * dy).sqrt() - d.r).max(0.0));

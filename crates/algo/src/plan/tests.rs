@@ -275,3 +275,45 @@ fn astar_equals_brute_force_dijkstra_on_small_grids() {
         }
     }
 }
+
+/// A box drawn into an occupancy grid and the same box as a shape: the grid's distances agree
+/// with the closed form to within a cell, and RRT* around it stays clear of its cells.
+#[test]
+fn a_grid_map_agrees_with_the_same_box_as_a_shape_and_is_planned_around() {
+    let (res, w, h) = (0.1, 100, 100);
+    let mut cells = vec![0i64; w * h];
+    // Cells 40..60 × 20..80: the box [4, 6] × [2, 8].
+    for j in 20..80 {
+        for i in 40..60 {
+            cells[j * w + i] = 100;
+        }
+    }
+    let grid = DistanceGrid::from_occupancy(0.0, 0.0, res, w, h, &cells, Unknown::Occupied).unwrap();
+    let on_grid = ObstacleMap::from_grid(grid, 0.2).unwrap();
+    assert_eq!(on_grid.bounds, room());
+    let shape = Rect {
+        x0: 4.0,
+        y0: 2.0,
+        x1: 6.0,
+        y1: 8.0,
+    };
+    let analytic = ObstacleMap::new(room(), vec![], vec![shape], 0.2).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    for _ in 0..2000 {
+        let (x, y) = (rng.random_range(0.05..9.95), rng.random_range(0.05..9.95));
+        let (a, b) = (on_grid.obstacle_distance(x, y), analytic.obstacle_distance(x, y));
+        assert!((a - b).abs() <= res, "({x}, {y}): grid {a}, shape {b}");
+    }
+    let p = Problem {
+        start: Pose::new(1.0, 5.0, 0.0),
+        goal: Pose::new(9.0, 5.0, 0.0),
+        goal_radius: 0.3,
+        ..length_problem(&on_grid, Robot::Holonomic)
+    };
+    let (tree, _) = rrt_star(&p, params(&on_grid, p.robot, 1500, 3), planar_length, |l: &f64| *l).unwrap();
+    let goal = tree.best_in_goal(&p.goal, p.goal_radius).expect("reaches the goal");
+    let path = tree.dense_path(&p.steer, goal).unwrap();
+    assert!(on_grid.path_is_free(&path));
+    // Around the box, not through it: longer than the straight 8 m.
+    assert!(planar_length(&path) > 8.5);
+}
