@@ -7,7 +7,10 @@
 //! - [`margin`]: the loss L_i of loss-augmented planning.
 //! - [`planner`]: the planners per scene (cached RRT*, fresh RRT*, grid A*).
 //! - [`mod@learn`]: RLT*, RLT*-NC and MMP (Alg 4, eq 4.11).
+//! - [`compare`]: distances between a planned and a demonstrated path (recorded data has no
+//!   ground-truth cost to score with).
 
+pub mod compare;
 pub(crate) mod features;
 pub(crate) mod learn;
 mod margin;
