@@ -108,7 +108,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         &|r| {
             println!(
                 "  {} split {}: learn {:.1} s, cost difference {:.3} (initial {:.3})",
-                r.method, r.split, r.learn_seconds, r.cost_diff, r.initial_cost_diff
+                r.method,
+                r.split,
+                r.learn_seconds,
+                r.cost_diff.unwrap_or(f64::NAN),
+                r.initial_cost_diff.unwrap_or(f64::NAN)
             )
         },
         &lfdpipe::clock::wall_seconds(),
@@ -121,8 +125,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             "{:7} learn {:8.1} s   cost difference {:.3}   initial {:.3}",
             s.method.name(),
             t,
-            mean(&rows, |r| r.cost_diff),
-            mean(&rows, |r| r.initial_cost_diff)
+            mean(&rows, |r| r.cost_diff.unwrap_or(f64::NAN)),
+            mean(&rows, |r| r.initial_cost_diff.unwrap_or(f64::NAN))
         );
         seconds.push((s.method, t));
     }

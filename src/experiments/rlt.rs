@@ -4,12 +4,18 @@
 //! the shortest-path cost, and is scored on the test split by the cost difference of eq 4.15
 //! between the paths it plans there and the demonstrations, under the ground truth; the
 //! initial cost's cost difference and the learning time come with it.
+//!
+//! Recorded demonstrations have no ground truth (`scenario` None): there the scores are how
+//! close the planned paths come to the demonstrated ones (mean closest-point and final-point
+//! distances) and how much more the demonstration costs than the planned path under the learned
+//! cost; these are computed for simulated data too.
 
 use super::error::{ExperimentError, Result};
 use lfdpipe_algo::plan::{Pose, Robot};
+use lfdpipe_algo::rlt::compare::{final_point_distance, mean_closest_point_distance};
 use lfdpipe_algo::rlt::dot;
 use lfdpipe_algo::rlt::{cost_difference, learn, Config, Demo, Method, PlannerConfig, Social, K};
-use lfdpipe_algo::rlt::{tree_seed, Prepared};
+use lfdpipe_algo::rlt::{path_features, tree_seed, Prepared};
 use lfdpipe_sim::socialnav::{w_gt, Scenario};
 use rand::seq::SliceRandom;
 use rayon::prelude::*;
@@ -25,7 +31,8 @@ pub struct Setting {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Protocol {
     pub robot: Robot,
-    pub scenario: Scenario,
+    /// The ground truth the demonstrations were made under; None for recorded data.
+    pub scenario: Option<Scenario>,
     pub train: usize,
     pub splits: usize,
     pub settings: Vec<Setting>,
@@ -42,7 +49,7 @@ impl Protocol {
     pub fn holonomic(scenario: Scenario, settings: Vec<Setting>) -> Protocol {
         Protocol {
             robot: Robot::Holonomic,
-            scenario,
+            scenario: Some(scenario),
             train: 10,
             splits: 7,
             settings,
@@ -98,13 +105,54 @@ pub struct Row {
     pub scenario: String,
     pub split: usize,
     pub budget: f64,
-    /// Mean over the test demonstrations of Q(ρ, ρ_i, w_gt) (eq 4.15) under the learned w.
-    pub cost_diff: f64,
+    /// Mean over the test demonstrations of Q(ρ, ρ_i, w_gt) (eq 4.15) under the learned w
+    /// (None without a ground truth).
+    pub cost_diff: Option<f64>,
     /// The same under the initial (shortest-path) w.
-    pub initial_cost_diff: f64,
+    pub initial_cost_diff: Option<f64>,
+    /// Means over the test demonstrations of the paths planned under the learned w.
+    pub learned: PathScores,
+    /// The same under the initial w.
+    pub initial: PathScores,
     /// Wall time of learning (caching included), seconds.
     pub learn_seconds: f64,
     pub weights: [f64; K],
+}
+
+/// How a planned path compares with its demonstration (means over a split, in a [`Row`]).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct PathScores {
+    /// Mean over the demonstration's points of the distance to the planned path (m).
+    pub closest_point_distance: f64,
+    /// Distance between the two paths' last points (m).
+    pub final_point_distance: f64,
+    /// wᵀF(demonstration) − wᵀF(planned) under the learned w (S1 features): ≤ 0 when the
+    /// learned cost prefers the demonstration to the path.
+    pub cost_gap: f64,
+}
+
+impl PathScores {
+    fn of(demo: &Demo, planned: &[Pose], learned: &[f64; K]) -> PathScores {
+        let cost = |path: &[Pose]| dot(learned, &path_features(&demo.scene, Social::S1, path));
+        PathScores {
+            closest_point_distance: mean_closest_point_distance(&demo.path, planned),
+            final_point_distance: final_point_distance(&demo.path, planned),
+            cost_gap: cost(&demo.path) - cost(planned),
+        }
+    }
+
+    fn mean(all: &[PathScores]) -> PathScores {
+        PathScores {
+            closest_point_distance: mean(all.iter().map(|s| s.closest_point_distance)),
+            final_point_distance: mean(all.iter().map(|s| s.final_point_distance)),
+            cost_gap: mean(all.iter().map(|s| s.cost_gap)),
+        }
+    }
+}
+
+/// The name of a protocol's ground truth in tables: its scenario, or `recorded` (none).
+pub fn scenario_name(s: Option<Scenario>) -> &'static str {
+    s.map_or("recorded", |s| s.name())
 }
 
 /// The inner product of successive subgradients (thesis Fig 4.3).
@@ -146,9 +194,9 @@ pub struct TestPath {
     pub demo: usize,
     pub learned: Vec<Pose>,
     pub initial: Vec<Pose>,
-    /// Q(ρ, ρ_i, w_gt) of eq 4.15 for each.
-    pub cost_diff: f64,
-    pub initial_cost_diff: f64,
+    /// Q(ρ, ρ_i, w_gt) of eq 4.15 for each (None without a ground truth).
+    pub cost_diff: Option<f64>,
+    pub initial_cost_diff: Option<f64>,
 }
 
 /// What one (setting, split) gives: its row, its gradient inner products, its test paths.
@@ -183,17 +231,17 @@ pub fn test_planners(demos: &[Demo], p: &Protocol, s: &Setting, which: &[usize])
         .collect()
 }
 
-/// Each test demonstration planned under w, with its cost difference.
+/// Each test demonstration planned under w, with its cost difference under the ground truth
+/// (features `gt`), when there is one.
 fn plan_tests(
     demos: &[Demo],
     test: &[usize],
     planners: &[Option<Prepared>],
     cfg: &PlannerConfig,
     w: &[f64; K],
-    gt: Social,
+    gt: Option<Social>,
     seed: u64,
-) -> Result<Vec<(Vec<Pose>, f64)>> {
-    let w_true = w_gt(gt);
+) -> Result<Vec<(Vec<Pose>, Option<f64>)>> {
     test.par_iter()
         .map(|&i| {
             let d = &demos[i];
@@ -202,7 +250,7 @@ fn plan_tests(
                 .and_then(Option::as_ref)
                 .ok_or_else(|| ExperimentError::input(format!("no test planner for demonstration {i}")))?;
             let planned = planner.plan(cfg, &d.scene, Social::S1, None, tree_seed(seed, i, 0), w, 0.0)?;
-            let q = cost_difference(&w_true, gt, &d.scene, &planned.path, &d.path);
+            let q = gt.map(|gt| cost_difference(&w_gt(gt), gt, &d.scene, &planned.path, &d.path));
             Ok((planned.path, q))
         })
         .collect()
@@ -235,7 +283,7 @@ pub fn run_split(
             p.train
         )));
     }
-    let gt = p.scenario.ground_truth_social();
+    let gt = p.scenario.map(|s| s.ground_truth_social());
     let planner = p.planner(s)?;
     let mut cfg = Config::new(s.method, planner);
     cfg.iterations = p.iterations;
@@ -259,14 +307,28 @@ pub fn run_split(
     let seed = eval_seed(p);
     let after = plan_tests(demos, &test, planners, &planner, &learned.weights, gt, seed)?;
     let before = plan_tests(demos, &test, planners, &planner, &cfg.initial, gt, seed)?;
+    let scores = |planned: &[(Vec<Pose>, Option<f64>)]| {
+        let each: Vec<PathScores> = test
+            .iter()
+            .zip(planned)
+            .map(|(&i, (path, _))| PathScores::of(&demos[i], path, &learned.weights))
+            .collect();
+        PathScores::mean(&each)
+    };
+    let cost_diff = |planned: &[(Vec<Pose>, Option<f64>)]| -> Option<f64> {
+        let qs: Option<Vec<f64>> = planned.iter().map(|(_, q)| *q).collect();
+        qs.map(|qs| mean(qs.into_iter()))
+    };
     let row = Row {
         method: s.method.name().to_string(),
         robot: robot_name(p.robot).to_string(),
-        scenario: p.scenario.name().to_string(),
+        scenario: scenario_name(p.scenario).to_string(),
         split,
         budget: s.budget,
-        cost_diff: mean(after.iter().map(|(_, q)| *q)),
-        initial_cost_diff: mean(before.iter().map(|(_, q)| *q)),
+        cost_diff: cost_diff(&after),
+        initial_cost_diff: cost_diff(&before),
+        learned: scores(&after),
+        initial: scores(&before),
         learn_seconds,
         weights: learned.weights,
     };
@@ -275,7 +337,7 @@ pub fn run_split(
         .enumerate()
         .map(|(k, g)| GradientRow {
             method: s.method.name().to_string(),
-            scenario: p.scenario.name().to_string(),
+            scenario: scenario_name(p.scenario).to_string(),
             split,
             budget: s.budget,
             iteration: k + 1,
@@ -378,6 +440,8 @@ mod tests {
         let rho = spearman(&row.weights, &truth);
         assert_eq!(r.gradients.len(), p.iterations - 1);
         assert!(rho > 0.5, "Spearman {rho}");
-        assert!(row.cost_diff < row.initial_cost_diff);
+        assert!(row.cost_diff.unwrap() < row.initial_cost_diff.unwrap());
+        // It plans closer to the demonstrations, too.
+        assert!(row.learned.closest_point_distance < row.initial.closest_point_distance);
     }
 }

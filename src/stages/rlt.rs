@@ -1,21 +1,27 @@
 //! `kind = "rlt"`: learns a planner's cost function from an ingested social-navigation
-//! dataset (the dep: frames.parquet + episodes.parquet of `lfdpipe synth socialnav-*`
-//! recordings) with one method at one planning budget, over `splits` random train/test
-//! partitions (`experiments::rlt::run_split`). Outs, in order:
+//! dataset (the dep: frames.parquet + episodes.parquet, of `lfdpipe synth socialnav-*`
+//! recordings or of a robot's own) with one method at one planning budget, over `splits`
+//! random train/test partitions (`experiments::rlt::run_split`). Outs, in order:
 //! 1. weights: method, run, feature, weight (the learned w over the learner's features S1);
 //! 2. paths: the test split's demonstrated, learned and initial (shortest-path) paths —
 //!    method, run, episode_index, path, step, x, y, theta;
 //! 3. metrics: method, robot, task, scenario, split = "test", run, budget, cost_diff,
-//!    initial_cost_diff, learn_seconds (cost differences of eq 4.15, means over the test split).
+//!    initial_cost_diff (cost differences of eq 4.15; null without a scenario),
+//!    closest_point_distance, final_point_distance, cost_gap and their initial_* twins (the
+//!    paths planned under the learned and the initial weights against the demonstrations),
+//!    learn_seconds; means over the test split.
 //!
 //! `scenario` says which ground truth scores the paths (w_gt and the features the
-//! demonstrator used); it must be the one the recordings were made under.
+//! demonstrator used); it must be the one the recordings were made under. Recorded data has
+//! none: leave it out, and the path distances are the scores. The scene's columns are params
+//! (`data::rlt::SceneColumns`); their defaults are the synth recordings'.
 
 use super::params::Params;
 use super::rlt_experiment::{DELTA, ITERATIONS, LAMBDA, MARGIN_RADIUS, MARGIN_SCALE};
-use crate::data::rlt as rlt_data;
-use crate::experiments::rlt::{robot_name, run_split, split_indices, test_planners, Protocol, Setting, SplitOutcome};
-use lfdpipe_algo::plan::Pose;
+use crate::data::rlt::{self as rlt_data, ObstacleColumns, SceneColumns};
+use crate::experiments::rlt::{robot_name, run_split, scenario_name, split_indices, test_planners};
+use crate::experiments::rlt::{Protocol, Setting, SplitOutcome};
+use lfdpipe_algo::plan::{Pose, Unknown};
 use lfdpipe_algo::rlt::{feature_names, Method, Social};
 use lfdpipe_pipeline::{KindDoc, ParamDecl, ParamDefault as D, ParamType as T, StageResultExt};
 use lfdpipe_pipeline::{Stage, StageContext, StageError, StageSpec};
@@ -29,7 +35,7 @@ pub struct Rlt;
 const PARAMS: &[ParamDecl] = &[
     ParamDecl::new("method", T::Text, D::Required, "rlt (RLT*), rlt-nc (RLT*-NC) or mmp"),
     ParamDecl::new("robot", T::Text, D::Value("\"holonomic\""), "holonomic or unicycle (mmp needs holonomic)"),
-    ParamDecl::new("scenario", T::Text, D::Required, "the ground truth that scores the paths, the recordings': unknown-weights or unknown-weights-and-features"),
+    ParamDecl::new("scenario", T::Text, D::Unset, "the ground truth that scores the paths (cost_diff), the synth recordings': unknown-weights or unknown-weights-and-features; unset for recorded data (scored by path distances only)"),
     ParamDecl::new("budget", T::Number, D::Described("1000; mmp: 0.2"), "RRT* vertices (a whole number ≥ 1) for rlt and rlt-nc; the grid resolution in m (> 0) for mmp"),
     ParamDecl::new("train", T::Int, D::Value("10"), "demonstrations learnt from per split; the rest are tested on"),
     ParamDecl::new("splits", T::Int, D::Value("1"), "random train/test partitions, at least 1"),
@@ -39,12 +45,61 @@ const PARAMS: &[ParamDecl] = &[
     MARGIN_SCALE,
     MARGIN_RADIUS,
     ParamDecl::new("seed", T::Int, D::Value("0"), "seeds the splits and the planners' trees"),
+    ParamDecl::new("people_column", T::Text, D::Value("\"observation.people_poses\""), "frame column of the people: a list of poses (a PoseArray's `poses`) or of tracked people (elements with a `pose`, or a `position` and a `velocity`)"),
+    ParamDecl::new("goal_column", T::Text, D::Value("\"observation.goal\""), "frame column of the goal: a pose, or a message with one (a PoseStamped)"),
+    ParamDecl::new("grid_column", T::Text, D::Unset, "frame column of a nav_msgs/OccupancyGrid's `data` (ingest it with once = true): the obstacles are its occupied cells (≥ 50), the room its extent; unset: the synth recordings' room and discs"),
+    ParamDecl::new("grid_info_column", T::Text, D::Unset, "frame column of the same grid's `info` (resolution, width, height, origin); needed with grid_column"),
+    ParamDecl::new("grid_unknown", T::Text, D::Value("\"occupied\""), "how the grid's unknown cells (−1) count: occupied or free"),
+    ParamDecl::new("clearance", T::Number, D::Described("the observation.clearance column"), "the robot's radius (m, ≥ 0): a pose collides when it is closer than this to an obstacle or the room's edge"),
 ];
 
 #[derive(Debug)]
 pub(super) struct RltConfig {
     protocol: Protocol,
     setting: Setting,
+    scene: SceneColumns,
+}
+
+/// The scene columns the params name.
+fn scene_columns(p: &Params) -> Result<SceneColumns, StageError> {
+    let d = SceneColumns::default();
+    let grid = p
+        .has("grid_column")
+        .then(|| p.string("grid_column", None))
+        .transpose()?;
+    let info = p
+        .has("grid_info_column")
+        .then(|| p.string("grid_info_column", None))
+        .transpose()?;
+    let unknown = match p.string("grid_unknown", Some("occupied"))?.as_str() {
+        "occupied" => Unknown::Occupied,
+        "free" => Unknown::Free,
+        other => {
+            return Err(format!("param `grid_unknown` = \"{other}\": unknown cells count as occupied or free").into())
+        }
+    };
+    let obstacles = match (grid, info) {
+        (None, None) => ObstacleColumns::Discs,
+        (Some(data), Some(info)) => ObstacleColumns::Grid { info, data, unknown },
+        (Some(_), None) => return Err(
+            "param `grid_column` needs `grid_info_column` too: the column of the same OccupancyGrid's `info` (its resolution, size and origin)".into(),
+        ),
+        (None, Some(_)) => return Err("param `grid_info_column` needs `grid_column` too: the column of the OccupancyGrid's `data`".into()),
+    };
+    let clearance = p.has("clearance").then(|| p.f64("clearance", 0.0)).transpose()?;
+    if clearance.is_some_and(|c| !(c >= 0.0 && c.is_finite())) {
+        return Err(format!(
+            "param `clearance` = {}: the robot's radius in metres, ≥ 0",
+            clearance.unwrap_or_default()
+        )
+        .into());
+    }
+    Ok(SceneColumns {
+        people: p.string("people_column", Some(&d.people))?,
+        goal: p.string("goal_column", Some(&d.goal))?,
+        obstacles,
+        clearance,
+    })
 }
 
 impl RltConfig {
@@ -61,7 +116,11 @@ impl RltConfig {
                 "method `mmp` plans on a grid without motion constraints: it needs robot = \"holonomic\"".into(),
             );
         }
-        let scenario = Scenario::parse(&p.string("scenario", None)?).map_err(|e| format!("param `scenario`: {e}"))?;
+        let scenario = if p.has("scenario") {
+            Some(Scenario::parse(&p.string("scenario", None)?).map_err(|e| format!("param `scenario`: {e}"))?)
+        } else {
+            None
+        };
         let default_budget = if method == Method::Mmp { 0.2 } else { 1000.0 };
         let budget = p.f64("budget", default_budget)?;
         let budget_ok = match method {
@@ -74,7 +133,7 @@ impl RltConfig {
         )
         .into());
         }
-        let d = Protocol::holonomic(scenario, Vec::new());
+        let d = Protocol::holonomic(Scenario::UnknownWeights, Vec::new());
         let protocol = Protocol {
             robot,
             scenario,
@@ -94,6 +153,7 @@ impl RltConfig {
         Ok(RltConfig {
             setting: Setting { method, budget },
             protocol,
+            scene: scene_columns(&p)?,
         })
     }
 }
@@ -147,10 +207,29 @@ fn metrics_table(outcomes: &[SplitOutcome], p: &Protocol, skipped: usize) -> Met
         "margin_scale": p.margin_scale, "margin_radius": p.margin_radius, "seed": p.seed,
         "skipped_episodes": skipped,
         "budget": "RRT* vertices (rlt, rlt-nc) or grid resolution in metres (mmp)",
-        "cost_diff": "mean over the test split of w_gtᵀ(F_gt(planned) − F_gt(demonstrated)), thesis eq 4.15",
+        "cost_diff": "mean over the test split of w_gtᵀ(F_gt(planned) − F_gt(demonstrated)), thesis eq 4.15 (null without a scenario)",
+        "closest_point_distance": "mean over the test split of the mean distance (m) from the demonstration's points to the planned path",
+        "final_point_distance": "mean over the test split of the distance (m) between the demonstration's and the planned path's last points",
+        "cost_gap": "mean over the test split of w_learnedᵀ(F(demonstrated) − F(planned))",
+        "initial_": "the same for the path planned under the initial (shortest-path) weights",
     })
     .to_string();
-    Metrics::new()
+    let scores = |name: &str, f: fn(&crate::experiments::rlt::PathScores) -> f64, initial: bool| {
+        let v = rows
+            .iter()
+            .map(|r| Some(f(if initial { &r.initial } else { &r.learned })))
+            .collect();
+        (name.to_string(), v)
+    };
+    let path_columns = [
+        scores("closest_point_distance", |s| s.closest_point_distance, false),
+        scores("initial_closest_point_distance", |s| s.closest_point_distance, true),
+        scores("final_point_distance", |s| s.final_point_distance, false),
+        scores("initial_final_point_distance", |s| s.final_point_distance, true),
+        scores("cost_gap", |s| s.cost_gap, false),
+        scores("initial_cost_gap", |s| s.cost_gap, true),
+    ];
+    let table = Metrics::new()
         .text("method", rows.iter().map(|r| r.method.clone()).collect())
         .text("robot", rows.iter().map(|r| r.robot.clone()).collect())
         .text("task", rows.iter().map(|_| "socialnav".to_string()).collect())
@@ -158,11 +237,12 @@ fn metrics_table(outcomes: &[SplitOutcome], p: &Protocol, skipped: usize) -> Met
         .text("split", rows.iter().map(|_| "test".to_string()).collect())
         .int("run", rows.iter().map(|r| r.split as i64).collect())
         .float("budget", rows.iter().map(|r| Some(r.budget)).collect())
-        .float("cost_diff", rows.iter().map(|r| Some(r.cost_diff)).collect())
-        .float(
-            "initial_cost_diff",
-            rows.iter().map(|r| Some(r.initial_cost_diff)).collect(),
-        )
+        .float("cost_diff", rows.iter().map(|r| r.cost_diff).collect())
+        .float("initial_cost_diff", rows.iter().map(|r| r.initial_cost_diff).collect());
+    let table = path_columns
+        .into_iter()
+        .fold(table, |t, (name, values)| t.float(&name, values));
+    table
         .float("learn_seconds", rows.iter().map(|r| Some(r.learn_seconds)).collect())
         .meta("protocol", meta)
 }
@@ -172,7 +252,8 @@ impl Stage for Rlt {
         "rlt"
     }
     fn version(&self) -> u32 {
-        1
+        // 2: the path distance and cost gap columns; the scene's columns as params.
+        2
     }
     fn summary(&self) -> &'static str {
         "RLT* / RLT*-NC / MMP on an ingested social-navigation dataset (params method, robot, scenario, budget, train, splits, …) → weights, test paths and metrics (.parquet)"
@@ -183,7 +264,7 @@ impl Stage for Rlt {
     }
     fn doc(&self) -> KindDoc {
         KindDoc {
-            deps: "one ingested social-navigation dataset directory (frames.parquet + episodes.parquet of `lfdpipe synth socialnav-*` recordings)",
+            deps: "one ingested social-navigation dataset directory (frames.parquet + episodes.parquet: `lfdpipe synth socialnav-*` recordings, or recorded ones with the scene in the columns the params name)",
             outs: "three .parquet, in order: the learned weights, the test paths (demonstrated, learned, initial) and the metrics",
             other_params: None,
         }
@@ -204,7 +285,7 @@ impl Stage for Rlt {
     fn run(&self, ctx: &StageContext) -> Result<(), StageError> {
         let s = RltConfig::from_params(ctx.params)?;
         let p = &s.protocol;
-        let data = rlt_data::load(&ctx.deps[0])?;
+        let data = rlt_data::load(&ctx.deps[0], &s.scene)?;
         let n = data.demos.len();
         if p.train >= n {
             return Err(format!(
@@ -219,7 +300,7 @@ impl Stage for Rlt {
             "{} {} on {n} demonstrations ({})",
             s.setting.method.name(),
             robot_name(p.robot),
-            p.scenario.name()
+            scenario_name(p.scenario)
         ));
         // Test planners only for the demonstrations some split tests on.
         let mut tested: Vec<usize> = (0..p.splits)

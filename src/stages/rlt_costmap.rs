@@ -88,7 +88,7 @@ impl Stage for RltCostmap {
 
     fn run(&self, ctx: &StageContext) -> Result<(), StageError> {
         let s = RltCostmapConfig::from_params(ctx.params)?;
-        let data = rlt_data::load(&ctx.deps[0])?;
+        let data = rlt_data::load(&ctx.deps[0], &rlt_data::SceneColumns::default())?;
         let (wpath, ppath) = (&ctx.deps[1], &ctx.deps[2]);
         let named = |p: &std::path::Path, e: String| format!("{}: {e}", p.display());
         let wt = MetricsTable::read(wpath).stage_err()?;

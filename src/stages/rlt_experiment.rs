@@ -216,11 +216,8 @@ fn tables(results: &Results, p: &Protocol) -> (Metrics, Metrics) {
         .text("split", rows.iter().map(|_| "test".to_string()).collect())
         .int("run", rows.iter().map(|r| r.split as i64).collect())
         .float("budget", rows.iter().map(|r| Some(r.budget)).collect())
-        .float("cost_diff", rows.iter().map(|r| Some(r.cost_diff)).collect())
-        .float(
-            "initial_cost_diff",
-            rows.iter().map(|r| Some(r.initial_cost_diff)).collect(),
-        )
+        .float("cost_diff", rows.iter().map(|r| r.cost_diff).collect())
+        .float("initial_cost_diff", rows.iter().map(|r| r.initial_cost_diff).collect())
         .float("learn_seconds", rows.iter().map(|r| Some(r.learn_seconds)).collect());
     for (k, name) in feature_names(Social::S1).iter().enumerate().take(K) {
         m = m.float(&format!("w_{name}"), rows.iter().map(|r| Some(r.weights[k])).collect());
@@ -286,7 +283,10 @@ impl Stage for RltExperiment {
             let demos = World::default()
                 .demonstrations(p.robot, scenario, s.demos, s.demo_vertices, p.seed)
                 .stage_err()?;
-            let protocol = Protocol { scenario, ..p.clone() };
+            let protocol = Protocol {
+                scenario: Some(scenario),
+                ..p.clone()
+            };
             ctx.progress.message(scenario.name());
             let r = rlt::run(
                 &demos,
