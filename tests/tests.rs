@@ -19,6 +19,7 @@ mod mcap_conformance;
 mod pipeline_cache;
 mod pipeline_errors;
 mod python_peers;
+mod rlt_recorded;
 mod rlt_stages;
 mod ros1bag_peers;
 mod rosbag2_corpus;
