@@ -162,9 +162,15 @@ fn exported_datasets_load_in_lerobot_and_train_the_same_taco_model() {
     let got = got.as_any().downcast_ref::<arrow::array::Int64Array>().unwrap();
     let f = &segmented.frames;
     let source_frame = f.column("source_frame_index").expect("source frames kept");
-    let source_frame = source_frame.as_any().downcast_ref::<arrow::array::Int64Array>().unwrap();
+    let source_frame = source_frame
+        .as_any()
+        .downcast_ref::<arrow::array::Int64Array>()
+        .unwrap();
     let source_episode = f.column("source_episode_index").unwrap();
-    let source_episode = source_episode.as_any().downcast_ref::<arrow::array::Int64Array>().unwrap();
+    let source_episode = source_episode
+        .as_any()
+        .downcast_ref::<arrow::array::Int64Array>()
+        .unwrap();
     for r in 0..f.len() {
         let key = (source_episode.value(r), source_frame.value(r));
         assert_eq!(Some(&got.value(r)), decoded.get(&key), "frame {key:?}");

@@ -21,6 +21,7 @@ mod people_tracks;
 mod pipeline_cache;
 mod pipeline_errors;
 mod python_peers;
+mod rlt_recorded;
 mod rlt_stages;
 mod ros1bag_peers;
 mod rosbag2_corpus;
