@@ -759,3 +759,98 @@ fn user_features_that_name_nothing_are_refused() {
         assert!(!ws.path("out/irl/weights.parquet").exists());
     }
 }
+
+/// Issue 23: `predict` with an IRL policy scores every frame of a dataset: its state and action
+/// binned as the MDP bins them, the policy's probability of each action at its step (the last
+/// step's beyond the horizon), checked here against policy.parquet and the gridworld's own
+/// state index; a dataset the MDP cannot bin is refused (exit 2).
+#[test]
+fn predict_scores_a_dataset_with_an_irl_policy() {
+    let ws = default_chain("", "", None);
+    let (code, _, v) = ws.run(&[]);
+    assert_eq!(code, 0, "{v}");
+    let out = ws.cmd(&["predict", "out/irl", "out/demos", "--out", "out/pred", "--json"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let summary: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let frames = lfdpipe_table::Frames::read(&ws.path("out/demos/frames.parquet")).unwrap();
+    assert_eq!(summary["frames"].as_u64(), Some(frames.len() as u64), "{summary}");
+    let (horizon, rows) = lfdpipe_table::read_policy(&ws.path("out/irl/policy.parquet")).unwrap();
+    let policy: std::collections::HashMap<(usize, usize, usize), f64> =
+        rows.iter().map(|&(t, s, a, p)| ((t, s, a), p)).collect();
+    let pred = lfdpipe_table::MetricsTable::read(&ws.path("out/pred/predictions.parquet")).unwrap();
+    let ints = |name: &str| {
+        pred.number(name)
+            .unwrap()
+            .iter()
+            .map(|x| x.unwrap() as usize)
+            .collect::<Vec<_>>()
+    };
+    let (t, s, a) = (ints("t"), ints("s"), ints("a"));
+    let p = pred.number("p_action").unwrap();
+    let mut log_sum = 0.0;
+    for r in 0..frames.len() {
+        let st: Vec<usize> = frames.state_of(r).iter().map(|&x| x as usize).collect();
+        let (rx, ry, ox, oy, dir) = gridworld::decode(s[r]);
+        assert_eq!(st, [rx, ry, ox, oy, dir], "frame {r}: the MDP's state index");
+        assert_eq!(a[r], frames.action_of(r)[0] as usize);
+        let want = policy.get(&(t[r].min(horizon - 1), s[r], a[r])).copied().unwrap_or(0.0);
+        assert_eq!(p[r], Some(want), "frame {r}");
+        log_sum += want.ln();
+    }
+    let ll = summary["log_likelihood"].as_f64().unwrap();
+    assert!((ll - log_sum / frames.len() as f64).abs() < 1e-12);
+    // The policy learned from the successes explains them better than a uniform one, and the
+    // failed demonstrations worse.
+    let episodes = lfdpipe_table::read_episodes(&ws.path("out/demos/episodes.parquet")).unwrap();
+    let mean_of = |label: lfdpipe_table::Label| {
+        let eps: Vec<i64> = episodes
+            .iter()
+            .filter(|e| e.label == label)
+            .map(|e| e.episode_index)
+            .collect();
+        let lp: Vec<f64> = (0..frames.len())
+            .filter(|&r| eps.contains(&frames.episode_index[r]))
+            .map(|r| p[r].unwrap().ln())
+            .collect();
+        lp.iter().sum::<f64>() / lp.len() as f64
+    };
+    let uniform = summary["uniform_log_likelihood"].as_f64().unwrap();
+    let (success, failure) = (
+        mean_of(lfdpipe_table::Label::Success),
+        mean_of(lfdpipe_table::Label::Failure),
+    );
+    assert!(
+        success > uniform && failure < uniform,
+        "success {success}, failure {failure}, uniform {uniform}"
+    );
+    // A dataset of two state elements cannot be binned by the gridworld's five.
+    let mut other = lfdpipe_table::Frames {
+        fps: 1.0,
+        state_names: vec!["x".into(), "y".into()],
+        action_names: vec!["action".into()],
+        ..Default::default()
+    };
+    other.push(0, 0, 0, &[1.0, 2.0], &[0.0]);
+    std::fs::create_dir_all(ws.path("other")).unwrap();
+    other.write(&ws.path("other/frames.parquet")).unwrap();
+    let ep = lfdpipe_table::Episode {
+        episode_index: 0,
+        source: "x".into(),
+        source_blake3: String::new(),
+        label: lfdpipe_table::Label::Success,
+        sketch: Vec::new(),
+        length: 1,
+        dataset_from_index: 0,
+        dataset_to_index: 1,
+        t_start_ns: 0,
+        t_end_ns: 0,
+    };
+    lfdpipe_table::write_episodes(&ws.path("other/episodes.parquet"), &[ep]).unwrap();
+    let out = ws.cmd(&["predict", "out/irl", "other", "--out", "out/pred2"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("2 state and 1 action element(s), the MDP bins 5 and 1"),
+        "{err}"
+    );
+}

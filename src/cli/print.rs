@@ -537,7 +537,44 @@ pub fn predict(p: &crate::stages::predict::Predicted, model_dir: &Path, dataset:
     match p {
         Predicted::Bc(s) => predict_bc(s, model_dir, dataset, as_json, quiet),
         Predicted::Taco(s) => predict_taco(s, model_dir, dataset, as_json, quiet),
+        Predicted::Irl(s) => predict_irl(s, model_dir, dataset, as_json, quiet),
     }
+}
+
+fn predict_irl(
+    s: &crate::stages::predict_irl::IrlSummary,
+    model_dir: &Path,
+    dataset: &Path,
+    as_json: bool,
+    quiet: bool,
+) {
+    if as_json {
+        println!(
+            "{}",
+            json!({
+                "model": "irl", "model_dir": model_dir.display().to_string(), "dataset": dataset.display().to_string(),
+                "out": s.out.display().to_string(), "episodes": s.episodes, "frames": s.frames, "horizon": s.horizon,
+                "log_likelihood": s.mean_log_likelihood, "uniform_log_likelihood": s.uniform_log_likelihood,
+                "accuracy": s.accuracy, "impossible_frames": s.impossible,
+                "predictions": s.out.join("predictions.parquet").display().to_string(),
+            })
+        );
+        return;
+    }
+    if quiet {
+        return;
+    }
+    let ll = s.mean_log_likelihood.map_or("none".to_string(), |v| format!("{v:.4}"));
+    println!(
+        "{}: IRL policy (horizon {}) on {} episodes, {} frames: mean ln π(a|s) {ll} per frame (uniform {:.4}), most probable action taken in {:.1}% of frames{}",
+        s.out.display(),
+        s.horizon,
+        s.episodes,
+        s.frames,
+        s.uniform_log_likelihood,
+        100.0 * s.accuracy,
+        if s.impossible > 0 { format!(", {} frame(s) with an action the policy never takes", s.impossible) } else { String::new() }
+    );
 }
 
 fn predict_taco(s: &crate::stages::predict::TacoSummary, model_dir: &Path, dataset: &Path, as_json: bool, quiet: bool) {

@@ -5,6 +5,7 @@ pub mod bc;
 pub mod dbsoc;
 mod error;
 pub mod irl_eval;
+pub mod irl_predict;
 pub mod irlf;
 pub mod reward_grid;
 pub mod rlt;

@@ -377,7 +377,8 @@ impl Stage for Irl {
     }
     fn version(&self) -> u32 {
         // 2: defaults changed (one horizon and discount for the chain; irl runs to convergence).
-        2
+        // 3: writes mdp.json (for `predict`) and the reward heat map.
+        3
     }
     fn summary(&self) -> &'static str {
         "maximum causal entropy IRL or IRLF on an MDP's tables and feature expectations → weights, reward, policy, model expectations, learning curve"
@@ -389,7 +390,7 @@ impl Stage for Irl {
     fn doc(&self) -> KindDoc {
         KindDoc {
             deps: "an MDP's tables (an mdp stage's out, or transitions + features tables) and a feature-expectations stage's out",
-            outs: "one directory: weights.parquet, reward.parquet, reward_by_state.parquet (each state's bin centres and its reward averaged over actions), reward_heatmap.png and .svg (that reward over two state variables, param `heatmap`), policy.parquet, expectations.parquet, curve.parquet, and evaluation.parquet (log-likelihood per step and feature-expectation gap on the training and held-out demonstrations) when the feature-expectations stage wrote steps.parquet",
+            outs: "one directory: weights.parquet, reward.parquet, reward_by_state.parquet (each state's bin centres and its reward averaged over actions), reward_heatmap.png and .svg (that reward over two state variables, param `heatmap`), policy.parquet, mdp.json (the MDP's bins, for `lfdpipe predict`), expectations.parquet, curve.parquet, and evaluation.parquet (log-likelihood per step and feature-expectation gap on the training and held-out demonstrations) when the feature-expectations stage wrote steps.parquet",
             other_params: None,
         }
     }
@@ -479,6 +480,9 @@ impl Stage for Irl {
         std::fs::create_dir_all(out).in_file(out)?;
         let name = method_name(cfg.method);
         write_learned(out, name, &info, &mdp, &learned, cfg.discount)?;
+        // The MDP's description with its bins, so that `predict` can bin a dataset's frames.
+        let mdp_json = serde_json::to_string_pretty(&info).stage_err()?;
+        lfdpipe_fsx::write_atomic(out.join(super::predict_irl::MDP_JSON), mdp_json.as_bytes()).in_file(out)?;
         let reward = mdp.reward(&learned.weights).stage_err()?;
         let by_state = write_reward_by_state(out, name, &info, &reward, ctx.name)?;
         write_reward_heatmap(out, name, &info, &by_state, &axes)?;

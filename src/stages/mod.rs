@@ -16,6 +16,7 @@ mod mdp;
 mod params;
 mod plot;
 pub(crate) mod predict;
+pub(crate) mod predict_irl;
 mod rlt;
 mod rlt_costmap;
 mod rlt_experiment;

@@ -13,6 +13,8 @@
 //!   the model's stage decoded) and metrics.parquet (the `taco-offline-eval` table; its
 //!   ground-truth metrics null when the frames have no `subtask_index`). On the training dataset
 //!   the segments are the taco stage's own.
+//! - An IRL policy (an `irl` stage's out, policy.parquet + mdp.json): see
+//!   [`super::predict_irl`].
 
 use std::path::{Path, PathBuf};
 
@@ -29,6 +31,7 @@ pub struct Predict;
 pub enum Predicted {
     Bc(PredictSummary),
     Taco(TacoSummary),
+    Irl(super::predict_irl::IrlSummary),
 }
 
 /// A TACO model's segmentation of a dataset and its offline scores.
@@ -60,6 +63,10 @@ pub fn predict_dirs(
     stage: &str,
     progress: &dyn Progress,
 ) -> Result<Predicted, StageError> {
+    if super::predict_irl::is_irl_dir(model_dir) {
+        progress.message("scoring the frames with the IRL policy");
+        return super::predict_irl::predict_irl(model_dir, dataset, out, stage).map(Predicted::Irl);
+    }
     let taco = model_dir.join(taco_model::MANIFEST).is_file() && !model_dir.join("model.json").exists();
     if taco {
         progress.message("segmenting with the TACO model");

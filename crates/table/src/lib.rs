@@ -29,9 +29,9 @@ pub use gbr_features::{GbrFeatures, PARAMS_KEY as GBR_PARAMS_KEY};
 pub use inspect::{inspect as inspect_table, is_parquet, ColumnInfo, Inspection};
 pub use lfdpipe_fsx::iso8601_utc;
 pub use mdp::{
-    read_expectation_settings, read_expectations, read_features, read_initial, read_steps, read_transitions,
-    write_expectations, write_features, write_initial, write_policy, write_reward, write_steps, write_transitions,
-    write_weights, ChainSettings, Expectation, FeatureRows, MdpInfo, Step, TransitionRows,
+    read_expectation_settings, read_expectations, read_features, read_initial, read_policy, read_steps,
+    read_transitions, write_expectations, write_features, write_initial, write_policy, write_reward, write_steps,
+    write_transitions, write_weights, ChainSettings, Expectation, FeatureRows, MdpInfo, Step, TransitionRows,
 };
 pub use metrics::{Column as MetricsColumn, Metrics, MetricsTable};
 pub use parquet_io::{

@@ -358,6 +358,31 @@ pub fn read_transitions(path: &Path) -> Result<(MdpInfo, TransitionRows), TableE
     Ok((info, rows))
 }
 
+/// (t, s, a, p) rows of a policy table.
+pub type PolicyRows = Vec<(usize, usize, usize, f64)>;
+
+/// A policy table: its horizon and its rows.
+pub fn read_policy(path: &Path) -> Result<(usize, PolicyRows), TableError> {
+    let r = read(path, &tables::policy())?;
+    let horizon = r
+        .metadata
+        .get("horizon")
+        .and_then(|h| h.trim_matches('"').parse::<usize>().ok())
+        .ok_or_else(|| TableError::Invalid {
+            path: path.to_path_buf(),
+            message: "no `horizon` in the file metadata; write it with the irl stage".into(),
+        })?;
+    let mut rows = Vec::new();
+    for b in &r.batches {
+        let t = required(index_col(b, "t", path)?, "t", path)?;
+        let s = required(index_col(b, "s", path)?, "s", path)?;
+        let a = required(index_col(b, "a", path)?, "a", path)?;
+        let p = float_col(b, "p");
+        rows.extend((0..b.num_rows()).map(|i| (t[i], s[i], a[i], p[i])));
+    }
+    Ok((horizon, rows))
+}
+
 pub type FeatureRows = Vec<(usize, Option<usize>, usize, f64)>;
 
 pub fn read_features(path: &Path) -> Result<FeatureRows, TableError> {
