@@ -54,7 +54,7 @@ pub fn export_dir(
     export(&ds, out, opts).stage_err().map_err(StageError::refusal)
 }
 
-fn options(params: &toml::Table) -> Result<ExportOptions, StageError> {
+pub(super) fn options(params: &toml::Table) -> Result<ExportOptions, StageError> {
     let p = Params::new(params, "lerobot", PARAMS)?;
     Ok(ExportOptions {
         robot_type: p.has("robot_type").then(|| p.string("robot_type", None)).transpose()?,

@@ -107,6 +107,7 @@ mod tests {
             "ingest" => debug(ingest::IngestConfig::from_params(params)?),
             "irl" => debug(irl::IrlConfig::from_params(params)?),
             "irlf-experiment" => debug(irlf_experiment::IrlfExperimentConfig::from_params(params)?),
+            "lerobot" => debug(lerobot::options(params)?),
             "mdp" => debug(mdp::MdpConfig::from_params(params)?),
             "plot" => debug(plot::PlotConfig::from_params(params)?),
             "rlt" => debug(rlt::RltConfig::from_params(params)?),
@@ -162,7 +163,7 @@ mod tests {
                 "",
                 "method = \"irlf\"\nlearning_rate = 0.1\niterations = 5\nseed = 1\nhorizon = 10\ndiscount = 0.9\n\
                  lambda = 2.0\nlambda_decay = 0.9\nlambda_min = 1.0\ninit_scale = 0.5\ntolerance = 0.001\n\
-                 step = \"fixed\"\nworld = \"irlf-gridworld\"\nscenario = \"contrasting\"",
+                 step = \"fixed\"\nworld = \"irlf-gridworld\"\nscenario = \"contrasting\"\nheatmap = [\"rx\", \"ry\"]",
             ],
             "irlf-experiment" => &[
                 "world = \"factory\"",
@@ -173,8 +174,10 @@ mod tests {
             ],
             "mdp" => &[
                 "world = \"irlf-gridworld\"",
-                "state_edges = [[0.5, 1.5], [0.0]]\naction_edges = [[0.5]]\nprior = 0.5\nstate_names = [\"x\", \"y\"]",
+                "state_edges = [[0.5, 1.5], [0.0]]\naction_edges = [[0.5]]\nprior = 0.5\nstate_names = [\"x\", \"y\"]\n\
+                 features = [\"onehot:x\", \"centre:y\", \"column:observation.goal[0]\"]",
             ],
+            "lerobot" => &["", "robot_type = \"so100\"\non_gap = \"refuse\""],
             "predict" => &[""],
             "plot" => &[
                 "y = \"v_d_test\"",
@@ -186,6 +189,9 @@ mod tests {
                 "method = \"mmp\"\nrobot = \"holonomic\"\nscenario = \"unknown-weights-and-features\"\nbudget = 0.4\n\
                  train = 3\nsplits = 2\niterations = 2\nlambda = 5.0\ndelta = 0.1\nmargin_scale = 0.0\n\
                  margin_radius = 1.0\nseed = 4",
+                "method = \"rlt\"\npeople_column = \"observation.humans\"\ngoal_column = \"observation.nav_goal\"\n\
+                 grid_column = \"observation.map_data\"\ngrid_info_column = \"observation.map_info\"\n\
+                 grid_unknown = \"free\"\nclearance = 0.2",
             ],
             "rlt-costmap" => &["", "run = 1\nepisode = 3\ncells = 40"],
             "rlt-experiment" => &[
