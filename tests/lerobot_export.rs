@@ -264,6 +264,19 @@ fn holes_split_episodes_or_are_refused_and_bad_exports_say_why() {
         assert!(err.contains(want), "{args:?}: {err}");
     }
     assert!(!ws.path("lr2").exists(), "nothing half-written");
+    // A NaN in the state is refused, naming the feature and the frame, not a panic.
+    dataset_with_a_hole(&ws.path("nan"), 10.0);
+    let mut f = Frames::read(&ws.path("nan/frames.parquet")).unwrap();
+    f.state[7] = f32::NAN;
+    f.write(&ws.path("nan/frames.parquet")).unwrap();
+    let out = ws.cmd(&["export", "lerobot", "nan", "--out", "lr5"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("`observation.state` is not finite at episode 0 frame 3"),
+        "{err}"
+    );
+    assert!(!ws.path("lr5").exists());
     dataset_with_a_hole(&ws.path("odd"), 7.5);
     let out = ws.cmd(&["export", "lerobot", "odd", "--out", "lr4"]);
     let err = String::from_utf8_lossy(&out.stderr);

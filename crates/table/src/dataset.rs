@@ -28,6 +28,12 @@ impl Dataset {
                 episodes,
             });
         }
+        if dir.is_file() {
+            return Err(TableError::Invalid {
+                path: dir.to_path_buf(),
+                message: "is a file; give the dataset's directory (the one holding frames.parquet and episodes.parquet, or a LeRobot v3 dataset)".into(),
+            });
+        }
         let frames_path = dir.join("frames.parquet");
         let episodes_path = dir.join("episodes.parquet");
         for p in [&frames_path, &episodes_path] {

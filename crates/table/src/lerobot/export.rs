@@ -526,7 +526,33 @@ fn features_of(
         ),
     ));
 
+    for (f, c) in &features {
+        check_finite(ds, rows, f, c)?;
+    }
     Ok((features, skipped, ts64))
+}
+
+/// A NaN or infinite value has no place in LeRobot's statistics (numpy's histogram refuses
+/// it) nor in a policy's normalisation: refused, naming the feature and the frame.
+fn check_finite(ds: &Dataset, rows: &[usize], f: &Feature, c: &Column) -> Result<(), TableError> {
+    let bad = match c {
+        Column::F32(v) => v.iter().position(|x| !x.is_finite()),
+        Column::F64(v) => v.iter().position(|x| !x.is_finite()),
+        Column::I64(_) | Column::Text(_) => None,
+    };
+    match bad {
+        None => Ok(()),
+        Some(i) => {
+            let r = rows[i / f.shape.max(1)];
+            Err(invalid(
+                &ds.frames_path,
+                format!(
+                    "`{}` is not finite at episode {} frame {}: LeRobot features need numbers; drop the frame or fill the value before exporting",
+                    f.name, ds.frames.episode_index[r], ds.frames.frame_index[r]
+                ),
+            ))
+        }
+    }
 }
 
 /// lerobot's `subtask_index` (each frame's sub-task in the sorted names) and our

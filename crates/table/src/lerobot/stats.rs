@@ -147,7 +147,8 @@ fn histogram_edges<T: Lane>(start: T, stop: T) -> Vec<T> {
 /// are not counted. One pass over the sorted values and the edges.
 fn cumulative_histogram<T: Lane>(values: &[T], edges: &[T]) -> Vec<f64> {
     let mut sorted: Vec<T> = values.to_vec();
-    sorted.sort_by(|a, b| a.partial_cmp(b).expect("finite values"));
+    // The export refuses non-finite values; an ordering that never fails all the same.
+    sorted.sort_by(|a, b| a.partial_cmp(b).unwrap_or(std::cmp::Ordering::Equal));
     // below[i]: how many values are < edges[i] (searchsorted left), the last edge ≤ (right).
     let last = edges.len() - 1;
     let mut below = Vec::with_capacity(edges.len());
