@@ -1,6 +1,7 @@
 //! A learned cost over a scene as a heat map, with the scene (round obstacles, people and
 //! where they face, the goal) and paths drawn on it (thesis Fig 4.4), as PNG or SVG.
 
+use super::figure::{write_figure, Figure};
 use super::ticks::Axis;
 use plotters::coord::Shift;
 use plotters::prelude::*;
@@ -130,27 +131,19 @@ fn draw<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, m: &CostMap) -> Result
     root.present().map_err(err)
 }
 
+impl Figure for CostMap {
+    const WHAT: &'static str = "cost maps";
+    fn size(&self) -> (u32, u32) {
+        (640, 600)
+    }
+    fn draw<DB: DrawingBackend>(&self, root: DrawingArea<DB, Shift>) -> Result<(), String> {
+        draw(root, self)
+    }
+}
+
 /// Draws `m` into `path` (`.png` or `.svg`), written to a temporary name and renamed.
 pub fn write_costmap(path: &Path, m: &CostMap) -> Result<(), String> {
-    super::plot::register_font();
-    let size = (640, 600);
-    let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("");
-    let tmp = path.with_extension(format!("tmp-{}.{ext}", std::process::id()));
-    let result = match ext {
-        "png" => draw(BitMapBackend::new(&tmp, size).into_drawing_area(), m),
-        "svg" => draw(SVGBackend::new(&tmp, size).into_drawing_area(), m),
-        other => Err(format!(
-            "{}: cost maps are .png or .svg, not `.{other}`",
-            path.display()
-        )),
-    };
-    match result {
-        Ok(()) => std::fs::rename(&tmp, path).map_err(|e| format!("{}: {e}", path.display())),
-        Err(e) => {
-            let _ = std::fs::remove_file(&tmp);
-            Err(format!("{}: {e}", path.display()))
-        }
-    }
+    write_figure(path, m)
 }
 
 #[cfg(test)]

@@ -3,6 +3,7 @@
 //! two state variables with it.
 
 use super::costmap::heat;
+use super::figure::{write_figure, Figure};
 use super::ticks::Axis;
 use plotters::coord::Shift;
 use plotters::prelude::*;
@@ -125,25 +126,20 @@ fn draw<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, m: &HeatMap) -> Result
     root.present().map_err(err)
 }
 
+impl Figure for HeatMap {
+    const WHAT: &'static str = "heat maps";
+    fn size(&self) -> (u32, u32) {
+        (720, 600)
+    }
+    fn draw<DB: DrawingBackend>(&self, root: DrawingArea<DB, Shift>) -> Result<(), String> {
+        draw(root, self)
+    }
+}
+
 /// Draws `m` into `path` (`.png` or `.svg`), written to a temporary name and renamed.
 pub fn write_heatmap(path: &Path, m: &HeatMap) -> Result<(), String> {
     m.check().map_err(|e| format!("{}: {e}", path.display()))?;
-    super::plot::register_font();
-    let size = (720, 600);
-    let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("");
-    let tmp = path.with_extension(format!("tmp-{}.{ext}", std::process::id()));
-    let result = match ext {
-        "png" => draw(BitMapBackend::new(&tmp, size).into_drawing_area(), m),
-        "svg" => draw(SVGBackend::new(&tmp, size).into_drawing_area(), m),
-        other => Err(format!("heat maps are .png or .svg, not `.{other}`")),
-    };
-    match result {
-        Ok(()) => std::fs::rename(&tmp, path).map_err(|e| format!("{}: {e}", path.display())),
-        Err(e) => {
-            let _ = std::fs::remove_file(&tmp);
-            Err(format!("{}: {e}", path.display()))
-        }
-    }
+    write_figure(path, m)
 }
 
 #[cfg(test)]

@@ -1,6 +1,7 @@
 //! Figures a person would rather look at than read: panels of learning curves (mean and
 //! spread over runs), as PNG (with an embedded font, so no system fonts are needed) or SVG.
 
+use super::figure::{write_figure, Figure};
 use super::ticks::{all_whole, shortest, Axis, LABELS};
 use plotters::coord::ranged1d::ValueFormatter;
 use plotters::coord::Shift;
@@ -185,22 +186,23 @@ fn draw_all<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, panels: &[Panel], 
 /// Draw `panels` in a grid of `cols` columns into `path` (`.png` or `.svg`), written to a
 /// temporary name and renamed.
 pub fn write_panels(path: &Path, panels: &[Panel], cols: usize) -> Result<(), String> {
-    register_font();
-    let rows = panels.len().div_ceil(cols.max(1)).max(1);
-    let size = (460 * cols.max(1) as u32, 340 * rows as u32);
-    let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("");
-    let tmp = path.with_extension(format!("tmp-{}.{ext}", std::process::id()));
-    let result = match ext {
-        "png" => draw_all(BitMapBackend::new(&tmp, size).into_drawing_area(), panels, cols),
-        "svg" => draw_all(SVGBackend::new(&tmp, size).into_drawing_area(), panels, cols),
-        other => Err(format!("{}: plots are .png or .svg, not `.{other}`", path.display())),
-    };
-    match result {
-        Ok(()) => std::fs::rename(&tmp, path).map_err(|e| format!("{}: {e}", path.display())),
-        Err(e) => {
-            let _ = std::fs::remove_file(&tmp);
-            Err(format!("{}: {e}", path.display()))
-        }
+    write_figure(path, &Grid { panels, cols })
+}
+
+/// Panels in a grid of `cols` columns.
+struct Grid<'a> {
+    panels: &'a [Panel],
+    cols: usize,
+}
+
+impl Figure for Grid<'_> {
+    const WHAT: &'static str = "plots";
+    fn size(&self) -> (u32, u32) {
+        let rows = self.panels.len().div_ceil(self.cols.max(1)).max(1);
+        (460 * self.cols.max(1) as u32, 340 * rows as u32)
+    }
+    fn draw<DB: DrawingBackend>(&self, root: DrawingArea<DB, Shift>) -> Result<(), String> {
+        draw_all(root, self.panels, self.cols)
     }
 }
 

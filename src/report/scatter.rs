@@ -1,7 +1,7 @@
 //! Predicted against demonstrated values (thesis Fig 5.5): a grid of scatter panels, each with
 //! the y = x diagonal a perfect predictor would lie on, as PNG or SVG.
 
-use super::plot::register_font;
+use super::figure::{write_figure, Figure};
 use super::ticks::Axis;
 use plotters::coord::Shift;
 use plotters::prelude::*;
@@ -126,24 +126,22 @@ fn draw_all<DB: DrawingBackend>(
 /// Draw `panels` row by row in a grid of `cols` columns into `path` (`.png` or `.svg`),
 /// written to a temporary name and renamed.
 pub fn write_scatter(path: &Path, panels: &[ScatterPanel], cols: usize) -> Result<(), String> {
-    register_font();
-    let size = scatter_size(panels.len(), cols);
-    let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("");
-    let tmp = path.with_extension(format!("tmp-{}.{ext}", std::process::id()));
-    let result = match ext {
-        "png" => draw_all(BitMapBackend::new(&tmp, size).into_drawing_area(), panels, cols),
-        "svg" => draw_all(SVGBackend::new(&tmp, size).into_drawing_area(), panels, cols),
-        other => Err(format!(
-            "{}: scatter plots are .png or .svg, not `.{other}`",
-            path.display()
-        )),
-    };
-    match result {
-        Ok(()) => std::fs::rename(&tmp, path).map_err(|e| format!("{}: {e}", path.display())),
-        Err(e) => {
-            let _ = std::fs::remove_file(&tmp);
-            Err(format!("{}: {e}", path.display()))
-        }
+    write_figure(path, &Grid { panels, cols })
+}
+
+/// Scatter panels in a grid of `cols` columns.
+struct Grid<'a> {
+    panels: &'a [ScatterPanel],
+    cols: usize,
+}
+
+impl Figure for Grid<'_> {
+    const WHAT: &'static str = "scatter plots";
+    fn size(&self) -> (u32, u32) {
+        scatter_size(self.panels.len(), self.cols)
+    }
+    fn draw<DB: DrawingBackend>(&self, root: DrawingArea<DB, Shift>) -> Result<(), String> {
+        draw_all(root, self.panels, self.cols)
     }
 }
 

@@ -276,7 +276,11 @@ impl Stage for MdpStage {
                 let StateFeatures {
                     rows,
                     names: feature_names,
-                } = features_of(&frames, &states, &names, &specs).in_file(path)?;
+                } = {
+                    // The trajectories hold every frame, in order: their states are the frames'.
+                    let state_of: Vec<usize> = trajectories.iter().flatten().map(|&(s, _)| s).collect();
+                    features_of(&frames, &states, &state_of, &names, &specs).in_file(path)?
+                };
                 let features: Vec<_> = rows
                     .iter()
                     .enumerate()
@@ -312,22 +316,16 @@ impl Stage for MdpStage {
 
 /// The state features `specs` ask for. Columns are read
 /// from the frames and averaged per state; every frame's state weighs the standardisation.
+/// `state_of` is every frame's state index, in frame order.
 fn features_of(
     frames: &Frames,
     states: &Discretizer,
+    state_of: &[usize],
     names: &[String],
     specs: &[FeatureSpec],
 ) -> Result<StateFeatures, StageError> {
-    let to_f64 = |v: &[f32]| v.iter().map(|&x| x as f64).collect::<Vec<_>>();
-    let state_of: Vec<usize> = (0..frames.len())
-        .map(|row| {
-            states
-                .index(&to_f64(frames.state_of(row)))
-                .map_err(|e| format!("frame {row}: observation.state: {e}"))
-        })
-        .collect::<Result<_, _>>()?;
     let mut visits = vec![0.0; states.size()];
-    for &s in &state_of {
+    for &s in state_of {
         visits[s] += 1.0;
     }
     let mut groups = Vec::new();
@@ -359,7 +357,7 @@ fn features_of(
                         })?],
                 };
                 let values: Vec<f64> = column.values.iter().map(|&v| v as f64).collect();
-                let means = per_state_means(states.size(), &state_of, &values, width).stage_err()?;
+                let means = per_state_means(states.size(), state_of, &values, width).stage_err()?;
                 for j in chosen {
                     let label = if width == 1 {
                         name.clone()

@@ -183,7 +183,7 @@ fn runs(ds: &Dataset, on_gap: OnGap) -> Result<Runs, TableError> {
 }
 
 /// The episode's task: its sketch joined with ", ", or its label.
-fn task_of(ep: &Episode) -> String {
+pub(crate) fn task_of(ep: &Episode) -> String {
     if ep.sketch.is_empty() {
         ep.label.as_str().to_string()
     } else {
@@ -300,6 +300,8 @@ fn write_indexed_names(path: &Path, names: &[String], index_column: &str) -> Res
     write_one(path, &[batch])
 }
 
+/// Snappy, as lerobot's files are (pyarrow's default), rather than the zstd of our own tables;
+/// the files need no temporary names of their own: the whole directory is renamed into place.
 fn snappy() -> WriterProperties {
     WriterProperties::builder().set_compression(Compression::SNAPPY).build()
 }

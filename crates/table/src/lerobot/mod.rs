@@ -104,11 +104,7 @@ pub fn summary(dir: &Path) -> Result<Summary, crate::TableError> {
     let (frames, episodes) = read::read(dir)?;
     let mut tasks: Vec<String> = Vec::new();
     for e in &episodes {
-        let t = if e.sketch.is_empty() {
-            e.label.as_str().to_string()
-        } else {
-            e.sketch.join(", ")
-        };
+        let t = export::task_of(e);
         if !tasks.contains(&t) {
             tasks.push(t);
         }
